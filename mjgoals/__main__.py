@@ -1,0 +1,5 @@
+import sys
+
+from mjgoals.cli import main
+
+sys.exit(main())

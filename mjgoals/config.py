@@ -1,0 +1,384 @@
+"""Typed run configuration: dataclasses, TOML loading, ``--set`` overrides, validation.
+
+Every parameter of a run lives here, one section per part of the model. Defaults are the
+effective values of the authors' code (``reference-model.md`` §0); ``PRESETS["paper"]`` turns
+every code-vs-paper switch (reference §6) to the paper's version. Validation happens once, in
+:func:`validate`, and raises :class:`ConfigError` with a one-line message.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+
+class ConfigError(ValueError):
+    """A bad config file, key or value. The message is one line, naming the problem."""
+
+
+@dataclass(frozen=True)
+class BodyConfig:
+    mode: str = "physics"  # "physics" (MuJoCo dynamics) | "kinematic" (postures set directly)
+    sensor_layout: str = "uniform"  # "uniform" | "uneven" (paper Figs 11/12)
+    contacts: str = "all"  # physics mode only: "none" | "hands" | "all"
+
+
+@dataclass(frozen=True)
+class TouchConfig:
+    sigma: float = 0.06  # gaussian width in partial-chain arc length units (ref §1.3)
+    contact_distance: float = 0.05  # |cross| tolerance of the hand-to-chord test (ref §1.3)
+    gap: int = 7  # sensors next to each hand that feel only the other hand
+
+
+@dataclass(frozen=True)
+class GoalGeneratorConfig:
+    grid_side: int = 5  # SOM is grid_side x grid_side units = goals
+    retina_rows: int = 20
+    retina_cols: int = 20
+    retina_x: tuple[float, float] = (-5.0, 5.0)
+    retina_y: tuple[float, float] = (-2.0, 4.0)
+    retina_sensor_y: float = 1.0
+    retina_sigma_x: float = 0.2  # sigma_x = 1e-5 + 0.2 * touch (ref §1.4)
+    retina_sigma_y: float = 0.6  # sigma_y = 1e-5 + 0.6 * touch
+    touch_threshold: float = 0.1  # a sensor enters the retina only if touch > threshold
+    input_change: str = "second_difference"  # ref §6 row 7 | "first_difference" (paper)
+    learning_rule: str = "code"  # ref §6 row 6: "code" (gaussian, 0.25(1-psi_sel)) | "paper"
+    learning_rate: float = 0.25  # eta_som
+    neighbourhood_baseline: float = 0.01  # sigma = baseline + scale * (1 - mean psi)
+    neighbourhood_scale: float = 5.0
+    match_threshold: float = 0.1  # theta_o on the winner's activation w.x - |w|^2/2
+    init_scale: float = 0.001  # initial weights init_scale * N(0, 1)
+
+
+@dataclass(frozen=True)
+class GoalSelectorConfig:
+    temperature: float = 0.01  # softmax temperature gamma (paper eq. 7)
+    discovered_only: bool = True  # ref §6 row 19: select among discovered goals only
+
+
+@dataclass(frozen=True)
+class MotorControllerConfig:
+    reservoir_size: int = 200  # ref §6 row 1 (paper Table 2: 150)
+    tau: float = 100.0  # reservoir time constant tau_dr, in timesteps
+    symmetric_share: float = 0.04  # W_rr = 0.04 sym + 0.96 antisym (ref §2.3)
+    epsilon: float = 1e-10  # spectral-radius margin of eq. 10
+    goal_gain: float = 5.0  # gain of the goal input to the reservoir
+    goal_weight: float = 0.2  # each goal drives 4 units with -w and 4 with +w
+    readout_init: float = 0.1  # W_out initial scale
+    readout_rectify: bool = False  # ref §6 row 2: paper eq. 11 z = [tanh(W a)]^+
+    readout_learning_rate: float = 4.0  # alpha of eq. 12
+    readout_learn_start: int = 10  # readout learns when the active-step counter > this (row 8)
+    readout_stop_competence: float = 0.98  # readout frozen once mean psi > this (row 8)
+    noise: str = "leaky_tanh"  # ref §6 row 5 | "cosine" (paper eq. 13)
+    noise_period_scale: float = 50.0  # beta of eq. 13
+    mix_weight: str = "match_mean"  # ref §6 row 3: "match_mean" | "competence" (paper eq. 14)
+    command_scale: str = "joint_range"  # ref §6 row 3: "joint_range" | "pi" (paper eq. 14)
+    target_rate: str = "match_mean"  # ref §6 row 4: "match_mean" | "competence" (eq. 15-16)
+    match_decay: float = 0.9  # rate of the leaky match average per goal
+
+
+@dataclass(frozen=True)
+class PredictorConfig:
+    learning_rate: float = 0.35  # eta_pred (paper eq. 19)
+    tau_xi: float = 5.0  # smoothing of competence improvement (paper eq. 20), >= 1
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    seed: int = 0
+    timesteps: int = 1_000_000
+    trials: int = 0  # > 0: stop after this many trials instead of timesteps
+    goal_window: int = 100  # max active steps per trial
+    reset_window: int = 10  # rest steps before each trial
+    stop_when_converged: bool = True
+    converged_hold: int = 50_000  # stop once all goals stayed psi >= 0.9 for this many steps
+    snapshot_every: int = 100  # trials between snapshots of the learnt state
+    checkpoint_seconds: float = 120.0
+    random: bool = False  # exploration only, no learning (reference behaviour for Fig 3B)
+
+
+@dataclass(frozen=True)
+class Config:
+    body: BodyConfig = field(default_factory=BodyConfig)
+    touch: TouchConfig = field(default_factory=TouchConfig)
+    goal_generator: GoalGeneratorConfig = field(default_factory=GoalGeneratorConfig)
+    goal_selector: GoalSelectorConfig = field(default_factory=GoalSelectorConfig)
+    motor_controller: MotorControllerConfig = field(default_factory=MotorControllerConfig)
+    predictor: PredictorConfig = field(default_factory=PredictorConfig)
+    run: RunConfig = field(default_factory=RunConfig)
+
+    @property
+    def n_goals(self) -> int:
+        return self.goal_generator.grid_side**2
+
+
+#: Named sets of overrides. ``paper`` switches every code-vs-paper disagreement that changes
+#: behaviour (reference §6 rows 1-8) to the paper's equations.
+PRESETS: dict[str, dict[str, dict[str, Any]]] = {
+    "paper": {
+        "motor_controller": {
+            "reservoir_size": 150,  # row 1
+            "readout_rectify": True,  # row 2
+            "mix_weight": "competence",  # row 3
+            "command_scale": "pi",  # row 3
+            "target_rate": "competence",  # row 4
+            "noise": "cosine",  # row 5
+            "readout_learn_start": 0,  # row 8: learn at each step of the trial
+            "readout_stop_competence": math.inf,  # row 8: never frozen by a threshold
+        },
+        "goal_generator": {
+            "learning_rule": "paper",  # row 6
+            "input_change": "first_difference",  # row 7
+        },
+    },
+}
+
+CHOICES: dict[tuple[str, str], tuple[str, ...]] = {
+    ("body", "mode"): ("physics", "kinematic"),
+    ("body", "sensor_layout"): ("uniform", "uneven"),
+    ("body", "contacts"): ("none", "hands", "all"),
+    ("goal_generator", "input_change"): ("second_difference", "first_difference"),
+    ("goal_generator", "learning_rule"): ("code", "paper"),
+    ("motor_controller", "noise"): ("leaky_tanh", "cosine"),
+    ("motor_controller", "mix_weight"): ("match_mean", "competence"),
+    ("motor_controller", "command_scale"): ("joint_range", "pi"),
+    ("motor_controller", "target_rate"): ("match_mean", "competence"),
+}
+
+# (section, key) -> (low, high, inclusive-low); None bound = unbounded
+RANGES: dict[tuple[str, str], tuple[float | None, float | None]] = {
+    ("touch", "sigma"): (1e-9, None),
+    ("touch", "contact_distance"): (0.0, None),
+    ("touch", "gap"): (0, 14),
+    ("goal_generator", "grid_side"): (2, 20),
+    ("goal_generator", "retina_rows"): (2, 200),
+    ("goal_generator", "retina_cols"): (2, 200),
+    ("goal_generator", "retina_sigma_x"): (0.0, None),
+    ("goal_generator", "retina_sigma_y"): (0.0, None),
+    ("goal_generator", "touch_threshold"): (0.0, None),
+    ("goal_generator", "learning_rate"): (0.0, 1.0),
+    ("goal_generator", "neighbourhood_baseline"): (1e-6, None),
+    ("goal_generator", "neighbourhood_scale"): (0.0, None),
+    ("goal_generator", "match_threshold"): (None, 0.5),
+    ("goal_generator", "init_scale"): (0.0, None),
+    ("goal_selector", "temperature"): (1e-6, None),
+    ("motor_controller", "reservoir_size"): (8, 4000),
+    ("motor_controller", "tau"): (1.0, None),
+    ("motor_controller", "symmetric_share"): (0.0, 1.0),
+    ("motor_controller", "epsilon"): (1e-15, 0.5),
+    ("motor_controller", "goal_gain"): (0.0, None),
+    ("motor_controller", "goal_weight"): (0.0, None),
+    ("motor_controller", "readout_init"): (0.0, None),
+    ("motor_controller", "readout_learning_rate"): (0.0, None),
+    ("motor_controller", "readout_learn_start"): (0, None),
+    ("motor_controller", "readout_stop_competence"): (0.0, None),
+    ("motor_controller", "noise_period_scale"): (1e-6, None),
+    ("motor_controller", "match_decay"): (0.0, 1.0),
+    ("predictor", "learning_rate"): (1e-9, 1.0),
+    ("predictor", "tau_xi"): (1.0, None),
+    ("run", "seed"): (0, 2**63 - 1),
+    ("run", "timesteps"): (0, None),
+    ("run", "trials"): (0, None),
+    ("run", "goal_window"): (1, None),
+    ("run", "reset_window"): (1, None),
+    ("run", "converged_hold"): (0, None),
+    ("run", "snapshot_every"): (1, None),
+    ("run", "checkpoint_seconds"): (0.0, None),
+}
+
+
+def _coerce(section: str, key: str, value: Any, default: Any) -> Any:
+    """Convert ``value`` (from TOML or a ``--set`` string) to the type of ``default``."""
+    where = f"{section}.{key}"
+    if isinstance(default, bool):
+        if isinstance(value, bool):
+            return value
+        if isinstance(value, str) and value.lower() in ("true", "false", "1", "0", "yes", "no"):
+            return value.lower() in ("true", "1", "yes")
+        raise ConfigError(f"{where} must be true or false, got {value!r}")
+    if isinstance(default, int):
+        if isinstance(value, str):
+            try:
+                value = int(value.replace("_", ""))
+            except ValueError:
+                try:
+                    f = float(value)
+                except ValueError:
+                    raise ConfigError(f"{where} must be an integer, got {value!r}") from None
+                if not f.is_integer():
+                    raise ConfigError(f"{where} must be an integer, got {value!r}") from None
+                value = int(f)
+        if isinstance(value, float) and value.is_integer():
+            value = int(value)
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{where} must be an integer, got {value!r}")
+        return value
+    if isinstance(default, float):
+        if isinstance(value, str):
+            try:
+                value = float(value)
+            except ValueError:
+                raise ConfigError(f"{where} must be a number, got {value!r}") from None
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ConfigError(f"{where} must be a number, got {value!r}")
+        value = float(value)
+        if math.isnan(value):
+            raise ConfigError(f"{where} must be a number, got nan")
+        return value
+    if isinstance(default, tuple):
+        if isinstance(value, str):
+            parts = [p for p in value.strip("[]() ").split(",") if p.strip()]
+            value = parts
+        if not isinstance(value, list | tuple) or len(value) != len(default):
+            raise ConfigError(f"{where} must be a list of {len(default)} numbers, got {value!r}")
+        return tuple(_coerce(section, key, v, d) for v, d in zip(value, default, strict=True))
+    if isinstance(default, str):
+        if not isinstance(value, str):
+            raise ConfigError(f"{where} must be a string, got {value!r}")
+        return value
+    raise ConfigError(f"{where}: unsupported type")  # pragma: no cover
+
+
+def _apply(cfg: Config, updates: dict[str, Any], origin: str) -> Config:
+    """Return ``cfg`` with a nested ``{section: {key: value}}`` mapping applied."""
+    sections = {f.name for f in fields(Config)}
+    new_sections = {}
+    for section, values in updates.items():
+        if section not in sections:
+            raise ConfigError(
+                f"{origin}: unknown config section [{section}] "
+                f"(known: {', '.join(sorted(sections))})"
+            )
+        if not isinstance(values, dict):
+            raise ConfigError(f"{origin}: [{section}] must be a table of key = value")
+        current = new_sections.get(section, getattr(cfg, section))
+        known = {f.name for f in fields(current)}
+        changes = {}
+        for key, value in values.items():
+            if key not in known:
+                raise ConfigError(
+                    f"{origin}: unknown key {section}.{key} (known: {', '.join(sorted(known))})"
+                )
+            changes[key] = _coerce(section, key, value, getattr(current, key))
+        new_sections[section] = dataclasses.replace(current, **changes)
+    return dataclasses.replace(cfg, **new_sections)
+
+
+def validate(cfg: Config) -> Config:
+    """Check every value against its allowed choices and range; return ``cfg`` unchanged."""
+    for (section, key), choices in CHOICES.items():
+        value = getattr(getattr(cfg, section), key)
+        if value not in choices:
+            raise ConfigError(
+                f"{section}.{key} must be one of {', '.join(choices)}, got {value!r}"
+            )
+    for (section, key), (lo, hi) in RANGES.items():
+        value = getattr(getattr(cfg, section), key)
+        if (lo is not None and value < lo) or (hi is not None and value > hi):
+            lo_s = "-inf" if lo is None else f"{lo:g}"
+            hi_s = "inf" if hi is None else f"{hi:g}"
+            raise ConfigError(f"{section}.{key} = {value!r} is out of range [{lo_s}, {hi_s}]")
+    gg = cfg.goal_generator
+    if gg.retina_x[0] >= gg.retina_x[1] or gg.retina_y[0] >= gg.retina_y[1]:
+        raise ConfigError("goal_generator.retina_x / retina_y must be increasing [low, high]")
+    mc = cfg.motor_controller
+    if 2 * 4 * cfg.n_goals > mc.reservoir_size:
+        raise ConfigError(
+            f"motor_controller.reservoir_size = {mc.reservoir_size} is too small for "
+            f"{cfg.n_goals} goals (needs >= {8 * cfg.n_goals})"
+        )
+    if cfg.run.timesteps == 0 and cfg.run.trials == 0:
+        raise ConfigError("run.timesteps and run.trials are both 0: nothing to run")
+    return cfg
+
+
+def parse_set(items: list[str]) -> dict[str, dict[str, str]]:
+    """Parse ``--set section.key=value`` strings into a nested mapping."""
+    out: dict[str, dict[str, str]] = {}
+    for item in items:
+        if "=" not in item:
+            raise ConfigError(f"--set {item!r}: expected section.key=value")
+        name, value = item.split("=", 1)
+        if "." not in name:
+            raise ConfigError(f"--set {item!r}: expected section.key=value")
+        section, key = name.strip().split(".", 1)
+        out.setdefault(section, {})[key.strip()] = value.strip()
+    return out
+
+
+def load_config(
+    path: str | Path | None = None,
+    sets: list[str] | None = None,
+    preset: str | None = None,
+    base: Config | None = None,
+) -> Config:
+    """Build a validated config: defaults <- preset <- TOML file <- ``--set`` overrides."""
+    cfg = base or Config()
+    if preset is not None:
+        if preset not in PRESETS:
+            raise ConfigError(f"unknown preset {preset!r} (known: {', '.join(PRESETS)})")
+        cfg = _apply(cfg, PRESETS[preset], f"preset {preset}")
+    if path is not None:
+        cfg = _apply(cfg, read_toml(path), str(path))
+    if sets:
+        cfg = _apply(cfg, parse_set(sets), "--set")
+    return validate(cfg)
+
+
+def read_toml(path: str | Path) -> dict[str, Any]:
+    """Read a TOML file; a missing or malformed file raises ConfigError."""
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError(f"config file not found: {p}")
+    try:
+        with p.open("rb") as fh:
+            return tomllib.load(fh)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{p}: not valid TOML ({exc})") from None
+
+
+def from_dict(data: dict[str, Any]) -> Config:
+    """Rebuild a config from :func:`to_dict` output (e.g. a run directory's config.toml)."""
+    return validate(_apply(Config(), data, "config"))
+
+
+def to_dict(cfg: Config) -> dict[str, dict[str, Any]]:
+    """Nested plain mapping of every section and key (tuples become lists)."""
+    out: dict[str, dict[str, Any]] = {}
+    for f in fields(cfg):
+        sec = getattr(cfg, f.name)
+        out[f.name] = {
+            k.name: list(v) if isinstance(v := getattr(sec, k.name), tuple) else v
+            for k in fields(sec)
+        }
+    return out
+
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        if math.isinf(v):
+            return "inf" if v > 0 else "-inf"
+        return repr(v)
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, list | tuple):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    raise TypeError(type(v))  # pragma: no cover
+
+
+def to_toml(cfg: Config) -> str:
+    """Serialise a config to TOML text that :func:`load_config` reads back identically."""
+    lines = []
+    for section, values in to_dict(cfg).items():
+        lines.append(f"[{section}]")
+        lines.extend(f"{k} = {_toml_value(v)}" for k, v in values.items())
+        lines.append("")
+    return "\n".join(lines)
