@@ -7,6 +7,7 @@ import importlib
 import sys
 
 from mjgoals.config import ConfigError
+from mjgoals.errors import UserError
 
 # module -> it provides register(subparsers); the subcommand's func(args) returns an exit code
 _COMMANDS = (
@@ -15,10 +16,6 @@ _COMMANDS = (
     "mjgoals.analysis.cli",
     "mjgoals.sweep",
 )
-
-
-class UserError(Exception):
-    """A problem with the user's input (a path, a run directory): shown as one line."""
 
 
 def build_parser() -> argparse.ArgumentParser:
