@@ -1,0 +1,238 @@
+"""Geometry of the body and construction of its MuJoCo model.
+
+Units: lengths are in link lengths (1 model unit = 1 link), angles in radians.
+The body lies in the horizontal x-y plane of the MuJoCo world, with x to the right and y up in
+the body plane; world coordinates (x, y) *are* the body-plane coordinates. The torso runs from
+(-1, 0) to (1, 0), the shoulders are at (-1, 0) and (1, 0).
+
+Body line (8 points, 7 segments, total arc length 8):
+``[L hand, L elbow2, L elbow1, L shoulder, R shoulder, R elbow1, R elbow2, R hand]``.
+Sensor ``i`` sits at arc length ``s_i`` measured from the left hand tip.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+MODELS_DIR = Path(__file__).resolve().parents[2] / "models"
+"""Directory holding ``body.xml`` and ``scene.xml``."""
+
+BODY_XML = MODELS_DIR / "body.xml"
+SCENE_XML = MODELS_DIR / "scene.xml"
+
+JOINT_NAMES: tuple[str, ...] = (
+    "left_shoulder",
+    "left_elbow",
+    "left_wrist",
+    "right_shoulder",
+    "right_elbow",
+    "right_wrist",
+)
+"""Joint (and actuator, and action) order."""
+
+N_JOINTS = 6
+N_SENSORS = 30
+BODY_LENGTH = 8.0
+
+_ARM_RANGES = np.array([[0.0, 1.4 * np.pi], [0.0, 1.2 * np.pi], [0.0, 1.2 * np.pi]])
+JOINT_RANGES: np.ndarray = np.concatenate([_ARM_RANGES, _ARM_RANGES])
+"""(6, 2) float64 array of [lo, hi] joint limits in radians, in ``JOINT_NAMES`` order."""
+JOINT_RANGES.setflags(write=False)
+
+REST_POSTURE = np.zeros(N_JOINTS)
+"""theta = 0: both arms straight out along the x axis."""
+
+CONTACT_POLICIES = ("none", "hands", "all")
+DEFAULT_CONTACTS = "hands"
+"""Default contact policy, chosen by measurement (see models/README.md)."""
+
+SENSOR_LAYOUTS = ("uniform", "uneven", "uneven_text")
+
+HAND_SITES = ("left_hand", "right_hand")
+HAND_GEOMS = ("left_hand", "right_hand")
+
+# Segments of the body line: (body name, arc length at start, arc length at end,
+# local x at start, local x at end). The torso lives on the world body.
+_SEGMENTS = (
+    ("left_distal", 0.0, 1.0, 1.0, 0.0),
+    ("left_middle", 1.0, 2.0, 1.0, 0.0),
+    ("left_upper", 2.0, 3.0, 1.0, 0.0),
+    ("world", 3.0, 5.0, -1.0, 1.0),
+    ("right_upper", 5.0, 6.0, 0.0, 1.0),
+    ("right_middle", 6.0, 7.0, 0.0, 1.0),
+    ("right_distal", 7.0, 8.0, 0.0, 1.0),
+)
+
+
+def sensor_name(i: int) -> str:
+    return f"sensor_{i:02d}"
+
+
+def sensor_arclengths(layout: str = "uniform", n: int = N_SENSORS) -> np.ndarray:
+    """Arc lengths of the ``n`` sensors along the body line, in [0, 8], from the left hand tip.
+
+    ``"uniform"``: ``8 * i / (n - 1)`` (the reference model, sensor 0 = left hand tip, sensor
+    ``n-1`` = right hand tip).
+
+    ``"uneven"``: the layout of the paper's Figs. 11/12 as the figure scripts actually plot it
+    (reference-model.md section 5, the R list): half of the sensors evenly over normalised
+    positions [0, 0.75], the other half evenly over (0.75, 1]; for n = 30: 15 sensors at
+    0, 0.0536, ..., 0.75 and 15 at 0.7667, ..., 1.0 (spacing 1/60). We chose the R list because
+    it is what drew the published figures; the paper's prose ("one third of the sensors in the
+    first two thirds of the body, two thirds in the last third") contradicts it and is available
+    as ``"uneven_text"`` (n/3 sensors evenly over [0, 2/3), 2n/3 evenly over [2/3, 1]). Both
+    crowd sensors onto the right arm's distal part.
+
+    Returns a (n,) float64 array, increasing, first 0 and last 8.
+    """
+    if layout == "uniform":
+        return BODY_LENGTH * np.arange(n) / (n - 1)
+    if layout == "uneven":
+        n1 = n // 2
+        n2 = n - n1
+        first = np.linspace(0.0, 0.75, n1)
+        second = 0.75 + (np.arange(1, n2 + 1) / n2) * 0.25
+        return BODY_LENGTH * np.concatenate([first, second])
+    if layout == "uneven_text":
+        n1 = n // 3
+        first = np.linspace(0.0, 2.0 / 3.0, n1, endpoint=False)
+        second = np.linspace(2.0 / 3.0, 1.0, n - n1)
+        return BODY_LENGTH * np.concatenate([first, second])
+    raise ValueError(f"unknown sensor layout {layout!r}; expected one of {SENSOR_LAYOUTS}")
+
+
+def sensor_placement(arclength: float) -> tuple[str, float]:
+    """(body name, local x) of the body-line point at ``arclength`` (a joint point goes to the
+    segment that ends there; the torso's points go on the world body)."""
+    s = float(arclength)
+    if not 0.0 <= s <= BODY_LENGTH:
+        raise ValueError(f"arc length {s} outside [0, {BODY_LENGTH}]")
+    for body, s0, s1, x0, x1 in _SEGMENTS:
+        if s <= s1 or body == "right_distal":
+            t = (s - s0) / (s1 - s0)
+            return body, x0 + t * (x1 - x0)
+    raise AssertionError("unreachable")
+
+
+def clip_angles(angles) -> np.ndarray:
+    """Clip (6,) angles [rad] to ``JOINT_RANGES``."""
+    a = np.asarray(angles, dtype=np.float64)
+    return np.minimum(np.maximum(a, JOINT_RANGES[:, 0]), JOINT_RANGES[:, 1])
+
+
+def forward_kinematics(angles) -> np.ndarray:
+    """Closed-form forward kinematics of the reference model (reference section 1.1).
+
+    angles: (6,) radians in ``JOINT_NAMES`` order; clipped to ``JOINT_RANGES`` first.
+    Returns the (8, 2) body-line points [L hand, L elbow2, L elbow1, L shoulder, R shoulder,
+    R elbow1, R elbow2, R hand] in body-plane link-length units.
+    """
+    th = clip_angles(angles)
+    pts = np.empty((8, 2))
+    # Right arm: phi = theta, origin (1, 0).
+    cum = np.cumsum(th[3:])
+    pts[4] = (1.0, 0.0)
+    pts[5:8] = pts[4] + np.cumsum(np.stack([np.cos(cum), np.sin(cum)], axis=1), axis=0)
+    # Left arm (mirrored): phi = -theta, phi_0 += pi, origin (-1, 0).
+    phi = -th[:3]
+    phi[0] += np.pi
+    cum = np.cumsum(phi)
+    left = np.array([-1.0, 0.0]) + np.cumsum(np.stack([np.cos(cum), np.sin(cum)], axis=1), axis=0)
+    pts[3] = (-1.0, 0.0)
+    pts[0:3] = left[::-1]
+    return pts
+
+
+def chain_points_at(points: np.ndarray, arclengths) -> np.ndarray:
+    """Points at the given arc lengths along an (8, 2) body line (linear interpolation).
+
+    Returns (len(arclengths), 2)."""
+    s = np.asarray(arclengths, dtype=np.float64)
+    starts = np.array([0.0, 1.0, 2.0, 3.0, 5.0, 6.0, 7.0])
+    lens = np.array([1.0, 1.0, 1.0, 2.0, 1.0, 1.0, 1.0])
+    idx = np.clip(np.searchsorted(starts, s, side="right") - 1, 0, 6)
+    t = (s - starts[idx]) / lens[idx]
+    return points[idx] + t[:, None] * (points[idx + 1] - points[idx])
+
+
+def sensor_positions_fk(angles, layout: str = "uniform") -> np.ndarray:
+    """(30, 2) closed-form sensor positions for a posture (see ``forward_kinematics``)."""
+    return chain_points_at(forward_kinematics(angles), sensor_arclengths(layout))
+
+
+def _apply_contact_policy(spec: mujoco.MjSpec, contacts: str) -> None:
+    """Set contype/conaffinity of the body's geoms.
+
+    ``"none"``: no collisions at all. ``"hands"``: the hand spheres collide with every link,
+    with the torso and with each other; links do not collide with links (arms may cross each
+    other, as in the reference model). ``"all"``: every pair of non-adjacent geoms collides
+    (shoulder links vs the world-fixed torso are excluded in body.xml).
+    """
+    if contacts not in CONTACT_POLICIES:
+        raise ValueError(f"unknown contact policy {contacts!r}; expected one of {CONTACT_POLICIES}")
+    for geom in spec.geoms:
+        if geom.name == "floor":
+            continue
+        is_hand = geom.name in HAND_GEOMS
+        if contacts == "none":
+            geom.contype, geom.conaffinity = 0, 0
+        elif contacts == "all":
+            geom.contype, geom.conaffinity = 1, 1
+        elif is_hand:
+            geom.contype, geom.conaffinity = 2, 3
+        else:
+            geom.contype, geom.conaffinity = 1, 2
+
+
+def build_spec(
+    sensor_layout: str = "uniform",
+    contacts: str = DEFAULT_CONTACTS,
+    xml_path: str | Path = SCENE_XML,
+) -> mujoco.MjSpec:
+    """Load ``xml_path`` as an MjSpec, re-place the 30 sensor sites for ``sensor_layout`` (each
+    on the body it rides on) and apply the contact policy."""
+    spec = mujoco.MjSpec.from_file(str(xml_path))
+    template = spec.site(sensor_name(0))
+    size, rgba, group = np.array(template.size), np.array(template.rgba), template.group
+    for i in range(N_SENSORS):
+        spec.delete(spec.site(sensor_name(i)))
+    for i, s in enumerate(sensor_arclengths(sensor_layout)):
+        body_name, x = sensor_placement(s)
+        body = spec.worldbody if body_name == "world" else spec.body(body_name)
+        site = body.add_site(name=sensor_name(i), pos=[x, 0.0, 0.0])
+        site.type = mujoco.mjtGeom.mjGEOM_SPHERE
+        site.size, site.rgba, site.group = size, rgba, group
+    for k, name in enumerate(JOINT_NAMES):
+        spec.joint(name).range = JOINT_RANGES[k]
+    _apply_contact_policy(spec, contacts)
+    return spec
+
+
+def build_model(
+    sensor_layout: str = "uniform",
+    contacts: str = DEFAULT_CONTACTS,
+    xml_path: str | Path = SCENE_XML,
+) -> mujoco.MjModel:
+    """Compile the body (with its scene: lights, camera, visual-only floor) for a sensor layout
+    (``"uniform"`` | ``"uneven"``) and a contact policy (``"none"`` | ``"hands"`` | ``"all"``)."""
+    return build_spec(sensor_layout, contacts, xml_path).compile()
+
+
+def site_ids(model: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
+    """(sensor site ids (30,), hand site ids (2,)) as int64 arrays, in sensor / [left, right]
+    order."""
+    sens = np.array(
+        [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, sensor_name(i)) for i in range(30)]
+    )
+    hands = np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, n) for n in HAND_SITES])
+    if (sens < 0).any() or (hands < 0).any():
+        raise ValueError("model lacks sensor or hand sites")
+    return sens.astype(np.int64), hands.astype(np.int64)
+
+
+def joint_qpos_ids(model: mujoco.MjModel) -> np.ndarray:
+    """qpos addresses of the 6 joints in ``JOINT_NAMES`` order."""
+    return np.array([model.joint(n).qposadr[0] for n in JOINT_NAMES], dtype=np.int64)

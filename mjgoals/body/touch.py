@@ -1,0 +1,166 @@
+"""Touch: a sensor layer on top of the body model.
+
+A touch model maps the current body state to 30 non-negative sensor activations (the ``touch``
+observation). The task only talks to it through :class:`TouchModel`, so a different
+implementation (e.g. MuJoCo's native contact ``touch`` sensors in physics mode) can be swapped in
+without changing the task.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+from numba import njit
+
+
+@runtime_checkable
+class TouchModel(Protocol):
+    """Protocol for touch layers.
+
+    ``observe(physics, out)`` is what the task calls each step; it must write the (30,) float64
+    activations into ``out`` and return it. ``compute(sensor_xy, hand_xy, out=None)`` is the pure
+    geometric form (optional for models that need the physics, e.g. contact-based ones).
+    """
+
+    n_sensors: int
+
+    def observe(self, physics, out: np.ndarray) -> np.ndarray: ...
+
+
+@njit(cache=True, nogil=True)
+def _touch_one_hand(sensor_xy, hand_x, hand_y, lo, hi, eps, inv2s2, out, chain_u, tp):
+    # Partial chain through sensors lo..hi-1 (inclusive lo, exclusive hi).
+    m = hi - lo
+    total = 0.0
+    chain_u[0] = 0.0
+    for k in range(m - 1):
+        dx = sensor_xy[lo + k + 1, 0] - sensor_xy[lo + k, 0]
+        dy = sensor_xy[lo + k + 1, 1] - sensor_xy[lo + k, 1]
+        total += np.sqrt(dx * dx + dy * dy)
+        chain_u[k + 1] = total
+    if total <= 0.0:
+        return
+    inv_total = 1.0 / total
+    ntp = 0
+    for k in range(m - 1):
+        ax = sensor_xy[lo + k, 0]
+        ay = sensor_xy[lo + k, 1]
+        dx = sensor_xy[lo + k + 1, 0] - ax
+        dy = sensor_xy[lo + k + 1, 1] - ay
+        px = hand_x - ax
+        py = hand_y - ay
+        cross = dx * py - dy * px
+        if cross < 0.0:
+            cross = -cross
+        if cross >= eps:
+            continue
+        len2 = dx * dx + dy * dy
+        if len2 <= 0.0:
+            continue
+        t = (dx * px + dy * py) / len2
+        if t < 0.0 or t > 1.0:
+            continue
+        u = (chain_u[k] + t * (chain_u[k + 1] - chain_u[k])) * inv_total
+        dup = False
+        for j in range(ntp):
+            if abs(tp[j] - u) < 1e-12:
+                dup = True
+                break
+        if not dup and ntp < tp.shape[0]:
+            tp[ntp] = u
+            ntp += 1
+    for j in range(ntp):
+        u = tp[j]
+        for k in range(m):
+            d = u - chain_u[k] * inv_total
+            out[lo + k] += np.exp(-d * d * inv2s2)
+
+
+@njit(cache=True, nogil=True)
+def gaussian_touch_kernel(sensor_xy, hand_xy, sigma, eps, gap, out, chain_u, tp):
+    """Reference section 1.3 touch, written into ``out`` (n,). See :class:`GaussianTouch`."""
+    n = sensor_xy.shape[0]
+    for i in range(n):
+        out[i] = 0.0
+    inv2s2 = 1.0 / (2.0 * sigma * sigma)
+    # Left hand (sensor 0 side) feels sensors gap..n-1; right hand feels 0..n-1-gap.
+    _touch_one_hand(sensor_xy, hand_xy[0, 0], hand_xy[0, 1], gap, n, eps, inv2s2, out, chain_u, tp)
+    _touch_one_hand(
+        sensor_xy, hand_xy[1, 0], hand_xy[1, 1], 0, n - gap, eps, inv2s2, out, chain_u, tp
+    )
+
+
+@njit(cache=True, nogil=True)
+def gather_xy(site_xpos, ids, out):
+    """out[k, :] = site_xpos[ids[k], :2] (no allocation)."""
+    for k in range(ids.shape[0]):
+        out[k, 0] = site_xpos[ids[k], 0]
+        out[k, 1] = site_xpos[ids[k], 1]
+
+
+class GaussianTouch:
+    """The reference model's hand-driven gaussian touch (reference-model.md section 1.3).
+
+    For each hand, the sensors it can feel are all but the ``gap`` sensors nearest to it (left
+    hand: sensors gap..29; right hand: 0..29-gap). Along the polyline through those sensors, a
+    touch point is registered at normalised arc length ``u`` of the hand's orthogonal projection
+    on every chord (a, b) with ``|cross(b - a, hand - a)| < contact_distance`` and projection
+    parameter ``0 <= t <= 1`` (a tolerant test; the reference's exact float equality rejected
+    ~30% of valid projections). Note that, as in the reference, ``contact_distance`` bounds the
+    *cross product*, i.e. chord length times perpendicular distance: with uniform sensors
+    (chords ~0.276) the hand touches within ~0.18 link units of the chord. Exact duplicate
+    touch points are merged. Each felt sensor y gets ``sum_u exp(-(u - u_y)^2 / (2 sigma^2))``,
+    with ``u_y`` its own normalised arc length on the partial chain; both hands add up, so values
+    are >= 0 and not bounded by 1.
+
+    Parameters: ``sigma`` in normalised partial-chain units (0.06), ``contact_distance`` (0.05,
+    cross-product units, see above), ``gap`` (7 = int(30/4)).
+    """
+
+    def __init__(
+        self,
+        sigma: float = 0.06,
+        contact_distance: float = 0.05,
+        gap: int = 7,
+        n_sensors: int = 30,
+    ):
+        self.sigma = float(sigma)
+        self.contact_distance = float(contact_distance)
+        self.gap = int(gap)
+        self.n_sensors = int(n_sensors)
+        self._chain_u = np.empty(self.n_sensors)
+        self._tp = np.empty(4 * self.n_sensors)
+        self._out = np.zeros(self.n_sensors)
+
+    def compute(self, sensor_xy, hand_xy, out: np.ndarray | None = None) -> np.ndarray:
+        """Touch activations.
+
+        sensor_xy: (30, 2) float64 sensor positions (body-plane link units); hand_xy: (2, 2)
+        float64 [left, right] hand positions. Returns ``out`` (30,) float64 if given, else a new
+        array. C-contiguous float64 inputs are fastest (~1 us per call).
+        """
+        if out is None:
+            out = np.empty(self.n_sensors)
+        gaussian_touch_kernel(
+            sensor_xy,
+            hand_xy,
+            self.sigma,
+            self.contact_distance,
+            self.gap,
+            out,
+            self._chain_u,
+            self._tp,
+        )
+        return out
+
+    def observe(self, physics, out: np.ndarray) -> np.ndarray:
+        """Touch from a :class:`mjgoals.body.physics.BodyPhysics`' current sensor/hand sites."""
+        sens, hands = physics.fast_positions()
+        return self.compute(sens, hands, out)
+
+    def __repr__(self) -> str:
+        return (
+            f"GaussianTouch(sigma={self.sigma}, contact_distance={self.contact_distance}, "
+            f"gap={self.gap})"
+        )

@@ -1,0 +1,117 @@
+<!-- The body of "Know Your Body Through Intrinsic Goals" (Mannella et al. 2018):
+     a fixed torso from (-1,0) to (1,0) and two planar 3-link arms (link length 1).
+     Length unit = 1 link length. The body lies in the horizontal x-y plane; hinge axes
+     and gravity are along z, so gravity loads no joint. Sensor sites: uniform layout,
+     arc length 8*i/29 from the left hand tip (mjgoals.body.model.build_model can
+     re-place them). See README.md. -->
+<mujoco model="mjgoals_body">
+  <compiler angle="radian" autolimits="true"/>
+  <option timestep="0.002" integrator="implicitfast"/>
+
+  <default>
+    <default class="body">
+      <geom type="capsule" size="0.04" rgba="0.85 0.65 0.5 1" contype="1" conaffinity="1"
+            condim="1" solref="0.004 1" solimp="0.95 0.99 0.001"/>
+      <site type="sphere" group="3"/>
+      <default class="link">
+        <geom fromto="0 0 0 1 0 0" mass="0.1"/>
+      </default>
+      <default class="hand">
+        <geom type="sphere" size="0.045" mass="0.01" rgba="0.75 0.45 0.35 1"/>
+        <site size="0.02" rgba="0.2 0.2 0.9 1" group="4"/>
+      </default>
+      <default class="sensor">
+        <site size="0.035" rgba="0.5 0.5 0.5 0.6" group="2"/>
+      </default>
+      <joint type="hinge" damping="0" armature="0.05"/>
+      <default class="shoulder">
+        <joint/>
+        <position kp="6000" dampratio="1" ctrlrange="-10 20"/>
+      </default>
+      <default class="elbow">
+        <joint/>
+        <position kp="2500" dampratio="1" ctrlrange="-10 20"/>
+      </default>
+      <default class="wrist">
+        <joint/>
+        <position kp="1000" dampratio="1" ctrlrange="-10 20"/>
+      </default>
+    </default>
+  </default>
+
+  <worldbody>
+    <geom name="torso" class="body" fromto="-1 0 0 1 0 0" rgba="0.7 0.55 0.45 1"/>
+    <site name="sensor_11" class="sensor" pos="-0.9655172413793105 0 0"/>
+    <site name="sensor_12" class="sensor" pos="-0.68965517241379315 0 0"/>
+    <site name="sensor_13" class="sensor" pos="-0.4137931034482758 0 0"/>
+    <site name="sensor_14" class="sensor" pos="-0.13793103448275845 0 0"/>
+    <site name="sensor_15" class="sensor" pos="0.1379310344827589 0 0"/>
+    <site name="sensor_16" class="sensor" pos="0.4137931034482758 0 0"/>
+    <site name="sensor_17" class="sensor" pos="0.68965517241379271 0 0"/>
+    <site name="sensor_18" class="sensor" pos="0.9655172413793105 0 0"/>
+    <body name="left_upper" childclass="body" pos="-1 0 0" quat="0 0 0 1">
+      <joint name="left_shoulder" class="shoulder" axis="0 0 -1" range="0 4.3982297150257104"/>
+      <geom name="left_upper_link" class="link"/>
+      <site name="sensor_08" class="sensor" pos="0.7931034482758621 0 0"/>
+      <site name="sensor_09" class="sensor" pos="0.51724137931034475 0 0"/>
+      <site name="sensor_10" class="sensor" pos="0.2413793103448274 0 0"/>
+      <body name="left_middle" pos="1 0 0">
+        <joint name="left_elbow" class="elbow" axis="0 0 -1" range="0 3.7699111843077517"/>
+        <geom name="left_middle_link" class="link"/>
+        <site name="sensor_04" class="sensor" pos="0.89655172413793105 0 0"/>
+        <site name="sensor_05" class="sensor" pos="0.6206896551724137 0 0"/>
+        <site name="sensor_06" class="sensor" pos="0.34482758620689657 0 0"/>
+        <site name="sensor_07" class="sensor" pos="0.068965517241379226 0 0"/>
+        <body name="left_distal" pos="1 0 0">
+          <joint name="left_wrist" class="wrist" axis="0 0 -1" range="0 3.7699111843077517"/>
+          <geom name="left_distal_link" class="link"/>
+          <geom name="left_hand" class="hand" pos="1 0 0"/>
+          <site name="left_hand" class="hand" pos="1 0 0"/>
+          <site name="sensor_00" class="sensor" pos="1 0 0"/>
+          <site name="sensor_01" class="sensor" pos="0.72413793103448276 0 0"/>
+          <site name="sensor_02" class="sensor" pos="0.44827586206896552 0 0"/>
+          <site name="sensor_03" class="sensor" pos="0.17241379310344829 0 0"/>
+        </body>
+      </body>
+    </body>
+    <body name="right_upper" childclass="body" pos="1 0 0">
+      <joint name="right_shoulder" class="shoulder" axis="0 0 1" range="0 4.3982297150257104"/>
+      <geom name="right_upper_link" class="link"/>
+      <site name="sensor_19" class="sensor" pos="0.2413793103448274 0 0"/>
+      <site name="sensor_20" class="sensor" pos="0.5172413793103452 0 0"/>
+      <site name="sensor_21" class="sensor" pos="0.7931034482758621 0 0"/>
+      <body name="right_middle" pos="1 0 0">
+        <joint name="right_elbow" class="elbow" axis="0 0 1" range="0 3.7699111843077517"/>
+        <geom name="right_middle_link" class="link"/>
+        <site name="sensor_22" class="sensor" pos="0.068965517241379004 0 0"/>
+        <site name="sensor_23" class="sensor" pos="0.3448275862068968 0 0"/>
+        <site name="sensor_24" class="sensor" pos="0.6206896551724137 0 0"/>
+        <site name="sensor_25" class="sensor" pos="0.89655172413793061 0 0"/>
+        <body name="right_distal" pos="1 0 0">
+          <joint name="right_wrist" class="wrist" axis="0 0 1" range="0 3.7699111843077517"/>
+          <geom name="right_distal_link" class="link"/>
+          <geom name="right_hand" class="hand" pos="1 0 0"/>
+          <site name="right_hand" class="hand" pos="1 0 0"/>
+          <site name="sensor_26" class="sensor" pos="0.1724137931034484 0 0"/>
+          <site name="sensor_27" class="sensor" pos="0.4482758620689653 0 0"/>
+          <site name="sensor_28" class="sensor" pos="0.7241379310344831 0 0"/>
+          <site name="sensor_29" class="sensor" pos="1 0 0"/>
+        </body>
+      </body>
+    </body>
+  </worldbody>
+
+  <contact>
+    <exclude body1="world" body2="left_upper"/>
+    <exclude body1="world" body2="right_upper"/>
+  </contact>
+
+  <actuator>
+    <position name="left_shoulder" class="shoulder" joint="left_shoulder"/>
+    <position name="left_elbow" class="elbow" joint="left_elbow"/>
+    <position name="left_wrist" class="wrist" joint="left_wrist"/>
+    <position name="right_shoulder" class="shoulder" joint="right_shoulder"/>
+    <position name="right_elbow" class="elbow" joint="right_elbow"/>
+    <position name="right_wrist" class="wrist" joint="right_wrist"/>
+  </actuator>
+</mujoco>
