@@ -1,0 +1,188 @@
+"""Benchmarks of mjgoals. Run: ``python scripts/bench.py [SECTION ...]``.
+
+Sections (default: all):
+
+* ``env``: environment steps per second, both modes, fast path (``task.fast_step``, touch
+  included) and ``Environment.step``.
+* ``tracking``: tracking error (commanded vs reached joint angles) on a smooth random
+  trajectory and on the reset manoeuvre, and the contact-policy comparison, in physics mode.
+* ``render``: off-screen render frames per second.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+import numpy as np
+
+import mjgoals.body  # noqa: F401  (selects the GL backend first)
+from mjgoals.body.model import JOINT_RANGES
+from mjgoals.task import load
+
+LO, HI = JOINT_RANGES[:, 0], JOINT_RANGES[:, 1]
+
+
+def smooth_trajectory(n_steps: int, seed: int = 0) -> np.ndarray:
+    """(n_steps, 6) smooth random targets [rad]: per joint a sum of two sinusoids with random
+    periods of 50-100 env steps, spanning most of the joint range (like the agent's random
+    exploration, whose targets change over ~50-100 steps)."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(n_steps)[:, None]
+    u = np.zeros((n_steps, 6))
+    for _ in range(2):
+        period = rng.uniform(50, 100, size=6)
+        phase = rng.uniform(0, 2 * np.pi, size=6)
+        u += 0.25 * np.sin(2 * np.pi * t / period + phase)
+    u = 0.5 + u  # in [0, 1]
+    return LO + (HI - LO) * np.clip(u, 0.0, 1.0)
+
+
+def bench_env(n: int = 30000) -> None:
+    print("== env: steps per second (one core) ==")
+    traj = smooth_trajectory(n)
+    for mode in ("kinematic", "physics"):
+        env = load(mode)
+        env.reset()
+        task, physics = env.task, env.physics
+        for k in range(200):  # warm up numba and caches
+            task.fast_step(physics, traj[k])
+        t0 = time.perf_counter()
+        for k in range(n):
+            task.fast_step(physics, traj[k])
+        fast = n / (time.perf_counter() - t0)
+        m = n // 5
+        env.reset()
+        t0 = time.perf_counter()
+        for k in range(m):
+            env.step(traj[k])
+        slow = m / (time.perf_counter() - t0)
+        print(f"{mode:9s}  fast path (task.fast_step, touch incl.): {fast:9.0f} steps/s   "
+              f"Environment.step: {slow:7.0f} steps/s")
+
+
+def _contacts(physics) -> tuple[int, float]:
+    d = physics.data.ptr
+    if d.ncon == 0:
+        return 0, 0.0
+    return d.ncon, float(-min(0.0, d.contact.dist[: d.ncon].min()))
+
+
+def tracking(contacts: str, n: int = 20000, seed: int = 0) -> dict:
+    env = load("physics", contacts=contacts)
+    env.reset()
+    task, physics = env.task, env.physics
+    traj = smooth_trajectory(n, seed)
+    err = np.empty((n, 6))
+    ncon_steps = 0
+    max_pen = 0.0
+    touched = 0
+    for k in range(n):
+        touch = task.fast_step(physics, traj[k])
+        err[k] = physics.data.qpos[:6] - traj[k]
+        c, pen = _contacts(physics)
+        ncon_steps += c > 0
+        max_pen = max(max_pen, pen)
+        touched += touch.max() > 0.1
+    a = np.abs(err)
+    per_step = a.max(axis=1)
+    return {
+        "contacts": contacts,
+        "median_abs_err": float(np.median(a)),
+        "p95_abs_err": float(np.percentile(a, 95)),
+        "median_worst_joint": float(np.median(per_step)),
+        "frac_steps_contact": ncon_steps / n,
+        "max_penetration": max_pen,
+        "frac_steps_touched": touched / n,
+        "warnings": int(sum(w.number for w in physics.data.ptr.warning)),
+    }
+
+
+def random_targets(contacts: str, n: int = 300, seed: int = 1) -> float:
+    """Median distance [rad] between uniformly random postures held for 50 steps and the
+    reached posture (the issue's probe)."""
+    env = load("physics", contacts=contacts)
+    env.reset()
+    rng = np.random.default_rng(seed)
+    d = []
+    for _ in range(n):
+        target = rng.uniform(LO, HI)
+        for _ in range(50):
+            env.task.fast_step(env.physics, target)
+        d.append(np.linalg.norm(env.physics.data.qpos[:6] - target))
+    return float(np.median(d))
+
+
+def reset_error(contacts: str = "hands", seed: int = 2, n: int = 200) -> np.ndarray:
+    """Worst-joint |theta| after k = 1..10 steps of commanding theta = 0 from random postures;
+    returns (10,) medians and the fraction within 0.05 rad after 10 steps."""
+    env = load("physics", contacts=contacts)
+    env.reset()
+    rng = np.random.default_rng(seed)
+    res = np.empty((n, 10))
+    for i in range(n):
+        target = rng.uniform(LO, HI)
+        for _ in range(60):
+            env.task.fast_step(env.physics, target)
+        for k in range(10):
+            env.task.fast_step(env.physics, np.zeros(6))
+            res[i, k] = np.abs(env.physics.data.qpos[:6]).max()
+    return res
+
+
+def bench_tracking() -> None:
+    print("== tracking: physics mode, smooth random trajectory (20000 steps) ==")
+    for contacts in ("none", "hands", "all"):
+        r = tracking(contacts)
+        rt = random_targets(contacts)
+        print(
+            f"contacts={contacts:5s} |err| median {r['median_abs_err']:.4f} rad, "
+            f"p95 {r['p95_abs_err']:.4f}, worst-joint median {r['median_worst_joint']:.4f}; "
+            f"steps with contact {100 * r['frac_steps_contact']:.1f}%, max penetration "
+            f"{r['max_penetration']:.4f}; steps touched {100 * r['frac_steps_touched']:.1f}%; "
+            f"random-posture probe: median |reached - target| {rt:.3f} rad; "
+            f"warnings {r['warnings']}"
+        )
+    res = reset_error("hands")
+    med = np.median(res, axis=0)
+    print("reset (command theta=0 from random postures, contacts=hands): median worst-joint "
+          "|theta| after k steps: " + " ".join(f"{v:.3f}" for v in med))
+    print(f"  within 0.05 rad after 10 steps: {100 * np.mean(res[:, -1] < 0.05):.0f}%, "
+          f"within 0.2 rad: {100 * np.mean(res[:, -1] < 0.2):.0f}%")
+
+
+def bench_render(n: int = 200, width: int = 320, height: int = 240) -> None:
+    print(f"== render: {width}x{height} off-screen ==")
+    from mjgoals.body.rendering import Renderer, gl_available
+
+    ok, why = gl_available()
+    if not ok:
+        print("skipped:", why)
+        return
+    env = load("kinematic")
+    env.reset()
+    traj = smooth_trajectory(n)
+    with Renderer(env.physics, width, height) as r:
+        r.render(np.zeros(30))
+        t0 = time.perf_counter()
+        for k in range(n):
+            touch = env.task.fast_step(env.physics, traj[k])
+            r.render(touch)
+        print(f"{n / (time.perf_counter() - t0):.0f} frames/s ({why})")
+
+
+SECTIONS = {"env": bench_env, "tracking": bench_tracking, "render": bench_render}
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    p.add_argument("sections", nargs="*", choices=[*SECTIONS, []], default=[])
+    args = p.parse_args(argv)
+    for name in args.sections or list(SECTIONS):
+        SECTIONS[name]()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
