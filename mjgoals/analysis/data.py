@@ -1,0 +1,268 @@
+"""What the figures compute, as plain numbers, from a run directory's logs and snapshots alone.
+
+Every function here is pure numpy on the arrays that :class:`mjgoals.run.rundir.RunDir` returns,
+so the figures (``figures.py``) only draw, and the tests can recompute each quantity on their
+own. The definitions follow ``reference-model.md`` section 5 (the authors' R scripts).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from mjgoals.config import Config
+from mjgoals.run.rundir import RunDir
+
+PSI_DECIMALS = 4  # the reference logs psi with {:6.4f}; the plateau is found at that precision
+
+
+@dataclass
+class RunData:
+    """Everything a figure may use, read once."""
+
+    path: Path
+    cfg: Config
+    trials: dict[str, np.ndarray]
+    matches: dict[str, np.ndarray]
+    snapshots: dict[str, np.ndarray]
+    summary: dict | None
+
+    @property
+    def n_goals(self) -> int:
+        return self.cfg.n_goals
+
+    @property
+    def grid_side(self) -> int:
+        return self.cfg.goal_generator.grid_side
+
+    @property
+    def layout(self) -> str:
+        return self.cfg.body.sensor_layout
+
+    @property
+    def last_timestep(self) -> int:
+        end = self.trials["end_timestep"]
+        return int(end[-1]) if end.size else 0
+
+
+def load_run(path: Path) -> RunData:
+    """Read a run directory; any missing or corrupt part raises a one-line ``UserError``."""
+    rd = RunDir(Path(path))
+    cfg = rd.config()
+    trials = rd.trials()
+    matches = rd.matches()
+    snapshots = rd.snapshots()
+    summary = rd.summary() if rd.has("summary.json") else None
+    return RunData(rd.path, cfg, trials, matches, snapshots, summary)
+
+
+def sensor_positions(layout: str, n: int = 30) -> np.ndarray:
+    """Normalised sensor positions along the body line (0 = left hand tip, 1 = right hand tip)."""
+    from mjgoals.body.model import BODY_LENGTH, sensor_arclengths
+
+    return np.asarray(sensor_arclengths(layout, n), dtype=np.float64) / BODY_LENGTH
+
+
+# ----------------------------------------------------------------------------- plateau
+def plateau_index(psi: np.ndarray, decimals: int = PSI_DECIMALS) -> int | None:
+    """First index from which ``psi`` (rounded) stays at its global maximum; None if empty.
+
+    If the last value is below the maximum (the goal lost competence and has not regained it),
+    there is no plateau and the result is ``len(psi)``.
+    """
+    v = np.round(np.asarray(psi, dtype=np.float64), decimals)
+    if v.size == 0:
+        return None
+    below = np.flatnonzero(v < v.max())
+    return 0 if below.size == 0 else int(below[-1]) + 1
+
+
+def plateau(matches: dict[str, np.ndarray], n_goals: int, last_timestep: int) -> dict:
+    """Per-goal plateau start (timestep) over the match rows, and T_learnt = the latest of them.
+
+    A goal without a plateau (it ended below its maximum) counts with the last match
+    timestep. With no match at all, T_learnt is the run's last timestep.
+    """
+    ts = matches["timestep"]
+    psi = matches["psi"]
+    starts, reached = [], []
+    for k in range(n_goals):
+        i = plateau_index(psi[:, k]) if ts.size else None
+        reached.append(i is not None and i < ts.size)
+        starts.append(None if i is None else int(ts[min(i, ts.size - 1)]))
+    known = [s for s in starts if s is not None]
+    t_learnt = max(known) if known else int(last_timestep)
+    final = psi[-1].tolist() if ts.size else [0.0] * n_goals
+    return {"plateau_timestep": starts, "plateau_reached": reached, "t_learnt": int(t_learnt),
+            "final_psi": final}
+
+
+# ----------------------------------------------------------------------------- sensors
+def per_goal_sensor_means(touch: np.ndarray, goal: np.ndarray, n_goals: int):
+    """Mean touch of each sensor per goal over the given match rows with any touch > 0.
+
+    Returns (means (N, 30) with nan rows for goals without rows, counts (N,) int).
+    """
+    keep = touch.sum(axis=1) > 0
+    touch, goal = touch[keep], goal[keep]
+    n_sensors = touch.shape[1] if touch.ndim == 2 else 30
+    means = np.full((n_goals, n_sensors), np.nan)
+    counts = np.zeros(n_goals, dtype=np.int64)
+    for k in range(n_goals):
+        rows = touch[goal == k]
+        counts[k] = len(rows)
+        if len(rows):
+            means[k] = rows.mean(axis=0)
+    return means, counts
+
+
+def over_goals(means: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+    """Mean and sd (ddof=1, 0 if a single goal) over the goals that have data."""
+    have = ~np.isnan(means).any(axis=1)
+    m = means[have]
+    if len(m) == 0:
+        nan = np.full(means.shape[1], np.nan)
+        return nan, nan, 0
+    sd = m.std(axis=0, ddof=1) if len(m) > 1 else np.zeros(means.shape[1])
+    return m.mean(axis=0), sd, int(len(m))
+
+
+def three_quarter_index(mean: np.ndarray) -> float:
+    """Index/n where the cumulative activation reaches 3/4 of the total (Fig 3A order)."""
+    if np.isnan(mean).any() or mean.sum() <= 0:
+        return np.inf
+    c = np.cumsum(mean)
+    return float(np.argmax(c >= 0.75 * c[-1])) / len(mean)
+
+
+def sensors_window(run: RunData) -> tuple[int, int]:
+    """Fig 3A/3B window: [T_learnt - 150,000, T_learnt + 3,000]."""
+    t = plateau(run.matches, run.n_goals, run.last_timestep)["t_learnt"]
+    return t - 150_000, t + 3_000
+
+
+def sensors_at_matches(run: RunData, lo: int, hi: int):
+    """Per-goal sensor means at matches with lo <= timestep <= hi."""
+    ts = run.matches["timestep"]
+    sel = (ts >= lo) & (ts <= hi)
+    return per_goal_sensor_means(run.matches["touch"][sel], run.matches["goal"][sel], run.n_goals)
+
+
+def random_profile(rt: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """Random-behaviour reference: mean activation over touched steps and touch frequency."""
+    touched = max(int(rt["touched_steps"]), 1)
+    steps = max(int(rt["steps"]), 1)
+    return {
+        "mean_when_touched": np.asarray(rt["touch_sum_when_touched"], float) / touched,
+        "frequency": np.asarray(rt["touched_count"], float) / steps,
+    }
+
+
+# ----------------------------------------------------------------------------- competence
+def competence_bins(run: RunData, t_hi: int, width: int = 1000) -> dict[str, np.ndarray]:
+    """Fig 6: psi of all goals over match rows with timestep <= t_hi, in bins of ``width``.
+
+    Bin b holds timesteps [b*width, (b+1)*width). Statistics are over rows x goals.
+    """
+    ts = run.matches["timestep"]
+    sel = ts <= t_hi
+    ts, psi = ts[sel], run.matches["psi"][sel]
+    b = ts // width
+    out = {k: [] for k in ("bin_start", "bin_end", "rows", "mean", "sd", "min", "max")}
+    for v in np.unique(b):
+        x = psi[b == v].ravel()
+        out["bin_start"].append(int(v * width))
+        out["bin_end"].append(int((v + 1) * width))
+        out["rows"].append(int((b == v).sum()))
+        out["mean"].append(float(x.mean()))
+        out["sd"].append(float(x.std(ddof=1)) if x.size > 1 else 0.0)
+        out["min"].append(float(x.min()))
+        out["max"].append(float(x.max()))
+    return {k: np.asarray(v) for k, v in out.items()}
+
+
+def formation_rows(run: RunData, t_max_limit: int, per_half: int = 5) -> list[int]:
+    """Fig 7: match-row indices of the psi snapshots (5 in [0, Tmax/2], 5 in [0.6 Tmax, Tmax])."""
+    ts = run.matches["timestep"]
+    ok = np.flatnonzero(ts <= t_max_limit)
+    if ok.size == 0:
+        return []
+    t_max = ts[ok[-1]]
+    rows = []
+    for lo, hi in ((0.0, 0.5), (0.6, 1.0)):
+        idx = ok[(ts[ok] >= lo * t_max) & (ts[ok] <= hi * t_max)]
+        if idx.size:
+            pick = np.unique(np.round(np.linspace(0, idx.size - 1, per_half)).astype(int))
+            rows.extend(int(i) for i in idx[pick])
+    return rows
+
+
+# ----------------------------------------------------------------------------- durations
+def successful_trials(run: RunData, t_hi: int) -> dict[str, np.ndarray]:
+    """Figs 8/9: matched trials with end <= t_hi: goal, duration, psi before, per-goal age.
+
+    duration = difference of consecutive trial-end timesteps (includes the rest window);
+    psi is the matched goal's competence before the trial's update (from matches.npz).
+    """
+    end = run.trials["end_timestep"]
+    duration = np.diff(end, prepend=0)
+    goal = run.trials["goal"]
+    sel = (run.trials["matched"] == 1) & (goal >= 0) & (duration > 0) & (end <= t_hi)
+    m_trial = run.matches["trial"]
+    m_psi = run.matches["psi"]
+    row_of = {int(t): i for i, t in enumerate(m_trial)}
+    idx = np.flatnonzero(sel)
+    idx = np.asarray([i for i in idx if int(run.trials["trial"][i]) in row_of], dtype=np.int64)
+    g = goal[idx]
+    psi = np.asarray(
+        [m_psi[row_of[int(run.trials["trial"][i])], goal[i]] for i in idx], dtype=np.float64
+    )
+    age = np.zeros(idx.size, dtype=np.int64)
+    seen: dict[int, int] = {}
+    for j, k in enumerate(g):
+        age[j] = seen.get(int(k), 0)
+        seen[int(k)] = age[j] + 1
+    return {
+        "trial": run.trials["trial"][idx], "end_timestep": end[idx], "goal": g,
+        "duration": duration[idx].astype(np.float64), "psi": psi, "age": age,
+    }
+
+
+def duration_by_age(succ: dict[str, np.ndarray], smooth: int = 10) -> dict[str, np.ndarray]:
+    """Per age (0-based success count of the goal): n, mean and sd of duration, mean psi."""
+    ages = np.unique(succ["age"])
+    n, mean, sd, mpsi = [], [], [], []
+    for a in ages:
+        d = succ["duration"][succ["age"] == a]
+        n.append(d.size)
+        mean.append(d.mean())
+        sd.append(d.std(ddof=1) if d.size > 1 else 0.0)
+        mpsi.append(succ["psi"][succ["age"] == a].mean())
+    mean = np.asarray(mean, dtype=np.float64)
+    return {
+        "age": ages, "n_goals": np.asarray(n), "mean_duration": mean,
+        "sd_duration": np.asarray(sd, dtype=np.float64),
+        "smoothed_mean_duration": moving_average(mean, smooth),
+        "mean_psi": np.asarray(mpsi, dtype=np.float64),
+    }
+
+
+def moving_average(x: np.ndarray, k: int) -> np.ndarray:
+    """Trailing moving average over up to ``k`` points (the first points use what exists)."""
+    x = np.asarray(x, dtype=np.float64)
+    c = np.concatenate([[0.0], np.cumsum(x)])
+    i = np.arange(1, x.size + 1)
+    lo = np.maximum(i - k, 0)
+    return (c[i] - c[lo]) / (i - lo)
+
+
+def history_windows(run: RunData, width: int = 10_000, count: int = 10):
+    """Fig 10: per window w (timesteps w*width+1 .. (w+1)*width), the per-goal sensor means."""
+    out = []
+    for w in range(count):
+        lo, hi = w * width + 1, (w + 1) * width
+        means, counts = sensors_at_matches(run, lo, hi)
+        out.append((lo, hi, means, counts))
+    return out
