@@ -1,0 +1,50 @@
+"""Progress bar of a run: trials, timesteps, mean competence, goals competent, timesteps/s."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from tqdm import tqdm
+
+from mjgoals.config import Config
+from mjgoals.run.rundir import COMPETENT
+
+
+class Progress:
+    """A tqdm bar over timesteps (or trials with ``run.trials``), refreshed at most 4 times/s."""
+
+    def __init__(self, cfg: Config, timestep: int, trial: int, enabled: bool = True):
+        self.by_trials = cfg.run.trials > 0
+        total = cfg.run.trials if self.by_trials else cfg.run.timesteps
+        self.enabled = enabled
+        self._last = 0.0
+        self._t0 = time.perf_counter()
+        self._start_t = timestep
+        self._shown = trial if self.by_trials else timestep
+        self.bar = None
+        if enabled:
+            unit = "trial" if self.by_trials else "step"
+            self.bar = tqdm(total=total, initial=self._shown, unit=unit, unit_scale=True,
+                            dynamic_ncols=True, smoothing=0.1,
+                            desc="random" if cfg.run.random else "learning")
+
+    def update(self, timestep: int, trial: int, psi: np.ndarray) -> None:
+        if self.bar is None:
+            return
+        now = time.perf_counter()
+        if now - self._last < 0.25:
+            return
+        self._last = now
+        pos = trial if self.by_trials else timestep
+        self.bar.update(pos - self._shown)
+        self._shown = pos
+        rate = (timestep - self._start_t) / max(now - self._t0, 1e-9)
+        self.bar.set_postfix_str(
+            f"trial {trial}, mean psi {psi.mean():.2f}, "
+            f"competent {int((psi >= COMPETENT).sum())}/{len(psi)}, {rate:,.0f} ts/s",
+            refresh=False)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
