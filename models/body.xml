@@ -21,7 +21,7 @@
         <site size="0.02" rgba="0.2 0.2 0.9 1" group="4"/>
       </default>
       <default class="sensor">
-        <site size="0.035" rgba="0.5 0.5 0.5 0.6" group="2"/>
+        <site size="0.09" rgba="0.5 0.5 0.5 0.6" group="2"/>
       </default>
       <joint type="hinge" damping="0" armature="0.05"/>
       <default class="shoulder">

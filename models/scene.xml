@@ -14,7 +14,7 @@
   </visual>
 
   <asset>
-    <texture name="grid" type="2d" builtin="checker" rgb1="0.93 0.93 0.93" rgb2="0.88 0.88 0.88"
+    <texture name="grid" type="2d" builtin="checker" rgb1="0.95 0.95 0.95" rgb2="0.92 0.92 0.92"
              width="300" height="300"/>
     <material name="grid" texture="grid" texrepeat="8 8" reflectance="0"/>
   </asset>
@@ -23,6 +23,6 @@
     <light name="top" pos="0 0 10" dir="0 0 -1" castshadow="false"/>
     <geom name="floor" type="plane" size="6 5 0.1" pos="0 0.5 -0.2" material="grid"
           contype="0" conaffinity="0"/>
-    <camera name="top" pos="0 0.4 10.5" xyaxes="1 0 0 0 1 0" fovy="45"/>
+    <camera name="top" pos="0 0.4 9" xyaxes="1 0 0 0 1 0" fovy="45"/>
   </worldbody>
 </mujoco>

@@ -36,7 +36,7 @@ def gl_available() -> tuple[bool, str]:
     return True, backend
 
 
-SENSOR_OFF_RGBA = np.array([0.5, 0.5, 0.5, 0.6])
+SENSOR_OFF_RGBA = np.array([0.45, 0.45, 0.5, 1.0])
 SENSOR_ON_RGBA = np.array([1.0, 0.1, 0.05, 1.0])
 
 

@@ -1,0 +1,118 @@
+"""``mjgoals episode``: a headless episode of random smooth motion of the body.
+
+Prints the steps per second and how often each sensor was touched; with ``--video`` renders
+off-screen and writes an mp4 with the touched sensor sites lit in proportion to activation.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+TOUCH_THRESHOLD = 0.1  # a sensor counts as touched at a step if its activation exceeds this
+
+
+def smooth_random_targets(n_steps: int, rng: np.random.Generator) -> np.ndarray:
+    """(n_steps, 6) smooth random target angles [rad] inside the joint ranges: per joint a sum
+    of two sinusoids with random periods of 50-100 steps and random phases."""
+    from mjgoals.body.model import JOINT_RANGES
+
+    lo, hi = JOINT_RANGES[:, 0], JOINT_RANGES[:, 1]
+    t = np.arange(n_steps)[:, None]
+    u = np.full((n_steps, 6), 0.5)
+    for _ in range(2):
+        period = rng.uniform(50, 100, size=6)
+        phase = rng.uniform(0, 2 * np.pi, size=6)
+        u += 0.25 * np.sin(2 * np.pi * t / period + phase)
+    return lo + (hi - lo) * np.clip(u, 0.0, 1.0)
+
+
+def run_episode(
+    mode: str = "physics",
+    steps: int = 1000,
+    seed: int = 0,
+    video: str | None = None,
+    width: int = 320,
+    height: int = 240,
+    fps: float = 50.0,
+) -> dict:
+    """Run an episode through the fast path. Returns {"steps_per_second", "touch_counts" (30,),
+    "steps"}; writes ``video`` (mp4) if given (one frame per step)."""
+    import mjgoals.body  # noqa: F401  (GL backend first)
+    from mjgoals.task import load
+
+    env = load(mode, seed=seed)
+    env.reset()
+    targets = smooth_random_targets(steps, np.random.default_rng(seed))
+    counts = np.zeros(30, dtype=np.int64)
+    task, physics = env.task, env.physics
+    renderer = writer = None
+    if video:
+        from mjgoals.body.rendering import Renderer, VideoWriter, gl_available
+
+        ok, why = gl_available()
+        if not ok:
+            raise RuntimeError(f"cannot render: {why}")
+        renderer = Renderer(physics, width, height)
+        writer = VideoWriter(video, (height, width), fps=fps)
+        writer.__enter__()
+    t0 = time.perf_counter()
+    sim_time = 0.0
+    try:
+        for k in range(steps):
+            ts = time.perf_counter()
+            touch = task.fast_step(physics, targets[k])
+            counts += touch > TOUCH_THRESHOLD
+            sim_time += time.perf_counter() - ts
+            if renderer is not None:
+                writer.add(renderer.render(touch))
+    finally:
+        if writer is not None:
+            writer.__exit__(None, None, None)
+            renderer.close()
+    wall = time.perf_counter() - t0
+    return {
+        "steps": steps,
+        "steps_per_second": steps / sim_time if sim_time > 0 else float("inf"),
+        "wall_seconds": wall,
+        "touch_counts": counts,
+    }
+
+
+def _cmd(args: argparse.Namespace) -> int:
+    from mjgoals.errors import UserError
+
+    if args.steps <= 0:
+        raise UserError("--steps must be positive")
+    if args.video and not str(args.video).endswith(".mp4"):
+        raise UserError("--video must name an .mp4 file")
+    res = run_episode(args.mode, args.steps, args.seed, args.video)
+    print(
+        f"mode={args.mode} steps={res['steps']} seed={args.seed}: "
+        f"{res['steps_per_second']:.0f} steps/s (simulation + touch), "
+        f"wall {res['wall_seconds']:.2f} s"
+    )
+    print(f"touch counts per sensor (steps with activation > {TOUCH_THRESHOLD}):")
+    c = res["touch_counts"]
+    for i in range(0, 30, 10):
+        print("  " + " ".join(f"{i + j:2d}:{c[i + j]:<6d}" for j in range(10)))
+    print(f"fraction of steps touched per sensor: mean {c.mean() / res['steps']:.3f}")
+    if args.video:
+        print(f"video written to {args.video}")
+    return 0
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``episode`` subcommand."""
+    p = subparsers.add_parser(
+        "episode",
+        help="run a headless episode of random smooth motion of the body",
+        description=__doc__,
+    )
+    p.add_argument("--mode", choices=("physics", "kinematic"), default="physics")
+    p.add_argument("--steps", type=int, default=1000)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--video", metavar="FILE.mp4", default=None)
+    p.set_defaults(func=_cmd)
