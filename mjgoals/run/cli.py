@@ -1,0 +1,114 @@
+"""``mjgoals run`` and ``mjgoals evaluate``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from datetime import datetime
+from pathlib import Path
+
+from mjgoals.config import Config, load_config
+
+
+def add_config_options(p: argparse.ArgumentParser) -> None:
+    """The options that build a run's config (shared with ``mjgoals sweep``)."""
+    p.add_argument("--config", metavar="FILE.toml", help="TOML file with config sections")
+    p.add_argument("--set", metavar="SECTION.KEY=VALUE", action="append", default=[],
+                   dest="sets", help="override one config value (repeatable)")
+    p.add_argument("--preset", choices=["paper"],
+                   help="'paper': every code-vs-paper switch set to the paper's equations")
+    p.add_argument("--seed", type=int, help="run seed (run.seed)")
+    p.add_argument("--mode", choices=["physics", "kinematic"], help="body mode (body.mode)")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--timesteps", type=int, help="run length in timesteps (run.timesteps)")
+    g.add_argument("--trials", type=int, help="run length in trials (run.trials)")
+    p.add_argument("--random", action="store_true",
+                   help="random motor behaviour: exploration only, no learning (run.random)")
+
+
+def config_from_args(args: argparse.Namespace) -> Config:
+    """Defaults <- preset <- --config <- --set <- the dedicated options."""
+    sets = list(args.sets)
+    if args.seed is not None:
+        sets.append(f"run.seed={args.seed}")
+    if args.mode is not None:
+        sets.append(f"body.mode={args.mode}")
+    if args.timesteps is not None:
+        sets += [f"run.timesteps={args.timesteps}", "run.trials=0"]
+    if args.trials is not None:
+        sets.append(f"run.trials={args.trials}")
+    if args.random:
+        sets.append("run.random=true")
+    return load_config(args.config, sets, args.preset)
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("run", help="run the intrinsic-goal agent on the body (the main job)",
+                       description="Run the agent headless; writes a run directory.")
+    add_config_options(p)
+    p.add_argument("--out", metavar="DIR", help="run directory (default: runs/<time>-<mode>-s<seed>)")
+    p.add_argument("--force", action="store_true", help="overwrite a non-empty --out")
+    p.add_argument("--resume", metavar="DIR", help="continue an interrupted run directory")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_run)
+
+    e = sub.add_parser("evaluate", help="recall every learnt goal and tabulate success",
+                       description="Recall each goal from the rest posture (no exploration, "
+                                   "no learning) and write DIR/evaluation.csv.")
+    e.add_argument("dir", metavar="DIR")
+    e.add_argument("--repeats", type=int, default=10, help="recalls per goal (default 10)")
+    e.add_argument("--start-noise", type=float, default=0.02,
+                   help="|N(0, s)| rad added to the rest posture for each repeat after the "
+                        "first (default 0.02; 0 = every repeat identical)")
+    e.add_argument("--mode", choices=["physics", "kinematic"],
+                   help="body mode for the recall (default: the run's)")
+    e.add_argument("--max-steps", type=int, help="active steps per recall (default: goal window)")
+    e.set_defaults(func=_evaluate)
+
+
+def _run(args: argparse.Namespace) -> int:
+    from mjgoals.errors import UserError
+    from mjgoals.run.runner import run
+
+    command = ["mjgoals", *sys.argv[1:]]
+    if args.resume:
+        if args.out or args.config or args.sets or args.preset or args.force:
+            raise UserError("--resume DIR takes no other config or output options")
+        out = Path(args.resume)
+        cfg = None
+    else:
+        cfg = config_from_args(args)
+        if args.out:
+            out = Path(args.out)
+        else:
+            stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
+            out = Path("runs") / f"{stamp}-{cfg.body.mode}-s{cfg.run.seed}"
+    try:
+        summary = run(cfg, out, resume=bool(args.resume), force=args.force,
+                      progress=not args.no_progress, command=command)
+    except KeyboardInterrupt:
+        print(f"interrupted: checkpoint saved; continue with: mjgoals run --resume {out}",
+              file=sys.stderr)
+        return 130
+    _print_summary(out, summary)
+    return 0
+
+
+def _print_summary(out: Path, s: dict) -> None:
+    conv = (f"converged at timestep {s['converged_timestep']} (trial {s['converged_trial']})"
+            if s["converged"] else "not converged")
+    print(f"{out}: {s['trials']} trials, {s['timesteps']} timesteps in {s['wall_seconds']:.1f} s "
+          f"({s['timesteps_per_second']} timesteps/s)")
+    if not s.get("random"):
+        print(f"  goals discovered {s['goals_discovered']}, competent {s['goals_competent']}/"
+              f"{len(s['competence'])}, mean competence {s['mean_competence']:.3f}, {conv}")
+
+
+def _evaluate(args: argparse.Namespace) -> int:
+    from mjgoals.run.evaluate import evaluate
+
+    table = evaluate(Path(args.dir), repeats=args.repeats, start_noise=args.start_noise,
+                     mode=args.mode, max_steps=args.max_steps)
+    print(json.dumps(table["summary"]))
+    return 0

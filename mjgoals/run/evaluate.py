@@ -1,0 +1,68 @@
+"""Goal recall over a whole run: every goal's skill, recalled from the rest posture."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from mjgoals.body.model import JOINT_RANGES
+from mjgoals.errors import UserError
+from mjgoals.run.rundir import RunDir, atomic_write, write_json
+from mjgoals.run.runner import load_state, make_env
+
+COLUMNS = ("goal", "has_target", "competence", "repeats", "successes", "success_rate",
+           "mean_steps")
+
+
+def evaluate(path: Path, repeats: int = 10, start_noise: float = 0.02, mode: str | None = None,
+             max_steps: int | None = None, seed: int = 0) -> dict:
+    """Recall each goal ``repeats`` times; write ``path/evaluation.csv`` and ``.json``.
+
+    Repeat 0 starts exactly at the rest posture; later repeats add |N(0, start_noise)| rad
+    (the rest posture sits at the joints' lower limits). Returns {"rows": [...], "summary": {}}.
+    """
+    if repeats < 1:
+        raise UserError("--repeats must be >= 1")
+    if start_noise < 0:
+        raise UserError("--start-noise must be >= 0")
+    rd = RunDir(path)
+    state, cfg = load_state(path)
+    if cfg.run.random:
+        raise UserError(f"{path} is a random-behaviour run: it has no learnt goals")
+    agent = state.agent
+    env = make_env(cfg, mode)
+    rng = np.random.default_rng(seed)
+    rows = []
+    for goal in range(cfg.n_goals):
+        has = bool(agent.motor_controller.has_target[goal])
+        succ, steps = 0, []
+        for r in range(repeats):
+            start = np.zeros(6)
+            if r > 0 and start_noise > 0:
+                start = np.minimum(np.abs(rng.normal(0.0, start_noise, 6)), JOINT_RANGES[:, 1])
+            res = agent.recall(goal, env, max_steps=max_steps, start_posture=start)
+            succ += int(res.matched)
+            if res.matched:
+                steps.append(res.steps)
+        rows.append((goal, int(has), float(agent.predictor.psi[goal]), repeats, succ,
+                     succ / repeats, float(np.mean(steps)) if steps else float("nan")))
+
+    def w(fh):
+        fh.write(",".join(COLUMNS) + "\n")
+        for r in rows:
+            fh.write(",".join(f"{v:.4g}" if isinstance(v, float) else str(v) for v in r) + "\n")
+
+    atomic_write(rd.path / "evaluation.csv", w)
+    rates = np.array([r[5] for r in rows])
+    summary = {
+        "mode": mode or cfg.body.mode, "repeats": repeats, "start_noise": start_noise,
+        "mean_success_rate": float(rates.mean()),
+        "goals_recalled_90": int((rates >= 0.9).sum()),
+        "mean_steps": float(np.nanmean([r[6] for r in rows])) if any(r[4] for r in rows)
+        else None,
+    }
+    write_json(rd.path / "evaluation.json", {"summary": summary,
+                                             "rows": [dict(zip(COLUMNS, r, strict=True))
+                                                      for r in rows]})
+    return {"rows": rows, "summary": summary}

@@ -1,0 +1,101 @@
+import numpy as np
+
+from mjgoals.agent.motor_controller import (
+    NOISE_COSINE,
+    NOISE_LEAKY_TANH,
+    MotorController,
+    goal_input_weights,
+    noise_step,
+    readout,
+    readout_learn,
+    reservoir_step,
+    reservoir_weights,
+    update_target,
+)
+from mjgoals.config import MotorControllerConfig
+
+
+def test_reservoir_spectral_radius_condition_eq10():
+    h, eps = 0.01, 1e-10
+    W = reservoir_weights(120, 0.04, h, eps, np.random.default_rng(3))
+    rho = np.max(np.abs(np.linalg.eigvals(h * W + (1 - h) * np.eye(120))))
+    assert 1 - eps - 1e-9 < rho < 1.0
+    assert np.isclose(rho, 1 - eps / 2, atol=1e-9)
+    # mostly antisymmetric: 0.04 sym + 0.96 antisym
+    sym = np.linalg.norm(W + W.T) / np.linalg.norm(W - W.T)
+    assert sym < 0.1
+
+
+def test_goal_input_drives_its_own_units():
+    w = goal_input_weights(200, 25, 5.0, 5)
+    assert w.shape == (200, 25)
+    col = w[:, 7]
+    assert np.allclose(col[28:32], -0.2) and np.allclose(col[128:132], 0.2)
+    others = np.delete(col, list(range(28, 32)) + list(range(128, 132)))
+    assert np.abs(others).max() < 1e-3
+
+
+def test_reservoir_step_eq8_9():
+    W = np.array([[0.0, 1.0], [-1.0, 0.0]])
+    pot, a = np.array([0.5, -0.5]), np.array([0.2, 0.0])
+    reservoir_step(W, np.array([1.0, 1.0]), pot, a, 0.1)
+    exp_pot = np.array([0.5, -0.5]) + 0.1 * (-np.array([0.5, -0.5]) + W @ [0.2, 0.0] + 1.0)
+    assert np.allclose(pot, exp_pot)
+    assert np.allclose(a, np.maximum(np.tanh(exp_pot), 0))
+
+
+def test_readout_and_learning_rule_eq11_12():
+    W_out = np.array([[0.5, -0.5], [-2.0, 0.0]])
+    a = np.array([1.0, 0.5])
+    z = np.zeros(2)
+    readout(W_out, a, z, False)
+    assert np.allclose(z, np.tanh(W_out @ a))
+    zr = np.zeros(2)
+    readout(W_out, a, zr, True)
+    assert zr[1] == 0.0 and zr[0] > 0
+    d = np.array([0.8, 0.1])
+    W0 = W_out.copy()
+    readout_learn(W_out, a, z, d, 4.0, False)
+    assert np.allclose(W_out - W0, 4.0 * np.outer((d - z) * (1 - z**2), a))
+
+
+def test_readout_learning_converges_to_target_posture():
+    a = np.abs(np.random.default_rng(0).normal(size=50)) * 0.1
+    W_out = np.zeros((6, 50))
+    z = np.zeros(6)
+    d = np.array([0.1, 0.5, 0.9, 0.3, 0.0, 0.7])
+    for _ in range(500):
+        readout(W_out, a, z, False)
+        readout_learn(W_out, a, z, d, 4.0, False)
+    readout(W_out, a, z, False)
+    assert np.allclose(z, d, atol=1e-3)
+
+
+def test_noise_generators():
+    n = np.zeros(6)
+    freqs = np.full(6, 0.5)
+    peak = 0.0
+    for t in range(400):
+        noise_step(n, freqs, t, 50.0, NOISE_LEAKY_TANH)
+        peak = max(peak, np.abs(n).max())
+    assert 0.4 < peak < 0.5  # the code's generator saturates near 0.49
+    noise_step(n, freqs, 0, 50.0, NOISE_COSINE)
+    assert np.allclose(n, -1.0)  # eq. 13 at t = 0: cos(pi)
+    noise_step(n, freqs, 50, 50.0, NOISE_COSINE)
+    assert np.allclose(n, np.cos(2 * np.pi * 0.5 + np.pi))
+
+
+def test_target_memory_first_match_then_leaky():
+    targets = np.full((2, 6), np.nan)
+    has = np.zeros(2, bool)
+    update_target(targets, has, 1, np.ones(6), 0.3)
+    assert has[1] and np.allclose(targets[1], 1.0) and np.isnan(targets[0]).all()
+    update_target(targets, has, 1, np.zeros(6), 0.3)
+    assert np.allclose(targets[1], 0.7)
+
+
+def test_controller_shapes_and_paper_scale():
+    mc = MotorController(MotorControllerConfig(reservoir_size=150, command_scale="pi"), 25, 5,
+                         np.random.default_rng(0))
+    assert mc.W.shape == (150, 150) and mc.W_out.shape == (6, 150) and mc.W_in_t.shape == (25, 150)
+    assert np.allclose(mc.scale, np.pi)
