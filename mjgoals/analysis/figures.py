@@ -310,7 +310,7 @@ def fig_focusing(run: D.RunData, out: Path, t_learnt: int, window: int = 30_000)
     a3.set_yscale("symlog", linthresh=1e-3)
     a3.set_xlabel("timestep (trial end)")
     a3.set_ylabel("weight change per trial")
-    a3.legend(loc="upper right", fontsize=8, frameon=False)
+    a3.legend(loc="lower right", fontsize=8, framealpha=0.9)
     a3.set_title(f"Per-trial weight change, up to T_learnt + 80,000 = {t_learnt + 80_000:,}")
     png = out / "fig5_focusing.png"
     dat = png.with_suffix(".json")
