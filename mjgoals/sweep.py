@@ -50,13 +50,21 @@ RAY_HINT = "pip install 'mjgoals[ray]'"
 
 # ----------------------------------------------------------------------------- planning
 def derive_seeds(base_seed: int, n: int) -> list[int]:
-    """``n`` run seeds in [0, 2**63) from ``SeedSequence(base_seed).spawn(n)``."""
+    """``n`` run seeds in [0, 2**32) from ``SeedSequence(base_seed).spawn(n)``.
+
+    32-bit so that every consumer accepts them (the body task's ``RandomState`` refuses seeds
+    >= 2**32); children of one SeedSequence are independent streams, and a (vanishingly
+    unlikely, ~n**2 / 2**33) repeat is refused rather than silently run twice.
+    """
     if n < 1:
         raise UserError(f"--seeds must be >= 1, got {n}")
     if base_seed < 0:
         raise UserError(f"--base-seed must be >= 0, got {base_seed}")
     children = np.random.SeedSequence(base_seed).spawn(n)
-    return [int(c.generate_state(1, np.uint64)[0] >> np.uint64(1)) for c in children]
+    seeds = [int(c.generate_state(1, np.uint32)[0]) for c in children]
+    if len(set(seeds)) != n:
+        raise UserError(f"--base-seed {base_seed}: two derived seeds coincide; pick another")
+    return seeds
 
 
 def parse_grid(items: list[str] | None) -> list[tuple[str, list[str]]]:
@@ -274,6 +282,7 @@ def _one_line(exc: BaseException) -> str:
 
 _IN_POOL = False  # set in local pool workers
 _STOPPING = False  # a pool worker was interrupted: do not start queued runs
+_BUSY = False  # a pool worker is inside execute_run
 
 
 def _pool_worker_init() -> None:
@@ -286,13 +295,34 @@ def _pool_worker_init() -> None:
     except OSError:  # pragma: no cover
         pass
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, _worker_sigterm)
 
 
-def execute_run(cfg: Config, out: str) -> dict[str, Any]:
+def _worker_sigterm(signum, frame):  # pragma: no cover - runs in pool workers
+    # Inside run() the runner's own handler checkpoints; this one covers the moments around it.
+    if _BUSY:
+        raise KeyboardInterrupt
+    os._exit(0)  # idle worker: nothing to save
+
+
+def execute_run(cfg: Config, out: str, command: list[str] | None = None) -> dict[str, Any]:
     """Run (or resume, or skip) one run into ``out``; never raises for a failed run."""
-    global _STOPPING
+    global _STOPPING, _BUSY
     if _STOPPING:
         return {"status": "cancelled"}
+    _BUSY = True
+    try:
+        return _execute_run(cfg, out, command)
+    except KeyboardInterrupt:
+        if _IN_POOL:
+            _STOPPING = True
+        return {"status": "interrupted"}
+    finally:
+        _BUSY = False
+
+
+def _execute_run(cfg: Config, out: str, command: list[str] | None) -> dict[str, Any]:
+    global _STOPPING
     out_p = Path(out)
     state = run_state(out_p)
     if state == "finished":
@@ -303,11 +333,11 @@ def execute_run(cfg: Config, out: str) -> dict[str, Any]:
 
         if state == "interrupted":
             action = "resumed"
-            summary = run(cfg, out_p, resume=True, progress=False)
+            summary = run(cfg, out_p, resume=True, progress=False, command=command)
         else:
             action = "started"
             out_p.mkdir(parents=True, exist_ok=True)
-            summary = run(cfg, out_p, force=True, progress=False)
+            summary = run(cfg, out_p, force=True, progress=False, command=command)
     except KeyboardInterrupt:
         if _IN_POOL:
             _STOPPING = True
@@ -330,6 +360,7 @@ class _Progress:
         from tqdm import tqdm
 
         self.failed = 0
+        self._shown: tuple[int, int] | None = None
         self.bar = tqdm(
             total=total, initial=done, unit="run", desc="sweep", disable=not enabled,
             dynamic_ncols=True, smoothing=0.1,
@@ -337,6 +368,9 @@ class _Progress:
         self.status(0)
 
     def status(self, running: int) -> None:
+        if self._shown == (running, self.failed):
+            return
+        self._shown = (running, self.failed)
         self.bar.set_postfix_str(f"running={running} failed={self.failed}", refresh=True)
 
     def finished(self, ok: bool) -> None:
@@ -355,15 +389,33 @@ def _sigterm_to_interrupt(signum, frame):  # pragma: no cover - exercised via su
     raise KeyboardInterrupt
 
 
+#: one run per core: keep BLAS / OpenMP / numba in each worker single-threaded
+_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
+
+
 def _run_local(jobs, workers: int, on_result, progress: _Progress) -> None:
     ctx = multiprocessing.get_context("spawn")
-    pool = cf.ProcessPoolExecutor(
-        max_workers=workers, mp_context=ctx, initializer=_pool_worker_init
-    )
+    saved = {k: os.environ.get(k) for k in _THREAD_VARS}
+    for k in _THREAD_VARS:
+        os.environ.setdefault(k, "1")  # inherited by the spawned workers
+    try:
+        pool = cf.ProcessPoolExecutor(
+            max_workers=workers, mp_context=ctx, initializer=_pool_worker_init
+        )
+        _drive_pool(pool, jobs, workers, on_result, progress)
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+def _drive_pool(pool, jobs, workers: int, on_result, progress: _Progress) -> None:
     pending: dict[cf.Future, PlannedRun] = {}
     try:
-        for run, path in jobs:
-            pending[pool.submit(execute_run, run.cfg, str(path))] = run
+        for run, path, command in jobs:
+            pending[pool.submit(execute_run, run.cfg, str(path), command)] = run
         while pending:
             done, _ = cf.wait(pending, timeout=0.5, return_when=cf.FIRST_COMPLETED)
             for fut in done:
@@ -409,8 +461,8 @@ def _run_ray(jobs, workers: int, address: str | None, on_result, progress: _Prog
     remote = ray.remote(num_cpus=1, max_retries=0)(execute_run)
     pending: dict[Any, PlannedRun] = {}
     try:
-        for run, path in jobs:
-            pending[remote.remote(run.cfg, str(path))] = run
+        for run, path, command in jobs:
+            pending[remote.remote(run.cfg, str(path), command)] = run
         slots = int(ray.cluster_resources().get("CPU", workers)) or workers
         while pending:
             ready, _ = ray.wait(list(pending), num_returns=1, timeout=0.5)
@@ -457,12 +509,16 @@ def run_sweep(
 
     t0 = time.perf_counter()
     states = {r.name: run_state(sweep.run_dir(r)) for r in sweep.runs}
-    todo = [(r, sweep.run_dir(r)) for r in sweep.runs if states[r.name] != "finished"]
+    todo = [
+        (r, sweep.run_dir(r), shlex.split(sweep.command(r)))
+        for r in sweep.runs
+        if states[r.name] != "finished"
+    ]
     n_done = len(sweep.runs) - len(todo)
     results: dict[str, dict] = {}
     bar = _Progress(len(sweep.runs), n_done, progress)
     if echo and n_done:
-        n_resume = sum(states[r.name] == "interrupted" for r, _ in todo)
+        n_resume = sum(states[r.name] == "interrupted" for r, _, _ in todo)
         bar.write(
             f"sweep: {n_done} of {len(sweep.runs)} runs already finished, "
             f"{n_resume} to resume, {len(todo) - n_resume} to start"

@@ -1,0 +1,206 @@
+"""Seeded sweeps: local pool vs Ray give the same runs; kill + re-run resumes; seeds are stable."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mjgoals.config import load_config
+from mjgoals.errors import UserError
+from mjgoals.sweep import derive_seeds, parse_grid, plan_sweep, read_summary, run_sweep
+
+RUN_SETS = ["body.mode=kinematic", "run.timesteps=3000", "run.trials=0"]
+GRID = ["predictor.tau_xi=5,1"]
+VOLATILE = ("wall_seconds", "timesteps_per_second")  # differ between identical runs
+
+
+def _plan(out: Path, seeds: int = 2, base_seed: int = 7, sets=RUN_SETS, grid=GRID):
+    return plan_sweep(out, load_config(sets=sets), seeds=seeds, base_seed=base_seed,
+                      grid=parse_grid(grid))
+
+
+def _results(sweep_dir: Path) -> dict[str, dict]:
+    """Per run: its summary without timing fields, and its trials table."""
+    out = {}
+    for run_dir in sorted((sweep_dir / "runs").iterdir()):
+        summary = read_summary(run_dir)
+        assert summary is not None and summary["finished"], run_dir
+        for key in VOLATILE:
+            summary.pop(key, None)
+        out[run_dir.name] = {"summary": summary, "trials": (run_dir / "trials.csv").read_text()}
+    return out
+
+
+@pytest.fixture(scope="module")
+def local_sweep(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("local") / "sweep"
+    agg = run_sweep(_plan(out), backend="local", workers=2, progress=False, echo=False)
+    assert agg["complete"]
+    return out
+
+
+@pytest.fixture(scope="module")
+def ray_session():
+    ray = pytest.importorskip("ray")
+    t0 = time.perf_counter()
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    print(f"ray start {time.perf_counter() - t0:.1f} s")
+    yield ray
+    ray.shutdown()
+
+
+def test_seeds_distinct_and_stable(tmp_path):
+    seeds = derive_seeds(7, 20)
+    assert seeds == derive_seeds(7, 20)
+    assert len(set(seeds)) == 20
+    assert all(0 <= s < 2**32 for s in seeds)
+    assert derive_seeds(7, 5) == seeds[:5]  # more seeds extend, never reshuffle
+    assert set(derive_seeds(8, 20)).isdisjoint(seeds)
+    a, b = _plan(tmp_path / "a"), _plan(tmp_path / "b")
+    assert [(r.name, r.seed) for r in a.runs] == [(r.name, r.seed) for r in b.runs]
+    names = [r.name for r in a.runs]
+    assert len(set(names)) == len(names) == 4
+    assert all(n.replace(".", "").replace("-", "").replace("_", "").isalnum() for n in names)
+    by_index = {}
+    for r in a.runs:  # paired design: seed index i has the same seed at every grid point
+        assert r.cfg.run.seed == r.seed
+        by_index.setdefault(r.seed_index, set()).add(r.seed)
+    assert all(len(s) == 1 for s in by_index.values())
+    assert len({next(iter(s)) for s in by_index.values()}) == 2
+    assert {r.cfg.predictor.tau_xi for r in a.runs} == {5.0, 1.0}
+
+
+def test_local_sweep_outputs(local_sweep):
+    spec = json.loads((local_sweep / "sweep_spec.json").read_text())
+    assert spec["seeds"] == derive_seeds(7, 2)
+    agg = json.loads((local_sweep / "sweep.json").read_text())
+    assert [p["runs"] for p in agg["points"]] == [2, 2]
+    assert all(p["finished"] == 2 and p["failed"] == 0 for p in agg["points"])
+    for p in agg["points"]:
+        assert 0.0 <= p["converged_fraction"] <= 1.0
+        assert p["final_mean_competence"]["mean"] is not None
+    for rec in agg["runs"]:  # every run's meta records a command that reproduces it alone
+        meta = json.loads((local_sweep / "runs" / rec["name"] / "meta.json").read_text())
+        assert meta["command"][:2] == ["mjgoals", "run"]
+        assert meta["command"][meta["command"].index("--seed") + 1] == str(rec["seed"])
+
+
+def test_respec_refused_and_rerun_is_noop(local_sweep):
+    with pytest.raises(UserError, match="different sweep"):
+        run_sweep(_plan(local_sweep, seeds=3), progress=False, echo=False)
+    before = {p: p.stat().st_mtime_ns for p in local_sweep.glob("runs/*/summary.json")}
+    agg = run_sweep(_plan(local_sweep), workers=2, progress=False, echo=False)
+    assert agg["invocation"]["runs_executed"] == 0
+    assert before == {p: p.stat().st_mtime_ns for p in local_sweep.glob("runs/*/summary.json")}
+
+
+def test_ray_matches_local(local_sweep, ray_session, tmp_path):
+    out = tmp_path / "ray"
+    agg = run_sweep(_plan(out), backend="ray", workers=2, progress=False, echo=False)
+    assert agg["complete"]
+    assert ray_session.is_initialized()  # the sweep reused the session and left it running
+    assert _results(out) == _results(local_sweep)
+
+
+def _wait_for(cond, timeout: float, proc: subprocess.Popen) -> None:
+    t0 = time.monotonic()
+    while not cond():
+        if proc.poll() is not None:
+            raise AssertionError(f"sweep exited early: {proc.communicate()}")
+        if time.monotonic() - t0 > timeout:
+            proc.kill()
+            raise AssertionError("timed out waiting for the sweep")
+        time.sleep(0.05)
+
+
+def test_kill_and_rerun_resumes(tmp_path):
+    out = tmp_path / "killed"
+    opts = ["--mode", "kinematic", "--timesteps", "25000", "--set", "run.snapshot_every=20"]
+    cmd = [sys.executable, "-m", "mjgoals", "sweep", "--out", str(out), "--seeds", "3",
+           "--base-seed", "3", "--workers", "1", "--no-progress", *opts]
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    runs = out / "runs"
+
+    def finished():
+        return [d for d in runs.glob("*") if (read_summary(d) or {}).get("finished")]
+
+    # kill once one run finished and the next has started
+    _wait_for(lambda: finished() and len(list(runs.glob("*/meta.json"))) >= 2, 120, proc)
+    time.sleep(0.5)
+    proc.send_signal(signal.SIGTERM)
+    proc.communicate(timeout=60)
+    assert proc.returncode == 130
+    done = finished()
+    assert 1 <= len(done) < 3
+    first = {d.name: (d / "summary.json").read_text() for d in done}
+    mtimes = {d.name: (d / "summary.json").stat().st_mtime_ns for d in done}
+    interrupted = [d for d in runs.glob("*") if d not in done]
+    assert any((d / "checkpoint.pkl").is_file() for d in interrupted)
+
+    rerun = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=180)
+    assert rerun.returncode == 0, rerun.stderr
+    agg = json.loads((out / "sweep.json").read_text())
+    assert agg["complete"] and agg["invocation"]["runs_executed"] == 3 - len(done)
+    for name, text in first.items():  # finished runs were not redone
+        assert (runs / name / "summary.json").read_text() == text
+        assert (runs / name / "summary.json").stat().st_mtime_ns == mtimes[name]
+    spec = json.loads((out / "sweep_spec.json").read_text())
+    assert spec["seeds"] == derive_seeds(3, 3)
+    assert sorted(read_summary(d)["seed"] for d in runs.iterdir()) == sorted(spec["seeds"])
+
+    # the resumed run equals the same run done without interruption
+    from mjgoals.run.runner import run
+
+    resumed = interrupted[0]
+    sweep = plan_sweep(out, load_config(sets=["body.mode=kinematic", "run.timesteps=25000",
+                                              "run.trials=0", "run.snapshot_every=20"]),
+                       seeds=3, base_seed=3)
+    planned = {r.name: r for r in sweep.runs}[resumed.name]
+    ref = run(planned.cfg, tmp_path / "reference", progress=False)
+    got = read_summary(resumed)
+    for key in VOLATILE:
+        ref.pop(key, None)
+        got.pop(key, None)
+    assert got == ref
+    ref_trials = np.loadtxt(tmp_path / "reference" / "trials.csv", delimiter=",", skiprows=1)
+    got_trials = np.loadtxt(resumed / "trials.csv", delimiter=",", skiprows=1)
+    np.testing.assert_array_equal(got_trials, ref_trials)
+
+
+def test_ray_missing_is_one_line(monkeypatch, tmp_path):
+    import builtins
+
+    real_import = builtins.__import__
+
+    def fake_import(name, *args, **kwargs):
+        if name == "ray" or name.startswith("ray."):
+            raise ImportError("no ray")
+        return real_import(name, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "__import__", fake_import)
+    with pytest.raises(UserError, match=r"pip install 'mjgoals\[ray\]'"):
+        run_sweep(_plan(tmp_path / "x"), backend="ray", progress=False, echo=False)
+    assert not (tmp_path / "x").exists()
+
+
+def test_bad_grid_is_one_line(tmp_path):
+    with pytest.raises(UserError):
+        parse_grid(["predictor.tau_xi"])
+    with pytest.raises(UserError):
+        parse_grid(["run.seed=1,2"])
+    with pytest.raises(UserError, match="same config"):
+        _plan(tmp_path, grid=["predictor.tau_xi=1,1.0"])
+    from mjgoals.config import ConfigError
+
+    with pytest.raises(ConfigError):
+        _plan(tmp_path, grid=["predictor.tau_xi=0.5"])  # out of range
