@@ -1,0 +1,76 @@
+"""``mjgoals video`` on a small real run: mp4s decode to the expected frames, not blank."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+from mjgoals.cli import main
+from mjgoals.config import load_config
+
+
+def _gl():
+    from mjgoals.body.rendering import gl_available
+
+    return gl_available()
+
+
+@pytest.fixture(scope="module")
+def learnt(tmp_path_factory):
+    from mjgoals.run.runner import run
+
+    out = tmp_path_factory.mktemp("vid") / "run"
+    run(load_config(sets=["body.mode=kinematic", "run.timesteps=30000", "run.seed=5"]), out,
+        progress=False)
+    return out
+
+
+def _read(path):
+    import imageio_ffmpeg
+    import mediapy
+
+    mediapy.set_ffmpeg(imageio_ffmpeg.get_ffmpeg_exe())
+    return mediapy.read_video(str(path))
+
+
+def test_goal_videos_and_mosaic(learnt):
+    ok, why = _gl()
+    if not ok:
+        pytest.skip(f"no off-screen GL backend: {why}")
+    from mjgoals.analysis.videos import HOLD_FRAMES
+    from mjgoals.run.rundir import RunDir
+    from mjgoals.run.runner import load_agent, make_env
+
+    assert main(["video", str(learnt), "--goal", "0", "7", "--timelapse"]) == 0
+    vids = learnt / "videos"
+    agent, env = load_agent(learnt), make_env(RunDir(learnt).config())
+    lengths = []
+    for g in (0, 7):
+        expected = len(agent.recall(g, env).joint_angles) + HOLD_FRAMES
+        v = _read(vids / f"goal_{g:02d}.mp4")
+        assert v.shape == (expected, 240, 320, 3)
+        assert v.std() > 5  # not a blank frame
+        assert np.abs(v[0].astype(int) - v[-1].astype(int)).mean() > 0.1  # the body moved
+        lengths.append(expected)
+    mosaic = _read(vids / "all_goals.mp4")
+    assert mosaic.shape == (max(lengths), 600, 800, 3)
+    assert mosaic.std() > 5
+    tl = _read(vids / "timelapse.mp4")
+    assert tl.shape[0] > 10 and tl.std() > 5
+    stats = json.loads((vids / "render.json").read_text())
+    assert stats["render_fps"] > 0 and set(stats["goals"]) == {"0", "7"}
+
+
+def test_video_errors_are_one_line(learnt, tmp_path, capsys):
+    assert main(["video", str(learnt), "--goal", "99"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "99" in err
+    broken = tmp_path / "broken"
+    shutil.copytree(learnt, broken, ignore=shutil.ignore_patterns("videos"))
+    (broken / "checkpoint.pkl").unlink()
+    assert main(["video", str(broken)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "checkpoint.pkl" in err
