@@ -1,0 +1,223 @@
+"""Across-seed figures of a sweep directory (``mjgoals figures SWEEP_DIR``).
+
+Into ``SWEEP_DIR/figures/``, each PNG with its numbers next to it:
+
+- ``competence_curves.png`` + ``.csv``: mean competence (mean psi over goals) against timestep,
+  per grid point: the mean over seeds, the interquartile band and the min-max band;
+- ``convergence_times.png`` + ``.json``: the distribution over seeds of the time to
+  convergence per grid point (box + one dot per converged run; the count that did not converge);
+- with exactly two grid points, ``paired_convergence.png`` + ``.csv``: seed by seed (grid points
+  share seeds), the time to convergence at one point against the other.
+
+Only finished runs are drawn. A run's curve comes from its ``trials.csv`` (psi of every goal
+after every trial, starting from psi = 0), or from ``snapshots.npz`` if the trials are missing;
+a run that stopped early (converged) keeps its last value up to the longest run.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import numpy as np  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
+
+from mjgoals.errors import UserError  # noqa: E402
+from mjgoals.run.rundir import COMPETENT, RunDir, write_json  # noqa: E402
+from mjgoals.sweep import read_spec, read_summary  # noqa: E402
+
+CURVE_POINTS = 400  # samples of the common timestep axis
+
+
+def _run_curve(run_dir: Path, n_goals: int) -> tuple[np.ndarray, np.ndarray]:
+    """(timesteps, mean psi) of one finished run, starting at (0, 0)."""
+    rd = RunDir(run_dir)
+    if rd.has("trials.csv"):
+        tr = rd.trials()
+        psi = np.zeros(n_goals)
+        ts, mean = [0], [0.0]
+        for goal, value, end in zip(tr["goal"], tr["psi"], tr["end_timestep"], strict=True):
+            if goal >= 0 and np.isfinite(value):
+                psi[goal] = value
+            ts.append(int(end))
+            mean.append(float(psi.mean()))
+        return np.asarray(ts, float), np.asarray(mean)
+    snaps = rd.snapshots()
+    ts = np.concatenate([[0], snaps["timestep"]]).astype(float)
+    return ts, np.concatenate([[0.0], snaps["psi"].mean(axis=1)])
+
+
+def _load(sweep_dir: Path):
+    spec = read_spec(sweep_dir)
+    n_goals = int(spec["base_config"]["goal_generator"]["grid_side"]) ** 2
+    points = spec["points"]
+    per_point: list[list[dict]] = [[] for _ in points]
+    for r in spec["runs"]:
+        d = sweep_dir / "runs" / r["name"]
+        summary = read_summary(d)
+        if summary is None or summary.get("finished") is not True:
+            continue
+        ts, mean = _run_curve(d, n_goals)
+        per_point[r["point"]].append({
+            "name": r["name"], "seed_index": r["seed_index"], "seed": r["seed"],
+            "converged": bool(summary.get("converged")),
+            "converged_timestep": summary.get("converged_timestep")
+            if summary.get("converged") else None,
+            "timesteps": summary.get("timesteps"), "t": ts, "psi": mean,
+        })
+    if not any(per_point):
+        raise UserError(f"{sweep_dir}: no finished runs to draw")
+    return spec, points, per_point
+
+
+def _colours(n: int):
+    cmap = matplotlib.colormaps["tab10"]
+    return [cmap(i % 10) for i in range(n)]
+
+
+def _save(fig: Figure, path: Path) -> None:
+    fig.savefig(path, dpi=110, bbox_inches="tight")
+
+
+def _curves(out: Path, points, per_point) -> list[Path]:
+    t_max = max(float(r["t"][-1]) for runs in per_point for r in runs)
+    grid = np.linspace(0.0, t_max, CURVE_POINTS)
+    fig = Figure(figsize=(7.5, 4.5))
+    ax = fig.add_subplot()
+    header = ["timestep"]
+    columns = [grid]
+    for p, runs, colour in zip(points, per_point, _colours(len(points)), strict=True):
+        if not runs:
+            continue
+        ys = np.array([np.interp(grid, r["t"], r["psi"]) for r in runs])
+        mean = ys.mean(axis=0)
+        q25, q75 = np.percentile(ys, [25, 75], axis=0)
+        lo, hi = ys.min(axis=0), ys.max(axis=0)
+        ax.fill_between(grid, lo, hi, color=colour, alpha=0.12, linewidth=0)
+        ax.fill_between(grid, q25, q75, color=colour, alpha=0.3, linewidth=0)
+        ax.plot(grid, mean, color=colour, lw=2, label=f"{p['title']} (n={len(runs)})")
+        header += [f"{p['label']}:{k}" for k in ("mean", "q25", "q75", "min", "max")]
+        columns += [mean, q25, q75, lo, hi]
+    ax.axhline(COMPETENT, color="0.4", ls="--", lw=0.8)
+    ax.set_xlim(0, t_max)
+    ax.set_ylim(0, 1.02)
+    ax.set_xlabel("timestep")
+    ax.set_ylabel("mean competence ψ over goals")
+    ax.set_title("Competence over seeds: mean, interquartile and min-max bands")
+    ax.legend(loc="lower right", fontsize=8)
+    png = out / "competence_curves.png"
+    _save(fig, png)
+    csv_path = out / "competence_curves.csv"
+    with csv_path.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(header)
+        for row in np.column_stack(columns):
+            w.writerow([f"{v:.6g}" for v in row])
+    return [png, csv_path]
+
+
+def _quartiles(v: list[float]) -> dict:
+    if not v:
+        return {"n": 0, "median": None, "q25": None, "q75": None}
+    q25, med, q75 = np.percentile(v, [25, 50, 75])
+    return {"n": len(v), "median": float(med), "q25": float(q25), "q75": float(q75)}
+
+
+def _convergence(out: Path, points, per_point) -> list[Path]:
+    fig = Figure(figsize=(max(4.0, 1.6 * len(points) + 2), 4.5))
+    ax = fig.add_subplot()
+    rng = np.random.default_rng(0)  # jitter only
+    data = []
+    labels = []
+    for i, (p, runs, colour) in enumerate(
+        zip(points, per_point, _colours(len(points)), strict=True)
+    ):
+        times = [float(r["converged_timestep"]) for r in runs if r["converged_timestep"]
+                 is not None]
+        if times:
+            ax.boxplot([times], positions=[i], widths=0.5, showfliers=False,
+                       medianprops={"color": "k"})
+            ax.scatter(i + rng.uniform(-0.15, 0.15, len(times)), times, s=14, color=colour,
+                       zorder=3)
+        labels.append(f"{p['title']}\n{len(times)}/{len(runs)} converged")
+        data.append({
+            "label": p["label"], "title": p["title"], "finished": len(runs),
+            "converged": len(times), "time_to_convergence": _quartiles(times),
+            "runs": [{k: r[k] for k in ("name", "seed_index", "seed", "converged",
+                                        "converged_timestep", "timesteps")} for r in runs],
+        })
+    ax.set_xticks(range(len(points)), labels, fontsize=8)
+    ax.set_xlim(-0.6, len(points) - 0.4)
+    ax.set_ylabel("time to convergence (timesteps)")
+    ax.set_title("Time to convergence over seeds (converged runs)")
+    if not any(d["converged"] for d in data):
+        ax.text(0.5, 0.5, "no run converged", transform=ax.transAxes, ha="center",
+                va="center", color="0.4")
+        ax.set_yticks([])
+    png = out / "convergence_times.png"
+    _save(fig, png)
+    js = out / "convergence_times.json"
+    write_json(js, {"points": data})
+    return [png, js]
+
+
+def _paired(out: Path, points, per_point) -> list[Path]:
+    """Two grid points: seed index by seed index, time to convergence at A vs at B."""
+    a, b = ({r["seed_index"]: r for r in runs} for runs in per_point)
+    common = sorted(set(a) & set(b))
+    if not common:
+        return []
+    t_max = max(float(r["timesteps"] or 0) for r in [*a.values(), *b.values()]) or 1.0
+    rows = []
+    for i in common:
+        ta, tb = a[i]["converged_timestep"], b[i]["converged_timestep"]
+        rows.append((i, a[i]["seed"], ta, tb))
+    fig = Figure(figsize=(5, 5))
+    ax = fig.add_subplot()
+    both = [(ta, tb) for _, _, ta, tb in rows if ta is not None and tb is not None]
+    if both:
+        ax.scatter(*zip(*both, strict=True), s=20, color="C0", label="both converged")
+    only = [(ta if ta is not None else t_max, tb if tb is not None else t_max)
+            for _, _, ta, tb in rows if (ta is None) != (tb is None)]
+    if only:
+        ax.scatter(*zip(*only, strict=True), s=30, marker="x", color="C3",
+                   label="one did not converge (drawn at the run length)")
+    ax.plot([0, t_max], [0, t_max], color="0.5", lw=0.8, ls="--")
+    ax.set_xlim(0, t_max * 1.03)
+    ax.set_ylim(0, t_max * 1.03)
+    ax.set_xlabel(f"time to convergence: {points[0]['title']}")
+    ax.set_ylabel(f"time to convergence: {points[1]['title']}")
+    ax.set_title("Paired by seed")
+    if both or only:
+        ax.legend(fontsize=7, loc="upper left")
+    else:
+        ax.text(0.5, 0.5, "no run converged", transform=ax.transAxes, ha="center", color="0.4")
+    png = out / "paired_convergence.png"
+    _save(fig, png)
+    csv_path = out / "paired_convergence.csv"
+    with csv_path.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["seed_index", "seed", points[0]["label"], points[1]["label"]])
+        for i, seed, ta, tb in rows:
+            w.writerow([i, seed, "" if ta is None else ta, "" if tb is None else tb])
+    return [png, csv_path]
+
+
+def draw_sweep_figures(sweep_dir: Path) -> list[Path]:
+    """Draw the across-seed figures of ``sweep_dir`` into ``sweep_dir/figures/``."""
+    sweep_dir = Path(sweep_dir)
+    _, points, per_point = _load(sweep_dir)
+    out = sweep_dir / "figures"
+    out.mkdir(exist_ok=True)
+    paths = _curves(out, points, per_point)
+    paths += _convergence(out, points, per_point)
+    if len(points) == 2:
+        paths += _paired(out, points, per_point)
+    index = out / "sweep_figures.json"
+    index.write_text(json.dumps({"figures": [p.name for p in paths]}, indent=2))
+    return [*paths, index]
