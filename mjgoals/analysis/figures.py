@@ -462,11 +462,9 @@ def fig_duration_vs_competence(run: D.RunData, out: Path, t_learnt: int) -> Draw
     fig = Figure(figsize=(10, 4), layout="constrained")
     a1, a2 = fig.subplots(1, 2)
     if succ["age"].size:
-        a1.scatter(succ["psi"], succ["duration"], s=3, color="0.4", alpha=0.3, lw=0)
-        if succ["age"].size > 20:
-            h, xe, ye = np.histogram2d(succ["psi"], succ["duration"], bins=20)
-            a1.contour((xe[:-1] + xe[1:]) / 2, (ye[:-1] + ye[1:]) / 2, h.T, levels=5,
-                       cmap="viridis", linewidths=0.8)
+        hb = a1.hexbin(succ["psi"], succ["duration"], gridsize=30, bins="log", mincnt=1,
+                       cmap="Greys", extent=(0, 1, 0, max(succ["duration"].max(), 1)))
+        fig.colorbar(hb, ax=a1, label="successful trials per cell (log scale)")
         sc = a2.scatter(a["mean_psi"], a["mean_duration"], c=a["age"], s=10, cmap="viridis")
         fig.colorbar(sc, ax=a2, label="goal age (successes so far)")
     else:
@@ -476,7 +474,7 @@ def fig_duration_vs_competence(run: D.RunData, out: Path, t_learnt: int) -> Draw
         ax.set_xlabel("competence ψ of the goal before the trial")
         ax.set_ylabel("trial duration (timesteps)")
         ax.set_xlim(-0.02, 1.02)
-    a1.set_title("every successful trial (contours: density)")
+    a1.set_title("density of all successful trials")
     a2.set_title("mean per goal age")
     png = out / "fig9_duration_vs_competence.png"
     dat = png.with_suffix(".csv")
