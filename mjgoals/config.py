@@ -23,8 +23,8 @@ class ConfigError(ValueError):
 @dataclass(frozen=True)
 class BodyConfig:
     mode: str = "physics"  # "physics" (MuJoCo dynamics) | "kinematic" (postures set directly)
-    sensor_layout: str = "uniform"  # "uniform" | "uneven" (paper Figs 11/12)
-    contacts: str = "all"  # physics mode only: "none" | "hands" | "all"
+    sensor_layout: str = "uniform"  # "uniform" | "uneven" (Figs 11/12 as plotted) | "uneven_text"
+    contacts: str = "hands"  # physics mode only: "none" | "hands" | "all" (models/README.md)
 
 
 @dataclass(frozen=True)
@@ -67,7 +67,6 @@ class MotorControllerConfig:
     symmetric_share: float = 0.04  # W_rr = 0.04 sym + 0.96 antisym (ref §2.3)
     epsilon: float = 1e-10  # spectral-radius margin of eq. 10
     goal_gain: float = 5.0  # gain of the goal input to the reservoir
-    goal_weight: float = 0.2  # each goal drives 4 units with -w and 4 with +w
     readout_init: float = 0.1  # W_out initial scale
     readout_rectify: bool = False  # ref §6 row 2: paper eq. 11 z = [tanh(W a)]^+
     readout_learning_rate: float = 4.0  # alpha of eq. 12
@@ -139,7 +138,7 @@ PRESETS: dict[str, dict[str, dict[str, Any]]] = {
 
 CHOICES: dict[tuple[str, str], tuple[str, ...]] = {
     ("body", "mode"): ("physics", "kinematic"),
-    ("body", "sensor_layout"): ("uniform", "uneven"),
+    ("body", "sensor_layout"): ("uniform", "uneven", "uneven_text"),
     ("body", "contacts"): ("none", "hands", "all"),
     ("goal_generator", "input_change"): ("second_difference", "first_difference"),
     ("goal_generator", "learning_rule"): ("code", "paper"),
@@ -171,7 +170,6 @@ RANGES: dict[tuple[str, str], tuple[float | None, float | None]] = {
     ("motor_controller", "symmetric_share"): (0.0, 1.0),
     ("motor_controller", "epsilon"): (1e-15, 0.5),
     ("motor_controller", "goal_gain"): (0.0, None),
-    ("motor_controller", "goal_weight"): (0.0, None),
     ("motor_controller", "readout_init"): (0.0, None),
     ("motor_controller", "readout_learning_rate"): (0.0, None),
     ("motor_controller", "readout_learn_start"): (0, None),
@@ -286,10 +284,10 @@ def validate(cfg: Config) -> Config:
     if gg.retina_x[0] >= gg.retina_x[1] or gg.retina_y[0] >= gg.retina_y[1]:
         raise ConfigError("goal_generator.retina_x / retina_y must be increasing [low, high]")
     mc = cfg.motor_controller
-    if 2 * 4 * cfg.n_goals > mc.reservoir_size:
+    if 2 * cfg.n_goals > mc.reservoir_size:
         raise ConfigError(
             f"motor_controller.reservoir_size = {mc.reservoir_size} is too small for "
-            f"{cfg.n_goals} goals (needs >= {8 * cfg.n_goals})"
+            f"{cfg.n_goals} goals (needs >= {2 * cfg.n_goals})"
         )
     if cfg.run.timesteps == 0 and cfg.run.trials == 0:
         raise ConfigError("run.timesteps and run.trials are both 0: nothing to run")

@@ -1,0 +1,168 @@
+"""The trial loop end to end: determinism, resume, bad input, learning."""
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from mjgoals.cli import main
+from mjgoals.config import load_config
+from mjgoals.run.rundir import TRIAL_COLUMNS, RunDir
+from mjgoals.run.runner import load_agent, run
+
+
+def _cfg(*sets):
+    return load_config(sets=["body.mode=kinematic", "run.timesteps=4000", *sets])
+
+
+def _same_run(a, b):
+    ra, rb = RunDir(a), RunDir(b)
+    assert (a / "trials.csv").read_bytes() == (b / "trials.csv").read_bytes()
+    for part in ("matches", "snapshots"):
+        da, db = getattr(ra, part)(), getattr(rb, part)()
+        assert da.keys() == db.keys()
+        for k in da:
+            assert np.array_equal(da[k], db[k], equal_nan=True), (part, k)
+    sa, sb = ra.summary(), rb.summary()
+    for k in ("trials", "timesteps", "competence", "converged_timestep", "goals_discovered"):
+        assert sa[k] == sb[k], k
+
+
+def test_run_directory_contents(tmp_path):
+    out = tmp_path / "r"
+    s = run(_cfg("run.seed=3"), out, progress=False)
+    rd = RunDir(out)
+    assert rd.config() == _cfg("run.seed=3")
+    meta = rd.meta()
+    assert meta["seed"] == 3 and "mujoco" in meta["versions"] and "numpy" in meta["versions"]
+    for key in ("seed", "mode", "trials", "timesteps", "wall_seconds", "competence",
+                "goals_discovered", "goals_competent", "converged", "converged_trial",
+                "converged_timestep"):
+        assert key in s
+    assert s["timesteps"] == 4000 and len(s["competence"]) == 25 and s["finished"]
+    t = rd.trials()
+    assert list(t) == list(TRIAL_COLUMNS)
+    assert len(t["trial"]) == s["trials"] > 0
+    # trial bookkeeping: consecutive, 10 rest steps + at most 100 active steps
+    assert np.array_equal(t["start_timestep"][1:], t["end_timestep"][:-1] + 1)
+    assert (t["duration"] == t["end_timestep"] - t["start_timestep"] + 1).all()
+    assert t["duration"].max() <= 110 and t["duration"].min() >= 11
+    assert (t["duration"][t["matched"] == 0] == 110).all()
+    m = rd.matches()
+    assert len(m["goal"]) == t["matched"].sum()
+    assert m["touch"].shape == (len(m["goal"]), 30) and m["chain"].shape[1:] == (8, 2)
+    # most matches follow a touch onset; the code's second difference also fires one step
+    # after a touch ends (ref §1.4), which is why Fig 3A keeps only rows with touch > 0
+    assert (m["touch"].sum(1) > 0).mean() > 0.5
+    snap = rd.snapshots()
+    assert snap["som_weights"].shape[1:] == (25, 400)
+    assert snap["trial"][-1] == s["trials"]
+
+
+def test_same_seed_same_results_and_seeds_differ(tmp_path):
+    run(_cfg("run.seed=5"), tmp_path / "a", progress=False)
+    run(_cfg("run.seed=5"), tmp_path / "b", progress=False)
+    run(_cfg("run.seed=6"), tmp_path / "c", progress=False)
+    _same_run(tmp_path / "a", tmp_path / "b")
+    assert (tmp_path / "a" / "trials.csv").read_bytes() != (tmp_path / "c" / "trials.csv").read_bytes()
+
+
+@pytest.mark.parametrize("mode", ["kinematic", "physics"])
+def test_resume_after_sigterm_equals_uninterrupted(tmp_path, mode):
+    steps = 60000 if mode == "kinematic" else 12000
+    sets = [f"body.mode={mode}", f"run.timesteps={steps}", "run.seed=2", "run.snapshot_every=20"]
+    # results must not depend on when checkpoints happen
+    run(load_config(sets=sets), tmp_path / "whole", progress=False)
+    cfg = load_config(sets=[*sets, "run.checkpoint_seconds=0.5"])
+    out = tmp_path / "cut"
+    # SIGTERM as soon as a first checkpoint exists: the run checkpoints and stops
+    def killer():
+        while not (out / "checkpoint.pkl").exists():
+            time.sleep(0.01)
+        os.kill(os.getpid(), signal.SIGTERM)
+
+    th = threading.Thread(target=killer, daemon=True)
+    th.start()
+    with pytest.raises(KeyboardInterrupt):
+        run(cfg, out, progress=False)
+    th.join()
+    s = RunDir(out).summary()
+    assert not s["finished"] and s["timesteps"] < steps
+    final = run(None, out, resume=True, progress=False)
+    assert final["finished"] and final["timesteps"] == steps
+    _same_run(tmp_path / "whole", out)
+
+
+def test_resume_from_the_command_line_after_a_kill(tmp_path):
+    out = tmp_path / "cli"
+    cmd = [sys.executable, "-m", "mjgoals", "run", "--mode", "kinematic", "--timesteps",
+           "100000", "--seed", "4", "--set", "run.checkpoint_seconds=0.5", "--out", str(out),
+           "--no-progress"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    while not (out / "checkpoint.pkl").exists() and time.time() < deadline:
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    if proc.returncode == 0:
+        pytest.skip("the run finished before it could be interrupted")
+    assert proc.returncode == 130 and "--resume" in err
+    assert main(["run", "--resume", str(out), "--no-progress"]) == 0
+    ref = tmp_path / "ref"
+    assert main(["run", "--mode", "kinematic", "--timesteps", "100000", "--seed", "4",
+                 "--out", str(ref), "--no-progress"]) == 0
+    _same_run(ref, out)
+
+
+def test_bad_input_gives_one_line_errors(tmp_path, capsys):
+    def err(argv):
+        assert main(argv) == 2
+        e = capsys.readouterr().err.strip()
+        assert "\n" not in e and "Traceback" not in e
+        return e
+
+    assert "unknown key predictor.tau" in err(["run", "--set", "predictor.tau=1"])
+    assert "out of range" in err(["run", "--set", "predictor.learning_rate=2"])
+    assert "config file not found" in err(["run", "--config", str(tmp_path / "no.toml")])
+    assert "run directory not found" in err(["run", "--resume", str(tmp_path / "nothing")])
+    # an existing non-empty --out is never overwritten without --force
+    keep = tmp_path / "keep"
+    keep.mkdir()
+    (keep / "results.txt").write_text("precious")
+    assert "not empty" in err(["run", "--mode", "kinematic", "--timesteps", "300",
+                               "--out", str(keep)])
+    assert (keep / "results.txt").read_text() == "precious"
+    # a corrupt checkpoint
+    out = tmp_path / "r"
+    run(_cfg("run.timesteps=500"), out, progress=False)
+    (out / "checkpoint.pkl").write_bytes(b"garbage")
+    assert "corrupt" in err(["run", "--resume", str(out)])
+    assert "corrupt" in err(["evaluate", str(out)])
+    assert "not an mjgoals run directory" in err(["evaluate", str(tmp_path)])
+
+
+def test_learning_shortened_run_competence_rises_and_skills_are_real(tmp_path):
+    """A real (shortened) kinematic run: several goals become competent and recallable."""
+    out = tmp_path / "learn"
+    s = run(load_config(sets=["body.mode=kinematic", "run.timesteps=80000", "run.seed=1"]),
+            out, progress=False)
+    psi = np.array(s["competence"])
+    assert s["goals_discovered"] >= 20
+    assert (psi >= 0.9).sum() >= 8
+    snaps = RunDir(out).snapshots()
+    early, late = snaps["psi"][0].mean(), snaps["psi"][-1].mean()
+    assert late > early + 0.3
+    agent = load_agent(out)
+    from mjgoals.run.runner import make_env
+
+    env = make_env(agent.cfg)
+    competent = np.flatnonzero(psi >= 0.9)
+    hits = [agent.recall(int(g), env).matched for g in competent]
+    assert np.mean(hits) >= 0.8
+    # recall leaves the agent untouched
+    assert np.array_equal(agent.predictor.psi, load_agent(out).predictor.psi)
