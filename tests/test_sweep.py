@@ -204,3 +204,18 @@ def test_bad_grid_is_one_line(tmp_path):
 
     with pytest.raises(ConfigError):
         _plan(tmp_path, grid=["predictor.tau_xi=0.5"])  # out of range
+
+
+def test_failed_run_does_not_stop_others(tmp_path):
+    from mjgoals.sweep import write_or_check_spec
+
+    sweep = _plan(tmp_path / "s", seeds=2, grid=[])
+    write_or_check_spec(sweep)
+    broken = sweep.run_dir(sweep.runs[0])
+    broken.write_text("not a directory")  # this run cannot be written
+    agg = run_sweep(sweep, workers=2, progress=False, echo=False)
+    status = {r["name"]: r for r in agg["runs"]}
+    assert status[sweep.runs[0].name]["status"] == "failed"
+    assert "\n" not in status[sweep.runs[0].name]["error"]
+    assert status[sweep.runs[1].name]["status"] == "finished"
+    assert not agg["complete"] and agg["points"][0]["failed"] == 1

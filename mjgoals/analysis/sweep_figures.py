@@ -153,6 +153,7 @@ def _convergence(out: Path, points, per_point) -> list[Path]:
         })
     ax.set_xticks(range(len(points)), labels, fontsize=8)
     ax.set_xlim(-0.6, len(points) - 0.4)
+    ax.set_ylim(bottom=0)
     ax.set_ylabel("time to convergence (timesteps)")
     ax.set_title("Time to convergence over seeds (converged runs)")
     if not any(d["converged"] for d in data):
@@ -187,15 +188,14 @@ def _paired(out: Path, points, per_point) -> list[Path]:
     if only:
         ax.scatter(*zip(*only, strict=True), s=30, marker="x", color="C3",
                    label="one did not converge (drawn at the run length)")
-    ax.plot([0, t_max], [0, t_max], color="0.5", lw=0.8, ls="--")
+    ax.plot([0, t_max], [0, t_max], color="0.5", lw=0.8, ls="--", label="equal")
     ax.set_xlim(0, t_max * 1.03)
     ax.set_ylim(0, t_max * 1.03)
     ax.set_xlabel(f"time to convergence: {points[0]['title']}")
     ax.set_ylabel(f"time to convergence: {points[1]['title']}")
     ax.set_title("Paired by seed")
-    if both or only:
-        ax.legend(fontsize=7, loc="upper left")
-    else:
+    ax.legend(fontsize=7, loc="upper left")
+    if not (both or only):
         ax.text(0.5, 0.5, "no run converged", transform=ax.transAxes, ha="center", color="0.4")
     png = out / "paired_convergence.png"
     _save(fig, png)
