@@ -25,6 +25,7 @@ class BodyConfig:
     mode: str = "physics"  # "physics" (MuJoCo dynamics) | "kinematic" (postures set directly)
     sensor_layout: str = "uniform"  # "uniform" | "uneven" (Figs 11/12 as plotted) | "uneven_text"
     contacts: str = "hands"  # physics mode only: "none" | "hands" | "all" (models/README.md)
+    substeps: int = 10  # physics mode only: MuJoCo steps (2 ms) per timestep
 
 
 @dataclass(frozen=True)
@@ -150,6 +151,7 @@ CHOICES: dict[tuple[str, str], tuple[str, ...]] = {
 
 # (section, key) -> (low, high, inclusive-low); None bound = unbounded
 RANGES: dict[tuple[str, str], tuple[float | None, float | None]] = {
+    ("body", "substeps"): (1, 100),
     ("touch", "sigma"): (1e-9, None),
     ("touch", "contact_distance"): (0.0, None),
     ("touch", "gap"): (0, 14),
@@ -178,7 +180,7 @@ RANGES: dict[tuple[str, str], tuple[float | None, float | None]] = {
     ("motor_controller", "match_decay"): (0.0, 1.0),
     ("predictor", "learning_rate"): (1e-9, 1.0),
     ("predictor", "tau_xi"): (1.0, None),
-    ("run", "seed"): (0, 2**63 - 1),
+    ("run", "seed"): (0, 2**32 - 1),
     ("run", "timesteps"): (0, None),
     ("run", "trials"): (0, None),
     ("run", "goal_window"): (1, None),

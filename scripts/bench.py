@@ -7,6 +7,8 @@ Sections (default: all):
 * ``tracking``: tracking error (commanded vs reached joint angles) on a smooth random
   trajectory and on the reset manoeuvre, and the contact-policy comparison, in physics mode.
 * ``render``: off-screen render frames per second.
+* ``agent``: end to end, agent + body timesteps per second of ``mjgoals run`` (the runner's
+  hot loop with logging, no progress bar), both modes, one process.
 """
 
 from __future__ import annotations
@@ -172,7 +174,29 @@ def bench_render(n: int = 200, width: int = 320, height: int = 240) -> None:
         print(f"{n / (time.perf_counter() - t0):.0f} frames/s ({why})")
 
 
-SECTIONS = {"env": bench_env, "tracking": bench_tracking, "render": bench_render}
+def bench_agent(timesteps: int = 200_000) -> None:
+    """End-to-end timesteps/s of the learning run (compilation excluded by a warm-up run)."""
+    import tempfile
+
+    from mjgoals.config import load_config
+    from mjgoals.run.runner import run
+
+    print(f"agent + body, end to end ({timesteps:,} timesteps, seed 0, early stop off):")
+    with tempfile.TemporaryDirectory() as tmp:
+        for mode in ("kinematic", "physics"):
+            sets = [f"body.mode={mode}", "run.stop_when_converged=false", "run.seed=0"]
+            run(load_config(sets=[*sets, "run.timesteps=2000"]), f"{tmp}/warm-{mode}",
+                progress=False)
+            t0 = time.perf_counter()
+            s = run(load_config(sets=[*sets, f"run.timesteps={timesteps}"]), f"{tmp}/{mode}",
+                    progress=False)
+            dt = time.perf_counter() - t0
+            print(f"  {mode:9s}: {timesteps / dt:10,.0f} timesteps/s  ({dt:.1f} s, "
+                  f"{s['trials']} trials, {s['goals_competent']} goals competent)")
+
+
+SECTIONS = {"env": bench_env, "tracking": bench_tracking, "render": bench_render,
+            "agent": bench_agent}
 
 
 def main(argv=None) -> int:

@@ -69,7 +69,8 @@ def test_same_seed_same_results_and_seeds_differ(tmp_path):
     run(_cfg("run.seed=5"), tmp_path / "b", progress=False)
     run(_cfg("run.seed=6"), tmp_path / "c", progress=False)
     _same_run(tmp_path / "a", tmp_path / "b")
-    assert (tmp_path / "a" / "trials.csv").read_bytes() != (tmp_path / "c" / "trials.csv").read_bytes()
+    a, c = (tmp_path / d / "trials.csv" for d in "ac")
+    assert a.read_bytes() != c.read_bytes()
 
 
 @pytest.mark.parametrize("mode", ["kinematic", "physics"])

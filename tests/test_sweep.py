@@ -123,7 +123,8 @@ def _wait_for(cond, timeout: float, proc: subprocess.Popen) -> None:
 
 def test_kill_and_rerun_resumes(tmp_path):
     out = tmp_path / "killed"
-    opts = ["--mode", "kinematic", "--timesteps", "25000", "--set", "run.snapshot_every=20"]
+    opts = ["--mode", "kinematic", "--timesteps", "60000", "--set", "run.snapshot_every=20",
+            "--set", "run.checkpoint_seconds=0.3"]
     cmd = [sys.executable, "-m", "mjgoals", "sweep", "--out", str(out), "--seeds", "3",
            "--base-seed", "3", "--workers", "1", "--no-progress", *opts]
     env = dict(os.environ, PYTHONUNBUFFERED="1")
@@ -134,9 +135,12 @@ def test_kill_and_rerun_resumes(tmp_path):
     def finished():
         return [d for d in runs.glob("*") if (read_summary(d) or {}).get("finished")]
 
-    # kill once one run finished and the next has started
-    _wait_for(lambda: finished() and len(list(runs.glob("*/meta.json"))) >= 2, 120, proc)
-    time.sleep(0.5)
+    def started():  # a run that is under way and has checkpointed at least once
+        return [d for d in runs.glob("*") if (d / "checkpoint.pkl").is_file()
+                and not (read_summary(d) or {}).get("finished")]
+
+    # kill once one run finished and the next is under way
+    _wait_for(lambda: finished() and started(), 120, proc)
     proc.send_signal(signal.SIGTERM)
     proc.communicate(timeout=60)
     assert proc.returncode == 130
@@ -162,8 +166,9 @@ def test_kill_and_rerun_resumes(tmp_path):
     from mjgoals.run.runner import run
 
     resumed = interrupted[0]
-    sweep = plan_sweep(out, load_config(sets=["body.mode=kinematic", "run.timesteps=25000",
-                                              "run.trials=0", "run.snapshot_every=20"]),
+    sweep = plan_sweep(out, load_config(sets=["body.mode=kinematic", "run.timesteps=60000",
+                                              "run.trials=0", "run.snapshot_every=20",
+                                              "run.checkpoint_seconds=0.3"]),
                        seeds=3, base_seed=3)
     planned = {r.name: r for r in sweep.runs}[resumed.name]
     ref = run(planned.cfg, tmp_path / "reference", progress=False)

@@ -47,7 +47,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("run", help="run the intrinsic-goal agent on the body (the main job)",
                        description="Run the agent headless; writes a run directory.")
     add_config_options(p)
-    p.add_argument("--out", metavar="DIR", help="run directory (default: runs/<time>-<mode>-s<seed>)")
+    p.add_argument("--out", metavar="DIR",
+                   help="run directory (default: runs/<time>-<mode>-s<seed>)")
     p.add_argument("--force", action="store_true", help="overwrite a non-empty --out")
     p.add_argument("--resume", metavar="DIR", help="continue an interrupted run directory")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")

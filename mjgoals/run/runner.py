@@ -50,6 +50,7 @@ def make_env(cfg: Config, mode: str | None = None):
         seed=cfg.run.seed,
         sensor_layout=cfg.body.sensor_layout,
         contacts=cfg.body.contacts,
+        substeps=cfg.body.substeps,
         touch_model=GaussianTouch(sigma=t.sigma, contact_distance=t.contact_distance, gap=t.gap),
     )
 
