@@ -10,12 +10,13 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from mjgoals.body.model import JOINT_RANGES
 from mjgoals.config import MotorControllerConfig
 
 NOISE_LEAKY_TANH = 0  # reference code, §6 row 5
 NOISE_COSINE = 1  # paper eq. 13
 
-JOINT_SPAN = np.array([1.4, 1.2, 1.2, 1.4, 1.2, 1.2]) * np.pi  # hi - lo, lo = 0
+JOINT_SPAN = JOINT_RANGES[:, 1] - JOINT_RANGES[:, 0]  # (6,) rad; lo = 0, so theta = u * span
 
 
 def reservoir_weights(n: int, symmetric_share: float, h: float, epsilon: float,
