@@ -20,6 +20,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 from dm_control import mujoco as dm_mujoco
+from numba import njit
 
 from mjgoals.body import model as body_model
 from mjgoals.body.touch import gather_xy
@@ -27,6 +28,29 @@ from mjgoals.body.touch import gather_xy
 MODES = ("physics", "kinematic")
 DEFAULT_SUBSTEPS = 10
 """MuJoCo steps (timestep 2 ms) per environment step in physics mode: one env step = 20 ms."""
+
+
+@njit(cache=True)
+def clip_into(target, lo, hi, out):
+    """out = clip(target, lo, hi), elementwise (6,)."""
+    for j in range(out.shape[0]):
+        v = target[j]
+        out[j] = lo[j] if v < lo[j] else (hi[j] if v > hi[j] else v)
+
+
+@njit(cache=True)
+def servo_command(target, lo, hi, prev_target, inv_dt, max_v, ff_gain, clipped, ctrl):
+    """Position-servo control with velocity feed-forward, in one pass (no allocation).
+
+    clipped = clip(target); v = clip((clipped - prev_target) * inv_dt, +-max_v) [rad/s];
+    ctrl[:6] = clipped + ff_gain * v (ff_gain = kv/kp [s]); prev_target = clipped.
+    """
+    clip_into(target, lo, hi, clipped)
+    for j in range(clipped.shape[0]):
+        v = (clipped[j] - prev_target[j]) * inv_dt
+        v = -max_v if v < -max_v else (max_v if v > max_v else v)
+        ctrl[j] = clipped[j] + ff_gain[j] * v
+        prev_target[j] = clipped[j]
 
 
 class BodyPhysics(dm_mujoco.Physics):
@@ -75,6 +99,7 @@ class BodyPhysics(dm_mujoco.Physics):
         if not np.array_equal(qadr, np.arange(6)):
             raise ValueError("expected the 6 joints to occupy qpos[0:6] in JOINT_NAMES order")
         self._qpos = d.qpos  # numpy views on MuJoCo memory
+        self._qpos6 = d.qpos[:6]
         self._qvel = d.qvel
         self._ctrl = d.ctrl
         self._site_xpos = d.site_xpos
@@ -89,6 +114,7 @@ class BodyPhysics(dm_mujoco.Physics):
         bp = m.actuator_biasprm[:6, 2]
         self._ff_gain = (-bp / gp).copy()  # kv / kp  [s]
         self._dt_step = m.opt.timestep * self.substeps
+        self._inv_dt_step = 1.0 / self._dt_step
 
     # ------------------------------------------------------------------ readouts (copies)
     def joint_angles(self) -> np.ndarray:
@@ -117,20 +143,14 @@ class BodyPhysics(dm_mujoco.Physics):
 
         kinematic: qpos = clipped target, qvel = 0. physics: ctrl = servo command (see module
         docstring). Call ``step(substeps)`` (or use ``fast_step``) afterwards."""
-        t = self._target
-        np.minimum(np.maximum(target, self._lo, out=t), self._hi, out=t)
+        target = np.asarray(target, dtype=np.float64)
         if self.mode == "kinematic":
-            self._qpos[:6] = t
+            clip_into(target, self._lo, self._hi, self._target)
+            self._qpos[:6] = self._target
             self._qvel[:6] = 0.0
         else:
-            ff = self._ff
-            np.subtract(t, self._prev_target, out=ff)
-            ff *= 1.0 / self._dt_step
-            np.clip(ff, -self.max_ff_velocity, self.max_ff_velocity, out=ff)
-            ff *= self._ff_gain
-            ff += t
-            self._ctrl[:6] = ff
-            self._prev_target[:] = t
+            servo_command(target, self._lo, self._hi, self._prev_target, 1.0 / self._dt_step,
+                          self.max_ff_velocity, self._ff_gain, self._target, self._ctrl)
 
     def step(self, nstep: int = 1) -> None:
         """Advance one environment step's worth of simulation.
@@ -156,14 +176,13 @@ class BodyPhysics(dm_mujoco.Physics):
             if mode not in MODES:
                 raise ValueError(f"unknown mode {mode!r}")
             self.mode = mode
-        t = self._target
-        np.minimum(np.maximum(target, self._lo, out=t), self._hi, out=t)
         m, d = self._m, self._d
         if self.mode == "kinematic":
-            self._qpos[:6] = t
+            clip_into(target, self._lo, self._hi, self._qpos6)
             mujoco.mj_kinematics(m, d)
         else:
-            self.apply_target(target)
+            servo_command(target, self._lo, self._hi, self._prev_target, self._inv_dt_step,
+                          self.max_ff_velocity, self._ff_gain, self._target, self._ctrl)
             mujoco.mj_step(m, d, self.substeps)
             mujoco.mj_kinematics(m, d)
 

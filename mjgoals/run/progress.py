@@ -19,8 +19,9 @@ class Progress:
         total = cfg.run.trials if self.by_trials else cfg.run.timesteps
         self.enabled = enabled
         self._last = 0.0
-        self._t0 = time.perf_counter()
-        self._start_t = timestep
+        self._rate_t = time.perf_counter()
+        self._rate_step = timestep
+        self._rate = 0.0
         self._shown = trial if self.by_trials else timestep
         self.bar = None
         if enabled:
@@ -39,10 +40,12 @@ class Progress:
         pos = trial if self.by_trials else timestep
         self.bar.update(pos - self._shown)
         self._shown = pos
-        rate = (timestep - self._start_t) / max(now - self._t0, 1e-9)
+        if now - self._rate_t >= 1.0:  # timesteps/s over the last second or so
+            self._rate = (timestep - self._rate_step) / (now - self._rate_t)
+            self._rate_t, self._rate_step = now, timestep
         self.bar.set_postfix_str(
             f"trial {trial}, mean psi {psi.mean():.2f}, "
-            f"competent {int((psi >= COMPETENT).sum())}/{len(psi)}, {rate:,.0f} ts/s",
+            f"competent {int((psi >= COMPETENT).sum())}/{len(psi)}, {self._rate:,.0f} ts/s",
             refresh=False)
 
     def close(self) -> None:
