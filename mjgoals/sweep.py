@@ -37,8 +37,9 @@ from typing import Any
 
 import numpy as np
 
-from mjgoals.config import Config, ConfigError, load_config, parse_set, to_dict
+from mjgoals.config import Config, ConfigError, load_config, to_dict
 from mjgoals.errors import UserError
+from mjgoals.run.cli import add_config_options, config_from_args
 from mjgoals.run.rundir import write_json
 
 SPEC_FORMAT = "mjgoals-sweep/1"
@@ -675,19 +676,6 @@ def format_table(agg: dict[str, Any]) -> str:
 
 
 # ----------------------------------------------------------------------------- command line
-def add_run_options(parser: argparse.ArgumentParser) -> None:
-    """The options of ``mjgoals run`` that shape the config (no --seed, no --out)."""
-    g = parser.add_argument_group("run options (as for mjgoals run)")
-    g.add_argument("--config", metavar="FILE", help="TOML config file")
-    g.add_argument("--set", metavar="K=V", action="append", default=[],
-                   help="override a config value, e.g. --set predictor.tau_xi=1 (repeatable)")
-    g.add_argument("--preset", metavar="NAME", help="named overrides, e.g. paper")
-    g.add_argument("--mode", choices=("physics", "kinematic"), help="body.mode")
-    length = g.add_mutually_exclusive_group()
-    length.add_argument("--timesteps", type=int, metavar="N", help="run.timesteps")
-    length.add_argument("--trials", type=int, metavar="N", help="run.trials")
-
-
 def run_option_words(args: argparse.Namespace) -> list[str]:
     """The run options of ``args`` as command-line words (for the per-run command)."""
     words: list[str] = []
@@ -695,7 +683,7 @@ def run_option_words(args: argparse.Namespace) -> list[str]:
         words += ["--config", str(args.config)]
     if args.preset:
         words += ["--preset", args.preset]
-    for item in args.set:
+    for item in args.sets:
         words += ["--set", item]
     if args.mode:
         words += ["--mode", args.mode]
@@ -704,18 +692,6 @@ def run_option_words(args: argparse.Namespace) -> list[str]:
     if args.trials is not None:
         words += ["--trials", str(args.trials)]
     return words
-
-
-def base_config_from_args(args: argparse.Namespace) -> Config:
-    sets = list(args.set)
-    parse_set(sets)  # one-line error for a malformed --set before anything else
-    if args.mode:
-        sets.append(f"body.mode={args.mode}")
-    if args.timesteps is not None:
-        sets += [f"run.timesteps={args.timesteps}", "run.trials=0"]
-    if args.trials is not None:
-        sets.append(f"run.trials={args.trials}")
-    return load_config(args.config, sets=sets, preset=args.preset)
 
 
 def register(subparsers) -> None:
@@ -741,14 +717,14 @@ def register(subparsers) -> None:
     p.add_argument("--address", metavar="ADDR",
                    help="ray: address of a running cluster (DIR must be on a shared filesystem)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    add_run_options(p)
+    add_config_options(p.add_argument_group("run options (as for mjgoals run)"), per_run=False)
     p.set_defaults(func=_cmd_sweep)
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
     if args.address and args.backend != "ray":
         raise UserError("--address needs --backend ray")
-    base = base_config_from_args(args)
+    base = config_from_args(args)
     sweep = plan_sweep(
         Path(args.out), base, seeds=args.seeds, base_seed=args.base_seed,
         grid=parse_grid(args.grid), run_options=run_option_words(args),

@@ -20,6 +20,12 @@
         <geom type="sphere" size="0.045" mass="0.01" rgba="0.75 0.45 0.35 1"/>
         <site size="0.02" rgba="0.2 0.2 0.9 1" group="4"/>
       </default>
+      <default class="visual">
+        <!-- rendering only: a thicker, darker limb that reads at small video sizes; no mass,
+             no collisions (mjgoals.body.model's contact policies leave *_visual geoms alone) -->
+        <geom fromto="0 0 0 1 0 0" size="0.07" mass="0" contype="0" conaffinity="0" group="1"
+              rgba="0.3 0.35 0.45 1"/>
+      </default>
       <default class="sensor">
         <site size="0.09" rgba="0.5 0.5 0.5 0.6" group="2"/>
       </default>
@@ -41,6 +47,8 @@
 
   <worldbody>
     <geom name="torso" class="body" fromto="-1 0 0 1 0 0" rgba="0.7 0.55 0.45 1"/>
+    <geom name="torso_visual" class="visual" fromto="-1 0 0 1 0 0" size="0.08" mass="0"
+          contype="0" conaffinity="0" group="1" rgba="0.3 0.35 0.45 1"/>
     <site name="sensor_11" class="sensor" pos="-0.9655172413793105 0 0"/>
     <site name="sensor_12" class="sensor" pos="-0.68965517241379315 0 0"/>
     <site name="sensor_13" class="sensor" pos="-0.4137931034482758 0 0"/>
@@ -52,12 +60,14 @@
     <body name="left_upper" childclass="body" pos="-1 0 0" quat="0 0 0 1">
       <joint name="left_shoulder" class="shoulder" axis="0 0 -1" range="0 4.3982297150257104"/>
       <geom name="left_upper_link" class="link"/>
+      <geom name="left_upper_visual" class="visual"/>
       <site name="sensor_08" class="sensor" pos="0.7931034482758621 0 0"/>
       <site name="sensor_09" class="sensor" pos="0.51724137931034475 0 0"/>
       <site name="sensor_10" class="sensor" pos="0.2413793103448274 0 0"/>
       <body name="left_middle" pos="1 0 0">
         <joint name="left_elbow" class="elbow" axis="0 0 -1" range="0 3.7699111843077517"/>
         <geom name="left_middle_link" class="link"/>
+        <geom name="left_middle_visual" class="visual"/>
         <site name="sensor_04" class="sensor" pos="0.89655172413793105 0 0"/>
         <site name="sensor_05" class="sensor" pos="0.6206896551724137 0 0"/>
         <site name="sensor_06" class="sensor" pos="0.34482758620689657 0 0"/>
@@ -65,6 +75,7 @@
         <body name="left_distal" pos="1 0 0">
           <joint name="left_wrist" class="wrist" axis="0 0 -1" range="0 3.7699111843077517"/>
           <geom name="left_distal_link" class="link"/>
+          <geom name="left_distal_visual" class="visual"/>
           <geom name="left_hand" class="hand" pos="1 0 0"/>
           <site name="left_hand" class="hand" pos="1 0 0"/>
           <site name="sensor_00" class="sensor" pos="1 0 0"/>
@@ -77,12 +88,14 @@
     <body name="right_upper" childclass="body" pos="1 0 0">
       <joint name="right_shoulder" class="shoulder" axis="0 0 1" range="0 4.3982297150257104"/>
       <geom name="right_upper_link" class="link"/>
+      <geom name="right_upper_visual" class="visual"/>
       <site name="sensor_19" class="sensor" pos="0.2413793103448274 0 0"/>
       <site name="sensor_20" class="sensor" pos="0.5172413793103452 0 0"/>
       <site name="sensor_21" class="sensor" pos="0.7931034482758621 0 0"/>
       <body name="right_middle" pos="1 0 0">
         <joint name="right_elbow" class="elbow" axis="0 0 1" range="0 3.7699111843077517"/>
         <geom name="right_middle_link" class="link"/>
+        <geom name="right_middle_visual" class="visual"/>
         <site name="sensor_22" class="sensor" pos="0.068965517241379004 0 0"/>
         <site name="sensor_23" class="sensor" pos="0.3448275862068968 0 0"/>
         <site name="sensor_24" class="sensor" pos="0.6206896551724137 0 0"/>
@@ -90,6 +103,7 @@
         <body name="right_distal" pos="1 0 0">
           <joint name="right_wrist" class="wrist" axis="0 0 1" range="0 3.7699111843077517"/>
           <geom name="right_distal_link" class="link"/>
+          <geom name="right_distal_visual" class="visual"/>
           <geom name="right_hand" class="hand" pos="1 0 0"/>
           <site name="right_hand" class="hand" pos="1 0 0"/>
           <site name="sensor_26" class="sensor" pos="0.1724137931034484 0 0"/>

@@ -174,8 +174,8 @@ def _apply_contact_policy(spec: mujoco.MjSpec, contacts: str) -> None:
     if contacts not in CONTACT_POLICIES:
         raise ValueError(f"unknown contact policy {contacts!r}; expected one of {CONTACT_POLICIES}")
     for geom in spec.geoms:
-        if geom.name == "floor":
-            continue
+        if geom.name == "floor" or geom.name.endswith("_visual"):
+            continue  # rendering-only geoms never collide
         is_hand = geom.name in HAND_GEOMS
         if contacts == "none":
             geom.contype, geom.conaffinity = 0, 0

@@ -8,29 +8,33 @@ import sys
 from datetime import datetime
 from pathlib import Path
 
-from mjgoals.config import Config, load_config
+from mjgoals.config import Config, load_config, parse_set
 
 
-def add_config_options(p: argparse.ArgumentParser) -> None:
-    """The options that build a run's config (shared with ``mjgoals sweep``)."""
+def add_config_options(p: argparse.ArgumentParser, *, per_run: bool = True) -> None:
+    """The options that build a run's config (shared with ``mjgoals sweep``, which passes
+    ``per_run=False``: it derives each run's seed itself and has no random mode)."""
     p.add_argument("--config", metavar="FILE.toml", help="TOML file with config sections")
     p.add_argument("--set", metavar="SECTION.KEY=VALUE", action="append", default=[],
                    dest="sets", help="override one config value (repeatable)")
     p.add_argument("--preset", choices=["paper"],
                    help="'paper': every code-vs-paper switch set to the paper's equations")
-    p.add_argument("--seed", type=int, help="run seed (run.seed)")
+    if per_run:
+        p.add_argument("--seed", type=int, help="run seed (run.seed)")
     p.add_argument("--mode", choices=["physics", "kinematic"], help="body mode (body.mode)")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--timesteps", type=int, help="run length in timesteps (run.timesteps)")
     g.add_argument("--trials", type=int, help="run length in trials (run.trials)")
-    p.add_argument("--random", action="store_true",
-                   help="random motor behaviour: exploration only, no learning (run.random)")
+    if per_run:
+        p.add_argument("--random", action="store_true",
+                       help="random motor behaviour: exploration only, no learning (run.random)")
 
 
 def config_from_args(args: argparse.Namespace) -> Config:
     """Defaults <- preset <- --config <- --set <- the dedicated options."""
     sets = list(args.sets)
-    if args.seed is not None:
+    parse_set(sets)  # a malformed --set is reported before anything else
+    if getattr(args, "seed", None) is not None:
         sets.append(f"run.seed={args.seed}")
     if args.mode is not None:
         sets.append(f"body.mode={args.mode}")
@@ -38,7 +42,7 @@ def config_from_args(args: argparse.Namespace) -> Config:
         sets += [f"run.timesteps={args.timesteps}", "run.trials=0"]
     if args.trials is not None:
         sets.append(f"run.trials={args.trials}")
-    if args.random:
+    if getattr(args, "random", False):
         sets.append("run.random=true")
     return load_config(args.config, sets, args.preset)
 
