@@ -78,8 +78,11 @@ def _run(args: argparse.Namespace) -> int:
 
     command = ["mjgoals", *sys.argv[1:]]
     if args.resume:
-        if args.out or args.config or args.sets or args.preset or args.force:
-            raise UserError("--resume DIR takes no other config or output options")
+        extra = (args.out, args.config, args.sets, args.preset, args.force, args.seed,
+                 args.mode, args.timesteps, args.trials, args.random)
+        if any(v not in (None, False, []) for v in extra):
+            raise UserError("--resume DIR takes no config or output options: the run "
+                            "continues with its own config.toml")
         out = Path(args.resume)
         cfg = None
     else:
