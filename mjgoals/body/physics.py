@@ -197,3 +197,20 @@ class BodyPhysics(dm_mujoco.Physics):
         d.ctrl[:6] = t
         self._prev_target[:] = t
         mujoco.mj_forward(self._m, d)
+
+    # ------------------------------------------------------------------ checkpointing
+    def get_full_state(self) -> dict:
+        """Everything a later step depends on: MuJoCo's integration state (qpos, qvel, act,
+        ctrl, warm start, time ...) and the servo's feed-forward memory. For checkpoints."""
+        spec = mujoco.mjtState.mjSTATE_INTEGRATION
+        state = np.empty(mujoco.mj_stateSize(self._m, spec))
+        mujoco.mj_getState(self._m, self._d, state, spec)
+        return {"state": state, "prev_target": self._prev_target.copy(), "mode": self.mode}
+
+    def set_full_state(self, full: dict) -> None:
+        """Restore :meth:`get_full_state` output; the next steps are then bit-identical."""
+        if full["mode"] != self.mode:
+            self.configure(full["mode"], self.substeps)
+        mujoco.mj_setState(self._m, self._d, full["state"], mujoco.mjtState.mjSTATE_INTEGRATION)
+        self._prev_target[:] = full["prev_target"]
+        mujoco.mj_forward(self._m, self._d)

@@ -18,7 +18,6 @@ from datetime import UTC, datetime
 from importlib import metadata
 from pathlib import Path
 
-import mujoco
 import numpy as np
 
 from mjgoals.agent.agent import BODY_STEP, Agent
@@ -63,22 +62,6 @@ def package_versions() -> dict[str, str]:
         except metadata.PackageNotFoundError:
             out[name] = "not installed"
     return out
-
-
-# ----------------------------------------------------------------------------- physics state
-def _physics_state(physics) -> dict:
-    d = physics.data.ptr
-    spec = mujoco.mjtState.mjSTATE_INTEGRATION
-    state = np.empty(mujoco.mj_stateSize(physics.model.ptr, spec))
-    mujoco.mj_getState(physics.model.ptr, d, state, spec)
-    return {"state": state, "prev_target": physics._prev_target.copy(), "mode": physics.mode}
-
-
-def _set_physics_state(physics, s: dict) -> None:
-    spec = mujoco.mjtState.mjSTATE_INTEGRATION
-    mujoco.mj_setState(physics.model.ptr, physics.data.ptr, s["state"], spec)
-    physics._prev_target[:] = s["prev_target"]
-    mujoco.mj_forward(physics.model.ptr, physics.data.ptr)
 
 
 # ----------------------------------------------------------------------------- the run state
@@ -172,7 +155,7 @@ def run(cfg: Config, out: str | Path, *, resume: bool = False, force: bool = Fal
     physics = env.physics
     physics.set_posture(np.zeros(6))
     if state.physics is not None:
-        _set_physics_state(physics, state.physics)
+        physics.set_full_state(state.physics)
     if state.touch is None:
         state.touch = np.zeros(N_SENSORS)
     bar = Progress(cfg, state.agent.timestep, state.trial, enabled=progress)
@@ -309,7 +292,7 @@ def _loop(cfg: Config, st: _State, env, out: Path, stop: _Stop, bar: Progress) -
         if done or stop.requested or clock - last_ckpt >= cfg.run.checkpoint_seconds:
             st.wall_seconds = wall0 + (clock - t0)
             st.touch = touch.copy()
-            st.physics = _physics_state(physics)
+            st.physics = physics.get_full_state()
             _write_all(cfg, st, out, n_goals)
             last_ckpt = clock
             if stop.requested and not done:
