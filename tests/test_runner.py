@@ -167,3 +167,9 @@ def test_learning_shortened_run_competence_rises_and_skills_are_real(tmp_path):
     assert np.mean(hits) >= 0.8
     # recall leaves the agent untouched
     assert np.array_equal(agent.predictor.psi, load_agent(out).predictor.psi)
+    # mjgoals evaluate tabulates the same recalls
+    assert main(["evaluate", str(out), "--repeats", "2"]) == 0
+    table = np.genfromtxt(out / "evaluation.csv", delimiter=",", names=True)
+    assert len(table) == 25 and set(table["repeats"]) == {2}
+    assert table["success_rate"][competent].mean() >= 0.8
+    assert np.allclose(table["competence"], psi, rtol=1e-3, atol=1e-6)
