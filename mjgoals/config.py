@@ -30,6 +30,8 @@ class BodyConfig:
 
 @dataclass(frozen=True)
 class TouchConfig:
+    model: str = "gaussian"  # "gaussian" (reference §1.3) | "contact" (MuJoCo's contacts)
+    contact_sigma: float = 0.36  # contact model: gaussian width, link units of arc length
     sigma: float = 0.06  # gaussian width in partial-chain arc length units (ref §1.3)
     contact_distance: float = 0.05  # |cross| tolerance of the hand-to-chord test (ref §1.3)
     gap: int = 7  # sensors next to each hand that feel only the other hand
@@ -141,6 +143,7 @@ CHOICES: dict[tuple[str, str], tuple[str, ...]] = {
     ("body", "mode"): ("physics", "kinematic"),
     ("body", "sensor_layout"): ("uniform", "uneven", "uneven_text"),
     ("body", "contacts"): ("none", "hands", "all"),
+    ("touch", "model"): ("gaussian", "contact"),
     ("goal_generator", "input_change"): ("second_difference", "first_difference"),
     ("goal_generator", "learning_rule"): ("code", "paper"),
     ("motor_controller", "noise"): ("leaky_tanh", "cosine"),
@@ -153,6 +156,7 @@ CHOICES: dict[tuple[str, str], tuple[str, ...]] = {
 RANGES: dict[tuple[str, str], tuple[float | None, float | None]] = {
     ("body", "substeps"): (1, 100),
     ("touch", "sigma"): (1e-9, None),
+    ("touch", "contact_sigma"): (1e-9, None),
     ("touch", "contact_distance"): (0.0, None),
     ("touch", "gap"): (0, 14),
     ("goal_generator", "grid_side"): (2, 20),

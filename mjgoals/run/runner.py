@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from mjgoals.agent.agent import BODY_STEP, Agent
+from mjgoals.body.contact_touch import ContactTouch
 from mjgoals.body.model import N_SENSORS, forward_kinematics
 from mjgoals.body.touch import GaussianTouch
 from mjgoals.config import Config, to_toml
@@ -44,13 +45,17 @@ _FORMAT = 1
 def make_env(cfg: Config, mode: str | None = None):
     """The body environment for ``cfg`` (``mode`` overrides ``cfg.body.mode``)."""
     t = cfg.touch
+    if t.model == "contact":
+        touch = ContactTouch(sigma=t.contact_sigma, gap=t.gap)
+    else:
+        touch = GaussianTouch(sigma=t.sigma, contact_distance=t.contact_distance, gap=t.gap)
     return load(
         mode=mode or cfg.body.mode,
         seed=cfg.run.seed,
         sensor_layout=cfg.body.sensor_layout,
         contacts=cfg.body.contacts,
         substeps=cfg.body.substeps,
-        touch_model=GaussianTouch(sigma=t.sigma, contact_distance=t.contact_distance, gap=t.gap),
+        touch_model=touch,
     )
 
 

@@ -1,0 +1,118 @@
+"""A second touch model: touch from MuJoCo's own contacts (physics mode).
+
+Where :class:`mjgoals.body.touch.GaussianTouch` decides from geometry alone whether a hand is
+close enough to the body line, :class:`ContactTouch` lets the physics decide: a hand touches
+only where MuJoCo reports a contact between the hand's geom and the body (a link, the torso or
+the other hand). Each contact point is projected onto the chain of the sensors that hand can
+feel (all but the ``gap`` sensors nearest to it, as in reference §1.3) and spread over them as
+a gaussian in arc length. It plugs into the task unchanged (``load(touch_model=ContactTouch())``).
+In kinematic mode, where no dynamics run, it asks MuJoCo for the collisions of the posture
+(``mj_collision``), so overlapping geoms count as contacts there.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+from numba import njit
+
+from mjgoals.body.model import HAND_GEOMS, N_SENSORS
+
+
+@njit(cache=True)
+def _project(sensor_xy, lo, hi, px, py):
+    """Arc length (link units, from sensor ``lo``) of the point of the sensor chain lo..hi
+    nearest to (px, py), and that arc length for every sensor of the chain."""
+    best_d2, best_s, s = np.inf, 0.0, 0.0
+    for k in range(lo, hi):
+        ax, ay = sensor_xy[k, 0], sensor_xy[k, 1]
+        bx, by = sensor_xy[k + 1, 0], sensor_xy[k + 1, 1]
+        ex, ey = bx - ax, by - ay
+        ll = ex * ex + ey * ey
+        t = 0.0 if ll == 0.0 else ((px - ax) * ex + (py - ay) * ey) / ll
+        t = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
+        dx, dy = ax + t * ex - px, ay + t * ey - py
+        d2 = dx * dx + dy * dy
+        seg = np.sqrt(ll)
+        if d2 < best_d2:
+            best_d2, best_s = d2, s + t * seg
+        s += seg
+    return best_s
+
+
+@njit(cache=True)
+def contact_touch_kernel(sensor_xy, points, hands, gap, sigma, out):
+    """out (30,) = sum over contact points of a gaussian (sigma, link units of arc length)
+    around the point's projection on the chain its hand can feel. points (K, 2); hands (K,)
+    0 = left hand, 1 = right hand."""
+    n = sensor_xy.shape[0]
+    out[:] = 0.0
+    inv = 1.0 / (2.0 * sigma * sigma)
+    for c in range(points.shape[0]):
+        lo, hi = (gap, n - 1) if hands[c] == 0 else (0, n - 1 - gap)
+        u = _project(sensor_xy, lo, hi, points[c, 0], points[c, 1])
+        s = 0.0
+        for k in range(lo, hi + 1):
+            if k > lo:
+                dx = sensor_xy[k, 0] - sensor_xy[k - 1, 0]
+                dy = sensor_xy[k, 1] - sensor_xy[k - 1, 1]
+                s += np.sqrt(dx * dx + dy * dy)
+            out[k] += np.exp(-(s - u) ** 2 * inv)
+
+
+class ContactTouch:
+    """Touch where MuJoCo's contacts say a hand meets the body (physics mode).
+
+    Parameters: ``sigma`` (link units of arc length; 0.36 is the reference's 0.06 of the
+    partial chain, which is ~6 link units long) and ``gap`` (7). Activations are >= 0 and add
+    up over contacts, like the reference's.
+    """
+
+    def __init__(self, sigma: float = 0.36, gap: int = 7, n_sensors: int = N_SENSORS):
+        self.sigma = float(sigma)
+        self.gap = int(gap)
+        self.n_sensors = int(n_sensors)
+        self._hand_geoms: np.ndarray | None = None
+        self._model_id = None
+
+    def _bind(self, physics) -> None:
+        m = physics.model.ptr
+        ids = [m.geom(name).id for name in HAND_GEOMS]
+        self._hand_geoms = np.array(ids)
+        skip = [i for i in range(m.ngeom)
+                if m.geom(i).name == "floor" or m.geom(i).name.endswith("_visual")]
+        self._skip = np.array(skip, dtype=np.int64)
+        self._model_id = id(m)
+
+    def contact_points(self, physics) -> tuple[np.ndarray, np.ndarray]:
+        """(points (K, 2) body-plane contact positions, hands (K,) 0 left / 1 right) of the
+        current hand-body contacts; a contact between the two hands counts for both."""
+        if self._model_id != id(physics.model.ptr):
+            self._bind(physics)
+        d = physics.data.ptr
+        if physics.mode == "kinematic":  # no mj_step ran: detect this posture's contacts
+            mujoco.mj_collision(physics.model.ptr, d)
+        if d.ncon == 0:
+            return np.zeros((0, 2)), np.zeros(0, dtype=np.int64)
+        geom = d.contact.geom
+        pos = d.contact.pos
+        points, hands = [], []
+        for h, g in enumerate(self._hand_geoms):
+            for side, other in ((0, 1), (1, 0)):
+                sel = (geom[:, side] == g) & ~np.isin(geom[:, other], self._skip)
+                for p in pos[sel]:
+                    points.append(p[:2])
+                    hands.append(h)
+        if not points:
+            return np.zeros((0, 2)), np.zeros(0, dtype=np.int64)
+        return np.array(points), np.array(hands, dtype=np.int64)
+
+    def observe(self, physics, out: np.ndarray) -> np.ndarray:
+        """(30,) activations from the physics' current contacts and sensor sites."""
+        sensor_xy, _ = physics.fast_positions()
+        points, hands = self.contact_points(physics)
+        contact_touch_kernel(sensor_xy, points, hands, self.gap, self.sigma, out)
+        return out
+
+    def __repr__(self) -> str:
+        return f"ContactTouch(sigma={self.sigma}, gap={self.gap})"
