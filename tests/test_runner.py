@@ -96,6 +96,7 @@ def test_resume_after_sigterm_equals_uninterrupted(tmp_path, mode):
     assert not s["finished"] and s["timesteps"] < steps
     final = run(None, out, resume=True, progress=False)
     assert final["finished"] and final["timesteps"] == steps
+    assert RunDir(out).meta()["resumed"][0]["at_timestep"] == s["timesteps"]
     _same_run(tmp_path / "whole", out)
 
 

@@ -146,6 +146,11 @@ def run(cfg: Config, out: str | Path, *, resume: bool = False, force: bool = Fal
         state, cfg = _load_checkpoint(out)
         if state.finished:
             raise UserError(f"{out}: the run has already finished (summary.json)")
+        meta = RunDir(out).meta()
+        meta.setdefault("resumed", []).append({
+            "at_timestep": state.agent.timestep, "versions": package_versions(),
+            "when": datetime.now(UTC).isoformat(timespec="seconds")})
+        write_json(out / "meta.json", meta)
     else:
         _prepare_out(out, force)
         atomic_write(out / "config.toml", lambda fh: fh.write(to_toml(cfg)))
