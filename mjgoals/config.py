@@ -26,6 +26,9 @@ class BodyConfig:
     sensor_layout: str = "uniform"  # "uniform" | "uneven" (Figs 11/12 as plotted) | "uneven_text"
     contacts: str = "hands"  # physics mode only: "none" | "hands" | "all" (models/README.md)
     substeps: int = 10  # physics mode only: MuJoCo steps (2 ms) per timestep
+    # trial end: "rest" puts the body back at theta = 0, at rest (the reference's body reset);
+    # "move" leaves it where it is, so in physics mode the reset window has to bring it back
+    trial_reset: str = "rest"
 
 
 @dataclass(frozen=True)
@@ -143,6 +146,7 @@ CHOICES: dict[tuple[str, str], tuple[str, ...]] = {
     ("body", "mode"): ("physics", "kinematic"),
     ("body", "sensor_layout"): ("uniform", "uneven", "uneven_text"),
     ("body", "contacts"): ("none", "hands", "all"),
+    ("body", "trial_reset"): ("rest", "move"),
     ("touch", "model"): ("gaussian", "contact"),
     ("goal_generator", "input_change"): ("second_difference", "first_difference"),
     ("goal_generator", "learning_rule"): ("code", "paper"),
@@ -152,7 +156,10 @@ CHOICES: dict[tuple[str, str], tuple[str, ...]] = {
     ("motor_controller", "target_rate"): ("match_mean", "competence"),
 }
 
-# (section, key) -> (low, high, inclusive-low); None bound = unbounded
+# keys for which infinity is meaningful (never stop / never checkpoint by time)
+INFINITE_OK = {("motor_controller", "readout_stop_competence"), ("run", "checkpoint_seconds")}
+
+# (section, key) -> (low, high), both inclusive; None bound = unbounded
 RANGES: dict[tuple[str, str], tuple[float | None, float | None]] = {
     ("body", "substeps"): (1, 100),
     ("touch", "sigma"): (1e-9, None),
@@ -230,8 +237,8 @@ def _coerce(section: str, key: str, value: Any, default: Any) -> Any:
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise ConfigError(f"{where} must be a number, got {value!r}")
         value = float(value)
-        if math.isnan(value):
-            raise ConfigError(f"{where} must be a number, got nan")
+        if math.isnan(value) or (math.isinf(value) and (section, key) not in INFINITE_OK):
+            raise ConfigError(f"{where} must be a finite number, got {value!r}")
         return value
     if isinstance(default, tuple):
         if isinstance(value, str):

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -52,9 +53,14 @@ def run_episode(
     if video:
         from mjgoals.body.rendering import Renderer, VideoWriter, gl_available
 
+        from mjgoals.errors import UserError
+
         ok, why = gl_available()
         if not ok:
-            raise RuntimeError(f"cannot render: {why}")
+            raise UserError(f"cannot render: {why}")
+        parent = Path(video).resolve().parent
+        if not parent.is_dir():
+            raise UserError(f"--video {video}: directory {parent} does not exist")
         renderer = Renderer(physics, width, height)
         writer = VideoWriter(video, (height, width), fps=fps)
         writer.__enter__()

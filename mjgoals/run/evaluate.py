@@ -17,7 +17,8 @@ COLUMNS = ("goal", "has_target", "competence", "repeats", "successes", "success_
 
 def evaluate(path: Path, repeats: int = 10, start_noise: float = 0.02, mode: str | None = None,
              max_steps: int | None = None, seed: int = 0) -> dict:
-    """Recall each goal ``repeats`` times; write ``path/evaluation.csv`` and ``.json``.
+    """Recall each goal ``repeats`` times; write ``path/evaluation.csv`` and ``.json``
+    (``evaluation-<mode>.*`` when ``mode`` is not the run's).
 
     Repeat 0 starts exactly at the rest posture; later repeats add |N(0, start_noise)| rad
     (the rest posture sits at the joints' lower limits). Returns {"rows": [...], "summary": {}}.
@@ -26,6 +27,8 @@ def evaluate(path: Path, repeats: int = 10, start_noise: float = 0.02, mode: str
         raise UserError("--repeats must be >= 1")
     if start_noise < 0:
         raise UserError("--start-noise must be >= 0")
+    if max_steps is not None and max_steps < 1:
+        raise UserError("--max-steps must be >= 1")
     rd = RunDir(path)
     state, cfg = load_state(path)
     if cfg.run.random:
@@ -53,7 +56,9 @@ def evaluate(path: Path, repeats: int = 10, start_noise: float = 0.02, mode: str
         for r in rows:
             fh.write(",".join(f"{v:.4g}" if isinstance(v, float) else str(v) for v in r) + "\n")
 
-    atomic_write(rd.path / "evaluation.csv", w)
+    # the run's own mode writes evaluation.csv; another mode gets a file of its own
+    stem = "evaluation" if mode in (None, cfg.body.mode) else f"evaluation-{mode}"
+    atomic_write(rd.path / f"{stem}.csv", w)
     rates = np.array([r[5] for r in rows])
     summary = {
         "mode": mode or cfg.body.mode, "repeats": repeats, "start_noise": start_noise,
@@ -62,7 +67,7 @@ def evaluate(path: Path, repeats: int = 10, start_noise: float = 0.02, mode: str
         "mean_steps": float(np.nanmean([r[6] for r in rows])) if any(r[4] for r in rows)
         else None,
     }
-    write_json(rd.path / "evaluation.json", {"summary": summary,
+    write_json(rd.path / f"{stem}.json", {"summary": summary,
                                              "rows": [dict(zip(COLUMNS, r, strict=True))
                                                       for r in rows]})
     return {"rows": rows, "summary": summary}

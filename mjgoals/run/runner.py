@@ -20,11 +20,11 @@ from pathlib import Path
 
 import numpy as np
 
-from mjgoals.agent.agent import BODY_STEP, Agent
+from mjgoals.agent.agent import BODY_STEP, RWC, TIMESTEP, Agent
 from mjgoals.body.contact_touch import ContactTouch
-from mjgoals.body.model import N_SENSORS, forward_kinematics
+from mjgoals.body.model import N_SENSORS, REST_POSTURE, forward_kinematics
 from mjgoals.body.touch import GaussianTouch
-from mjgoals.config import Config, to_toml
+from mjgoals.config import Config, to_dict, to_toml
 from mjgoals.errors import UserError
 from mjgoals.run.progress import Progress
 from mjgoals.run.rundir import (
@@ -197,7 +197,10 @@ def _prepare_out(out: Path, force: bool) -> None:
             raise UserError(f"--out {out} exists and is not empty: choose another directory, "
                             "add --force to overwrite it, or --resume to continue it")
         shutil.rmtree(out)
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UserError(f"cannot create --out {out}: {exc.strerror}") from None
 
 
 def _load_checkpoint(out: Path):
@@ -211,10 +214,14 @@ def _load_checkpoint(out: Path):
             data = pickle.load(fh)
         if data.get("format") != _FORMAT:
             raise ValueError("unknown checkpoint format")
-        return data["state"], cfg
+        state = data["state"]
     except Exception as exc:
         raise UserError(f"{out}/{CHECKPOINT} is corrupt or from another version "
                         f"({type(exc).__name__})") from None
+    if to_dict(state.agent.cfg) != to_dict(cfg):
+        raise UserError(f"{out}/config.toml no longer matches the run's checkpoint "
+                        "(edited after the run started?)")
+    return state, cfg
 
 
 def _loop(cfg: Config, st: _State, env, out: Path, stop: _Stop, bar: Progress) -> None:
@@ -232,19 +239,20 @@ def _loop(cfg: Config, st: _State, env, out: Path, stop: _Stop, bar: Progress) -
     n_goals = cfg.n_goals
     hold = cfg.run.converged_hold
     random_mode = cfg.run.random
+    rest_between_trials = cfg.body.trial_reset == "rest"
     step, fast_step = agent.step, task.fast_step
     touch = st.touch
     t0 = time.perf_counter()
     wall0 = st.wall_seconds
     last_ckpt = t0
-    done = ctr[0] >= max_t or st.trial >= max_trials
+    done = ctr[TIMESTEP] >= max_t or st.trial >= max_trials
     while not done:
         # ---- hot loop: body steps until the trial ends or the run's timesteps are used up
         ended = False
         if random_mode:
             rw = cfg.run.reset_window
-            while ctr[0] < max_t:
-                was_active = ctr[1] >= rw
+            while ctr[TIMESTEP] < max_t:
+                was_active = ctr[RWC] >= rw
                 if step(touch, posture) == BODY_STEP:
                     touch = fast_step(physics, agent.action)
                     if was_active:
@@ -253,14 +261,14 @@ def _loop(cfg: Config, st: _State, env, out: Path, stop: _Stop, bar: Progress) -
                     ended = True
                     break
         else:
-            while ctr[0] < max_t:
+            while ctr[TIMESTEP] < max_t:
                 if step(touch, posture) == BODY_STEP:
                     touch = fast_step(physics, agent.action)
                 else:
                     ended = True
                     break
         # ---- trial end (or the end of the run's timesteps)
-        now_t = int(ctr[0])
+        now_t = int(ctr[TIMESTEP])
         if ended:
             goal, matched, _, start = agent.last_trial()
             som_change = float(np.linalg.norm(W - st.som_prev))
@@ -280,6 +288,8 @@ def _loop(cfg: Config, st: _State, env, out: Path, stop: _Stop, bar: Progress) -
                 logs.match_psi.append(agent.psi_before.copy())
             st.trial += 1
             agent.draw_trial_randoms()
+            if rest_between_trials:
+                physics.set_posture(REST_POSTURE)
             if not random_mode:
                 if psi.min() >= COMPETENT:
                     if st.conv_since is None:
