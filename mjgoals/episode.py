@@ -12,6 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
+from mjgoals.errors import UserError
+
 TOUCH_THRESHOLD = 0.1  # a sensor counts as touched at a step if its activation exceeds this
 
 
@@ -52,8 +54,6 @@ def run_episode(
     renderer = writer = None
     if video:
         from mjgoals.body.rendering import Renderer, VideoWriter, gl_available
-
-        from mjgoals.errors import UserError
 
         ok, why = gl_available()
         if not ok:

@@ -123,10 +123,10 @@ def agent_step(ctr, pred, ipar, fpar, touch, posture, action, trial_rand, psi_be
             if learning and sel >= 0:
                 m = 1.0 if matched else 0.0
                 predictor_update(psi, xi, sel, m, pred[0], fpar[F_PRED_LR], fpar[F_XI_RATE])
-                if matched:
+                if matched:  # eqs. 15-16; the code's rate uses match_mean before its update
                     if ipar[P_TRATE] == 0:
                         rate = 1.0 - match_mean[sel]
-                    else:
+                    else:  # paper: competence, as just updated by this trial's match
                         rate = 1.0 - psi[sel]
                     update_target(targets, has_target, sel, posture / scale, rate)
                 match_mean[sel] += fpar[F_MATCH_DECAY] * (m - match_mean[sel])

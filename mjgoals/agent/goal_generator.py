@@ -182,17 +182,3 @@ class GoalGenerator:
         return (self.weights, self.image_prev, self.delta, self.raw_last, self.x, self.xhat,
                 self.y, self.out, self.o, self.scratch, self.grid, self.sensor_col_x, self.col_x,
                 self.row_y, self.encoding)
-
-    def params(self) -> tuple[float, float, float, float]:
-        c = self.cfg
-        return (c.learning_rate, c.neighbourhood_baseline, c.neighbourhood_scale,
-                c.match_threshold)
-
-    def sigma(self, mean_psi: float) -> float:
-        """Neighbourhood width (ref §2.1): max(baseline + scale * (1 - mean psi), 1e-6)."""
-        return max(self.cfg.neighbourhood_baseline
-                   + self.cfg.neighbourhood_scale * (1.0 - mean_psi), 1e-6)
-
-    def receptive_fields(self) -> np.ndarray:
-        """(N, rows, cols) prototypes as retina images."""
-        return self.weights.reshape(-1, self.cfg.retina_rows, self.cfg.retina_cols)

@@ -49,13 +49,3 @@ class GoalSelector:
     def __init__(self, cfg: GoalSelectorConfig, n_goals: int):
         self.cfg = cfg
         self.discovered = np.zeros(n_goals, dtype=np.bool_)
-
-    def probabilities(self, xi: np.ndarray) -> np.ndarray:
-        """(N,) selection probabilities for the current xi (zeros if nothing is selectable)."""
-        mask = self.discovered if self.cfg.discovered_only else np.ones_like(self.discovered)
-        p = np.zeros(len(xi))
-        if mask.any():
-            v = xi[mask] / self.cfg.temperature
-            e = np.exp(v - v.max())
-            p[mask] = e / e.sum()
-        return p

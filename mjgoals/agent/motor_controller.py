@@ -45,7 +45,8 @@ def goal_input_weights(n: int, n_goals: int, gain: float, grid_side: int) -> np.
 
     GF is a gaussian (sigma 0.3 map units) over the goal map; G2E lets goal block p inhibit
     k reservoir units of the first half (-1/n_goals) and excite k of the second (+1/n_goals),
-    with k = (n // 2) // n_goals.
+    with k = (n // 2) // n_goals. Goal k drives block k; the reference drives the transposed
+    block 5(k % 5) + k // 5, a mere relabelling of units in an i.i.d. random reservoir.
     """
     coords = np.array([[j // grid_side, j % grid_side] for j in range(n_goals)], float)
     d2 = ((coords[:, None, :] - coords[None, :, :]) ** 2).sum(-1)
@@ -126,7 +127,8 @@ def update_target(targets, has_target, goal, posture, rate):
 class MotorController:
     """ESN + readout + noise + target memory. Arrays (n reservoir units, N goals):
 
-    W (n, n) recurrent weights; W_in (n, N) goal input; pot, a (n,) potential and activation;
+    W (n, n) recurrent weights; W_in_t (N, n) goal input rows; pot, a (n,) potential and
+    activation;
     W_out (6, n) readout; z (6,) readout output; noise (6,) random trajectory; freqs (6,);
     targets (N, 6) goal postures in scaled units; has_target (N,) bool; match_mean (N,);
     scale (6,) radians per scaled unit.
@@ -138,8 +140,9 @@ class MotorController:
         n = cfg.reservoir_size
         self.h = 1.0 / cfg.tau
         self.W = reservoir_weights(n, cfg.symmetric_share, self.h, cfg.epsilon, rng)
-        self.W_in = goal_input_weights(n, n_goals, cfg.goal_gain, grid_side)
-        self.W_in_t = np.ascontiguousarray(self.W_in.T)  # (N, n): one row per goal
+        # (N, n): one row per goal, the goal's input column of W_gr
+        self.W_in_t = np.ascontiguousarray(goal_input_weights(n, n_goals, cfg.goal_gain,
+                                                               grid_side).T)
         self.zero_in = np.zeros(n)
         self.pot = np.zeros(n)
         self.a = np.zeros(n)

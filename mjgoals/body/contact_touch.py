@@ -60,6 +60,24 @@ def contact_touch_kernel(sensor_xy, points, hands, gap, sigma, out):
             out[k] += np.exp(-(s - u) ** 2 * inv)
 
 
+@njit(cache=True)
+def gather_hand_contacts(geom, pos, hand_geoms, skip, points, hands):
+    """Copy the body-plane positions of hand contacts into ``points`` (K, 2) and which hand
+    into ``hands`` (K,); returns K. geom (ncon, 2), pos (ncon, 3) from MuJoCo's contacts;
+    ``skip`` (ngeom,) marks geoms that are not the body (floor, visual-only)."""
+    k = 0
+    for c in range(geom.shape[0]):
+        for h in range(hand_geoms.shape[0]):
+            for side in range(2):
+                if geom[c, side] == hand_geoms[h] and not skip[geom[c, 1 - side]]:
+                    if k < points.shape[0]:
+                        points[k, 0] = pos[c, 0]
+                        points[k, 1] = pos[c, 1]
+                        hands[k] = h
+                    k += 1
+    return k
+
+
 class ContactTouch:
     """Touch where MuJoCo's contacts say a hand meets the body (physics mode).
 
@@ -77,35 +95,34 @@ class ContactTouch:
 
     def _bind(self, physics) -> None:
         m = physics.model.ptr
-        ids = [m.geom(name).id for name in HAND_GEOMS]
-        self._hand_geoms = np.array(ids)
-        skip = [i for i in range(m.ngeom)
-                if m.geom(i).name == "floor" or m.geom(i).name.endswith("_visual")]
-        self._skip = np.array(skip, dtype=np.int64)
+        self._hand_geoms = np.array([m.geom(name).id for name in HAND_GEOMS], dtype=np.int64)
+        self._skip = np.array([m.geom(i).name == "floor" or m.geom(i).name.endswith("_visual")
+                               for i in range(m.ngeom)], dtype=np.bool_)
+        self._points = np.zeros((16, 2))
+        self._hands = np.zeros(16, dtype=np.int64)
         self._model_id = id(m)
 
     def contact_points(self, physics) -> tuple[np.ndarray, np.ndarray]:
         """(points (K, 2) body-plane contact positions, hands (K,) 0 left / 1 right) of the
-        current hand-body contacts; a contact between the two hands counts for both."""
+        current hand-body contacts; a contact between the two hands counts for both. The
+        arrays are views of buffers reused by the next call."""
         if self._model_id != id(physics.model.ptr):
             self._bind(physics)
         d = physics.data.ptr
         if physics.mode == "kinematic":  # no mj_step ran: detect this posture's contacts
             mujoco.mj_collision(physics.model.ptr, d)
         if d.ncon == 0:
-            return np.zeros((0, 2)), np.zeros(0, dtype=np.int64)
-        geom = d.contact.geom
-        pos = d.contact.pos
-        points, hands = [], []
-        for h, g in enumerate(self._hand_geoms):
-            for side, other in ((0, 1), (1, 0)):
-                sel = (geom[:, side] == g) & ~np.isin(geom[:, other], self._skip)
-                for p in pos[sel]:
-                    points.append(p[:2])
-                    hands.append(h)
-        if not points:
-            return np.zeros((0, 2)), np.zeros(0, dtype=np.int64)
-        return np.array(points), np.array(hands, dtype=np.int64)
+            return self._points[:0], self._hands[:0]
+        contact = d.contact
+        geom, pos = contact.geom, contact.pos
+        k = gather_hand_contacts(geom, pos, self._hand_geoms, self._skip, self._points,
+                                 self._hands)
+        if k > self._points.shape[0]:  # more contacts than ever before: grow and redo
+            self._points = np.zeros((2 * k, 2))
+            self._hands = np.zeros(2 * k, dtype=np.int64)
+            gather_hand_contacts(geom, pos, self._hand_geoms, self._skip, self._points,
+                                 self._hands)
+        return self._points[:k], self._hands[:k]
 
     def observe(self, physics, out: np.ndarray) -> np.ndarray:
         """(30,) activations from the physics' current contacts and sensor sites."""

@@ -107,7 +107,6 @@ class BodyPhysics(dm_mujoco.Physics):
         self._hi = np.ascontiguousarray(body_model.JOINT_RANGES[:, 1])
         self._target = np.zeros(6)
         self._prev_target = np.zeros(6)
-        self._ff = np.zeros(6)
         self._sensor_buf = np.zeros((body_model.N_SENSORS, 2))
         self._hand_buf = np.zeros((2, 2))
         gp = m.actuator_gainprm[:6, 0]
@@ -145,11 +144,10 @@ class BodyPhysics(dm_mujoco.Physics):
         docstring). Call ``step(substeps)`` (or use ``fast_step``) afterwards."""
         target = np.asarray(target, dtype=np.float64)
         if self.mode == "kinematic":
-            clip_into(target, self._lo, self._hi, self._target)
-            self._qpos[:6] = self._target
+            clip_into(target, self._lo, self._hi, self._qpos6)
             self._qvel[:6] = 0.0
         else:
-            servo_command(target, self._lo, self._hi, self._prev_target, 1.0 / self._dt_step,
+            servo_command(target, self._lo, self._hi, self._prev_target, self._inv_dt_step,
                           self.max_ff_velocity, self._ff_gain, self._target, self._ctrl)
 
     def step(self, nstep: int = 1) -> None:
@@ -176,15 +174,12 @@ class BodyPhysics(dm_mujoco.Physics):
             if mode not in MODES:
                 raise ValueError(f"unknown mode {mode!r}")
             self.mode = mode
-        m, d = self._m, self._d
+        self.apply_target(target)
         if self.mode == "kinematic":
-            clip_into(target, self._lo, self._hi, self._qpos6)
-            mujoco.mj_kinematics(m, d)
+            mujoco.mj_kinematics(self._m, self._d)
         else:
-            servo_command(target, self._lo, self._hi, self._prev_target, self._inv_dt_step,
-                          self.max_ff_velocity, self._ff_gain, self._target, self._ctrl)
-            mujoco.mj_step(m, d, self.substeps)
-            mujoco.mj_kinematics(m, d)
+            mujoco.mj_step(self._m, self._d, self.substeps)
+            mujoco.mj_kinematics(self._m, self._d)
 
     def set_posture(self, angles) -> None:
         """Teleport: qpos = clipped angles, qvel = 0, ctrl = angles (servo at rest there),
