@@ -337,7 +337,6 @@ def _execute_run(cfg: Config, out: str, command: list[str] | None) -> dict[str, 
             summary = run(cfg, out_p, resume=True, progress=False, command=command)
         else:
             action = "started"
-            out_p.mkdir(parents=True, exist_ok=True)
             summary = run(cfg, out_p, force=True, progress=False, command=command)
     except KeyboardInterrupt:
         if _IN_POOL:
@@ -503,9 +502,9 @@ def run_sweep(
         raise UserError(f"unknown backend {backend!r} (known: {', '.join(BACKENDS)})")
     if backend == "ray":
         _import_ray()  # fail before touching the directory
-    workers = workers or os.cpu_count() or 1
-    if workers < 1:
+    if workers is not None and workers < 1:
         raise UserError(f"--workers must be >= 1, got {workers}")
+    workers = workers or os.cpu_count() or 1
     write_or_check_spec(sweep, command)
 
     t0 = time.perf_counter()
@@ -576,6 +575,16 @@ def _quantiles(values: list[float]) -> dict[str, float | None]:
         return {"n": 0, "median": None, "q25": None, "q75": None}
     q25, med, q75 = np.percentile(np.asarray(values, float), [25, 50, 75])
     return {"n": len(values), "median": float(med), "q25": float(q25), "q75": float(q75)}
+
+
+def paired_by_seed(runs_a: list[dict], runs_b: list[dict]) -> list[tuple]:
+    """Runs of two grid points paired by seed index (grid points share seeds):
+    ``(seed_index, seed, converged_timestep at a, at b)`` (None: did not converge / not done)
+    for every seed index in both, in order."""
+    a = {r["seed_index"]: r for r in runs_a}
+    b = {r["seed_index"]: r for r in runs_b}
+    return [(i, a[i].get("seed"), a[i].get("converged_timestep"), b[i].get("converged_timestep"))
+            for i in sorted(set(a) & set(b))]
 
 
 def _run_record(sweep: Sweep, run: PlannedRun, result: dict | None) -> dict[str, Any]:

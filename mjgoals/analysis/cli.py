@@ -13,14 +13,15 @@ def register(sub) -> None:
     p = sub.add_parser("figures", help="draw the paper's figures from a run directory",
                        description="Draw the paper's figures (PNG + their numbers as CSV/JSON) "
                        "into DIR/figures/, with an index.html. A sweep directory (with "
-                       "sweep.json) gets the sweep figures instead.")
+                       "sweep_spec.json) gets the sweep figures instead.")
     p.add_argument("dir", metavar="DIR", help="run directory (or sweep directory)")
     p.add_argument("--random-run", metavar="RDIR", type=Path, default=None,
                    help="random-behaviour run (`mjgoals run --random`) for the reference line "
                    "of Figs 3B/10; default: make one in DIR/figures/random_run (reused later)")
     p.add_argument("--random-timesteps", type=int, default=None, metavar="N",
                    help="length of the random run made when --random-run is not given "
-                   "(default 50000)")
+                   "(default 50000; a cached DIR/figures/random_run of another length is "
+                   "remade)")
     p.set_defaults(func=_figures)
 
     v = sub.add_parser("video", help="render videos of the learnt goals",
@@ -45,17 +46,17 @@ def _log(msg: str) -> None:
 
 def _figures(args: argparse.Namespace) -> int:
     d = Path(args.dir)
-    if (d / "sweep.json").is_file():
+    if (d / "sweep_spec.json").is_file():  # written first: also a sweep killed before sweep.json
         from mjgoals.analysis.sweep_figures import draw_sweep_figures
 
         paths = draw_sweep_figures(d)
     else:
-        from mjgoals.analysis.figures import RANDOM_TIMESTEPS, draw_figures
+        from mjgoals.analysis.figures import draw_figures
 
         if args.random_timesteps is not None and args.random_timesteps <= 0:
             raise UserError("--random-timesteps must be positive")
         paths = draw_figures(d, random_run=args.random_run,
-                             random_timesteps=args.random_timesteps or RANDOM_TIMESTEPS,
+                             random_timesteps=args.random_timesteps,
                              log=_log)
     for p in paths:
         print(p)

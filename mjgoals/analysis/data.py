@@ -65,6 +65,12 @@ def sensor_positions(layout: str, n: int = 30) -> np.ndarray:
     return np.asarray(sensor_arclengths(layout, n), dtype=np.float64) / BODY_LENGTH
 
 
+def map_cell(k: int, side: int) -> tuple[int, int]:
+    """(row from the top, column) of goal unit k on a side x side map drawing (Figs 4, video
+    mosaic): column = k % side, map row k // side counted from the bottom."""
+    return side - 1 - k // side, k % side
+
+
 # ----------------------------------------------------------------------------- plateau
 def plateau_index(psi: np.ndarray, decimals: int = PSI_DECIMALS) -> int | None:
     """First index from which ``psi`` (rounded) stays at its global maximum; None if empty.
@@ -82,8 +88,10 @@ def plateau_index(psi: np.ndarray, decimals: int = PSI_DECIMALS) -> int | None:
 def plateau(matches: dict[str, np.ndarray], n_goals: int, last_timestep: int) -> dict:
     """Per-goal plateau start (timestep) over the match rows, and T_learnt = the latest of them.
 
-    A goal without a plateau (it ended below its maximum) counts with the last match
-    timestep. With no match at all, T_learnt is the run's last timestep.
+    ``last_match_psi`` is every goal's psi in the last match row, i.e. before that trial's
+    update (as logged), not the run's final psi (that is in the snapshots). A goal without a
+    plateau (it ended below its maximum) counts with the last match timestep. With no match at
+    all, T_learnt is the run's last timestep.
     """
     ts = matches["timestep"]
     psi = matches["psi"]
@@ -94,9 +102,9 @@ def plateau(matches: dict[str, np.ndarray], n_goals: int, last_timestep: int) ->
         starts.append(None if i is None else int(ts[min(i, ts.size - 1)]))
     known = [s for s in starts if s is not None]
     t_learnt = max(known) if known else int(last_timestep)
-    final = psi[-1].tolist() if ts.size else [0.0] * n_goals
+    last = psi[-1].tolist() if ts.size else [0.0] * n_goals
     return {"plateau_timestep": starts, "plateau_reached": reached, "t_learnt": int(t_learnt),
-            "final_psi": final}
+            "last_match_psi": last}
 
 
 # ----------------------------------------------------------------------------- sensors
@@ -129,18 +137,19 @@ def over_goals(means: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
     return m.mean(axis=0), sd, int(len(m))
 
 
-def three_quarter_index(mean: np.ndarray) -> float:
-    """Index/n where the cumulative activation reaches 3/4 of the total (Fig 3A order)."""
+def three_quarter_index(mean: np.ndarray, repeat: int = 30) -> float:
+    """Fig 3A order, the R scripts' ``mid.prop.idx``: each sensor's activation repeated
+    ``repeat`` times, the (1-based) index at which the cumulative sum reaches 3/4 of the total,
+    divided by ``repeat``. Goals without data sort last (inf)."""
     if np.isnan(mean).any() or mean.sum() <= 0:
         return np.inf
-    c = np.cumsum(mean)
-    return float(np.argmax(c >= 0.75 * c[-1])) / len(mean)
+    c = np.cumsum(np.repeat(np.asarray(mean, dtype=np.float64), repeat))
+    return float(np.argmax(c >= 0.75 * c[-1]) + 1) / repeat
 
 
-def sensors_window(run: RunData) -> tuple[int, int]:
+def sensors_window(t_learnt: int) -> tuple[int, int]:
     """Fig 3A/3B window: [T_learnt - 150,000, T_learnt + 3,000]."""
-    t = plateau(run.matches, run.n_goals, run.last_timestep)["t_learnt"]
-    return t - 150_000, t + 3_000
+    return t_learnt - 150_000, t_learnt + 3_000
 
 
 def sensors_at_matches(run: RunData, lo: int, hi: int):
@@ -203,22 +212,16 @@ def formation_rows(run: RunData, t_max_limit: int, per_half: int = 5) -> list[in
 def successful_trials(run: RunData, t_hi: int) -> dict[str, np.ndarray]:
     """Figs 8/9: matched trials with end <= t_hi: goal, duration, psi before, per-goal age.
 
-    duration = difference of consecutive trial-end timesteps (includes the rest window);
-    psi is the matched goal's competence before the trial's update (from matches.npz).
+    duration = the trials.csv duration column, which equals the difference of consecutive
+    trial-end timesteps (includes the rest window); psi is the matched goal's competence before
+    the trial's update (from matches.npz, which has one row per matched trial).
     """
     end = run.trials["end_timestep"]
-    duration = np.diff(end, prepend=0)
     goal = run.trials["goal"]
-    sel = (run.trials["matched"] == 1) & (goal >= 0) & (duration > 0) & (end <= t_hi)
-    m_trial = run.matches["trial"]
-    m_psi = run.matches["psi"]
-    row_of = {int(t): i for i, t in enumerate(m_trial)}
-    idx = np.flatnonzero(sel)
-    idx = np.asarray([i for i in idx if int(run.trials["trial"][i]) in row_of], dtype=np.int64)
+    idx = np.flatnonzero((run.trials["matched"] == 1) & (goal >= 0) & (end <= t_hi))
     g = goal[idx]
-    psi = np.asarray(
-        [m_psi[row_of[int(run.trials["trial"][i])], goal[i]] for i in idx], dtype=np.float64
-    )
+    rows = np.searchsorted(run.matches["trial"], run.trials["trial"][idx])
+    psi = run.matches["psi"][rows, g].astype(np.float64) if idx.size else np.zeros(0)
     age = np.zeros(idx.size, dtype=np.int64)
     seen: dict[int, int] = {}
     for j, k in enumerate(g):
@@ -226,7 +229,7 @@ def successful_trials(run: RunData, t_hi: int) -> dict[str, np.ndarray]:
         seen[int(k)] = age[j] + 1
     return {
         "trial": run.trials["trial"][idx], "end_timestep": end[idx], "goal": g,
-        "duration": duration[idx].astype(np.float64), "psi": psi, "age": age,
+        "duration": run.trials["duration"][idx].astype(np.float64), "psi": psi, "age": age,
     }
 
 
@@ -250,12 +253,18 @@ def duration_by_age(succ: dict[str, np.ndarray], smooth: int = 10) -> dict[str, 
 
 
 def moving_average(x: np.ndarray, k: int) -> np.ndarray:
-    """Trailing moving average over up to ``k`` points (the first points use what exists)."""
+    """Centred ``k``-point moving average, as R's ``stats::filter(x, rep(1/k, k))`` (sides = 2):
+    point i averages x[i - (k-1)//2 .. i + k//2] (for even k one more point ahead than behind,
+    as R does); points without a full window are nan (R's NA)."""
     x = np.asarray(x, dtype=np.float64)
+    out = np.full(x.size, np.nan)
+    if k < 1 or x.size < k:
+        return out
     c = np.concatenate([[0.0], np.cumsum(x)])
-    i = np.arange(1, x.size + 1)
-    lo = np.maximum(i - k, 0)
-    return (c[i] - c[lo]) / (i - lo)
+    back = (k - 1) // 2
+    i = np.arange(back, x.size - k // 2)
+    out[i] = (c[i + k // 2 + 1] - c[i - back]) / k
+    return out
 
 
 def history_windows(run: RunData, width: int = 10_000, count: int = 10):

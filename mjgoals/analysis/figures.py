@@ -3,13 +3,13 @@
 Each figure is a PNG in ``DIR/figures/`` with the numbers it plots next to it (CSV or JSON, same
 stem), plus ``plateau.json`` (per-goal plateau, T_learnt) and ``index.html`` showing them all.
 The quantities are computed in :mod:`mjgoals.analysis.data` (reference-model.md section 5).
-Runs with ``body.sensor_layout = "uneven"`` get Figs 11A/11B/12 instead of 3A/3B/10 (same
-computation, sensors drawn at their true positions along the body).
+Runs with a non-uniform ``body.sensor_layout`` (``"uneven"``, ``"uneven_text"``) get Figs
+11A/11B/12 instead of 3A/3B/10 (same computation, sensors drawn at their true positions along
+the body). A run that has not finished gets a note in ``index.html``.
 """
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 import html
 import time
@@ -26,7 +26,7 @@ from matplotlib.patches import Rectangle  # noqa: E402
 
 from mjgoals.analysis import data as D  # noqa: E402
 from mjgoals.errors import UserError  # noqa: E402
-from mjgoals.run.rundir import RunDir, write_json  # noqa: E402
+from mjgoals.run.rundir import RunDir, atomic_write, write_json, write_table  # noqa: E402
 
 RANDOM_TIMESTEPS = 50_000  # length of the random-behaviour run made when none is given
 STYLE = {"font.size": 9, "axes.titlesize": 9, "axes.labelsize": 9, "savefig.dpi": 110}
@@ -36,40 +36,16 @@ RANDOM_COLOR = "tab:orange"
 
 @dataclasses.dataclass
 class Drawn:
-    key: str  # e.g. "3a"
     png: Path
     data: Path
     caption: str
 
 
 # ----------------------------------------------------------------------------- helpers
-def _write_csv(path: Path, header: list[str], rows) -> None:
-    with path.open("w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(header)
-        for r in rows:
-            w.writerow([_num(v) for v in r])
-
-
-def _num(v):
-    if isinstance(v, float | np.floating):
-        if np.isnan(v):
-            return "nan"
-        if np.isinf(v):
-            return "inf" if v > 0 else "-inf"
-        return f"{float(v):.6g}"
-    if isinstance(v, np.integer):
-        return int(v)
-    return v
-
-
-def _save(fig: Figure, path: Path) -> None:
-    fig.savefig(path, dpi=STYLE["savefig.dpi"])
-
-
-def _grid_pos(k: int, side: int) -> tuple[int, int]:
-    """(row from top, col) of goal unit k on the map drawing: col = k % side, row 0 at bottom."""
-    return side - 1 - k // side, k % side
+def save_figure(fig: Figure, path: Path, **kwargs) -> None:
+    """Write ``fig`` as a PNG atomically (temp file, then rename); ``kwargs`` go to savefig."""
+    atomic_write(path, lambda fh: fig.savefig(fh, format="png", dpi=STYLE["savefig.dpi"],
+                                              **kwargs), mode="wb")
 
 
 def _empty(ax, text: str = "no data") -> None:
@@ -77,23 +53,26 @@ def _empty(ax, text: str = "no data") -> None:
 
 
 def _fig_names(layout: str) -> dict[str, str]:
-    if layout == "uneven":
+    if layout != "uniform":
         return {"3a": "fig11a", "3b": "fig11b", "10": "fig12"}
     return {"3a": "fig3a", "3b": "fig3b", "10": "fig10"}
 
 
 # ----------------------------------------------------------------------------- random reference
 def random_reference(run: D.RunData, out_dir: Path, random_run: Path | None = None,
-                     random_timesteps: int = RANDOM_TIMESTEPS) -> tuple[dict, Path]:
+                     random_timesteps: int | None = None,
+                     log: Callable[[str], None] | None = None) -> tuple[dict, Path]:
     """Sensor profile of purely random motor behaviour, for the run's body.
 
-    ``random_run`` if given (a ``mjgoals run --random`` directory); else ``out_dir/random_run``,
-    made now with the run's config and ``run.random = true`` when it is not there yet.
+    ``random_run`` if given (a ``mjgoals run --random`` directory); else ``out_dir/random_run``
+    (derived data), made now with the run's config and ``run.random = true`` when it is not
+    there yet, remade when ``random_timesteps`` is given and differs from its length, and
+    resumed when it was interrupted. ``random_timesteps`` None: reuse what is there, else
+    make RANDOM_TIMESTEPS.
     """
     if random_run is None:
         random_run = out_dir / "random_run"
-        if not (random_run / "random_touch.npz").is_file():
-            _make_random_run(run, random_run, random_timesteps)
+        _ensure_random_run(run, random_run, random_timesteps, log or (lambda _m: None))
     rd = RunDir(Path(random_run))
     if not rd.has("random_touch.npz"):
         raise UserError(f"{random_run} is not a random-behaviour run (no random_touch.npz); "
@@ -105,23 +84,52 @@ def random_reference(run: D.RunData, out_dir: Path, random_run: Path | None = No
     return D.random_profile(rd.random_touch()), Path(random_run)
 
 
-def _make_random_run(run: D.RunData, out: Path, timesteps: int) -> None:
+def _cached_random_state(out: Path) -> tuple[str, int | None]:
+    """(``finished`` | ``interrupted`` | ``new``, planned timesteps) of a cached random run."""
+    if not (out / "config.toml").is_file():
+        return "new", None
+    try:
+        rd = RunDir(out)
+        planned = int(rd.config().run.timesteps)
+        summary = rd.summary() if rd.has("summary.json") else {}
+    except UserError:
+        return "new", None
+    if summary.get("finished") is True and rd.has("random_touch.npz"):
+        return "finished", int(summary.get("timesteps", planned))
+    if rd.has("checkpoint.pkl"):
+        return "interrupted", planned
+    return "new", None
+
+
+def _ensure_random_run(run: D.RunData, out: Path, timesteps: int | None,
+                       log: Callable[[str], None]) -> None:
     try:
         from mjgoals.run.runner import run as run_model
     except ImportError as exc:
         raise UserError(f"cannot make a random-behaviour run ({exc}); pass --random-run RDIR") \
             from None
+    state, have = _cached_random_state(out)
+    if state != "new" and timesteps is not None and have != timesteps:
+        log(f"figures: remaking {out} ({timesteps} timesteps asked, the cached random run has "
+            f"{have})")
+        state = "new"
+    if state == "finished":
+        return
+    if state == "interrupted":
+        log(f"figures: resuming the interrupted random run {out}")
+        run_model(RunDir(out).config(), out, resume=True, progress=False)
+        return
     cfg = run.cfg
     rcfg = dataclasses.replace(
-        cfg, run=dataclasses.replace(cfg.run, random=True, timesteps=int(timesteps), trials=0,
-                                     stop_when_converged=False))
+        cfg, run=dataclasses.replace(cfg.run, random=True, trials=0, stop_when_converged=False,
+                                     timesteps=int(timesteps or RANDOM_TIMESTEPS)))
     run_model(rcfg, out, force=True, progress=False)
 
 
 # ----------------------------------------------------------------------------- Fig 3A / 11A
-def fig_sensors_per_goal(run: D.RunData, out: Path, name: str) -> Drawn:
-    lo, hi = D.sensors_window(run)
-    means, counts = D.sensors_at_matches(run, lo, hi)
+def fig_sensors_per_goal(run: D.RunData, out: Path, name: str, window: tuple[int, int],
+                         means: np.ndarray, counts: np.ndarray) -> Drawn:
+    lo, hi = window
     pos = D.sensor_positions(run.layout, means.shape[1])
     order = sorted(range(run.n_goals), key=lambda k: (D.three_quarter_index(means[k]), k))
     side = run.grid_side
@@ -148,16 +156,16 @@ def fig_sensors_per_goal(run: D.RunData, out: Path, name: str) -> Drawn:
                  "\n(panels ordered by where 3/4 of the activation is reached; ticks: sensors)")
     png = out / f"{name}_sensors_per_goal.png"
     dat = png.with_suffix(".csv")
-    _save(fig, png)
-    _write_csv(dat, ["goal", "panel", "sensor", "position", "mean_activation", "n_matches"], rows)
-    return Drawn(name, png, dat, "Mean activation of each sensor at the goal's match events, "
+    save_figure(fig, png)
+    write_table(dat, ["goal", "panel", "sensor", "position", "mean_activation", "n_matches"], rows)
+    return Drawn(png, dat, "Mean activation of each sensor at the goal's match events, "
                  "per goal, from T_learnt-150,000 to T_learnt+3,000.")
 
 
 # ----------------------------------------------------------------------------- Fig 3B / 11B
-def fig_mean_sensors(run: D.RunData, out: Path, name: str, rnd: dict) -> Drawn:
-    lo, hi = D.sensors_window(run)
-    means, _ = D.sensors_at_matches(run, lo, hi)
+def fig_mean_sensors(run: D.RunData, out: Path, name: str, rnd: dict,
+                     window: tuple[int, int], means: np.ndarray) -> Drawn:
+    lo, hi = window
     mean, sd, n = D.over_goals(means)
     pos = D.sensor_positions(run.layout, means.shape[1])
     fig = Figure(figsize=(7, 4), layout="constrained")
@@ -183,12 +191,12 @@ def fig_mean_sensors(run: D.RunData, out: Path, name: str, rnd: dict) -> Drawn:
     ax.set_title(f"Mean sensor activation over {n} goals (matches in [{max(lo, 0)}, {hi}])")
     png = out / f"{name}_mean_sensor_activation.png"
     dat = png.with_suffix(".csv")
-    _save(fig, png)
+    save_figure(fig, png)
     rows = [[j, pos[j], mean[j], sd[j], n, rnd["mean_when_touched"][j], rnd["frequency"][j]]
             for j in range(len(pos))]
-    _write_csv(dat, ["sensor", "position", "mean_activation", "sd_over_goals", "n_goals",
+    write_table(dat, ["sensor", "position", "mean_activation", "sd_over_goals", "n_goals",
                      "random_mean_when_touched", "random_touch_frequency"], rows)
-    return Drawn(name, png, dat, "Mean over goals (± sd) of the per-goal sensor activation at "
+    return Drawn(png, dat, "Mean over goals (± sd) of the per-goal sensor activation at "
                  "matches; dashed: the same body moving purely at random.")
 
 
@@ -203,7 +211,7 @@ def fig_receptive_fields(run: D.RunData, out: Path) -> Drawn:
     rows = []
     for k in range(run.n_goals):
         img = w[k].reshape(r, c)
-        gr, gc = _grid_pos(k, side)
+        gr, gc = D.map_cell(k, side)
         ax = axes[gr][gc]
         ax.imshow(np.clip(img, 0, None), cmap="gray_r", vmin=0, vmax=vmax, origin="lower",
                   interpolation="nearest", aspect="auto")
@@ -219,10 +227,10 @@ def fig_receptive_fields(run: D.RunData, out: Path) -> Drawn:
                  f"{int(run.snapshots['trial'][-1])}); white = 0, black = {vmax:.3g}")
     png = out / "fig4a_receptive_fields.png"
     dat = png.with_suffix(".csv")
-    _save(fig, png)
-    _write_csv(dat, ["goal", "map_row", "map_col", "retina_row", "retina_col", "weight"], rows)
-    return Drawn("4a", png, dat, "Final SOM prototype of each goal unit as a retina image "
-                 "(x: sensor, y: intensity), on the 5×5 map (goal 0 bottom-left).")
+    save_figure(fig, png)
+    write_table(dat, ["goal", "map_row", "map_col", "retina_row", "retina_col", "weight"], rows)
+    return Drawn(png, dat, "Final SOM prototype of each goal unit as a retina image "
+                 f"(x: sensor, y: intensity), on the {side}×{side} map (goal 0 bottom-left).")
 
 
 # ----------------------------------------------------------------------------- Fig 4B
@@ -242,7 +250,7 @@ def fig_target_postures(run: D.RunData, out: Path) -> Drawn:
     axes = fig.subplots(side, side, sharex=True, sharey=True, squeeze=False)
     rows = []
     for k in range(run.n_goals):
-        gr, gc = _grid_pos(k, side)
+        gr, gc = D.map_cell(k, side)
         ax = axes[gr][gc]
         ax.set_title(f"goal {k}", pad=2)
         if k in chains:
@@ -262,11 +270,11 @@ def fig_target_postures(run: D.RunData, out: Path) -> Drawn:
     fig.suptitle("Learnt target posture of each goal (blue: left arm, red: right arm)")
     png = out / "fig4b_target_postures.png"
     dat = png.with_suffix(".csv")
-    _save(fig, png)
-    _write_csv(dat, ["goal", "point", "x", "y"] + [f"target_angle_{j}_rad" for j in range(6)],
+    save_figure(fig, png)
+    write_table(dat, ["goal", "point", "x", "y"] + [f"target_angle_{j}_rad" for j in range(6)],
                rows)
-    return Drawn("4b", png, dat, "The final target posture of each goal, drawn as the body, on "
-                 "the same 5×5 map.")
+    return Drawn(png, dat, "The final target posture of each goal, drawn as the body, on "
+                 f"the same {side}×{side} map.")
 
 
 # ----------------------------------------------------------------------------- Fig 5
@@ -314,7 +322,7 @@ def fig_focusing(run: D.RunData, out: Path, t_learnt: int, window: int = 30_000)
     a3.set_title(f"Per-trial weight change, up to T_learnt + 80,000 = {t_learnt + 80_000:,}")
     png = out / "fig5_focusing.png"
     dat = png.with_suffix(".json")
-    _save(fig, png)
+    save_figure(fig, png)
     write_json(dat, {
         "focus_goal": focus, "window": window,
         "matches": {"timestep": ts[early], "goal": goal[early],
@@ -323,7 +331,7 @@ def fig_focusing(run: D.RunData, out: Path, t_learnt: int, window: int = 30_000)
                     "som_change": tr["som_change"][wsel],
                     "readout_change": tr["readout_change"][wsel]},
     })
-    return Drawn("5", png, dat, "Focusing: match raster and competence of every goal early on, "
+    return Drawn(png, dat, "Focusing: match raster and competence of every goal early on, "
                  "and the per-trial change of the readout and SOM weights.")
 
 
@@ -339,10 +347,10 @@ def fig_competence(run: D.RunData, out: Path, t_learnt: int) -> Drawn:
     t_end = int(min(t_hi, run.last_timestep)) if run.last_timestep else t_hi
 
     def t2trial(t):
-        return np.interp(t, end, tr["trial"] + 1) if end.size else t
+        return np.interp(t, end, tr["trial"] + 1)
 
     def trial2t(n):
-        return np.interp(n, tr["trial"] + 1, end) if end.size else n
+        return np.interp(n, tr["trial"] + 1, end)
 
     fig = Figure(figsize=(9, 7), layout="constrained")
     gs = fig.add_gridspec(2, 2)
@@ -365,26 +373,32 @@ def fig_competence(run: D.RunData, out: Path, t_learnt: int) -> Drawn:
         ax.set_xlim(lo, max(hi, lo + 1))
         ax.set_ylim(0, 1.5)
         ax.set_yticks([0, 0.25, 0.5, 0.75, 1.0, 1.325],
-                      ["0", "0.25", "0.5", "0.75", "1", "matches\ngoal 0↑24"])
+                      ["0", "0.25", "0.5", "0.75", "1", f"matches\ngoal 0↑{run.n_goals - 1}"])
+        # reference §5: timesteps on the top axis, trial numbers on the bottom one
+        ax.xaxis.tick_top()
+        ax.xaxis.set_label_position("top")
         ax.set_xlabel("timestep")
         ax.set_ylabel("competence ψ (all goals)")
         ax.set_title(title)
-        sec = ax.secondary_xaxis("top", functions=(t2trial, trial2t))
-        sec.set_xlabel("trial")
-        sec.tick_params(labelsize=7)
+        if end.size >= 2:  # the trial axis needs two trials to map timesteps to trials
+            sec = ax.secondary_xaxis("bottom", functions=(t2trial, trial2t))
+            sec.set_xlabel("trial")
+            sec.tick_params(labelsize=7)
     panels[0][0].axvline(t_learnt, color="tab:blue", lw=0.8, ls=":")
-    panels[0][0].legend(loc="lower right", fontsize=7, frameon=True, ncol=2)
+    if b["mean"].size:
+        panels[0][0].legend(loc="lower right", fontsize=7, frameon=True, ncol=2)
     fig.suptitle(f"Competence of all goals, 1,000-timestep bins; T_learnt = {t_learnt:,} "
                  "(dotted)")
     png = out / "fig6_competence.png"
     dat = png.with_suffix(".csv")
-    _save(fig, png)
-    _write_csv(dat, ["bin_start", "bin_end", "match_rows", "mean_psi", "sd_psi", "min_psi",
+    save_figure(fig, png)
+    write_table(dat, ["bin_start", "bin_end", "match_rows", "mean_psi", "sd_psi", "min_psi",
                      "max_psi"],
                zip(b["bin_start"], b["bin_end"], b["rows"], b["mean"], b["sd"], b["min"],
                    b["max"], strict=True))
-    return Drawn("6", png, dat, "Competence ψ over goals (mean, ± sd, min–max per 1,000 "
-                 "timesteps) with the match raster above; whole run, first and last 50,000.")
+    return Drawn(png, dat, "Competence ψ over goals (mean, ± sd, min–max per 1,000 "
+                 "timesteps) with the match raster above; whole run, first and last 50,000; "
+                 "timesteps on the top axis, trials on the bottom.")
 
 
 # ----------------------------------------------------------------------------- Fig 7
@@ -415,21 +429,19 @@ def fig_goal_formation(run: D.RunData, out: Path, t_learnt: int) -> Drawn:
                     (k // side - s / 2, k % side - s / 2), s, s, color="k"))
         ax.set_title(f"timestep {t:,}", pad=2)
         snaps.append({"match_row": i, "timestep": t, "psi": psi})
-    fig.suptitle("Goal formation: square side = 0.8 ψ of each goal (goal k at column k//5, "
-                 "row k%5)")
+    fig.suptitle(f"Goal formation: square side = 0.8 ψ of each goal (goal k at column "
+                 f"k//{side}, row k%{side})")
     png = out / "fig7_goal_formation.png"
     dat = png.with_suffix(".json")
-    _save(fig, png)
+    save_figure(fig, png)
     write_json(dat, {"layout": "goal k at column k // side, row k % side (row 0 at bottom)",
                      "snapshots": snaps})
-    return Drawn("7", png, dat, "Snapshots of every goal's competence on the map through "
+    return Drawn(png, dat, "Snapshots of every goal's competence on the map through "
                  "development: 5 in the first half of the run, 5 from 60% on.")
 
 
 # ----------------------------------------------------------------------------- Figs 8 / 9
-def fig_duration_vs_age(run: D.RunData, out: Path, t_learnt: int) -> Drawn:
-    succ = D.successful_trials(run, t_learnt + 50_000)
-    a = D.duration_by_age(succ)
+def fig_duration_vs_age(run: D.RunData, out: Path, a: dict[str, np.ndarray]) -> Drawn:
     fig = Figure(figsize=(7, 4), layout="constrained")
     ax = fig.add_subplot()
     if a["age"].size:
@@ -438,7 +450,7 @@ def fig_duration_vs_age(run: D.RunData, out: Path, t_learnt: int) -> Drawn:
                         label="± sd over goals")
         ax.plot(a["age"], a["mean_duration"], color="0.4", lw=0.8, label="mean over goals")
         ax.plot(a["age"], a["smoothed_mean_duration"], color="k", lw=1.8,
-                label="10-point moving average")
+                label="centred 10-point moving average")
         ax.legend(frameon=False, fontsize=8)
     else:
         _empty(ax, "no successful trials")
@@ -448,17 +460,19 @@ def fig_duration_vs_age(run: D.RunData, out: Path, t_learnt: int) -> Drawn:
     ax.set_title("Trial duration vs goal age")
     png = out / "fig8_duration_vs_age.png"
     dat = png.with_suffix(".csv")
-    _save(fig, png)
-    _write_csv(dat, ["age", "n_goals", "mean_duration", "sd_duration", "smoothed_mean_duration"],
+    save_figure(fig, png)
+    write_table(dat, ["age", "n_goals", "mean_duration", "sd_duration",
+                      "smoothed_mean_duration_centred10"],
                zip(a["age"], a["n_goals"], a["mean_duration"], a["sd_duration"],
                    a["smoothed_mean_duration"], strict=True))
-    return Drawn("8", png, dat, "Duration of successful trials against the goal's age (number "
-                 "of earlier successes), mean and sd over goals.")
+    return Drawn(png, dat, "Duration of successful trials against the goal's age (number "
+                 "of earlier successes), mean and sd over goals; bold: centred 10-point moving "
+                 "average (ages a-4..a+5, as R's stats::filter, sides = 2; none within 4/5 ages "
+                 "of the ends).")
 
 
-def fig_duration_vs_competence(run: D.RunData, out: Path, t_learnt: int) -> Drawn:
-    succ = D.successful_trials(run, t_learnt + 50_000)
-    a = D.duration_by_age(succ)
+def fig_duration_vs_competence(run: D.RunData, out: Path, succ: dict[str, np.ndarray],
+                               a: dict[str, np.ndarray]) -> Drawn:
     fig = Figure(figsize=(10, 4), layout="constrained")
     a1, a2 = fig.subplots(1, 2)
     if succ["age"].size:
@@ -478,10 +492,10 @@ def fig_duration_vs_competence(run: D.RunData, out: Path, t_learnt: int) -> Draw
     a2.set_title("mean per goal age")
     png = out / "fig9_duration_vs_competence.png"
     dat = png.with_suffix(".csv")
-    _save(fig, png)
-    _write_csv(dat, ["age", "n_goals", "mean_psi", "mean_duration"],
+    save_figure(fig, png)
+    write_table(dat, ["age", "n_goals", "mean_psi", "mean_duration"],
                zip(a["age"], a["n_goals"], a["mean_psi"], a["mean_duration"], strict=True))
-    return Drawn("9", png, dat, "Trial duration against competence: every successful trial, "
+    return Drawn(png, dat, "Trial duration against competence: every successful trial, "
                  "and the means per goal age (short trials at high competence).")
 
 
@@ -519,37 +533,49 @@ def fig_sensor_history(run: D.RunData, out: Path, name: str, rnd: dict) -> Drawn
                  "bottom)")
     png = out / f"{name}_sensor_history.png"
     dat = png.with_suffix(".csv")
-    _save(fig, png)
-    _write_csv(dat, ["window_first", "window_last", "sensor", "position", "mean_activation",
+    save_figure(fig, png)
+    write_table(dat, ["window_first", "window_last", "sensor", "position", "mean_activation",
                      "sd_over_goals", "n_goals", "n_matches", "random_mean_when_touched"], rows)
-    return Drawn(name, png, dat, "Mean sensor activation at matches in consecutive 10,000-"
+    return Drawn(png, dat, "Mean sensor activation at matches in consecutive 10,000-"
                  "timestep windows against random behaviour (easy postures first).")
 
 
 # ----------------------------------------------------------------------------- all
 def draw_figures(run_dir: Path, random_run: Path | None = None,
-                 random_timesteps: int = RANDOM_TIMESTEPS,
+                 random_timesteps: int | None = None,
                  log: Callable[[str], None] | None = None) -> list[Path]:
-    """Draw every figure of a run into ``run_dir/figures``; return the PNG paths."""
+    """Draw every figure of a run into ``run_dir/figures``; return the PNG paths.
+
+    ``random_timesteps``: length of the random run made in ``figures/random_run`` when
+    ``random_run`` is not given (None: reuse the cached one, else RANDOM_TIMESTEPS).
+    """
     t0 = time.perf_counter()
-    run = D.load_run(Path(run_dir))
+    rd = RunDir(Path(run_dir))
+    if rd.config().run.random or rd.has("random_touch.npz"):
+        raise UserError(f"{rd.path}: a random-behaviour run has no goals to plot; pass it as "
+                        "--random-run")
+    run = D.load_run(rd.path)
     out = run.path / "figures"
     out.mkdir(exist_ok=True)
     plat = D.plateau(run.matches, run.n_goals, run.last_timestep)
-    rnd, rnd_dir = random_reference(run, out, random_run, random_timesteps)
+    rnd, rnd_dir = random_reference(run, out, random_run, random_timesteps, log)
     t_learnt = plat["t_learnt"]
     names = _fig_names(run.layout)
+    window = D.sensors_window(t_learnt)
+    means, counts = D.sensors_at_matches(run, *window)
+    succ = D.successful_trials(run, t_learnt + 50_000)
+    by_age = D.duration_by_age(succ)
     drawn: list[Drawn] = []
     with matplotlib.rc_context(STYLE):
-        drawn.append(fig_sensors_per_goal(run, out, names["3a"]))
-        drawn.append(fig_mean_sensors(run, out, names["3b"], rnd))
+        drawn.append(fig_sensors_per_goal(run, out, names["3a"], window, means, counts))
+        drawn.append(fig_mean_sensors(run, out, names["3b"], rnd, window, means))
         drawn.append(fig_receptive_fields(run, out))
         drawn.append(fig_target_postures(run, out))
         drawn.append(fig_focusing(run, out, t_learnt))
         drawn.append(fig_competence(run, out, t_learnt))
         drawn.append(fig_goal_formation(run, out, t_learnt))
-        drawn.append(fig_duration_vs_age(run, out, t_learnt))
-        drawn.append(fig_duration_vs_competence(run, out, t_learnt))
+        drawn.append(fig_duration_vs_age(run, out, by_age))
+        drawn.append(fig_duration_vs_competence(run, out, succ, by_age))
         drawn.append(fig_sensor_history(run, out, names["10"], rnd))
     write_json(out / "plateau.json", {**plat, "random_run": str(rnd_dir),
                                       "sensor_layout": run.layout,
@@ -569,10 +595,14 @@ def _write_index(run: D.RunData, out: Path, drawn: list[Drawn], plat: dict) -> N
              "<style>body{font-family:sans-serif;max-width:1000px;margin:auto}"
              "img{max-width:100%;border:1px solid #ccc}figure{margin:2em 0}</style>",
              f"<h1>mjgoals figures</h1><p>{head}</p>"]
+    if s.get("finished") is not True:
+        parts.append("<p><b>Note:</b> this run has not finished (summary.json "
+                     f"{'missing' if run.summary is None else 'finished = false'}); the "
+                     f"figures show it up to timestep {run.last_timestep}.</p>")
     for d in drawn:
-        label = d.png.stem.split("_", 1)[0].replace("fig", "Fig. ").upper().replace("FIG. ",
-                                                                                     "Fig. ")
+        label = "Fig. " + d.png.stem.split("_", 1)[0].removeprefix("fig").upper()
         parts.append(f"<figure><img src='{d.png.name}' alt='{d.png.stem}'><figcaption><b>"
                      f"{label}</b> {html.escape(d.caption)} <a href='{d.data.name}'>data</a>"
                      "</figcaption></figure>")
-    (out / "index.html").write_text("\n".join(parts) + "\n")
+    text = "\n".join(parts) + "\n"
+    atomic_write(out / "index.html", lambda fh: fh.write(text))

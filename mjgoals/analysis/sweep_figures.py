@@ -16,8 +16,6 @@ a run that stopped early (converged) keeps its last value up to the longest run.
 
 from __future__ import annotations
 
-import csv
-import json
 from pathlib import Path
 
 import matplotlib
@@ -27,16 +25,19 @@ matplotlib.use("Agg")
 import numpy as np  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
+from mjgoals.analysis.figures import save_figure  # noqa: E402
 from mjgoals.errors import UserError  # noqa: E402
-from mjgoals.run.rundir import COMPETENT, RunDir, write_json  # noqa: E402
-from mjgoals.sweep import read_spec, read_summary  # noqa: E402
+from mjgoals.run.rundir import COMPETENT, RunDir, write_json, write_table  # noqa: E402
+from mjgoals.sweep import _quantiles, paired_by_seed, read_spec, read_summary  # noqa: E402
 
 CURVE_POINTS = 400  # samples of the common timestep axis
 
 
-def _run_curve(run_dir: Path, n_goals: int) -> tuple[np.ndarray, np.ndarray]:
-    """(timesteps, mean psi) of one finished run, starting at (0, 0)."""
+def _run_curve(run_dir: Path) -> tuple[np.ndarray, np.ndarray]:
+    """(timesteps, mean psi) of one finished run, starting at (0, 0); the goal count is the
+    run's own (grid points may change ``goal_generator.grid_side``)."""
     rd = RunDir(run_dir)
+    n_goals = rd.config().n_goals
     if rd.has("trials.csv"):
         tr = rd.trials()
         psi = np.zeros(n_goals)
@@ -52,18 +53,33 @@ def _run_curve(run_dir: Path, n_goals: int) -> tuple[np.ndarray, np.ndarray]:
     return ts, np.concatenate([[0.0], snaps["psi"].mean(axis=1)])
 
 
-def _load(sweep_dir: Path):
+def _spec_entries(sweep_dir: Path) -> tuple[dict, list[dict], list[dict]]:
+    """sweep_spec.json with its points and runs checked; malformed is a one-line UserError."""
     spec = read_spec(sweep_dir)
-    n_goals = int(spec["base_config"]["goal_generator"]["grid_side"]) ** 2
-    points = spec["points"]
+    try:
+        points, runs = spec["points"], spec["runs"]
+        for p in points:
+            str(p["label"]), str(p["title"])
+        for r in runs:
+            str(r["name"]), int(r["seed_index"]), r["seed"]
+            if not 0 <= int(r["point"]) < len(points):
+                raise IndexError(f"run {r['name']} has point {r['point']}")
+    except (KeyError, TypeError, ValueError, IndexError) as exc:
+        what = f"no {exc}" if isinstance(exc, KeyError) else str(exc)
+        raise UserError(f"{sweep_dir / 'sweep_spec.json'} is malformed ({what})") from None
+    return spec, points, runs
+
+
+def _load(sweep_dir: Path):
+    spec, points, runs = _spec_entries(sweep_dir)
     per_point: list[list[dict]] = [[] for _ in points]
-    for r in spec["runs"]:
+    for r in runs:
         d = sweep_dir / "runs" / r["name"]
         summary = read_summary(d)
         if summary is None or summary.get("finished") is not True:
             continue
-        ts, mean = _run_curve(d, n_goals)
-        per_point[r["point"]].append({
+        ts, mean = _run_curve(d)
+        per_point[int(r["point"])].append({
             "name": r["name"], "seed_index": r["seed_index"], "seed": r["seed"],
             "converged": bool(summary.get("converged")),
             "converged_timestep": summary.get("converged_timestep")
@@ -81,7 +97,7 @@ def _colours(n: int):
 
 
 def _save(fig: Figure, path: Path) -> None:
-    fig.savefig(path, dpi=110, bbox_inches="tight")
+    save_figure(fig, path, bbox_inches="tight")
 
 
 def _curves(out: Path, points, per_point) -> list[Path]:
@@ -113,19 +129,8 @@ def _curves(out: Path, points, per_point) -> list[Path]:
     png = out / "competence_curves.png"
     _save(fig, png)
     csv_path = out / "competence_curves.csv"
-    with csv_path.open("w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(header)
-        for row in np.column_stack(columns):
-            w.writerow([f"{v:.6g}" for v in row])
+    write_table(csv_path, header, np.column_stack(columns))
     return [png, csv_path]
-
-
-def _quartiles(v: list[float]) -> dict:
-    if not v:
-        return {"n": 0, "median": None, "q25": None, "q75": None}
-    q25, med, q75 = np.percentile(v, [25, 50, 75])
-    return {"n": len(v), "median": float(med), "q25": float(q25), "q75": float(q75)}
 
 
 def _convergence(out: Path, points, per_point) -> list[Path]:
@@ -147,7 +152,7 @@ def _convergence(out: Path, points, per_point) -> list[Path]:
         labels.append(f"{p['title']}\n{len(times)}/{len(runs)} converged")
         data.append({
             "label": p["label"], "title": p["title"], "finished": len(runs),
-            "converged": len(times), "time_to_convergence": _quartiles(times),
+            "converged": len(times), "time_to_convergence": _quantiles(times),
             "runs": [{k: r[k] for k in ("name", "seed_index", "seed", "converged",
                                         "converged_timestep", "timesteps")} for r in runs],
         })
@@ -169,15 +174,10 @@ def _convergence(out: Path, points, per_point) -> list[Path]:
 
 def _paired(out: Path, points, per_point) -> list[Path]:
     """Two grid points: seed index by seed index, time to convergence at A vs at B."""
-    a, b = ({r["seed_index"]: r for r in runs} for runs in per_point)
-    common = sorted(set(a) & set(b))
-    if not common:
+    rows = paired_by_seed(*per_point)
+    if not rows:
         return []
-    t_max = max(float(r["timesteps"] or 0) for r in [*a.values(), *b.values()]) or 1.0
-    rows = []
-    for i in common:
-        ta, tb = a[i]["converged_timestep"], b[i]["converged_timestep"]
-        rows.append((i, a[i]["seed"], ta, tb))
+    t_max = max(float(r["timesteps"] or 0) for runs in per_point for r in runs) or 1.0
     fig = Figure(figsize=(5, 5))
     ax = fig.add_subplot()
     both = [(ta, tb) for _, _, ta, tb in rows if ta is not None and tb is not None]
@@ -200,11 +200,7 @@ def _paired(out: Path, points, per_point) -> list[Path]:
     png = out / "paired_convergence.png"
     _save(fig, png)
     csv_path = out / "paired_convergence.csv"
-    with csv_path.open("w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(["seed_index", "seed", points[0]["label"], points[1]["label"]])
-        for i, seed, ta, tb in rows:
-            w.writerow([i, seed, "" if ta is None else ta, "" if tb is None else tb])
+    write_table(csv_path, ["seed_index", "seed", points[0]["label"], points[1]["label"]], rows)
     return [png, csv_path]
 
 
@@ -219,5 +215,5 @@ def draw_sweep_figures(sweep_dir: Path) -> list[Path]:
     if len(points) == 2:
         paths += _paired(out, points, per_point)
     index = out / "sweep_figures.json"
-    index.write_text(json.dumps({"figures": [p.name for p in paths]}, indent=2))
+    write_json(index, {"figures": [p.name for p in paths]})
     return [*paths, index]

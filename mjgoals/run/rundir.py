@@ -115,6 +115,35 @@ def write_csv(path: Path, columns: tuple[str, ...], rows: np.ndarray) -> None:
     atomic_write(path, w)
 
 
+def write_table(path: Path, header: list[str] | tuple[str, ...], rows) -> None:
+    """Atomic comma-separated table with a header: any values, numbers formatted as in
+    :func:`write_csv` (nan/inf spelled out, integer-valued numbers as ints), None as empty and
+    anything else through ``str``."""
+    def w(fh):
+        fh.write(",".join(str(h) for h in header) + "\n")
+        for row in rows:
+            fh.write(",".join(_cell(v) for v in row) + "\n")
+
+    atomic_write(path, w)
+
+
+def _cell(v: Any) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, bool | np.bool_):
+        return str(int(v))
+    if isinstance(v, int | np.integer):
+        return str(int(v))
+    if isinstance(v, float | np.floating):
+        if np.isinf(v):
+            return "inf" if v > 0 else "-inf"
+        return _fmt(float(v))
+    text = str(v)
+    if any(c in text for c in ',"\n'):
+        return '"' + text.replace('"', '""') + '"'
+    return text
+
+
 def _fmt(v: float) -> str:
     if np.isnan(v):
         return "nan"
@@ -203,9 +232,11 @@ class RunDir:
         try:
             with p.open() as fh:
                 header = fh.readline().strip().split(",")
+                has_rows = any(line.strip() for line in fh)
             if tuple(header) != TRIAL_COLUMNS:
                 raise ValueError("unexpected header")
-            table = np.loadtxt(p, delimiter=",", skiprows=1, ndmin=2)
+            table = (np.loadtxt(p, delimiter=",", skiprows=1, ndmin=2) if has_rows
+                     else np.zeros((0, len(TRIAL_COLUMNS))))
         except (ValueError, OSError) as exc:
             raise UserError(f"{self.path}/trials.csv is corrupt ({exc})") from None
         if table.size == 0:
