@@ -1,14 +1,16 @@
 #!/usr/bin/env python
 """The paper's battery: N seeds with the default config vs N seeds with predictor.tau_xi = 1.
 
-Kinematic mode, local process pool, grid points paired by seed; then the across-seed figures
-and a results table (``OUT/battery_results.md`` + ``.json``) for the README.
+Kinematic mode (unless ``--set body.mode=...``), local process pool, grid points paired by
+seed; then the across-seed figures and a results table (``OUT/battery_results.md`` +
+``.json``) for the README.
 
     python scripts/paper_battery.py                      # 20 + 20 runs, config run length
     python scripts/paper_battery.py --quick              # 2 + 2 short runs, a smoke test
     python scripts/paper_battery.py --seeds 4 --timesteps 100000 --out runs/battery_small
 
-Re-running the same command resumes an interrupted battery (finished runs are kept).
+Re-running the same command resumes an interrupted battery (finished runs are kept); the
+recorded battery wall time is not replaced by a re-run that had no run left to execute.
 """
 
 from __future__ import annotations
@@ -21,18 +23,20 @@ import time
 from pathlib import Path
 
 from mjgoals.analysis.sweep_figures import draw_sweep_figures
-from mjgoals.config import ConfigError, PredictorConfig, load_config
+from mjgoals.config import ConfigError, load_config
 from mjgoals.errors import UserError
-from mjgoals.run.rundir import write_json
-from mjgoals.sweep import plan_sweep, run_sweep
+from mjgoals.run.rundir import atomic_write, write_json
+from mjgoals.sweep import format_table, paired_by_seed, plan_sweep, run_sweep
 
 QUICK = {"seeds": 2, "timesteps": 20_000}
+SEEDS = 20
 
 
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--out", default="runs/paper_battery", help="sweep directory")
-    p.add_argument("--seeds", type=int, default=20, help="seeds per condition (default 20)")
+    p.add_argument("--seeds", type=int, default=None,
+                   help=f"seeds per condition (default {SEEDS}; {QUICK['seeds']} with --quick)")
     p.add_argument("--timesteps", type=int, help="run length (default: the config's)")
     p.add_argument("--base-seed", type=int, default=0)
     p.add_argument("--workers", type=int, default=2)
@@ -46,42 +50,20 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
-def _fmt(v: float | None) -> str:
-    return "–" if v is None else f"{v:,.0f}"
-
-
-def results_table(agg: dict, wall: float, args: argparse.Namespace, n_runs: int) -> str:
-    lines = [
-        f"Battery: {n_runs} runs ({args.seeds} seeds x 2 conditions), kinematic mode, "
-        f"{args.backend} backend, {args.workers} workers, {os.cpu_count()} cores; "
-        f"wall time {wall / 60:.1f} min.",
-        "",
-        "| condition | converged | time to convergence, median [q25, q75] (timesteps) "
-        "| final mean ψ | run wall time (s, mean) |",
-        "|---|---|---|---|---|",
-    ]
-    for p in agg["points"]:
-        t = p["time_to_convergence"]
-        tc = "–" if not t["n"] else f"{_fmt(t['median'])} [{_fmt(t['q25'])}, {_fmt(t['q75'])}]"
-        frac = p["converged_fraction"]
-        conv = "–" if frac is None else f"{p['converged']}/{p['finished']} ({frac:.0%})"
-        psi = p["final_mean_competence"]["mean"]
-        w = p["wall_seconds"]["mean"]
-        lines.append(f"| {p['title']} | {conv} | {tc} | "
-                     f"{'–' if psi is None else f'{psi:.3f}'} | "
-                     f"{'–' if w is None else f'{w:.0f}'} |")
-    return "\n".join(lines)
+def results_table(agg: dict, wall: float, run_wall: float, args: argparse.Namespace,
+                  n_runs: int, mode: str) -> str:
+    """The battery's Markdown summary: one header line, then ``sweep.format_table``."""
+    head = (f"Battery: {n_runs} runs ({args.seeds} seeds x 2 conditions), {mode} mode, "
+            f"{args.backend} backend, {args.workers} workers, {os.cpu_count()} cores; "
+            f"wall time {wall / 60:.1f} min; summed run wall time {run_wall / 60:.1f} min.")
+    return f"{head}\n\n```\n{format_table(agg)}\n```"
 
 
 def paired(agg: dict) -> dict:
     """Seed by seed: how often tau_xi = 1 converges earlier / later than the default."""
-    by = {}
-    for r in agg["runs"]:
-        by.setdefault(r["seed_index"], {})[r["point"]] = r
+    runs = [[r for r in agg["runs"] if r["point"] == p] for p in (0, 1)]
     faster = slower = only_default = only_tau1 = 0
-    for pair in by.values():
-        a, b = pair.get(0, {}), pair.get(1, {})
-        ta, tb = a.get("converged_timestep"), b.get("converged_timestep")
+    for _, _, ta, tb in paired_by_seed(*runs):
         if ta is not None and tb is not None:
             faster += tb < ta
             slower += tb > ta
@@ -93,17 +75,27 @@ def paired(agg: dict) -> dict:
             "only_default_converged": only_default, "only_tau1_converged": only_tau1}
 
 
+def battery_wall(out: Path, wall: float, runs_executed: int) -> float:
+    """The battery's wall time: this invocation's, unless it executed no run and an earlier
+    invocation's is recorded in ``battery_results.json`` (a re-run of a finished battery)."""
+    if runs_executed:
+        return wall
+    try:
+        old = json.loads((out / "battery_results.json").read_text()).get("wall_seconds")
+    except (OSError, ValueError, AttributeError):
+        old = None
+    return float(old) if isinstance(old, int | float) and old > 0 else wall
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
-    if args.quick:
-        if "--seeds" not in (argv if argv is not None else sys.argv):
-            args.seeds = QUICK["seeds"]
-        if args.timesteps is None:
-            args.timesteps = QUICK["timesteps"]
+    if args.seeds is None:
+        args.seeds = QUICK["seeds"] if args.quick else SEEDS
+    if args.quick and args.timesteps is None:
+        args.timesteps = QUICK["timesteps"]
     sets = ["body.mode=kinematic", *args.set]
     if args.timesteps is not None:
         sets += [f"run.timesteps={args.timesteps}", "run.trials=0"]
-    default_tau = PredictorConfig().tau_xi
     try:
         base = load_config(sets=sets)
         grid = [("predictor.tau_xi", [f"{base.predictor.tau_xi:g}", "1"])]
@@ -123,13 +115,19 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("paper_battery: interrupted (re-run the same command to resume)", file=sys.stderr)
         return 130
-    table = results_table(agg, wall, args, len(sweep.runs))
-    pairs = paired(agg)
     out = Path(args.out)
-    (out / "battery_results.md").write_text(table + "\n")
+    executed = int(agg.get("invocation", {}).get("runs_executed", 0))
+    battery = battery_wall(out, wall, executed)
+    run_wall = sum(float(p["wall_seconds"]["total"]) for p in agg["points"])
+    table = results_table(agg, battery, run_wall, args, len(sweep.runs), base.body.mode)
+    pairs = paired(agg)
+    atomic_write(out / "battery_results.md", lambda fh: fh.write(table + "\n"))
     write_json(out / "battery_results.json", {
-        "default_tau_xi": default_tau, "seeds": args.seeds, "timesteps": base.run.timesteps,
-        "wall_seconds": wall, "points": agg["points"], "paired": pairs,
+        "default_tau_xi": base.predictor.tau_xi, "seeds": args.seeds,
+        "timesteps": base.run.timesteps, "mode": base.body.mode,
+        "wall_seconds": battery, "run_wall_seconds_total": run_wall,
+        "invocation_wall_seconds": wall, "invocation_runs_executed": executed,
+        "points": agg["points"], "paired": pairs,
     })
     print()
     print(table)
