@@ -224,3 +224,52 @@ def test_failed_run_does_not_stop_others(tmp_path):
     assert "\n" not in status[sweep.runs[0].name]["error"]
     assert status[sweep.runs[1].name]["status"] == "finished"
     assert not agg["complete"] and agg["points"][0]["failed"] == 1
+
+
+def test_workers_zero_refused(tmp_path):
+    with pytest.raises(UserError, match="--workers must be >= 1, got 0"):
+        run_sweep(_plan(tmp_path / "w"), workers=0, progress=False, echo=False)
+    assert not (tmp_path / "w" / "sweep_spec.json").exists()
+
+
+def test_sweep_figures_per_run_goal_count(tmp_path):
+    """A grid over goal_generator.grid_side: each run's curve uses its own goal count."""
+    from mjgoals.analysis.sweep_figures import draw_sweep_figures
+    from mjgoals.cli import main
+
+    sweep = _plan(tmp_path / "g", seeds=1, sets=["body.mode=kinematic", "run.timesteps=1500",
+                                                  "run.trials=0"],
+                  grid=["goal_generator.grid_side=6,4"])
+    # killed before sweep.json: detected as a sweep by sweep_spec.json
+    run_sweep(sweep, workers=2, progress=False, echo=False)
+    (sweep.out / "sweep.json").unlink()
+    assert main(["figures", str(sweep.out)]) == 0
+    curves = (sweep.out / "figures" / "competence_curves.csv").read_text().splitlines()
+    header = curves[0].split(",")
+    for run in sweep.runs:
+        rd_trials = (sweep.run_dir(run) / "trials.csv").read_text().splitlines()[1:]
+        n_goals = int(sweep.points[run.point].values["goal_generator.grid_side"]) ** 2
+        psi = {}
+        for line in rd_trials:
+            f = line.split(",")
+            if int(f[3]) >= 0 and f[6] != "nan":
+                psi[int(f[3])] = float(f[6])
+        final = sum(psi.values()) / n_goals
+        col = header.index(f"{sweep.points[run.point].label}:mean")
+        assert float(curves[-1].split(",")[col]) == pytest.approx(final, abs=1e-5)
+    assert len(draw_sweep_figures(sweep.out)) == 7  # 3 PNG + 3 data + index
+
+
+def test_malformed_spec_is_one_line(tmp_path):
+    from mjgoals.analysis.sweep_figures import draw_sweep_figures
+
+    d = tmp_path / "bad"
+    d.mkdir()
+    (d / "sweep_spec.json").write_text(json.dumps({"points": [{"label": "a", "title": "a"}]}))
+    with pytest.raises(UserError, match="malformed") as exc:
+        draw_sweep_figures(d)
+    assert "\n" not in str(exc.value)
+    (d / "sweep_spec.json").write_text(json.dumps(
+        {"points": [], "runs": [{"name": "x", "seed_index": 0, "seed": 1, "point": 3}]}))
+    with pytest.raises(UserError, match="malformed"):
+        draw_sweep_figures(d)

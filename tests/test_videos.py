@@ -44,8 +44,12 @@ def test_goal_videos_and_mosaic(learnt):
     from mjgoals.run.rundir import RunDir
     from mjgoals.run.runner import load_agent, make_env
 
-    assert main(["video", str(learnt), "--goal", "0", "7", "--timelapse"]) == 0
+    targets = RunDir(learnt).snapshots()["targets"][-1]
+    learnt_goals = [k for k in range(25) if not np.isnan(targets[k]).any()]
+    assert 0 in learnt_goals and 7 in learnt_goals
     vids = learnt / "videos"
+    shutil.rmtree(vids, ignore_errors=True)
+    assert main(["video", str(learnt), "--goal", "0", "7", "--timelapse"]) == 0
     agent, env = load_agent(learnt), make_env(RunDir(learnt).config())
     lengths = []
     for g in (0, 7):
@@ -55,13 +59,49 @@ def test_goal_videos_and_mosaic(learnt):
         assert v.std() > 5  # not a blank frame
         assert np.abs(v[0].astype(int) - v[-1].astype(int)).mean() > 0.1  # the body moved
         lengths.append(expected)
-    mosaic = _read(vids / "all_goals.mp4")
-    assert mosaic.shape == (max(lengths), 600, 800, 3)
-    assert mosaic.std() > 5
+    # a --goal subset of the learnt goals makes no mosaic (it would show the rest as "no skill")
+    if set(learnt_goals) > {0, 7}:
+        assert not (vids / "all_goals.mp4").exists()
     tl = _read(vids / "timelapse.mp4")
     assert tl.shape[0] > 10 and tl.std() > 5
     stats = json.loads((vids / "render.json").read_text())
     assert stats["render_fps"] > 0 and set(stats["goals"]) == {"0", "7"}
+    assert "timelapse_seconds" in stats
+
+    # every learnt goal: the mosaic
+    assert main(["video", str(learnt)]) == 0
+    lengths = [len(agent.recall(g, env).joint_angles) + HOLD_FRAMES for g in learnt_goals]
+    mosaic = _read(vids / "all_goals.mp4")
+    assert mosaic.shape == (max(lengths), 600, 800, 3)
+    assert mosaic.std() > 5
+    stats = json.loads((vids / "render.json").read_text())
+    assert set(stats["goals"]) == {str(g) for g in learnt_goals}
+    assert stats["mosaic_seconds"] < stats["total_seconds"]
+    assert "timelapse_seconds" in stats  # merged, not replaced
+
+    # a later --goal run keeps the full mosaic and the other goals' stats
+    before = (vids / "all_goals.mp4").stat().st_mtime_ns
+    assert main(["video", str(learnt), "--goal", "7"]) == 0
+    assert (vids / "all_goals.mp4").stat().st_mtime_ns == before
+    assert set(json.loads((vids / "render.json").read_text())["goals"]) == set(stats["goals"])
+
+
+def test_no_learnt_goals_and_unlearnt_goal_notes(tmp_path, capsys):
+    ok, why = _gl()
+    if not ok:
+        pytest.skip(f"no off-screen GL backend: {why}")
+    from mjgoals.run.runner import run
+
+    out = tmp_path / "short"
+    run(load_config(sets=["body.mode=kinematic", "run.timesteps=60"]), out, progress=False)
+    capsys.readouterr()
+    assert main(["video", str(out)]) == 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no learnt goals" in err[0]
+    assert main(["video", str(out), "--goal", "3", "--no-mosaic"]) == 0
+    err = capsys.readouterr().err
+    assert "warning: goal 3 has no learnt target" in err
+    assert (out / "videos" / "goal_03.mp4").is_file()
 
 
 def test_video_errors_are_one_line(learnt, tmp_path, capsys):

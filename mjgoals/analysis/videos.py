@@ -4,18 +4,22 @@ For each goal with a learnt target, the end-of-run agent recalls the skill from 
 (no exploration, no learning; ``Agent.recall``) and the trajectory is rendered off-screen with
 MuJoCo (sensor sites lit by their activation) into ``DIR/videos/goal_KK.mp4``, with the goal
 number and whether it matched drawn in the frame. ``all_goals.mp4`` shows every goal side by
-side on the 5x5 map (goal 0 bottom-left, as in Fig 4), and ``timelapse.mp4`` (optional) shows
+side on the goal map (goal 0 bottom-left, as in Fig 4; made only when every learnt goal is
+rendered, not for a ``--goal`` subset), and ``timelapse.mp4`` (optional) shows
 the body at the match events of the whole run, in order, from the logs alone.
 """
 
 from __future__ import annotations
 
+import functools
+import json
 import time
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
+from mjgoals.analysis.data import map_cell
 from mjgoals.errors import UserError
 from mjgoals.run.rundir import RunDir, write_json
 
@@ -27,6 +31,7 @@ TIMELAPSE_FRAMES = 300
 
 
 # ----------------------------------------------------------------------------- text overlay
+@functools.lru_cache(maxsize=16)
 def _font(size: int):
     from PIL import ImageFont
 
@@ -106,7 +111,7 @@ def render_videos(run_dir: Path, goals: list[int] | None = None, mode: str | Non
 
     ``goals``: which goals (default every goal with a learnt target); ``mode``: body mode of the
     recall (default the run's); ``size``: (W, H) of the per-goal videos, even numbers.
-    Timings go to ``videos/render.json``.
+    Timings go to ``videos/render.json`` (per-goal entries merged into what is there).
     """
     log = log or (lambda _m: None)
     rd = RunDir(Path(run_dir))
@@ -125,6 +130,17 @@ def render_videos(run_dir: Path, goals: list[int] | None = None, mode: str | Non
         if bad:
             raise UserError(f"--goal {bad[0]} out of range 0..{n - 1}")
         goals = sorted(set(goals))
+        for g in goals:
+            if g not in learnt:
+                log(f"warning: goal {g} has no learnt target; its video shows the untrained "
+                    "readout")
+    if not learnt:
+        log(f"{rd.path}: no learnt goals (no goal has a target yet)"
+            + ("; nothing to render" if not goals and not timelapse else ""))
+    make_mosaic = bool(mosaic and goals and set(learnt) <= set(goals))
+    if mosaic and goals and not make_mosaic:
+        log(f"all_goals.mp4 not made: {len(set(learnt) & set(goals))} of {len(learnt)} learnt "
+            "goals rendered (run without --goal for the mosaic)")
     w, h = size or SIZE
     if w % 2 or h % 2:
         raise UserError(f"video size must be even, got {w}x{h}")
@@ -152,14 +168,16 @@ def render_videos(run_dir: Path, goals: list[int] | None = None, mode: str | Non
             res = agent.recall(g, env)
             t0 = time.perf_counter()
             raw = render_trajectory(r, physics, res.joint_angles, res.touch)
-            if factor:
-                small = [downsample(f, factor) for f in raw]
-            else:
-                small = render_trajectory(rt, physics, res.joint_angles, res.touch)
+            small = []
+            if make_mosaic:
+                if factor:
+                    small = [downsample(f, factor) for f in raw]
+                else:
+                    small = render_trajectory(rt, physics, res.joint_angles, res.touch)
+                small += [small[-1]] * HOLD_FRAMES
             raw += [raw[-1]] * HOLD_FRAMES
-            small += [small[-1]] * HOLD_FRAMES
             t_render += time.perf_counter() - t0
-            n_frames += len(res.joint_angles) * (1 if factor else 2)
+            n_frames += len(res.joint_angles) * (2 if make_mosaic and not factor else 1)
             status = _status(res.matched)
             head = (f"goal {g}", (255, 255, 255))
             steps = (f"{res.steps} steps", (220, 220, 220))
@@ -167,21 +185,23 @@ def render_videos(run_dir: Path, goals: list[int] | None = None, mode: str | Non
             p = out / f"goal_{g:02d}.mp4"
             write_video(p, frames, fps=FPS)
             paths.append(p)
-            tiles[g] = [label(s, [(f"{g}", (255, 255, 255)), status], size=max(9, th // 11))
-                        for s in small]
+            if make_mosaic:
+                tiles[g] = [label(s, [(f"{g}", (255, 255, 255)), status],
+                                  size=max(9, th // 11)) for s in small]
             stats["goals"][str(g)] = {"matched": bool(res.matched), "steps": int(res.steps),
-                                      "frames": len(frames)}
+                                      "frames": len(frames), "learnt": g in learnt,
+                                      "mode": stats["mode"], "size": [w, h]}
             log(f"goal {g:2d}: {'matched' if res.matched else 'not matched'} in {res.steps} "
                 f"steps, {len(frames)} frames")
         stats["per_goal_seconds"] = time.perf_counter() - t_all
         stats["render_fps"] = n_frames / t_render if t_render else None
-        if mosaic and goals:
+        if make_mosaic:
             t0 = time.perf_counter()
             p = out / "all_goals.mp4"
             frames = mosaic_frames(tiles, n, cfg.goal_generator.grid_side, (th, tw))
             write_video(p, frames, fps=FPS)
             paths.append(p)
-            stats["mosaic_seconds"] = time.perf_counter() - t0 + stats["per_goal_seconds"]
+            stats["mosaic_seconds"] = time.perf_counter() - t0
             stats["mosaic_frames"] = len(frames)
         if timelapse:
             t0 = time.perf_counter()
@@ -192,11 +212,25 @@ def render_videos(run_dir: Path, goals: list[int] | None = None, mode: str | Non
             stats["timelapse_seconds"] = time.perf_counter() - t0
             stats["timelapse_frames"] = len(frames)
     stats["total_seconds"] = time.perf_counter() - t_all
-    write_json(out / "render.json", stats)
+    write_json(out / "render.json", _merge_stats(out / "render.json", stats))
     if stats["render_fps"]:
         log(f"{n_frames} frames rendered at {stats['render_fps']:.0f} frames/s ({backend}); "
             f"total {stats['total_seconds']:.1f} s")
     return paths
+
+
+def _merge_stats(path: Path, stats: dict) -> dict:
+    """This invocation's stats over an earlier render.json: per-goal entries are merged (goals
+    not rendered now keep theirs), other keys are this invocation's, mosaic/timelapse timings
+    are kept when those videos were not remade."""
+    try:
+        old = json.loads(path.read_text())
+    except (OSError, ValueError):
+        old = {}
+    if not isinstance(old, dict):
+        old = {}
+    goals = {**(old.get("goals") or {}), **stats["goals"]}
+    return {**old, **stats, "goals": dict(sorted(goals.items(), key=lambda kv: int(kv[0])))}
 
 
 class _Null:
@@ -224,8 +258,8 @@ def mosaic_frames(tiles: dict[int, list[np.ndarray]], n: int, side: int,
     length = max(len(v) for v in tiles.values())
     out = np.full((length, side * th, side * tw, 3), 30, dtype=np.uint8)
     for k in range(n):
-        r0 = (side - 1 - k // side) * th
-        c0 = (k % side) * tw
+        row, col = map_cell(k, side)
+        r0, c0 = row * th, col * tw
         clip = tiles.get(k)
         if clip is None:
             out[:, r0:r0 + th, c0:c0 + tw] = label(
