@@ -131,13 +131,22 @@ def test_numbers_match_logs(runs):
                                    rtol=1e-5)
 
 
-def test_uneven_layout_figures_and_auto_random_run(tmp_path):
+def test_uneven_layout_figures_and_auto_random_run(tmp_path, capsys):
     from mjgoals.body.model import sensor_arclengths
 
     run = _run(tmp_path / "uneven", "run.timesteps=15000", "body.sensor_layout=uneven")
     assert main(["figures", str(run), "--random-timesteps", "3000"]) == 0
     fig = run / "figures"
     assert RunDir(fig / "random_run").config().body.sensor_layout == "uneven"
+    # another --random-timesteps remakes the cached random run (one line); none reuses it
+    capsys.readouterr()
+    assert main(["figures", str(run), "--random-timesteps", "2000"]) == 0
+    err = capsys.readouterr().err
+    assert [ln for ln in err.splitlines() if "remaking" in ln]
+    assert RunDir(fig / "random_run").summary()["timesteps"] == 2000
+    assert main(["figures", str(run)]) == 0
+    assert "remaking" not in capsys.readouterr().err
+    assert RunDir(fig / "random_run").summary()["timesteps"] == 2000
     for stem in STEMS:
         head = stem.split("_", 1)[0]
         stem = stem.replace(head, UNEVEN.get(head, head), 1)
@@ -164,3 +173,73 @@ def test_incomplete_run_dir_names_missing_file(runs, tmp_path, capsys):
     assert main(["figures", str(learnt), "--random-run", str(learnt)]) == 2
     err = capsys.readouterr().err.strip()
     assert "\n" not in err and "random_touch.npz" in err
+
+
+def test_fig_names_any_uneven_layout():
+    from mjgoals.analysis.figures import _fig_names
+
+    assert _fig_names("uneven_text") == _fig_names("uneven") == {
+        "3a": "fig11a", "3b": "fig11b", "10": "fig12"}
+    assert _fig_names("uniform")["3a"] == "fig3a"
+
+
+def test_centred_moving_average_like_r_filter():
+    from mjgoals.analysis.data import moving_average
+
+    x = np.arange(20, dtype=float) ** 2
+    got = moving_average(x, 10)
+    # R: stats::filter(x, rep(1/10, 10)) (sides = 2): y[i] = mean(x[i-4 .. i+5]), NA at the ends
+    want = np.full(20, np.nan)
+    for i in range(4, 15):
+        want[i] = x[i - 4:i + 6].mean()
+    np.testing.assert_allclose(got, want)
+
+
+def test_three_quarter_index_is_mid_prop_idx():
+    from mjgoals.analysis.data import three_quarter_index
+
+    def mid_prop_idx(m):  # analyze_sensors.R: rep(each sensor, 30), 1-based which(...)[1] / 30
+        r = np.repeat(m, 30)
+        return (np.flatnonzero(np.cumsum(r) >= 0.75 * r.sum())[0] + 1) / 30
+
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        m = rng.random(30) * (rng.random(30) > 0.5)
+        if m.sum() > 0:
+            assert three_quarter_index(m) == pytest.approx(mid_prop_idx(m))
+    # two goals crossing 3/4 in the same sensor are ordered by where within it
+    a, b = np.zeros(30), np.zeros(30)
+    a[[3, 10]] = [1.0, 3.0]
+    b[[3, 10]] = [1.0, 1.0]
+    assert three_quarter_index(b) < three_quarter_index(a)
+
+
+def test_plateau_json_names_last_match_psi(runs):
+    learnt, _ = runs
+    plat = json.loads((learnt / "figures" / "plateau.json").read_text())
+    assert "final_psi" not in plat
+    m = RunDir(learnt).matches()
+    np.testing.assert_allclose(plat["last_match_psi"], m["psi"][-1])
+
+
+@pytest.mark.filterwarnings("error")
+def test_short_run_figures_without_warnings(tmp_path, capsys):
+    short = _run(tmp_path / "short", "run.timesteps=300")
+    rnd = _run(tmp_path / "random", "run.timesteps=500", "run.random=true")
+    assert main(["figures", str(short), "--random-run", str(rnd)]) == 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "10 figures" in err[0], err
+    assert "not finished" not in (short / "figures" / "index.html").read_text()
+    # a header-only trials.csv reads without numpy's "input contained no data" warning
+    empty = _run(tmp_path / "empty", "run.timesteps=60")
+    assert RunDir(empty).trials()["trial"].size == 0
+    assert main(["figures", str(empty), "--random-run", str(rnd)]) == 0
+    # an unfinished run gets a note; a random run is refused in one line
+    summary = json.loads((short / "summary.json").read_text())
+    (short / "summary.json").write_text(json.dumps({**summary, "finished": False}))
+    assert main(["figures", str(short), "--random-run", str(rnd)]) == 0
+    assert "has not finished" in (short / "figures" / "index.html").read_text()
+    capsys.readouterr()
+    assert main(["figures", str(rnd)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "pass it as --random-run" in err
