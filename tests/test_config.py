@@ -75,3 +75,13 @@ def test_bad_files(tmp_path):
         load_config(typo)
     with pytest.raises(ConfigError, match="unknown preset"):
         load_config(preset="nature")
+
+
+def test_config_command_prints_a_valid_config_file(tmp_path, capsys):
+    from mjgoals.cli import main
+
+    assert main(["config", "--preset", "paper", "--set", "predictor.tau_xi=1"]) == 0
+    text = capsys.readouterr().out
+    p = tmp_path / "c.toml"
+    p.write_text(text)
+    assert load_config(p) == load_config(preset="paper", sets=["predictor.tau_xi=1"])

@@ -8,7 +8,7 @@ import sys
 from datetime import datetime
 from pathlib import Path
 
-from mjgoals.config import Config, load_config, parse_set
+from mjgoals.config import PRESETS, Config, load_config, parse_set, to_toml
 
 
 def add_config_options(p: argparse.ArgumentParser, *, per_run: bool = True) -> None:
@@ -17,7 +17,7 @@ def add_config_options(p: argparse.ArgumentParser, *, per_run: bool = True) -> N
     p.add_argument("--config", metavar="FILE.toml", help="TOML file with config sections")
     p.add_argument("--set", metavar="SECTION.KEY=VALUE", action="append", default=[],
                    dest="sets", help="override one config value (repeatable)")
-    p.add_argument("--preset", choices=["paper"],
+    p.add_argument("--preset", choices=sorted(PRESETS),
                    help="'paper': every code-vs-paper switch set to the paper's equations")
     if per_run:
         p.add_argument("--seed", type=int, help="run seed (run.seed)")
@@ -57,6 +57,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--resume", metavar="DIR", help="continue an interrupted run directory")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_run)
+
+    c = sub.add_parser("config", help="print the resolved config as TOML",
+                       description="Print the config a run with these options would use; the "
+                                   "output is a valid --config file.")
+    add_config_options(c)
+    c.set_defaults(func=lambda args: print(to_toml(config_from_args(args)), end="") or 0)
 
     e = sub.add_parser("evaluate", help="recall every learnt goal and tabulate success",
                        description="Recall each goal from the rest posture (no exploration, "
