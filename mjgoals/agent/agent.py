@@ -34,7 +34,7 @@ from mjgoals.agent.motor_controller import (
     update_target,
 )
 from mjgoals.agent.predictor import Predictor, predictor_update
-from mjgoals.body.model import N_SENSORS
+from mjgoals.body.model import N_SENSORS, REST_POSTURE
 from mjgoals.config import Config
 
 # agent_step return codes
@@ -254,11 +254,6 @@ class Agent:
 
     # -- readouts -------------------------------------------------------------------------
     @property
-    def competence(self) -> np.ndarray:
-        """(N,) psi."""
-        return self.predictor.psi
-
-    @property
     def timestep(self) -> int:
         return int(self.ctr[TIMESTEP])
 
@@ -287,14 +282,13 @@ class Agent:
                     probe.goal_generator.o):
             arr[:] = 0.0
         physics, task = env.physics, env.task
-        physics.set_posture(np.zeros(6) if start_posture is None else start_posture)
-        touch, posture = np.zeros(N_SENSORS), physics.data.qpos[:6]
+        physics.set_posture(REST_POSTURE if start_posture is None else start_posture)
+        touch, posture = np.zeros(N_SENSORS), physics.data.qpos[:6]  # posture: a live view
         angles, touches = [], []
         while probe.step(touch, posture) == BODY_STEP:  # reset window, then the skill
             touch = task.fast_step(physics, probe.action)
-            posture = physics.joint_angles()
-            angles.append(np.array(posture))
-            touches.append(np.array(touch))
+            angles.append(posture.copy())
+            touches.append(touch.copy())
         _, matched, steps, _ = probe.last_trial()
         first = probe.ipar[P_RESET_WINDOW] - 1  # the last rest step, then the active steps
         return RecallResult(goal, matched, steps, np.array(angles[first:]),

@@ -39,7 +39,7 @@ from mjgoals.run.rundir import (
 from mjgoals.task import load
 
 CHECKPOINT = "checkpoint.pkl"
-_FORMAT = 1
+_FORMAT = 2  # 2: match chains logged at match time
 
 
 def make_env(cfg: Config, mode: str | None = None):
@@ -78,6 +78,7 @@ class _Logs:
     match_goal: list = dataclasses.field(default_factory=list)
     match_touch: list = dataclasses.field(default_factory=list)
     match_posture: list = dataclasses.field(default_factory=list)
+    match_chain: list = dataclasses.field(default_factory=list)
     match_psi: list = dataclasses.field(default_factory=list)
     snapshots: list = dataclasses.field(default_factory=list)
     # random behaviour statistics
@@ -163,7 +164,7 @@ def run(cfg: Config, out: str | Path, *, resume: bool = False, force: bool = Fal
         state = _State(agent=agent, logs=_Logs())
     env = make_env(cfg)
     physics = env.physics
-    physics.set_posture(np.zeros(6))
+    physics.set_posture(REST_POSTURE)
     if state.physics is not None:
         physics.set_full_state(state.physics)
     if state.touch is None:
@@ -236,7 +237,6 @@ def _loop(cfg: Config, st: _State, env, out: Path, stop: _Stop, bar: Progress) -
         st.som_prev, st.readout_prev = W.copy(), W_out.copy()
     max_t = cfg.run.timesteps if cfg.run.trials == 0 else np.iinfo(np.int64).max
     max_trials = cfg.run.trials if cfg.run.trials > 0 else np.iinfo(np.int64).max
-    n_goals = cfg.n_goals
     hold = cfg.run.converged_hold
     random_mode = cfg.run.random
     rest_between_trials = cfg.body.trial_reset == "rest"
@@ -285,6 +285,7 @@ def _loop(cfg: Config, st: _State, env, out: Path, stop: _Stop, bar: Progress) -
                 logs.match_goal.append(goal)
                 logs.match_touch.append(touch.copy())
                 logs.match_posture.append(posture.copy())
+                logs.match_chain.append(forward_kinematics(posture))
                 logs.match_psi.append(agent.psi_before.copy())
             st.trial += 1
             agent.draw_trial_randoms()
@@ -313,7 +314,7 @@ def _loop(cfg: Config, st: _State, env, out: Path, stop: _Stop, bar: Progress) -
             st.wall_seconds = wall0 + (clock - t0)
             st.touch = touch.copy()
             st.physics = physics.get_full_state()
-            _write_all(cfg, st, out, n_goals)
+            _write_all(cfg, st, out)
             last_ckpt = clock
             if stop.requested and not done:
                 raise KeyboardInterrupt
@@ -337,7 +338,7 @@ def _snapshot(st: _State, timestep: int) -> None:
     ))
 
 
-def _write_all(cfg: Config, st: _State, out: Path, n_goals: int) -> None:
+def _write_all(cfg: Config, st: _State, out: Path) -> None:
     logs = st.logs
     if not st.logs.snapshots or st.logs.snapshots[-1][0] != st.trial:
         _snapshot(st, st.agent.timestep)  # always end with the latest state
@@ -347,15 +348,14 @@ def _write_all(cfg: Config, st: _State, out: Path, n_goals: int) -> None:
     rows = np.array(logs.trials, dtype=np.float64).reshape(-1, len(TRIAL_COLUMNS))
     write_csv(out / "trials.csv", TRIAL_COLUMNS, rows)
     m = len(logs.match_goal)
-    postures = np.array(logs.match_posture).reshape(m, 6)
     write_npz(out / "matches.npz", {
         "timestep": np.array(logs.match_timestep, dtype=np.int64),
         "trial": np.array(logs.match_trial, dtype=np.int64),
         "goal": np.array(logs.match_goal, dtype=np.int64),
         "touch": np.array(logs.match_touch).reshape(m, N_SENSORS),
-        "posture": postures,
-        "chain": np.array([forward_kinematics(p) for p in postures]).reshape(m, 8, 2),
-        "psi": np.array(logs.match_psi).reshape(m, n_goals),
+        "posture": np.array(logs.match_posture).reshape(m, 6),
+        "chain": np.array(logs.match_chain).reshape(m, 8, 2),
+        "psi": np.array(logs.match_psi).reshape(m, cfg.n_goals),
     })
     snaps = list(zip(*logs.snapshots, strict=True))
     write_npz(out / "snapshots.npz", {
