@@ -8,7 +8,7 @@ import numpy as np
 
 from mjgoals.body.model import JOINT_RANGES
 from mjgoals.errors import UserError
-from mjgoals.run.rundir import RunDir, atomic_write, write_json
+from mjgoals.run.rundir import atomic_write, write_json
 from mjgoals.run.runner import load_state, make_env
 
 COLUMNS = ("goal", "has_target", "competence", "repeats", "successes", "success_rate",
@@ -29,8 +29,8 @@ def evaluate(path: Path, repeats: int = 10, start_noise: float = 0.02, mode: str
         raise UserError("--start-noise must be >= 0")
     if max_steps is not None and max_steps < 1:
         raise UserError("--max-steps must be >= 1")
-    rd = RunDir(path)
-    state, cfg = load_state(path)
+    state, cfg = load_state(path)  # validates the run directory and its checkpoint
+    path = Path(path)
     if cfg.run.random:
         raise UserError(f"{path} is a random-behaviour run: it has no learnt goals")
     agent = state.agent
@@ -58,7 +58,7 @@ def evaluate(path: Path, repeats: int = 10, start_noise: float = 0.02, mode: str
 
     # the run's own mode writes evaluation.csv; another mode gets a file of its own
     stem = "evaluation" if mode in (None, cfg.body.mode) else f"evaluation-{mode}"
-    atomic_write(rd.path / f"{stem}.csv", w)
+    atomic_write(path / f"{stem}.csv", w)
     rates = np.array([r[5] for r in rows])
     summary = {
         "mode": mode or cfg.body.mode, "repeats": repeats, "start_noise": start_noise,
@@ -67,7 +67,7 @@ def evaluate(path: Path, repeats: int = 10, start_noise: float = 0.02, mode: str
         "mean_steps": float(np.nanmean([r[6] for r in rows])) if any(r[4] for r in rows)
         else None,
     }
-    write_json(rd.path / f"{stem}.json", {"summary": summary,
+    write_json(path / f"{stem}.json", {"summary": summary,
                                              "rows": [dict(zip(COLUMNS, r, strict=True))
                                                       for r in rows]})
     return {"rows": rows, "summary": summary}
