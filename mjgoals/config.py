@@ -284,9 +284,7 @@ def validate(cfg: Config) -> Config:
     for (section, key), choices in CHOICES.items():
         value = getattr(getattr(cfg, section), key)
         if value not in choices:
-            raise ConfigError(
-                f"{section}.{key} must be one of {', '.join(choices)}, got {value!r}"
-            )
+            raise ConfigError(f"{section}.{key} must be one of {', '.join(choices)}, got {value!r}")
     for (section, key), (lo, hi) in RANGES.items():
         value = getattr(getattr(cfg, section), key)
         if (lo is not None and value < lo) or (hi is not None and value > hi):

@@ -362,8 +362,13 @@ class _Progress:
         self.failed = 0
         self._shown: tuple[int, int] | None = None
         self.bar = tqdm(
-            total=total, initial=done, unit="run", desc="sweep", disable=not enabled,
-            dynamic_ncols=True, smoothing=0.1,
+            total=total,
+            initial=done,
+            unit="run",
+            desc="sweep",
+            disable=not enabled,
+            dynamic_ncols=True,
+            smoothing=0.1,
         )
         self.status(0)
 
@@ -583,8 +588,10 @@ def paired_by_seed(runs_a: list[dict], runs_b: list[dict]) -> list[tuple]:
     for every seed index in both, in order."""
     a = {r["seed_index"]: r for r in runs_a}
     b = {r["seed_index"]: r for r in runs_b}
-    return [(i, a[i].get("seed"), a[i].get("converged_timestep"), b[i].get("converged_timestep"))
-            for i in sorted(set(a) & set(b))]
+    return [
+        (i, a[i].get("seed"), a[i].get("converged_timestep"), b[i].get("converged_timestep"))
+        for i in sorted(set(a) & set(b))
+    ]
 
 
 def _run_record(sweep: Sweep, run: PlannedRun, result: dict | None) -> dict[str, Any]:
@@ -662,24 +669,46 @@ def _fmt_steps(v: float | None) -> str:
 
 
 def format_table(agg: dict[str, Any]) -> str:
-    header = ("grid point", "runs", "done", "failed", "conv", "t_conv median [q25, q75]",
-              "final psi", "wall s")
+    header = (
+        "grid point",
+        "runs",
+        "done",
+        "failed",
+        "conv",
+        "t_conv median [q25, q75]",
+        "final psi",
+        "wall s",
+    )
     rows = []
     for p in agg["points"]:
         t = p["time_to_convergence"]
-        tc = "-" if not t["n"] else (
-            f"{_fmt_steps(t['median'])} [{_fmt_steps(t['q25'])}, {_fmt_steps(t['q75'])}]"
+        tc = (
+            "-"
+            if not t["n"]
+            else (f"{_fmt_steps(t['median'])} [{_fmt_steps(t['q25'])}, {_fmt_steps(t['q75'])}]")
         )
         frac = p["converged_fraction"]
         psi = p["final_mean_competence"]["mean"]
-        rows.append((
-            p["title"], str(p["runs"]), str(p["finished"]), str(p["failed"]),
-            "-" if frac is None else f"{p['converged']}/{p['finished']} ({frac:.0%})",
-            tc, "-" if psi is None else f"{psi:.3f}", f"{p['wall_seconds']['total']:.0f}",
-        ))
+        rows.append(
+            (
+                p["title"],
+                str(p["runs"]),
+                str(p["finished"]),
+                str(p["failed"]),
+                "-" if frac is None else f"{p['converged']}/{p['finished']} ({frac:.0%})",
+                tc,
+                "-" if psi is None else f"{psi:.3f}",
+                f"{p['wall_seconds']['total']:.0f}",
+            )
+        )
     widths = [max(len(r[i]) for r in [header, *rows]) for i in range(len(header))]
-    lines = ["  ".join(c.ljust(w) if i == 0 else c.rjust(w) for i, (c, w) in
-                       enumerate(zip(r, widths, strict=True))) for r in [header, *rows]]
+    lines = [
+        "  ".join(
+            c.ljust(w) if i == 0 else c.rjust(w)
+            for i, (c, w) in enumerate(zip(r, widths, strict=True))
+        )
+        for r in [header, *rows]
+    ]
     lines.insert(1, "  ".join("-" * w for w in widths))
     return "\n".join(lines)
 
@@ -714,17 +743,38 @@ def register(subparsers) -> None:
     )
     p.add_argument("--out", required=True, metavar="DIR", help="sweep directory")
     p.add_argument("--seeds", required=True, type=int, metavar="N", help="seeds per grid point")
-    p.add_argument("--base-seed", type=int, default=0, metavar="S",
-                   help="root of numpy SeedSequence(S).spawn(N) (default 0)")
-    p.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2,...",
-                   help="a config key and its values, e.g. predictor.tau_xi=5,1 (repeatable; "
-                        "the grid is the product)")
-    p.add_argument("--backend", choices=BACKENDS, default="local",
-                   help="local process pool (default) or Ray tasks")
-    p.add_argument("--workers", type=int, metavar="K",
-                   help="parallel runs (default: CPU count); for ray, num_cpus of a local cluster")
-    p.add_argument("--address", metavar="ADDR",
-                   help="ray: address of a running cluster (DIR must be on a shared filesystem)")
+    p.add_argument(
+        "--base-seed",
+        type=int,
+        default=0,
+        metavar="S",
+        help="root of numpy SeedSequence(S).spawn(N) (default 0)",
+    )
+    p.add_argument(
+        "--grid",
+        action="append",
+        default=[],
+        metavar="KEY=V1,V2,...",
+        help="a config key and its values, e.g. predictor.tau_xi=5,1 (repeatable; "
+        "the grid is the product)",
+    )
+    p.add_argument(
+        "--backend",
+        choices=BACKENDS,
+        default="local",
+        help="local process pool (default) or Ray tasks",
+    )
+    p.add_argument(
+        "--workers",
+        type=int,
+        metavar="K",
+        help="parallel runs (default: CPU count); for ray, num_cpus of a local cluster",
+    )
+    p.add_argument(
+        "--address",
+        metavar="ADDR",
+        help="ray: address of a running cluster (DIR must be on a shared filesystem)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_config_options(p.add_argument_group("run options (as for mjgoals run)"), per_run=False)
     p.set_defaults(func=_cmd_sweep)
@@ -735,12 +785,19 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         raise UserError("--address needs --backend ray")
     base = config_from_args(args)
     sweep = plan_sweep(
-        Path(args.out), base, seeds=args.seeds, base_seed=args.base_seed,
-        grid=parse_grid(args.grid), run_options=run_option_words(args),
+        Path(args.out),
+        base,
+        seeds=args.seeds,
+        base_seed=args.base_seed,
+        grid=parse_grid(args.grid),
+        run_options=run_option_words(args),
     )
     agg = run_sweep(
-        sweep, backend=args.backend, workers=args.workers, address=args.address,
-        progress=not args.no_progress, command=["mjgoals", *sys.argv[1:]],
+        sweep,
+        backend=args.backend,
+        workers=args.workers,
+        address=args.address,
+        progress=not args.no_progress,
+        command=["mjgoals", *sys.argv[1:]],
     )
     return 0 if agg["complete"] else 1
-

@@ -60,8 +60,10 @@ def bench_env(n: int = 30000) -> None:
         for k in range(m):
             env.step(traj[k])
         slow = m / (time.perf_counter() - t0)
-        print(f"{mode:9s}  fast path (task.fast_step, touch incl.): {fast:9.0f} steps/s   "
-              f"Environment.step: {slow:7.0f} steps/s")
+        print(
+            f"{mode:9s}  fast path (task.fast_step, touch incl.): {fast:9.0f} steps/s   "
+            f"Environment.step: {slow:7.0f} steps/s"
+        )
 
 
 def _contacts(physics) -> tuple[int, float]:
@@ -148,10 +150,14 @@ def bench_tracking() -> None:
         )
     res = reset_error("hands")
     med = np.median(res, axis=0)
-    print("reset (command theta=0 from random postures, contacts=hands): median worst-joint "
-          "|theta| after k steps: " + " ".join(f"{v:.3f}" for v in med))
-    print(f"  within 0.05 rad after 10 steps: {100 * np.mean(res[:, -1] < 0.05):.0f}%, "
-          f"within 0.2 rad: {100 * np.mean(res[:, -1] < 0.2):.0f}%")
+    print(
+        "reset (command theta=0 from random postures, contacts=hands): median worst-joint "
+        "|theta| after k steps: " + " ".join(f"{v:.3f}" for v in med)
+    )
+    print(
+        f"  within 0.05 rad after 10 steps: {100 * np.mean(res[:, -1] < 0.05):.0f}%, "
+        f"within 0.2 rad: {100 * np.mean(res[:, -1] < 0.2):.0f}%"
+    )
 
 
 def bench_render(n: int = 200, width: int = 320, height: int = 240) -> None:
@@ -185,18 +191,30 @@ def bench_agent(timesteps: int = 200_000) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         for mode in ("kinematic", "physics"):
             sets = [f"body.mode={mode}", "run.stop_when_converged=false", "run.seed=0"]
-            run(load_config(sets=[*sets, "run.timesteps=2000"]), f"{tmp}/warm-{mode}",
-                progress=False)
+            run(
+                load_config(sets=[*sets, "run.timesteps=2000"]),
+                f"{tmp}/warm-{mode}",
+                progress=False,
+            )
             t0 = time.perf_counter()
-            s = run(load_config(sets=[*sets, f"run.timesteps={timesteps}"]), f"{tmp}/{mode}",
-                    progress=False)
+            s = run(
+                load_config(sets=[*sets, f"run.timesteps={timesteps}"]),
+                f"{tmp}/{mode}",
+                progress=False,
+            )
             dt = time.perf_counter() - t0
-            print(f"  {mode:9s}: {timesteps / dt:10,.0f} timesteps/s  ({dt:.1f} s, "
-                  f"{s['trials']} trials, {s['goals_competent']} goals competent)")
+            print(
+                f"  {mode:9s}: {timesteps / dt:10,.0f} timesteps/s  ({dt:.1f} s, "
+                f"{s['trials']} trials, {s['goals_competent']} goals competent)"
+            )
 
 
-SECTIONS = {"env": bench_env, "tracking": bench_tracking, "render": bench_render,
-            "agent": bench_agent}
+SECTIONS = {
+    "env": bench_env,
+    "tracking": bench_tracking,
+    "render": bench_render,
+    "agent": bench_agent,
+}
 
 
 def main(argv=None) -> int:

@@ -35,27 +35,42 @@ SEEDS = 20
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--out", default="runs/paper_battery", help="sweep directory")
-    p.add_argument("--seeds", type=int, default=None,
-                   help=f"seeds per condition (default {SEEDS}; {QUICK['seeds']} with --quick)")
+    p.add_argument(
+        "--seeds",
+        type=int,
+        default=None,
+        help=f"seeds per condition (default {SEEDS}; {QUICK['seeds']} with --quick)",
+    )
     p.add_argument("--timesteps", type=int, help="run length (default: the config's)")
     p.add_argument("--base-seed", type=int, default=0)
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--backend", choices=("local", "ray"), default="local")
-    p.add_argument("--set", action="append", default=[], metavar="K=V",
-                   help="extra config overrides for both conditions")
-    p.add_argument("--quick", action="store_true",
-                   help=f"smoke test: {QUICK['seeds']} seeds x {QUICK['timesteps']} timesteps "
-                        "(unless --seeds / --timesteps are given explicitly)")
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="K=V",
+        help="extra config overrides for both conditions",
+    )
+    p.add_argument(
+        "--quick",
+        action="store_true",
+        help=f"smoke test: {QUICK['seeds']} seeds x {QUICK['timesteps']} timesteps "
+        "(unless --seeds / --timesteps are given explicitly)",
+    )
     p.add_argument("--no-progress", action="store_true")
     return p
 
 
-def results_table(agg: dict, wall: float, run_wall: float, args: argparse.Namespace,
-                  n_runs: int, mode: str) -> str:
+def results_table(
+    agg: dict, wall: float, run_wall: float, args: argparse.Namespace, n_runs: int, mode: str
+) -> str:
     """The battery's Markdown summary: one header line, then ``sweep.format_table``."""
-    head = (f"Battery: {n_runs} runs ({args.seeds} seeds x 2 conditions), {mode} mode, "
-            f"{args.backend} backend, {args.workers} workers, {os.cpu_count()} cores; "
-            f"wall time {wall / 60:.1f} min; summed run wall time {run_wall / 60:.1f} min.")
+    head = (
+        f"Battery: {n_runs} runs ({args.seeds} seeds x 2 conditions), {mode} mode, "
+        f"{args.backend} backend, {args.workers} workers, {os.cpu_count()} cores; "
+        f"wall time {wall / 60:.1f} min; summed run wall time {run_wall / 60:.1f} min."
+    )
     return f"{head}\n\n```\n{format_table(agg)}\n```"
 
 
@@ -71,8 +86,12 @@ def paired(agg: dict) -> dict:
             only_default += 1
         elif tb is not None:
             only_tau1 += 1
-    return {"tau1_faster": faster, "tau1_slower": slower,
-            "only_default_converged": only_default, "only_tau1_converged": only_tau1}
+    return {
+        "tau1_faster": faster,
+        "tau1_slower": slower,
+        "only_default_converged": only_default,
+        "only_tau1_converged": only_tau1,
+    }
 
 
 def battery_wall(out: Path, wall: float, runs_executed: int) -> float:
@@ -101,12 +120,22 @@ def main(argv: list[str] | None = None) -> int:
         grid = [("predictor.tau_xi", [f"{base.predictor.tau_xi:g}", "1"])]
         if base.predictor.tau_xi == 1.0:
             raise UserError("the base config already has predictor.tau_xi = 1")
-        sweep = plan_sweep(Path(args.out), base, seeds=args.seeds, base_seed=args.base_seed,
-                           grid=grid, run_options=[w for s in sets for w in ("--set", s)])
+        sweep = plan_sweep(
+            Path(args.out),
+            base,
+            seeds=args.seeds,
+            base_seed=args.base_seed,
+            grid=grid,
+            run_options=[w for s in sets for w in ("--set", s)],
+        )
         t0 = time.perf_counter()
-        agg = run_sweep(sweep, backend=args.backend, workers=args.workers,
-                        progress=not args.no_progress,
-                        command=["scripts/paper_battery.py", *(argv or sys.argv[1:])])
+        agg = run_sweep(
+            sweep,
+            backend=args.backend,
+            workers=args.workers,
+            progress=not args.no_progress,
+            command=["scripts/paper_battery.py", *(argv or sys.argv[1:])],
+        )
         wall = time.perf_counter() - t0
         figures = draw_sweep_figures(Path(args.out))
     except (UserError, ConfigError) as exc:
@@ -122,13 +151,21 @@ def main(argv: list[str] | None = None) -> int:
     table = results_table(agg, battery, run_wall, args, len(sweep.runs), base.body.mode)
     pairs = paired(agg)
     atomic_write(out / "battery_results.md", lambda fh: fh.write(table + "\n"))
-    write_json(out / "battery_results.json", {
-        "default_tau_xi": base.predictor.tau_xi, "seeds": args.seeds,
-        "timesteps": base.run.timesteps, "mode": base.body.mode,
-        "wall_seconds": battery, "run_wall_seconds_total": run_wall,
-        "invocation_wall_seconds": wall, "invocation_runs_executed": executed,
-        "points": agg["points"], "paired": pairs,
-    })
+    write_json(
+        out / "battery_results.json",
+        {
+            "default_tau_xi": base.predictor.tau_xi,
+            "seeds": args.seeds,
+            "timesteps": base.run.timesteps,
+            "mode": base.body.mode,
+            "wall_seconds": battery,
+            "run_wall_seconds_total": run_wall,
+            "invocation_wall_seconds": wall,
+            "invocation_runs_executed": executed,
+            "points": agg["points"],
+            "paired": pairs,
+        },
+    )
     print()
     print(table)
     print()

@@ -33,29 +33,40 @@ def test_toml_round_trip(tmp_path):
 def test_paper_preset_switches_every_discrepancy():
     paper = load_config(preset="paper")
     base = Config()
-    changed = {(s, k) for s, sec in to_dict(paper).items() for k, v in sec.items()
-               if to_dict(base)[s][k] != v}
+    changed = {
+        (s, k)
+        for s, sec in to_dict(paper).items()
+        for k, v in sec.items()
+        if to_dict(base)[s][k] != v
+    }
     assert changed == {
-        ("motor_controller", "reservoir_size"), ("motor_controller", "readout_rectify"),
-        ("motor_controller", "mix_weight"), ("motor_controller", "command_scale"),
-        ("motor_controller", "target_rate"), ("motor_controller", "noise"),
+        ("motor_controller", "reservoir_size"),
+        ("motor_controller", "readout_rectify"),
+        ("motor_controller", "mix_weight"),
+        ("motor_controller", "command_scale"),
+        ("motor_controller", "target_rate"),
+        ("motor_controller", "noise"),
         ("motor_controller", "readout_learn_start"),
         ("motor_controller", "readout_stop_competence"),
-        ("goal_generator", "learning_rule"), ("goal_generator", "input_change"),
+        ("goal_generator", "learning_rule"),
+        ("goal_generator", "input_change"),
     }
 
 
-@pytest.mark.parametrize("sets, message", [
-    (["predictor.nope=1"], "unknown key predictor.nope"),
-    (["nosection.key=1"], "unknown config section [nosection]"),
-    (["predictor.tau_xi=0.5"], "predictor.tau_xi = 0.5 is out of range"),
-    (["predictor.tau_xi=abc"], "predictor.tau_xi must be a number"),
-    (["run.timesteps=1.5"], "run.timesteps must be an integer"),
-    (["body.mode=dynamic"], "body.mode must be one of"),
-    (["run.stop_when_converged=maybe"], "must be true or false"),
-    (["tau_xi=1"], "expected section.key=value"),
-    (["motor_controller.reservoir_size=40"], "too small for 25 goals"),
-])
+@pytest.mark.parametrize(
+    "sets, message",
+    [
+        (["predictor.nope=1"], "unknown key predictor.nope"),
+        (["nosection.key=1"], "unknown config section [nosection]"),
+        (["predictor.tau_xi=0.5"], "predictor.tau_xi = 0.5 is out of range"),
+        (["predictor.tau_xi=abc"], "predictor.tau_xi must be a number"),
+        (["run.timesteps=1.5"], "run.timesteps must be an integer"),
+        (["body.mode=dynamic"], "body.mode must be one of"),
+        (["run.stop_when_converged=maybe"], "must be true or false"),
+        (["tau_xi=1"], "expected section.key=value"),
+        (["motor_controller.reservoir_size=40"], "too small for 25 goals"),
+    ],
+)
 def test_bad_values_give_one_line_errors(sets, message):
     with pytest.raises(ConfigError) as exc:
         load_config(sets=sets)

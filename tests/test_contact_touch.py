@@ -41,7 +41,7 @@ def test_kernel_gaussian_in_arc_length_and_hands_add_up():
     contact_touch_kernel(sensors, point[None], np.array([0]), 7, 0.36, out)
     assert out.argmax() == 15 and np.isclose(out[15], 1.0)
     spacing = 8 / 29
-    assert np.isclose(out[16], np.exp(-spacing**2 / (2 * 0.36**2)))
+    assert np.isclose(out[16], np.exp(-(spacing**2) / (2 * 0.36**2)))
     assert out[:7].sum() == 0
     both = np.zeros(30)
     contact_touch_kernel(sensors, np.array([point, point]), np.array([0, 1]), 7, 0.36, both)

@@ -14,9 +14,18 @@ from mjgoals.cli import main
 from mjgoals.config import load_config
 from mjgoals.run.rundir import RunDir
 
-STEMS = ["fig3a_sensors_per_goal", "fig3b_mean_sensor_activation", "fig4a_receptive_fields",
-         "fig4b_target_postures", "fig5_focusing", "fig6_competence", "fig7_goal_formation",
-         "fig8_duration_vs_age", "fig9_duration_vs_competence", "fig10_sensor_history"]
+STEMS = [
+    "fig3a_sensors_per_goal",
+    "fig3b_mean_sensor_activation",
+    "fig4a_receptive_fields",
+    "fig4b_target_postures",
+    "fig5_focusing",
+    "fig6_competence",
+    "fig7_goal_formation",
+    "fig8_duration_vs_age",
+    "fig9_duration_vs_competence",
+    "fig10_sensor_history",
+]
 UNEVEN = {"fig3a": "fig11a", "fig3b": "fig11b", "fig10": "fig12"}
 
 
@@ -78,22 +87,32 @@ def test_numbers_match_logs(runs):
     assert json.loads((fig / "plateau.json").read_text())["t_learnt"] == t_learnt
 
     # Fig 3B: per goal mean touch at matches in the window, then mean over goals
-    sel = ((m["timestep"] >= t_learnt - 150_000) & (m["timestep"] <= t_learnt + 3_000)
-           & (m["touch"].sum(axis=1) > 0))
-    per_goal = [m["touch"][sel & (m["goal"] == k)].mean(axis=0)
-                for k in range(25) if (sel & (m["goal"] == k)).any()]
+    sel = (
+        (m["timestep"] >= t_learnt - 150_000)
+        & (m["timestep"] <= t_learnt + 3_000)
+        & (m["touch"].sum(axis=1) > 0)
+    )
+    per_goal = [
+        m["touch"][sel & (m["goal"] == k)].mean(axis=0)
+        for k in range(25)
+        if (sel & (m["goal"] == k)).any()
+    ]
     f3b = _csv(fig / "fig3b_mean_sensor_activation.csv")
     np.testing.assert_allclose(f3b["mean_activation"], np.mean(per_goal, axis=0), rtol=1e-5)
     rt = RunDir(rnd).random_touch()
-    np.testing.assert_allclose(f3b["random_mean_when_touched"],
-                               rt["touch_sum_when_touched"] / rt["touched_steps"], rtol=1e-5)
+    np.testing.assert_allclose(
+        f3b["random_mean_when_touched"],
+        rt["touch_sum_when_touched"] / rt["touched_steps"],
+        rtol=1e-5,
+    )
     np.testing.assert_allclose(f3b["position"], np.arange(30) / 29, atol=1e-6)
 
     # Fig 6: 1000-timestep bins of psi over rows x goals
     f6 = _csv(fig / "fig6_competence.csv")
     keep = m["timestep"] <= t_learnt + 25_000
-    for start, mean, lo, hi in zip(f6["bin_start"], f6["mean_psi"], f6["min_psi"],
-                                   f6["max_psi"], strict=True):
+    for start, mean, lo, hi in zip(
+        f6["bin_start"], f6["mean_psi"], f6["min_psi"], f6["max_psi"], strict=True
+    ):
         rows = m["psi"][keep & (m["timestep"] >= start) & (m["timestep"] < start + 1000)]
         assert rows.mean() == pytest.approx(mean, rel=1e-5, abs=1e-9)
         assert rows.min() == pytest.approx(lo, abs=1e-6)
@@ -109,26 +128,31 @@ def test_numbers_match_logs(runs):
         by_age.setdefault(a, []).append(d)
     f8 = _csv(fig / "fig8_duration_vs_age.csv")
     assert list(f8["age"]) == sorted(by_age)
-    np.testing.assert_allclose(f8["mean_duration"], [np.mean(by_age[a]) for a in sorted(by_age)],
-                               rtol=1e-5)
+    np.testing.assert_allclose(
+        f8["mean_duration"], [np.mean(by_age[a]) for a in sorted(by_age)], rtol=1e-5
+    )
 
     # Fig 4A: the final SOM prototypes
     f4 = _csv(fig / "fig4a_receptive_fields.csv")
     w = snaps["som_weights"][-1].astype(float)
     np.testing.assert_allclose(
-        f4["weight"], w[f4["goal"].astype(int),
-                        (f4["retina_row"] * 20 + f4["retina_col"]).astype(int)],
-        rtol=1e-4, atol=1e-7)
+        f4["weight"],
+        w[f4["goal"].astype(int), (f4["retina_row"] * 20 + f4["retina_col"]).astype(int)],
+        rtol=1e-4,
+        atol=1e-7,
+    )
 
     # Fig 10: first window, timesteps 1..10000
     f10 = _csv(fig / "fig10_sensor_history.csv")
     sel = (m["timestep"] <= 10_000) & (m["touch"].sum(axis=1) > 0)
-    per_goal = [m["touch"][sel & (m["goal"] == k)].mean(axis=0)
-                for k in range(25) if (sel & (m["goal"] == k)).any()]
+    per_goal = [
+        m["touch"][sel & (m["goal"] == k)].mean(axis=0)
+        for k in range(25)
+        if (sel & (m["goal"] == k)).any()
+    ]
     if per_goal:
         w0 = f10["window_first"] == 1
-        np.testing.assert_allclose(f10["mean_activation"][w0], np.mean(per_goal, axis=0),
-                                   rtol=1e-5)
+        np.testing.assert_allclose(f10["mean_activation"][w0], np.mean(per_goal, axis=0), rtol=1e-5)
 
 
 def test_uneven_layout_figures_and_auto_random_run(tmp_path, capsys):
@@ -178,8 +202,11 @@ def test_incomplete_run_dir_names_missing_file(runs, tmp_path, capsys):
 def test_fig_names_any_uneven_layout():
     from mjgoals.analysis.figures import _fig_names
 
-    assert _fig_names("uneven_text") == _fig_names("uneven") == {
-        "3a": "fig11a", "3b": "fig11b", "10": "fig12"}
+    assert (
+        _fig_names("uneven_text")
+        == _fig_names("uneven")
+        == {"3a": "fig11a", "3b": "fig11b", "10": "fig12"}
+    )
     assert _fig_names("uniform")["3a"] == "fig3a"
 
 
@@ -191,7 +218,7 @@ def test_centred_moving_average_like_r_filter():
     # R: stats::filter(x, rep(1/10, 10)) (sides = 2): y[i] = mean(x[i-4 .. i+5]), NA at the ends
     want = np.full(20, np.nan)
     for i in range(4, 15):
-        want[i] = x[i - 4:i + 6].mean()
+        want[i] = x[i - 4 : i + 6].mean()
     np.testing.assert_allclose(got, want)
 
 

@@ -31,16 +31,25 @@ def test_encode_touch_places_blob_at_sensor_column_and_centre_row():
     assert c == 0 and r in (9, 10)  # y = 1 lies between rows 9 and 10
     # the value follows the closed form
     gx, gy = 1e-5 + 0.2, 1e-5 + 0.6
-    expect = np.exp(-(row_y[9] - 1.0) ** 2 / (2 * gy * gy))
+    expect = np.exp(-((row_y[9] - 1.0) ** 2) / (2 * gy * gy))
     assert np.isclose(img[9, 0], expect)
-    assert np.isclose(img[9, 1], expect * np.exp(-(col_x[1] + 5) ** 2 / (2 * gx * gx)))
+    assert np.isclose(img[9, 1], expect * np.exp(-((col_x[1] + 5) ** 2) / (2 * gx * gx)))
 
 
 def test_encode_touch_ignores_sub_threshold_sensors():
     image = np.ones(400)
     touch = np.full(30, 0.1)  # not > threshold
-    encode_touch(touch, np.linspace(-5, 5, 30), np.linspace(-5, 5, 20), np.linspace(-2, 4, 20),
-                 1.0, 0.2, 0.6, 0.1, image)
+    encode_touch(
+        touch,
+        np.linspace(-5, 5, 30),
+        np.linspace(-5, 5, 20),
+        np.linspace(-2, 4, 20),
+        1.0,
+        0.2,
+        0.6,
+        0.1,
+        image,
+    )
     assert not image.any()
 
 

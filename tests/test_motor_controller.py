@@ -95,7 +95,11 @@ def test_target_memory_first_match_then_leaky():
 
 
 def test_controller_shapes_and_paper_scale():
-    mc = MotorController(MotorControllerConfig(reservoir_size=150, command_scale="pi"), 25, 5,
-                         np.random.default_rng(0))
+    mc = MotorController(
+        MotorControllerConfig(reservoir_size=150, command_scale="pi"),
+        25,
+        5,
+        np.random.default_rng(0),
+    )
     assert mc.W.shape == (150, 150) and mc.W_out.shape == (6, 150) and mc.W_in_t.shape == (25, 150)
     assert np.allclose(mc.scale, np.pi)

@@ -40,9 +40,19 @@ def test_run_directory_contents(tmp_path):
     assert rd.config() == _cfg("run.seed=3")
     meta = rd.meta()
     assert meta["seed"] == 3 and "mujoco" in meta["versions"] and "numpy" in meta["versions"]
-    for key in ("seed", "mode", "trials", "timesteps", "wall_seconds", "competence",
-                "goals_discovered", "goals_competent", "converged", "converged_trial",
-                "converged_timestep"):
+    for key in (
+        "seed",
+        "mode",
+        "trials",
+        "timesteps",
+        "wall_seconds",
+        "competence",
+        "goals_discovered",
+        "goals_competent",
+        "converged",
+        "converged_trial",
+        "converged_timestep",
+    ):
         assert key in s
     assert s["timesteps"] == 4000 and len(s["competence"]) == 25 and s["finished"]
     t = rd.trials()
@@ -81,6 +91,7 @@ def test_resume_after_sigterm_equals_uninterrupted(tmp_path, mode):
     run(load_config(sets=sets), tmp_path / "whole", progress=False)
     cfg = load_config(sets=[*sets, "run.checkpoint_seconds=0.5"])
     out = tmp_path / "cut"
+
     # SIGTERM as soon as a first checkpoint exists: the run checkpoints and stops
     def killer():
         while not (out / "checkpoint.pkl").exists():
@@ -102,9 +113,23 @@ def test_resume_after_sigterm_equals_uninterrupted(tmp_path, mode):
 
 def test_resume_from_the_command_line_after_a_kill(tmp_path):
     out = tmp_path / "cli"
-    cmd = [sys.executable, "-m", "mjgoals", "run", "--mode", "kinematic", "--timesteps",
-           "100000", "--seed", "4", "--set", "run.checkpoint_seconds=0.5", "--out", str(out),
-           "--no-progress"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "mjgoals",
+        "run",
+        "--mode",
+        "kinematic",
+        "--timesteps",
+        "100000",
+        "--seed",
+        "4",
+        "--set",
+        "run.checkpoint_seconds=0.5",
+        "--out",
+        str(out),
+        "--no-progress",
+    ]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 120
     while not (out / "checkpoint.pkl").exists() and time.time() < deadline:
@@ -116,8 +141,23 @@ def test_resume_from_the_command_line_after_a_kill(tmp_path):
     assert proc.returncode == 130 and "--resume" in err
     assert main(["run", "--resume", str(out), "--no-progress"]) == 0
     ref = tmp_path / "ref"
-    assert main(["run", "--mode", "kinematic", "--timesteps", "100000", "--seed", "4",
-                 "--out", str(ref), "--no-progress"]) == 0
+    assert (
+        main(
+            [
+                "run",
+                "--mode",
+                "kinematic",
+                "--timesteps",
+                "100000",
+                "--seed",
+                "4",
+                "--out",
+                str(ref),
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     _same_run(ref, out)
 
 
@@ -136,8 +176,9 @@ def test_bad_input_gives_one_line_errors(tmp_path, capsys):
     keep = tmp_path / "keep"
     keep.mkdir()
     (keep / "results.txt").write_text("precious")
-    assert "not empty" in err(["run", "--mode", "kinematic", "--timesteps", "300",
-                               "--out", str(keep)])
+    assert "not empty" in err(
+        ["run", "--mode", "kinematic", "--timesteps", "300", "--out", str(keep)]
+    )
     assert (keep / "results.txt").read_text() == "precious"
     # a corrupt checkpoint
     out = tmp_path / "r"
@@ -151,8 +192,11 @@ def test_bad_input_gives_one_line_errors(tmp_path, capsys):
 def test_learning_shortened_run_competence_rises_and_skills_are_real(tmp_path):
     """A real (shortened) kinematic run: several goals become competent and recallable."""
     out = tmp_path / "learn"
-    s = run(load_config(sets=["body.mode=kinematic", "run.timesteps=80000", "run.seed=1"]),
-            out, progress=False)
+    s = run(
+        load_config(sets=["body.mode=kinematic", "run.timesteps=80000", "run.seed=1"]),
+        out,
+        progress=False,
+    )
     psi = np.array(s["competence"])
     assert s["goals_discovered"] >= 20
     assert (psi >= 0.9).sum() >= 8

@@ -23,8 +23,9 @@ VOLATILE = ("wall_seconds", "timesteps_per_second")  # differ between identical 
 
 
 def _plan(out: Path, seeds: int = 2, base_seed: int = 7, sets=RUN_SETS, grid=GRID):
-    return plan_sweep(out, load_config(sets=sets), seeds=seeds, base_seed=base_seed,
-                      grid=parse_grid(grid))
+    return plan_sweep(
+        out, load_config(sets=sets), seeds=seeds, base_seed=base_seed, grid=parse_grid(grid)
+    )
 
 
 def _results(sweep_dir: Path) -> dict[str, dict]:
@@ -123,21 +124,45 @@ def _wait_for(cond, timeout: float, proc: subprocess.Popen) -> None:
 
 def test_kill_and_rerun_resumes(tmp_path):
     out = tmp_path / "killed"
-    opts = ["--mode", "kinematic", "--timesteps", "60000", "--set", "run.snapshot_every=20",
-            "--set", "run.checkpoint_seconds=0.3"]
-    cmd = [sys.executable, "-m", "mjgoals", "sweep", "--out", str(out), "--seeds", "3",
-           "--base-seed", "3", "--workers", "1", "--no-progress", *opts]
+    opts = [
+        "--mode",
+        "kinematic",
+        "--timesteps",
+        "60000",
+        "--set",
+        "run.snapshot_every=20",
+        "--set",
+        "run.checkpoint_seconds=0.3",
+    ]
+    cmd = [
+        sys.executable,
+        "-m",
+        "mjgoals",
+        "sweep",
+        "--out",
+        str(out),
+        "--seeds",
+        "3",
+        "--base-seed",
+        "3",
+        "--workers",
+        "1",
+        "--no-progress",
+        *opts,
+    ]
     env = dict(os.environ, PYTHONUNBUFFERED="1")
-    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     runs = out / "runs"
 
     def finished():
         return [d for d in runs.glob("*") if (read_summary(d) or {}).get("finished")]
 
     def started():  # a run that is under way and has checkpointed at least once
-        return [d for d in runs.glob("*") if (d / "checkpoint.pkl").is_file()
-                and not (read_summary(d) or {}).get("finished")]
+        return [
+            d
+            for d in runs.glob("*")
+            if (d / "checkpoint.pkl").is_file() and not (read_summary(d) or {}).get("finished")
+        ]
 
     # kill once one run finished and the next is under way
     _wait_for(lambda: finished() and started(), 120, proc)
@@ -166,10 +191,20 @@ def test_kill_and_rerun_resumes(tmp_path):
     from mjgoals.run.runner import run
 
     resumed = interrupted[0]
-    sweep = plan_sweep(out, load_config(sets=["body.mode=kinematic", "run.timesteps=60000",
-                                              "run.trials=0", "run.snapshot_every=20",
-                                              "run.checkpoint_seconds=0.3"]),
-                       seeds=3, base_seed=3)
+    sweep = plan_sweep(
+        out,
+        load_config(
+            sets=[
+                "body.mode=kinematic",
+                "run.timesteps=60000",
+                "run.trials=0",
+                "run.snapshot_every=20",
+                "run.checkpoint_seconds=0.3",
+            ]
+        ),
+        seeds=3,
+        base_seed=3,
+    )
     planned = {r.name: r for r in sweep.runs}[resumed.name]
     ref = run(planned.cfg, tmp_path / "reference", progress=False)
     got = read_summary(resumed)
@@ -237,9 +272,12 @@ def test_sweep_figures_per_run_goal_count(tmp_path):
     from mjgoals.analysis.sweep_figures import draw_sweep_figures
     from mjgoals.cli import main
 
-    sweep = _plan(tmp_path / "g", seeds=1, sets=["body.mode=kinematic", "run.timesteps=1500",
-                                                  "run.trials=0"],
-                  grid=["goal_generator.grid_side=6,4"])
+    sweep = _plan(
+        tmp_path / "g",
+        seeds=1,
+        sets=["body.mode=kinematic", "run.timesteps=1500", "run.trials=0"],
+        grid=["goal_generator.grid_side=6,4"],
+    )
     # killed before sweep.json: detected as a sweep by sweep_spec.json
     run_sweep(sweep, workers=2, progress=False, echo=False)
     (sweep.out / "sweep.json").unlink()
@@ -269,7 +307,8 @@ def test_malformed_spec_is_one_line(tmp_path):
     with pytest.raises(UserError, match="malformed") as exc:
         draw_sweep_figures(d)
     assert "\n" not in str(exc.value)
-    (d / "sweep_spec.json").write_text(json.dumps(
-        {"points": [], "runs": [{"name": "x", "seed_index": 0, "seed": 1, "point": 3}]}))
+    (d / "sweep_spec.json").write_text(
+        json.dumps({"points": [], "runs": [{"name": "x", "seed_index": 0, "seed": 1, "point": 3}]})
+    )
     with pytest.raises(UserError, match="malformed"):
         draw_sweep_figures(d)

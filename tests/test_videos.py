@@ -23,8 +23,11 @@ def learnt(tmp_path_factory):
     from mjgoals.run.runner import run
 
     out = tmp_path_factory.mktemp("vid") / "run"
-    run(load_config(sets=["body.mode=kinematic", "run.timesteps=30000", "run.seed=5"]), out,
-        progress=False)
+    run(
+        load_config(sets=["body.mode=kinematic", "run.timesteps=30000", "run.seed=5"]),
+        out,
+        progress=False,
+    )
     return out
 
 

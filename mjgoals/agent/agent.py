@@ -49,19 +49,78 @@ FORCE_SELECT = -1  # FORCED value: the goal selector chooses
 FORCE_NONE = -2  # no goal at all (random motor behaviour)
 
 # integer parameter (ipar) slots
-(P_INPUT, P_RULE, P_NOISE, P_MIX, P_TRATE, P_RECTIFY, P_DISC_ONLY, P_GOAL_WINDOW,
- P_RESET_WINDOW, P_LEARN_START) = range(10)
+(
+    P_INPUT,
+    P_RULE,
+    P_NOISE,
+    P_MIX,
+    P_TRATE,
+    P_RECTIFY,
+    P_DISC_ONLY,
+    P_GOAL_WINDOW,
+    P_RESET_WINDOW,
+    P_LEARN_START,
+) = range(10)
 # float parameter (fpar) slots
-(F_SOM_LR, F_NB_BASE, F_NB_SCALE, F_MATCH_TH, F_RO_LR, F_RO_STOP, F_BETA, F_MATCH_DECAY,
- F_PRED_LR, F_XI_RATE, F_TEMP, F_H) = range(12)
+(
+    F_SOM_LR,
+    F_NB_BASE,
+    F_NB_SCALE,
+    F_MATCH_TH,
+    F_RO_LR,
+    F_RO_STOP,
+    F_BETA,
+    F_MATCH_DECAY,
+    F_PRED_LR,
+    F_XI_RATE,
+    F_TEMP,
+    F_H,
+) = range(12)
 
 
 @njit(cache=True)
-def agent_step(ctr, pred, ipar, fpar, touch, posture, action, trial_rand, psi_before,
-               W, image_prev, delta, raw_last, x, xhat, y, out, o, scratch, grid,
-               sensor_col_x, col_x, row_y, enc, discovered,
-               Wrr, Win_t, zero_in, pot, a, Wout, z, noise, freqs, targets, has_target,
-               match_mean, scale, psi, xi):
+def agent_step(
+    ctr,
+    pred,
+    ipar,
+    fpar,
+    touch,
+    posture,
+    action,
+    trial_rand,
+    psi_before,
+    W,
+    image_prev,
+    delta,
+    raw_last,
+    x,
+    xhat,
+    y,
+    out,
+    o,
+    scratch,
+    grid,
+    sensor_col_x,
+    col_x,
+    row_y,
+    enc,
+    discovered,
+    Wrr,
+    Win_t,
+    zero_in,
+    pot,
+    a,
+    Wout,
+    z,
+    noise,
+    freqs,
+    targets,
+    has_target,
+    match_mean,
+    scale,
+    psi,
+    xi,
+):
     """One timestep of the trial loop (reference §3). Returns BODY_STEP or TRIAL_END."""
     ctr[TIMESTEP] += 1
     if ctr[PENDING] == 1:  # encode the touch of the last body step (ref §1.4)
@@ -77,8 +136,9 @@ def agent_step(ctr, pred, ipar, fpar, touch, posture, action, trial_rand, psi_be
         if ctr[SELECTED] == 0:
             forced = ctr[FORCED]
             if forced == FORCE_SELECT:
-                sel = select_goal(xi, discovered, ipar[P_DISC_ONLY] == 1, fpar[F_TEMP],
-                                  trial_rand[0])
+                sel = select_goal(
+                    xi, discovered, ipar[P_DISC_ONLY] == 1, fpar[F_TEMP], trial_rand[0]
+                )
             elif forced == FORCE_NONE:
                 sel = -1
             else:
@@ -107,11 +167,25 @@ def agent_step(ctr, pred, ipar, fpar, touch, posture, action, trial_rand, psi_be
                 rate = fpar[F_SOM_LR] * (1.0 - (psi[sel] if sel >= 0 else 0.0))
             else:
                 rate = 1.0 - mean_psi
-            som_learn(W, xhat, out, grid, psi, rate, ipar[P_RULE], win,
-                      fpar[F_NB_SCALE] * (1.0 - mean_psi))
+            som_learn(
+                W,
+                xhat,
+                out,
+                grid,
+                psi,
+                rate,
+                ipar[P_RULE],
+                win,
+                fpar[F_NB_SCALE] * (1.0 - mean_psi),
+            )
         # Motor Controller: readout learning toward the goal's stored posture (eq. 12)
-        if (learning and sel >= 0 and ctr[GWC] > ipar[P_LEARN_START] and has_target[sel]
-                and mean_psi < fpar[F_RO_STOP]):
+        if (
+            learning
+            and sel >= 0
+            and ctr[GWC] > ipar[P_LEARN_START]
+            and has_target[sel]
+            and mean_psi < fpar[F_RO_STOP]
+        ):
             readout_learn(Wout, a, z, targets[sel], fpar[F_RO_LR], ipar[P_RECTIFY] == 1)
         ctr[GWC] += 1
         matched = sel >= 0 and o[sel] > 0.0  # eq. 17
@@ -199,8 +273,9 @@ class Agent:
         gg, mc = cfg.goal_generator, cfg.motor_controller
         self.goal_generator = GoalGenerator(gg, np.random.default_rng(som_ss))
         self.goal_selector = GoalSelector(cfg.goal_selector, n)
-        self.motor_controller = MotorController(mc, n, gg.grid_side,
-                                                np.random.default_rng(motor_ss))
+        self.motor_controller = MotorController(
+            mc, n, gg.grid_side, np.random.default_rng(motor_ss)
+        )
         self.predictor = Predictor(cfg.predictor, n)
         self.trial_rng = np.random.default_rng(trial_ss)
         self.ctr = np.zeros(N_CTR, dtype=np.int64)
@@ -209,17 +284,37 @@ class Agent:
         self.ctr[LEARNING] = 0 if cfg.run.random else 1
         self.ctr[EXPLORATION] = 1
         self.pred = np.zeros(1)
-        self.ipar = np.array([
-            self.goal_generator.input_mode, self.goal_generator.rule,
-            self.motor_controller.noise_kind, 0 if mc.mix_weight == "match_mean" else 1,
-            0 if mc.target_rate == "match_mean" else 1, int(mc.readout_rectify),
-            int(cfg.goal_selector.discovered_only), cfg.run.goal_window, cfg.run.reset_window,
-            mc.readout_learn_start], dtype=np.int64)
-        self.fpar = np.array([
-            gg.learning_rate, gg.neighbourhood_baseline, gg.neighbourhood_scale,
-            gg.match_threshold, mc.readout_learning_rate, mc.readout_stop_competence,
-            mc.noise_period_scale, mc.match_decay, cfg.predictor.learning_rate,
-            self.predictor.xi_rate, cfg.goal_selector.temperature, self.motor_controller.h])
+        self.ipar = np.array(
+            [
+                self.goal_generator.input_mode,
+                self.goal_generator.rule,
+                self.motor_controller.noise_kind,
+                0 if mc.mix_weight == "match_mean" else 1,
+                0 if mc.target_rate == "match_mean" else 1,
+                int(mc.readout_rectify),
+                int(cfg.goal_selector.discovered_only),
+                cfg.run.goal_window,
+                cfg.run.reset_window,
+                mc.readout_learn_start,
+            ],
+            dtype=np.int64,
+        )
+        self.fpar = np.array(
+            [
+                gg.learning_rate,
+                gg.neighbourhood_baseline,
+                gg.neighbourhood_scale,
+                gg.match_threshold,
+                mc.readout_learning_rate,
+                mc.readout_stop_competence,
+                mc.noise_period_scale,
+                mc.match_decay,
+                cfg.predictor.learning_rate,
+                self.predictor.xi_rate,
+                cfg.goal_selector.temperature,
+                self.motor_controller.h,
+            ]
+        )
         self.trial_rand = np.zeros(7)
         self.psi_before = np.zeros(n)
         self.action = np.zeros(6)
@@ -228,9 +323,15 @@ class Agent:
 
     def _bind(self) -> None:
         self._args = (self.ctr, self.pred, self.ipar, self.fpar)
-        self._state = (self.trial_rand, self.psi_before, *self.goal_generator.arrays(),
-                       self.goal_selector.discovered, *self.motor_controller.arrays(),
-                       self.predictor.psi, self.predictor.xi)
+        self._state = (
+            self.trial_rand,
+            self.psi_before,
+            *self.goal_generator.arrays(),
+            self.goal_selector.discovered,
+            *self.motor_controller.arrays(),
+            self.predictor.psi,
+            self.predictor.xi,
+        )
 
     def __getstate__(self) -> dict:
         d = self.__dict__.copy()
@@ -259,12 +360,17 @@ class Agent:
 
     def last_trial(self) -> tuple[int, bool, int, int]:
         """(goal, matched, active steps, start timestep) of the trial that just ended."""
-        return (int(self.ctr[ENDED_GOAL]), bool(self.ctr[MATCHED]), int(self.ctr[ENDED_STEPS]),
-                int(self.ctr[TRIAL_START]))
+        return (
+            int(self.ctr[ENDED_GOAL]),
+            bool(self.ctr[MATCHED]),
+            int(self.ctr[ENDED_STEPS]),
+            int(self.ctr[TRIAL_START]),
+        )
 
     # -- goal recall (paper §5: goals as pointers to skills) -------------------------------
-    def recall(self, goal: int, env, max_steps: int | None = None,
-               start_posture: np.ndarray | None = None) -> RecallResult:
+    def recall(
+        self, goal: int, env, max_steps: int | None = None, start_posture: np.ndarray | None = None
+    ) -> RecallResult:
         """Run the learnt skill for ``goal`` from the rest posture: readout only, no exploration
         noise, no learning; this agent is left unchanged. ``env`` is an environment from
         ``mjgoals.load`` (its physics is reset to the start posture)."""
@@ -276,10 +382,15 @@ class Agent:
         c = probe.ctr
         c[FORCED], c[LEARNING], c[EXPLORATION] = goal, 0, 0
         c[RWC], c[GWC], c[SELECTED], c[PENDING] = 0, 0, 0, 0
-        for arr in (probe.motor_controller.pot, probe.motor_controller.a,
-                    probe.motor_controller.z, probe.goal_generator.image_prev,
-                    probe.goal_generator.delta, probe.goal_generator.raw_last,
-                    probe.goal_generator.o):
+        for arr in (
+            probe.motor_controller.pot,
+            probe.motor_controller.a,
+            probe.motor_controller.z,
+            probe.goal_generator.image_prev,
+            probe.goal_generator.delta,
+            probe.goal_generator.raw_last,
+            probe.goal_generator.o,
+        ):
             arr[:] = 0.0
         physics, task = env.physics, env.task
         physics.set_posture(REST_POSTURE if start_posture is None else start_posture)
@@ -291,5 +402,6 @@ class Agent:
             touches.append(touch.copy())
         _, matched, steps, _ = probe.last_trial()
         first = probe.ipar[P_RESET_WINDOW] - 1  # the last rest step, then the active steps
-        return RecallResult(goal, matched, steps, np.array(angles[first:]),
-                            np.array(touches[first:]))
+        return RecallResult(
+            goal, matched, steps, np.array(angles[first:]), np.array(touches[first:])
+        )

@@ -171,14 +171,32 @@ class GoalGenerator:
         self.col_x = np.linspace(*cfg.retina_x, cfg.retina_cols)
         self.row_y = np.linspace(*cfg.retina_y, cfg.retina_rows)
         self.sensor_col_x = np.linspace(*cfg.retina_x, n_sensors)  # by sensor identity
-        self.encoding = np.array([cfg.retina_sensor_y, cfg.retina_sigma_x, cfg.retina_sigma_y,
-                                  cfg.touch_threshold])
-        self.input_mode = (INPUT_SECOND_DIFFERENCE if cfg.input_change == "second_difference"
-                           else INPUT_FIRST_DIFFERENCE)
+        self.encoding = np.array(
+            [cfg.retina_sensor_y, cfg.retina_sigma_x, cfg.retina_sigma_y, cfg.touch_threshold]
+        )
+        self.input_mode = (
+            INPUT_SECOND_DIFFERENCE
+            if cfg.input_change == "second_difference"
+            else INPUT_FIRST_DIFFERENCE
+        )
         self.rule = RULE_CODE if cfg.learning_rule == "code" else RULE_PAPER
 
     def arrays(self) -> tuple:
         """State arrays in the order the trial-loop kernel takes them."""
-        return (self.weights, self.image_prev, self.delta, self.raw_last, self.x, self.xhat,
-                self.y, self.out, self.o, self.scratch, self.grid, self.sensor_col_x, self.col_x,
-                self.row_y, self.encoding)
+        return (
+            self.weights,
+            self.image_prev,
+            self.delta,
+            self.raw_last,
+            self.x,
+            self.xhat,
+            self.y,
+            self.out,
+            self.o,
+            self.scratch,
+            self.grid,
+            self.sensor_col_x,
+            self.col_x,
+            self.row_y,
+            self.encoding,
+        )

@@ -19,8 +19,9 @@ NOISE_COSINE = 1  # paper eq. 13
 JOINT_SPAN = JOINT_RANGES[:, 1] - JOINT_RANGES[:, 0]  # (6,) rad; lo = 0, so theta = u * span
 
 
-def reservoir_weights(n: int, symmetric_share: float, h: float, epsilon: float,
-                      rng: np.random.Generator) -> np.ndarray:
+def reservoir_weights(
+    n: int, symmetric_share: float, h: float, epsilon: float, rng: np.random.Generator
+) -> np.ndarray:
     """Recurrent weights W_rr (n, n) satisfying paper eq. 10.
 
     M ~ N(0,1), M <- s (M + M^T) + (1 - s)(M - M^T), W = M / rho(M), then W is scaled by the
@@ -55,8 +56,8 @@ def goal_input_weights(n: int, n_goals: int, gain: float, grid_side: int) -> np.
     k = half // n_goals
     g2e = np.zeros((n, n_goals))
     for p in range(n_goals):
-        g2e[p * k:(p + 1) * k, p] = -1.0 / n_goals
-        g2e[half + p * k:half + (p + 1) * k, p] = 1.0 / n_goals
+        g2e[p * k : (p + 1) * k, p] = -1.0 / n_goals
+        g2e[half + p * k : half + (p + 1) * k, p] = 1.0 / n_goals
     return gain * g2e @ gf
 
 
@@ -134,15 +135,17 @@ class MotorController:
     scale (6,) radians per scaled unit.
     """
 
-    def __init__(self, cfg: MotorControllerConfig, n_goals: int, grid_side: int,
-                 rng: np.random.Generator):
+    def __init__(
+        self, cfg: MotorControllerConfig, n_goals: int, grid_side: int, rng: np.random.Generator
+    ):
         self.cfg = cfg
         n = cfg.reservoir_size
         self.h = 1.0 / cfg.tau
         self.W = reservoir_weights(n, cfg.symmetric_share, self.h, cfg.epsilon, rng)
         # (N, n): one row per goal, the goal's input column of W_gr
-        self.W_in_t = np.ascontiguousarray(goal_input_weights(n, n_goals, cfg.goal_gain,
-                                                               grid_side).T)
+        self.W_in_t = np.ascontiguousarray(
+            goal_input_weights(n, n_goals, cfg.goal_gain, grid_side).T
+        )
         self.zero_in = np.zeros(n)
         self.pot = np.zeros(n)
         self.a = np.zeros(n)
@@ -158,9 +161,21 @@ class MotorController:
 
     def arrays(self) -> tuple:
         """State arrays in the order the trial-loop kernel takes them."""
-        return (self.W, self.W_in_t, self.zero_in, self.pot, self.a, self.W_out, self.z,
-                self.noise, self.freqs, self.targets, self.has_target, self.match_mean,
-                self.scale)
+        return (
+            self.W,
+            self.W_in_t,
+            self.zero_in,
+            self.pot,
+            self.a,
+            self.W_out,
+            self.z,
+            self.noise,
+            self.freqs,
+            self.targets,
+            self.has_target,
+            self.match_mean,
+            self.scale,
+        )
 
     def target_postures(self) -> np.ndarray:
         """(N, 6) goal postures in radians (nan where a goal has no target yet)."""

@@ -10,33 +10,67 @@ from mjgoals.errors import UserError
 
 
 def register(sub) -> None:
-    p = sub.add_parser("figures", help="draw the paper's figures from a run directory",
-                       description="Draw the paper's figures (PNG + their numbers as CSV/JSON) "
-                       "into DIR/figures/, with an index.html. A sweep directory (with "
-                       "sweep_spec.json) gets the sweep figures instead.")
+    p = sub.add_parser(
+        "figures",
+        help="draw the paper's figures from a run directory",
+        description="Draw the paper's figures (PNG + their numbers as CSV/JSON) "
+        "into DIR/figures/, with an index.html. A sweep directory (with "
+        "sweep_spec.json) gets the sweep figures instead.",
+    )
     p.add_argument("dir", metavar="DIR", help="run directory (or sweep directory)")
-    p.add_argument("--random-run", metavar="RDIR", type=Path, default=None,
-                   help="random-behaviour run (`mjgoals run --random`) for the reference line "
-                   "of Figs 3B/10; default: make one in DIR/figures/random_run (reused later)")
-    p.add_argument("--random-timesteps", type=int, default=None, metavar="N",
-                   help="length of the random run made when --random-run is not given "
-                   "(default 50000; a cached DIR/figures/random_run of another length is "
-                   "remade)")
+    p.add_argument(
+        "--random-run",
+        metavar="RDIR",
+        type=Path,
+        default=None,
+        help="random-behaviour run (`mjgoals run --random`) for the reference line "
+        "of Figs 3B/10; default: make one in DIR/figures/random_run (reused later)",
+    )
+    p.add_argument(
+        "--random-timesteps",
+        type=int,
+        default=None,
+        metavar="N",
+        help="length of the random run made when --random-run is not given "
+        "(default 50000; a cached DIR/figures/random_run of another length is "
+        "remade)",
+    )
     p.set_defaults(func=_figures)
 
-    v = sub.add_parser("video", help="render videos of the learnt goals",
-                       description="Recall each learnt goal from the rest posture and render it "
-                       "off-screen to DIR/videos/goal_KK.mp4, plus a mosaic all_goals.mp4.")
+    v = sub.add_parser(
+        "video",
+        help="render videos of the learnt goals",
+        description="Recall each learnt goal from the rest posture and render it "
+        "off-screen to DIR/videos/goal_KK.mp4, plus a mosaic all_goals.mp4.",
+    )
     v.add_argument("dir", metavar="DIR", help="run directory")
-    v.add_argument("--goal", type=int, nargs="+", action="extend", default=None, metavar="K",
-                   help="only these goals (default: every goal with a target)")
-    v.add_argument("--mode", choices=("physics", "kinematic"), default=None,
-                   help="body mode for the recall (default: the run's mode)")
-    v.add_argument("--timelapse", action="store_true",
-                   help="also render a time-lapse of development (DIR/videos/timelapse.mp4)")
+    v.add_argument(
+        "--goal",
+        type=int,
+        nargs="+",
+        action="extend",
+        default=None,
+        metavar="K",
+        help="only these goals (default: every goal with a target)",
+    )
+    v.add_argument(
+        "--mode",
+        choices=("physics", "kinematic"),
+        default=None,
+        help="body mode for the recall (default: the run's mode)",
+    )
+    v.add_argument(
+        "--timelapse",
+        action="store_true",
+        help="also render a time-lapse of development (DIR/videos/timelapse.mp4)",
+    )
     v.add_argument("--no-mosaic", action="store_true", help="skip all_goals.mp4")
-    v.add_argument("--size", default=None, metavar="WxH",
-                   help="frame size of the per-goal videos (default 320x240)")
+    v.add_argument(
+        "--size",
+        default=None,
+        metavar="WxH",
+        help="frame size of the per-goal videos (default 320x240)",
+    )
     v.set_defaults(func=_video)
 
 
@@ -55,9 +89,9 @@ def _figures(args: argparse.Namespace) -> int:
 
         if args.random_timesteps is not None and args.random_timesteps <= 0:
             raise UserError("--random-timesteps must be positive")
-        paths = draw_figures(d, random_run=args.random_run,
-                             random_timesteps=args.random_timesteps,
-                             log=_log)
+        paths = draw_figures(
+            d, random_run=args.random_run, random_timesteps=args.random_timesteps, log=_log
+        )
     for p in paths:
         print(p)
     return 0
@@ -78,9 +112,15 @@ def _parse_size(text: str | None) -> tuple[int, int] | None:
 def _video(args: argparse.Namespace) -> int:
     from mjgoals.analysis.videos import render_videos
 
-    paths = render_videos(Path(args.dir), goals=args.goal, mode=args.mode,
-                          timelapse=args.timelapse, mosaic=not args.no_mosaic,
-                          size=_parse_size(args.size), log=_log)
+    paths = render_videos(
+        Path(args.dir),
+        goals=args.goal,
+        mode=args.mode,
+        timelapse=args.timelapse,
+        mosaic=not args.no_mosaic,
+        size=_parse_size(args.size),
+        log=_log,
+    )
     for p in paths:
         print(p)
     return 0

@@ -103,8 +103,12 @@ def plateau(matches: dict[str, np.ndarray], n_goals: int, last_timestep: int) ->
     known = [s for s in starts if s is not None]
     t_learnt = max(known) if known else int(last_timestep)
     last = psi[-1].tolist() if ts.size else [0.0] * n_goals
-    return {"plateau_timestep": starts, "plateau_reached": reached, "t_learnt": int(t_learnt),
-            "last_match_psi": last}
+    return {
+        "plateau_timestep": starts,
+        "plateau_reached": reached,
+        "t_learnt": int(t_learnt),
+        "last_match_psi": last,
+    }
 
 
 # ----------------------------------------------------------------------------- sensors
@@ -228,8 +232,12 @@ def successful_trials(run: RunData, t_hi: int) -> dict[str, np.ndarray]:
         age[j] = seen.get(int(k), 0)
         seen[int(k)] = age[j] + 1
     return {
-        "trial": run.trials["trial"][idx], "end_timestep": end[idx], "goal": g,
-        "duration": run.trials["duration"][idx].astype(np.float64), "psi": psi, "age": age,
+        "trial": run.trials["trial"][idx],
+        "end_timestep": end[idx],
+        "goal": g,
+        "duration": run.trials["duration"][idx].astype(np.float64),
+        "psi": psi,
+        "age": age,
     }
 
 
@@ -245,7 +253,9 @@ def duration_by_age(succ: dict[str, np.ndarray], smooth: int = 10) -> dict[str, 
         mpsi.append(succ["psi"][succ["age"] == a].mean())
     mean = np.asarray(mean, dtype=np.float64)
     return {
-        "age": ages, "n_goals": np.asarray(n), "mean_duration": mean,
+        "age": ages,
+        "n_goals": np.asarray(n),
+        "mean_duration": mean,
         "sd_duration": np.asarray(sd, dtype=np.float64),
         "smoothed_mean_duration": moving_average(mean, smooth),
         "mean_psi": np.asarray(mpsi, dtype=np.float64),

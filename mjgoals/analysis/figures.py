@@ -44,8 +44,11 @@ class Drawn:
 # ----------------------------------------------------------------------------- helpers
 def save_figure(fig: Figure, path: Path, **kwargs) -> None:
     """Write ``fig`` as a PNG atomically (temp file, then rename); ``kwargs`` go to savefig."""
-    atomic_write(path, lambda fh: fig.savefig(fh, format="png", dpi=STYLE["savefig.dpi"],
-                                              **kwargs), mode="wb")
+    atomic_write(
+        path,
+        lambda fh: fig.savefig(fh, format="png", dpi=STYLE["savefig.dpi"], **kwargs),
+        mode="wb",
+    )
 
 
 def _empty(ax, text: str = "no data") -> None:
@@ -59,9 +62,13 @@ def _fig_names(layout: str) -> dict[str, str]:
 
 
 # ----------------------------------------------------------------------------- random reference
-def random_reference(run: D.RunData, out_dir: Path, random_run: Path | None = None,
-                     random_timesteps: int | None = None,
-                     log: Callable[[str], None] | None = None) -> tuple[dict, Path]:
+def random_reference(
+    run: D.RunData,
+    out_dir: Path,
+    random_run: Path | None = None,
+    random_timesteps: int | None = None,
+    log: Callable[[str], None] | None = None,
+) -> tuple[dict, Path]:
     """Sensor profile of purely random motor behaviour, for the run's body.
 
     ``random_run`` if given (a ``mjgoals run --random`` directory); else ``out_dir/random_run``
@@ -75,12 +82,16 @@ def random_reference(run: D.RunData, out_dir: Path, random_run: Path | None = No
         _ensure_random_run(run, random_run, random_timesteps, log or (lambda _m: None))
     rd = RunDir(Path(random_run))
     if not rd.has("random_touch.npz"):
-        raise UserError(f"{random_run} is not a random-behaviour run (no random_touch.npz); "
-                        "make one with `mjgoals run --random`")
+        raise UserError(
+            f"{random_run} is not a random-behaviour run (no random_touch.npz); "
+            "make one with `mjgoals run --random`"
+        )
     rcfg = rd.config()
     if rcfg.body.sensor_layout != run.layout:
-        raise UserError(f"random run {random_run} has sensor_layout "
-                        f"{rcfg.body.sensor_layout!r} but the run has {run.layout!r}")
+        raise UserError(
+            f"random run {random_run} has sensor_layout "
+            f"{rcfg.body.sensor_layout!r} but the run has {run.layout!r}"
+        )
     return D.random_profile(rd.random_touch()), Path(random_run)
 
 
@@ -101,17 +112,21 @@ def _cached_random_state(out: Path) -> tuple[str, int | None]:
     return "new", None
 
 
-def _ensure_random_run(run: D.RunData, out: Path, timesteps: int | None,
-                       log: Callable[[str], None]) -> None:
+def _ensure_random_run(
+    run: D.RunData, out: Path, timesteps: int | None, log: Callable[[str], None]
+) -> None:
     try:
         from mjgoals.run.runner import run as run_model
     except ImportError as exc:
-        raise UserError(f"cannot make a random-behaviour run ({exc}); pass --random-run RDIR") \
-            from None
+        raise UserError(
+            f"cannot make a random-behaviour run ({exc}); pass --random-run RDIR"
+        ) from None
     state, have = _cached_random_state(out)
     if state != "new" and timesteps is not None and have != timesteps:
-        log(f"figures: remaking {out} ({timesteps} timesteps asked, the cached random run has "
-            f"{have})")
+        log(
+            f"figures: remaking {out} ({timesteps} timesteps asked, the cached random run has "
+            f"{have})"
+        )
         state = "new"
     if state == "finished":
         return
@@ -121,14 +136,27 @@ def _ensure_random_run(run: D.RunData, out: Path, timesteps: int | None,
         return
     cfg = run.cfg
     rcfg = dataclasses.replace(
-        cfg, run=dataclasses.replace(cfg.run, random=True, trials=0, stop_when_converged=False,
-                                     timesteps=int(timesteps or RANDOM_TIMESTEPS)))
+        cfg,
+        run=dataclasses.replace(
+            cfg.run,
+            random=True,
+            trials=0,
+            stop_when_converged=False,
+            timesteps=int(timesteps or RANDOM_TIMESTEPS),
+        ),
+    )
     run_model(rcfg, out, force=True, progress=False)
 
 
 # ----------------------------------------------------------------------------- Fig 3A / 11A
-def fig_sensors_per_goal(run: D.RunData, out: Path, name: str, window: tuple[int, int],
-                         means: np.ndarray, counts: np.ndarray) -> Drawn:
+def fig_sensors_per_goal(
+    run: D.RunData,
+    out: Path,
+    name: str,
+    window: tuple[int, int],
+    means: np.ndarray,
+    counts: np.ndarray,
+) -> Drawn:
     lo, hi = window
     pos = D.sensor_positions(run.layout, means.shape[1])
     order = sorted(range(run.n_goals), key=lambda k: (D.three_quarter_index(means[k]), k))
@@ -152,27 +180,35 @@ def fig_sensors_per_goal(run: D.RunData, out: Path, name: str, window: tuple[int
             rows.append([k, i, j, pos[j], means[k, j], counts[k]])
     fig.supxlabel("sensor position along the body (0 = left hand, 1 = right hand)")
     fig.supylabel("mean sensor activation at match events (touch units)")
-    fig.suptitle(f"Sensors touched per goal, matches in timesteps [{max(lo, 0)}, {hi}]"
-                 "\n(panels ordered by where 3/4 of the activation is reached; ticks: sensors)")
+    fig.suptitle(
+        f"Sensors touched per goal, matches in timesteps [{max(lo, 0)}, {hi}]"
+        "\n(panels ordered by where 3/4 of the activation is reached; ticks: sensors)"
+    )
     png = out / f"{name}_sensors_per_goal.png"
     dat = png.with_suffix(".csv")
     save_figure(fig, png)
     write_table(dat, ["goal", "panel", "sensor", "position", "mean_activation", "n_matches"], rows)
-    return Drawn(png, dat, "Mean activation of each sensor at the goal's match events, "
-                 "per goal, from T_learnt-150,000 to T_learnt+3,000.")
+    return Drawn(
+        png,
+        dat,
+        "Mean activation of each sensor at the goal's match events, "
+        "per goal, from T_learnt-150,000 to T_learnt+3,000.",
+    )
 
 
 # ----------------------------------------------------------------------------- Fig 3B / 11B
-def fig_mean_sensors(run: D.RunData, out: Path, name: str, rnd: dict,
-                     window: tuple[int, int], means: np.ndarray) -> Drawn:
+def fig_mean_sensors(
+    run: D.RunData, out: Path, name: str, rnd: dict, window: tuple[int, int], means: np.ndarray
+) -> Drawn:
     lo, hi = window
     mean, sd, n = D.over_goals(means)
     pos = D.sensor_positions(run.layout, means.shape[1])
     fig = Figure(figsize=(7, 4), layout="constrained")
     ax = fig.add_subplot()
     if n:
-        ax.fill_between(pos, np.maximum(mean - sd, 0), mean + sd, color="0.8", lw=0,
-                        label="± sd over goals")
+        ax.fill_between(
+            pos, np.maximum(mean - sd, 0), mean + sd, color="0.8", lw=0, label="± sd over goals"
+        )
         ax.plot(pos, mean, "-o", color=MATCH_COLOR, ms=3, lw=1.2, label="mean over goals")
     else:
         _empty(ax, "no match events")
@@ -181,8 +217,9 @@ def fig_mean_sensors(run: D.RunData, out: Path, name: str, rnd: dict,
     ax.set_xlim(0, 1)
     ax.set_ylim(bottom=0)
     ax2 = ax.twinx()
-    ax2.plot(pos, rnd["mean_when_touched"], "--", color=RANDOM_COLOR, lw=1.5,
-             label="random behaviour")
+    ax2.plot(
+        pos, rnd["mean_when_touched"], "--", color=RANDOM_COLOR, lw=1.5, label="random behaviour"
+    )
     ax2.set_ylabel("random behaviour: mean activation when touched", color=RANDOM_COLOR)
     ax2.set_ylim(bottom=0)
     h1, l1 = ax.get_legend_handles_labels()
@@ -192,12 +229,29 @@ def fig_mean_sensors(run: D.RunData, out: Path, name: str, rnd: dict,
     png = out / f"{name}_mean_sensor_activation.png"
     dat = png.with_suffix(".csv")
     save_figure(fig, png)
-    rows = [[j, pos[j], mean[j], sd[j], n, rnd["mean_when_touched"][j], rnd["frequency"][j]]
-            for j in range(len(pos))]
-    write_table(dat, ["sensor", "position", "mean_activation", "sd_over_goals", "n_goals",
-                     "random_mean_when_touched", "random_touch_frequency"], rows)
-    return Drawn(png, dat, "Mean over goals (± sd) of the per-goal sensor activation at "
-                 "matches; dashed: the same body moving purely at random.")
+    rows = [
+        [j, pos[j], mean[j], sd[j], n, rnd["mean_when_touched"][j], rnd["frequency"][j]]
+        for j in range(len(pos))
+    ]
+    write_table(
+        dat,
+        [
+            "sensor",
+            "position",
+            "mean_activation",
+            "sd_over_goals",
+            "n_goals",
+            "random_mean_when_touched",
+            "random_touch_frequency",
+        ],
+        rows,
+    )
+    return Drawn(
+        png,
+        dat,
+        "Mean over goals (± sd) of the per-goal sensor activation at "
+        "matches; dashed: the same body moving purely at random.",
+    )
 
 
 # ----------------------------------------------------------------------------- Fig 4A
@@ -213,8 +267,15 @@ def fig_receptive_fields(run: D.RunData, out: Path) -> Drawn:
         img = w[k].reshape(r, c)
         gr, gc = D.map_cell(k, side)
         ax = axes[gr][gc]
-        ax.imshow(np.clip(img, 0, None), cmap="gray_r", vmin=0, vmax=vmax, origin="lower",
-                  interpolation="nearest", aspect="auto")
+        ax.imshow(
+            np.clip(img, 0, None),
+            cmap="gray_r",
+            vmin=0,
+            vmax=vmax,
+            origin="lower",
+            interpolation="nearest",
+            aspect="auto",
+        )
         ax.set_xticks([])
         ax.set_yticks([])
         ax.set_title(f"goal {k}", pad=2)
@@ -223,14 +284,20 @@ def fig_receptive_fields(run: D.RunData, out: Path) -> Drawn:
                 rows.append([k, k // side, k % side, i, j, img[i, j]])
     fig.supxlabel("retina column = sensor (left hand → right hand)")
     fig.supylabel("retina row = touch intensity (low → high)")
-    fig.suptitle(f"SOM receptive fields at the end of the run (trial "
-                 f"{int(run.snapshots['trial'][-1])}); white = 0, black = {vmax:.3g}")
+    fig.suptitle(
+        f"SOM receptive fields at the end of the run (trial "
+        f"{int(run.snapshots['trial'][-1])}); white = 0, black = {vmax:.3g}"
+    )
     png = out / "fig4a_receptive_fields.png"
     dat = png.with_suffix(".csv")
     save_figure(fig, png)
     write_table(dat, ["goal", "map_row", "map_col", "retina_row", "retina_col", "weight"], rows)
-    return Drawn(png, dat, "Final SOM prototype of each goal unit as a retina image "
-                 f"(x: sensor, y: intensity), on the {side}×{side} map (goal 0 bottom-left).")
+    return Drawn(
+        png,
+        dat,
+        "Final SOM prototype of each goal unit as a retina image "
+        f"(x: sensor, y: intensity), on the {side}×{side} map (goal 0 bottom-left).",
+    )
 
 
 # ----------------------------------------------------------------------------- Fig 4B
@@ -271,10 +338,14 @@ def fig_target_postures(run: D.RunData, out: Path) -> Drawn:
     png = out / "fig4b_target_postures.png"
     dat = png.with_suffix(".csv")
     save_figure(fig, png)
-    write_table(dat, ["goal", "point", "x", "y"] + [f"target_angle_{j}_rad" for j in range(6)],
-               rows)
-    return Drawn(png, dat, "The final target posture of each goal, drawn as the body, on "
-                 f"the same {side}×{side} map.")
+    write_table(
+        dat, ["goal", "point", "x", "y"] + [f"target_angle_{j}_rad" for j in range(6)], rows
+    )
+    return Drawn(
+        png,
+        dat,
+        f"The final target posture of each goal, drawn as the body, on the same {side}×{side} map.",
+    )
 
 
 # ----------------------------------------------------------------------------- Fig 5
@@ -302,8 +373,7 @@ def fig_focusing(run: D.RunData, out: Path, t_learnt: int, window: int = 30_000)
     if early.any():
         for k in range(run.n_goals):
             a2.plot(ts[early], m["psi"][early, k], color="0.75", lw=0.6)
-        a2.plot(ts[early], m["psi"][early, focus], color="tab:red", lw=1.5,
-                label=f"goal {focus}")
+        a2.plot(ts[early], m["psi"][early, focus], color="tab:red", lw=1.5, label=f"goal {focus}")
         a2.legend(loc="upper left", fontsize=8, frameon=False)
     else:
         _empty(a2, "no match events")
@@ -311,10 +381,20 @@ def fig_focusing(run: D.RunData, out: Path, t_learnt: int, window: int = 30_000)
     a2.set_ylim(-0.02, 1.02)
     a2.set_xlabel("timestep")
     a2.set_ylabel("competence ψ")
-    a3.plot(tr["end_timestep"][wsel], tr["readout_change"][wsel], color="tab:blue", lw=0.7,
-            label="readout ‖ΔW_out‖")
-    a3.plot(tr["end_timestep"][wsel], tr["som_change"][wsel], color="tab:green", lw=0.7,
-            label="SOM ‖ΔW_SOM‖")
+    a3.plot(
+        tr["end_timestep"][wsel],
+        tr["readout_change"][wsel],
+        color="tab:blue",
+        lw=0.7,
+        label="readout ‖ΔW_out‖",
+    )
+    a3.plot(
+        tr["end_timestep"][wsel],
+        tr["som_change"][wsel],
+        color="tab:green",
+        lw=0.7,
+        label="SOM ‖ΔW_SOM‖",
+    )
     a3.set_yscale("symlog", linthresh=1e-3)
     a3.set_xlabel("timestep (trial end)")
     a3.set_ylabel("weight change per trial")
@@ -323,16 +403,30 @@ def fig_focusing(run: D.RunData, out: Path, t_learnt: int, window: int = 30_000)
     png = out / "fig5_focusing.png"
     dat = png.with_suffix(".json")
     save_figure(fig, png)
-    write_json(dat, {
-        "focus_goal": focus, "window": window,
-        "matches": {"timestep": ts[early], "goal": goal[early],
-                    "psi_focus": m["psi"][early, focus] if early.any() else []},
-        "weights": {"trial": tr["trial"][wsel], "end_timestep": tr["end_timestep"][wsel],
-                    "som_change": tr["som_change"][wsel],
-                    "readout_change": tr["readout_change"][wsel]},
-    })
-    return Drawn(png, dat, "Focusing: match raster and competence of every goal early on, "
-                 "and the per-trial change of the readout and SOM weights.")
+    write_json(
+        dat,
+        {
+            "focus_goal": focus,
+            "window": window,
+            "matches": {
+                "timestep": ts[early],
+                "goal": goal[early],
+                "psi_focus": m["psi"][early, focus] if early.any() else [],
+            },
+            "weights": {
+                "trial": tr["trial"][wsel],
+                "end_timestep": tr["end_timestep"][wsel],
+                "som_change": tr["som_change"][wsel],
+                "readout_change": tr["readout_change"][wsel],
+            },
+        },
+    )
+    return Drawn(
+        png,
+        dat,
+        "Focusing: match raster and competence of every goal early on, "
+        "and the per-trial change of the readout and SOM weights.",
+    )
 
 
 # ----------------------------------------------------------------------------- Fig 6
@@ -354,26 +448,40 @@ def fig_competence(run: D.RunData, out: Path, t_learnt: int) -> Drawn:
 
     fig = Figure(figsize=(9, 7), layout="constrained")
     gs = fig.add_gridspec(2, 2)
-    panels = [(fig.add_subplot(gs[0, :]), 0, t_end, "whole run (up to T_learnt + 25,000)"),
-              (fig.add_subplot(gs[1, 0]), 0, min(50_000, t_end), "first 50,000 timesteps"),
-              (fig.add_subplot(gs[1, 1]), max(0, t_end - 50_000), t_end,
-               "last 50,000 timesteps")]
+    panels = [
+        (fig.add_subplot(gs[0, :]), 0, t_end, "whole run (up to T_learnt + 25,000)"),
+        (fig.add_subplot(gs[1, 0]), 0, min(50_000, t_end), "first 50,000 timesteps"),
+        (fig.add_subplot(gs[1, 1]), max(0, t_end - 50_000), t_end, "last 50,000 timesteps"),
+    ]
     mid = (b["bin_start"] + b["bin_end"]) / 2 if b["mean"].size else np.zeros(0)
     for ax, lo, hi, title in panels:
         if b["mean"].size:
             ax.fill_between(mid, b["min"], b["max"], color="0.88", lw=0, label="min–max")
-            ax.fill_between(mid, np.clip(b["mean"] - b["sd"], 0, 1),
-                            np.clip(b["mean"] + b["sd"], 0, 1), color="0.6", lw=0,
-                            label="mean ± sd")
+            ax.fill_between(
+                mid,
+                np.clip(b["mean"] - b["sd"], 0, 1),
+                np.clip(b["mean"] + b["sd"], 0, 1),
+                color="0.6",
+                lw=0,
+                label="mean ± sd",
+            )
             ax.plot(mid, b["mean"], color="k", lw=1.2, label="mean")
-            ax.plot(rts, 1.2 + 0.25 * rg / run.n_goals, "|", color="tab:red", ms=2.5,
-                    label="match events (one row per goal)")
+            ax.plot(
+                rts,
+                1.2 + 0.25 * rg / run.n_goals,
+                "|",
+                color="tab:red",
+                ms=2.5,
+                label="match events (one row per goal)",
+            )
         else:
             _empty(ax, "no match events")
         ax.set_xlim(lo, max(hi, lo + 1))
         ax.set_ylim(0, 1.5)
-        ax.set_yticks([0, 0.25, 0.5, 0.75, 1.0, 1.325],
-                      ["0", "0.25", "0.5", "0.75", "1", f"matches\ngoal 0↑{run.n_goals - 1}"])
+        ax.set_yticks(
+            [0, 0.25, 0.5, 0.75, 1.0, 1.325],
+            ["0", "0.25", "0.5", "0.75", "1", f"matches\ngoal 0↑{run.n_goals - 1}"],
+        )
         # reference §5: timesteps on the top axis, trial numbers on the bottom one
         ax.xaxis.tick_top()
         ax.xaxis.set_label_position("top")
@@ -387,18 +495,31 @@ def fig_competence(run: D.RunData, out: Path, t_learnt: int) -> Drawn:
     panels[0][0].axvline(t_learnt, color="tab:blue", lw=0.8, ls=":")
     if b["mean"].size:
         panels[0][0].legend(loc="lower right", fontsize=7, frameon=True, ncol=2)
-    fig.suptitle(f"Competence of all goals, 1,000-timestep bins; T_learnt = {t_learnt:,} "
-                 "(dotted)")
+    fig.suptitle(f"Competence of all goals, 1,000-timestep bins; T_learnt = {t_learnt:,} (dotted)")
     png = out / "fig6_competence.png"
     dat = png.with_suffix(".csv")
     save_figure(fig, png)
-    write_table(dat, ["bin_start", "bin_end", "match_rows", "mean_psi", "sd_psi", "min_psi",
-                     "max_psi"],
-               zip(b["bin_start"], b["bin_end"], b["rows"], b["mean"], b["sd"], b["min"],
-                   b["max"], strict=True))
-    return Drawn(png, dat, "Competence ψ over goals (mean, ± sd, min–max per 1,000 "
-                 "timesteps) with the match raster above; whole run, first and last 50,000; "
-                 "timesteps on the top axis, trials on the bottom.")
+    write_table(
+        dat,
+        ["bin_start", "bin_end", "match_rows", "mean_psi", "sd_psi", "min_psi", "max_psi"],
+        zip(
+            b["bin_start"],
+            b["bin_end"],
+            b["rows"],
+            b["mean"],
+            b["sd"],
+            b["min"],
+            b["max"],
+            strict=True,
+        ),
+    )
+    return Drawn(
+        png,
+        dat,
+        "Competence ψ over goals (mean, ± sd, min–max per 1,000 "
+        "timesteps) with the match raster above; whole run, first and last 50,000; "
+        "timesteps on the top axis, trials on the bottom.",
+    )
 
 
 # ----------------------------------------------------------------------------- Fig 7
@@ -425,19 +546,29 @@ def fig_goal_formation(run: D.RunData, out: Path, t_learnt: int) -> Drawn:
         for k in range(run.n_goals):
             s = 0.8 * float(np.clip(psi[k], 0, 1))
             if s > 0:
-                ax.add_patch(Rectangle(
-                    (k // side - s / 2, k % side - s / 2), s, s, color="k"))
+                ax.add_patch(Rectangle((k // side - s / 2, k % side - s / 2), s, s, color="k"))
         ax.set_title(f"timestep {t:,}", pad=2)
         snaps.append({"match_row": i, "timestep": t, "psi": psi})
-    fig.suptitle(f"Goal formation: square side = 0.8 ψ of each goal (goal k at column "
-                 f"k//{side}, row k%{side})")
+    fig.suptitle(
+        f"Goal formation: square side = 0.8 ψ of each goal (goal k at column "
+        f"k//{side}, row k%{side})"
+    )
     png = out / "fig7_goal_formation.png"
     dat = png.with_suffix(".json")
     save_figure(fig, png)
-    write_json(dat, {"layout": "goal k at column k // side, row k % side (row 0 at bottom)",
-                     "snapshots": snaps})
-    return Drawn(png, dat, "Snapshots of every goal's competence on the map through "
-                 "development: 5 in the first half of the run, 5 from 60% on.")
+    write_json(
+        dat,
+        {
+            "layout": "goal k at column k // side, row k % side (row 0 at bottom)",
+            "snapshots": snaps,
+        },
+    )
+    return Drawn(
+        png,
+        dat,
+        "Snapshots of every goal's competence on the map through "
+        "development: 5 in the first half of the run, 5 from 60% on.",
+    )
 
 
 # ----------------------------------------------------------------------------- Figs 8 / 9
@@ -445,12 +576,22 @@ def fig_duration_vs_age(run: D.RunData, out: Path, a: dict[str, np.ndarray]) -> 
     fig = Figure(figsize=(7, 4), layout="constrained")
     ax = fig.add_subplot()
     if a["age"].size:
-        ax.fill_between(a["age"], np.maximum(a["mean_duration"] - a["sd_duration"], 0),
-                        a["mean_duration"] + a["sd_duration"], color="0.85", lw=0,
-                        label="± sd over goals")
+        ax.fill_between(
+            a["age"],
+            np.maximum(a["mean_duration"] - a["sd_duration"], 0),
+            a["mean_duration"] + a["sd_duration"],
+            color="0.85",
+            lw=0,
+            label="± sd over goals",
+        )
         ax.plot(a["age"], a["mean_duration"], color="0.4", lw=0.8, label="mean over goals")
-        ax.plot(a["age"], a["smoothed_mean_duration"], color="k", lw=1.8,
-                label="centred 10-point moving average")
+        ax.plot(
+            a["age"],
+            a["smoothed_mean_duration"],
+            color="k",
+            lw=1.8,
+            label="centred 10-point moving average",
+        )
         ax.legend(frameon=False, fontsize=8)
     else:
         _empty(ax, "no successful trials")
@@ -461,23 +602,43 @@ def fig_duration_vs_age(run: D.RunData, out: Path, a: dict[str, np.ndarray]) -> 
     png = out / "fig8_duration_vs_age.png"
     dat = png.with_suffix(".csv")
     save_figure(fig, png)
-    write_table(dat, ["age", "n_goals", "mean_duration", "sd_duration",
-                      "smoothed_mean_duration_centred10"],
-               zip(a["age"], a["n_goals"], a["mean_duration"], a["sd_duration"],
-                   a["smoothed_mean_duration"], strict=True))
-    return Drawn(png, dat, "Duration of successful trials against the goal's age (number "
-                 "of earlier successes), mean and sd over goals; bold: centred 10-point moving "
-                 "average (ages a-4..a+5, as R's stats::filter, sides = 2; none within 4/5 ages "
-                 "of the ends).")
+    write_table(
+        dat,
+        ["age", "n_goals", "mean_duration", "sd_duration", "smoothed_mean_duration_centred10"],
+        zip(
+            a["age"],
+            a["n_goals"],
+            a["mean_duration"],
+            a["sd_duration"],
+            a["smoothed_mean_duration"],
+            strict=True,
+        ),
+    )
+    return Drawn(
+        png,
+        dat,
+        "Duration of successful trials against the goal's age (number "
+        "of earlier successes), mean and sd over goals; bold: centred 10-point moving "
+        "average (ages a-4..a+5, as R's stats::filter, sides = 2; none within 4/5 ages "
+        "of the ends).",
+    )
 
 
-def fig_duration_vs_competence(run: D.RunData, out: Path, succ: dict[str, np.ndarray],
-                               a: dict[str, np.ndarray]) -> Drawn:
+def fig_duration_vs_competence(
+    run: D.RunData, out: Path, succ: dict[str, np.ndarray], a: dict[str, np.ndarray]
+) -> Drawn:
     fig = Figure(figsize=(10, 4), layout="constrained")
     a1, a2 = fig.subplots(1, 2)
     if succ["age"].size:
-        hb = a1.hexbin(succ["psi"], succ["duration"], gridsize=30, bins="log", mincnt=1,
-                       cmap="Greys", extent=(0, 1, 0, max(succ["duration"].max(), 1)))
+        hb = a1.hexbin(
+            succ["psi"],
+            succ["duration"],
+            gridsize=30,
+            bins="log",
+            mincnt=1,
+            cmap="Greys",
+            extent=(0, 1, 0, max(succ["duration"].max(), 1)),
+        )
         fig.colorbar(hb, ax=a1, label="successful trials per cell (log scale)")
         sc = a2.scatter(a["mean_psi"], a["mean_duration"], c=a["age"], s=10, cmap="viridis")
         fig.colorbar(sc, ax=a2, label="goal age (successes so far)")
@@ -493,10 +654,17 @@ def fig_duration_vs_competence(run: D.RunData, out: Path, succ: dict[str, np.nda
     png = out / "fig9_duration_vs_competence.png"
     dat = png.with_suffix(".csv")
     save_figure(fig, png)
-    write_table(dat, ["age", "n_goals", "mean_psi", "mean_duration"],
-               zip(a["age"], a["n_goals"], a["mean_psi"], a["mean_duration"], strict=True))
-    return Drawn(png, dat, "Trial duration against competence: every successful trial, "
-                 "and the means per goal age (short trials at high competence).")
+    write_table(
+        dat,
+        ["age", "n_goals", "mean_psi", "mean_duration"],
+        zip(a["age"], a["n_goals"], a["mean_psi"], a["mean_duration"], strict=True),
+    )
+    return Drawn(
+        png,
+        dat,
+        "Trial duration against competence: every successful trial, "
+        "and the means per goal age (short trials at high competence).",
+    )
 
 
 # ----------------------------------------------------------------------------- Fig 10 / 12
@@ -515,35 +683,74 @@ def fig_sensor_history(run: D.RunData, out: Path, name: str, rnd: dict) -> Drawn
         else:
             _empty(ax, "no match events")
         ax.set_ylim(bottom=0)
-        ax.text(0.01, 0.95, f"timesteps {lo:,}–{hi:,}: {n} goals, {int(counts.sum())} matches",
-                transform=ax.transAxes, va="top", fontsize=7)
+        ax.text(
+            0.01,
+            0.95,
+            f"timesteps {lo:,}–{hi:,}: {n} goals, {int(counts.sum())} matches",
+            transform=ax.transAxes,
+            va="top",
+            fontsize=7,
+        )
         ax2 = ax.twinx()
         ax2.plot(pos, rnd["mean_when_touched"], "--", color=RANDOM_COLOR, lw=1.2)
         ax2.set_ylim(bottom=0)
         ax2.tick_params(labelsize=6, colors=RANDOM_COLOR)
         ax.tick_params(labelsize=7)
         for j in range(len(pos)):
-            rows.append([lo, hi, j, pos[j], mean[j], sd[j], n, int(counts.sum()),
-                         rnd["mean_when_touched"][j]])
+            rows.append(
+                [
+                    lo,
+                    hi,
+                    j,
+                    pos[j],
+                    mean[j],
+                    sd[j],
+                    n,
+                    int(counts.sum()),
+                    rnd["mean_when_touched"][j],
+                ]
+            )
     axes[-1].set_xlabel("sensor position along the body (0 = left hand, 1 = right hand)")
     axes[-1].set_xlim(0, 1)
-    fig.supylabel("mean activation at matches (black, ± sd over goals); random behaviour "
-                  "(dashed, right axis)", fontsize=8)
-    fig.suptitle("Sensor activation at matches per 10,000-timestep window (earliest at the "
-                 "bottom)")
+    fig.supylabel(
+        "mean activation at matches (black, ± sd over goals); random behaviour "
+        "(dashed, right axis)",
+        fontsize=8,
+    )
+    fig.suptitle("Sensor activation at matches per 10,000-timestep window (earliest at the bottom)")
     png = out / f"{name}_sensor_history.png"
     dat = png.with_suffix(".csv")
     save_figure(fig, png)
-    write_table(dat, ["window_first", "window_last", "sensor", "position", "mean_activation",
-                     "sd_over_goals", "n_goals", "n_matches", "random_mean_when_touched"], rows)
-    return Drawn(png, dat, "Mean sensor activation at matches in consecutive 10,000-"
-                 "timestep windows against random behaviour (easy postures first).")
+    write_table(
+        dat,
+        [
+            "window_first",
+            "window_last",
+            "sensor",
+            "position",
+            "mean_activation",
+            "sd_over_goals",
+            "n_goals",
+            "n_matches",
+            "random_mean_when_touched",
+        ],
+        rows,
+    )
+    return Drawn(
+        png,
+        dat,
+        "Mean sensor activation at matches in consecutive 10,000-"
+        "timestep windows against random behaviour (easy postures first).",
+    )
 
 
 # ----------------------------------------------------------------------------- all
-def draw_figures(run_dir: Path, random_run: Path | None = None,
-                 random_timesteps: int | None = None,
-                 log: Callable[[str], None] | None = None) -> list[Path]:
+def draw_figures(
+    run_dir: Path,
+    random_run: Path | None = None,
+    random_timesteps: int | None = None,
+    log: Callable[[str], None] | None = None,
+) -> list[Path]:
     """Draw every figure of a run into ``run_dir/figures``; return the PNG paths.
 
     ``random_timesteps``: length of the random run made in ``figures/random_run`` when
@@ -552,8 +759,9 @@ def draw_figures(run_dir: Path, random_run: Path | None = None,
     t0 = time.perf_counter()
     rd = RunDir(Path(run_dir))
     if rd.config().run.random or rd.has("random_touch.npz"):
-        raise UserError(f"{rd.path}: a random-behaviour run has no goals to plot; pass it as "
-                        "--random-run")
+        raise UserError(
+            f"{rd.path}: a random-behaviour run has no goals to plot; pass it as --random-run"
+        )
     run = D.load_run(rd.path)
     out = run.path / "figures"
     out.mkdir(exist_ok=True)
@@ -577,9 +785,15 @@ def draw_figures(run_dir: Path, random_run: Path | None = None,
         drawn.append(fig_duration_vs_age(run, out, by_age))
         drawn.append(fig_duration_vs_competence(run, out, succ, by_age))
         drawn.append(fig_sensor_history(run, out, names["10"], rnd))
-    write_json(out / "plateau.json", {**plat, "random_run": str(rnd_dir),
-                                      "sensor_layout": run.layout,
-                                      "seconds": time.perf_counter() - t0})
+    write_json(
+        out / "plateau.json",
+        {
+            **plat,
+            "random_run": str(rnd_dir),
+            "sensor_layout": run.layout,
+            "seconds": time.perf_counter() - t0,
+        },
+    )
     _write_index(run, out, drawn, plat)
     if log:
         log(f"{len(drawn)} figures in {out} ({time.perf_counter() - t0:.1f} s)")
@@ -588,21 +802,29 @@ def draw_figures(run_dir: Path, random_run: Path | None = None,
 
 def _write_index(run: D.RunData, out: Path, drawn: list[Drawn], plat: dict) -> None:
     s = run.summary or {}
-    head = (f"run {html.escape(str(run.path))}: {s.get('trials', '?')} trials, "
-            f"{s.get('timesteps', run.last_timestep)} timesteps, mode {run.cfg.body.mode}, "
-            f"sensor layout {run.layout}, T_learnt = {plat['t_learnt']}")
-    parts = ["<!doctype html><meta charset='utf-8'><title>mjgoals figures</title>",
-             "<style>body{font-family:sans-serif;max-width:1000px;margin:auto}"
-             "img{max-width:100%;border:1px solid #ccc}figure{margin:2em 0}</style>",
-             f"<h1>mjgoals figures</h1><p>{head}</p>"]
+    head = (
+        f"run {html.escape(str(run.path))}: {s.get('trials', '?')} trials, "
+        f"{s.get('timesteps', run.last_timestep)} timesteps, mode {run.cfg.body.mode}, "
+        f"sensor layout {run.layout}, T_learnt = {plat['t_learnt']}"
+    )
+    parts = [
+        "<!doctype html><meta charset='utf-8'><title>mjgoals figures</title>",
+        "<style>body{font-family:sans-serif;max-width:1000px;margin:auto}"
+        "img{max-width:100%;border:1px solid #ccc}figure{margin:2em 0}</style>",
+        f"<h1>mjgoals figures</h1><p>{head}</p>",
+    ]
     if s.get("finished") is not True:
-        parts.append("<p><b>Note:</b> this run has not finished (summary.json "
-                     f"{'missing' if run.summary is None else 'finished = false'}); the "
-                     f"figures show it up to timestep {run.last_timestep}.</p>")
+        parts.append(
+            "<p><b>Note:</b> this run has not finished (summary.json "
+            f"{'missing' if run.summary is None else 'finished = false'}); the "
+            f"figures show it up to timestep {run.last_timestep}.</p>"
+        )
     for d in drawn:
         label = "Fig. " + d.png.stem.split("_", 1)[0].removeprefix("fig").upper()
-        parts.append(f"<figure><img src='{d.png.name}' alt='{d.png.stem}'><figcaption><b>"
-                     f"{label}</b> {html.escape(d.caption)} <a href='{d.data.name}'>data</a>"
-                     "</figcaption></figure>")
+        parts.append(
+            f"<figure><img src='{d.png.name}' alt='{d.png.stem}'><figcaption><b>"
+            f"{label}</b> {html.escape(d.caption)} <a href='{d.data.name}'>data</a>"
+            "</figcaption></figure>"
+        )
     text = "\n".join(parts) + "\n"
     atomic_write(out / "index.html", lambda fh: fh.write(text))

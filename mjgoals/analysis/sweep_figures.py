@@ -79,13 +79,20 @@ def _load(sweep_dir: Path):
         if summary is None or summary.get("finished") is not True:
             continue
         ts, mean = _run_curve(d)
-        per_point[int(r["point"])].append({
-            "name": r["name"], "seed_index": r["seed_index"], "seed": r["seed"],
-            "converged": bool(summary.get("converged")),
-            "converged_timestep": summary.get("converged_timestep")
-            if summary.get("converged") else None,
-            "timesteps": summary.get("timesteps"), "t": ts, "psi": mean,
-        })
+        per_point[int(r["point"])].append(
+            {
+                "name": r["name"],
+                "seed_index": r["seed_index"],
+                "seed": r["seed"],
+                "converged": bool(summary.get("converged")),
+                "converged_timestep": summary.get("converged_timestep")
+                if summary.get("converged")
+                else None,
+                "timesteps": summary.get("timesteps"),
+                "t": ts,
+                "psi": mean,
+            }
+        )
     if not any(per_point):
         raise UserError(f"{sweep_dir}: no finished runs to draw")
     return spec, points, per_point
@@ -142,28 +149,55 @@ def _convergence(out: Path, points, per_point) -> list[Path]:
     for i, (p, runs, colour) in enumerate(
         zip(points, per_point, _colours(len(points)), strict=True)
     ):
-        times = [float(r["converged_timestep"]) for r in runs if r["converged_timestep"]
-                 is not None]
+        times = [
+            float(r["converged_timestep"]) for r in runs if r["converged_timestep"] is not None
+        ]
         if times:
-            ax.boxplot([times], positions=[i], widths=0.5, showfliers=False,
-                       medianprops={"color": "k"})
-            ax.scatter(i + rng.uniform(-0.15, 0.15, len(times)), times, s=14, color=colour,
-                       zorder=3)
+            ax.boxplot(
+                [times], positions=[i], widths=0.5, showfliers=False, medianprops={"color": "k"}
+            )
+            ax.scatter(
+                i + rng.uniform(-0.15, 0.15, len(times)), times, s=14, color=colour, zorder=3
+            )
         labels.append(f"{p['title']}\n{len(times)}/{len(runs)} converged")
-        data.append({
-            "label": p["label"], "title": p["title"], "finished": len(runs),
-            "converged": len(times), "time_to_convergence": _quantiles(times),
-            "runs": [{k: r[k] for k in ("name", "seed_index", "seed", "converged",
-                                        "converged_timestep", "timesteps")} for r in runs],
-        })
+        data.append(
+            {
+                "label": p["label"],
+                "title": p["title"],
+                "finished": len(runs),
+                "converged": len(times),
+                "time_to_convergence": _quantiles(times),
+                "runs": [
+                    {
+                        k: r[k]
+                        for k in (
+                            "name",
+                            "seed_index",
+                            "seed",
+                            "converged",
+                            "converged_timestep",
+                            "timesteps",
+                        )
+                    }
+                    for r in runs
+                ],
+            }
+        )
     ax.set_xticks(range(len(points)), labels, fontsize=8)
     ax.set_xlim(-0.6, len(points) - 0.4)
     ax.set_ylim(bottom=0)
     ax.set_ylabel("time to convergence (timesteps)")
     ax.set_title("Time to convergence over seeds (converged runs)")
     if not any(d["converged"] for d in data):
-        ax.text(0.5, 0.5, "no run converged", transform=ax.transAxes, ha="center",
-                va="center", color="0.4")
+        ax.text(
+            0.5,
+            0.5,
+            "no run converged",
+            transform=ax.transAxes,
+            ha="center",
+            va="center",
+            color="0.4",
+        )
         ax.set_yticks([])
     png = out / "convergence_times.png"
     _save(fig, png)
@@ -183,11 +217,19 @@ def _paired(out: Path, points, per_point) -> list[Path]:
     both = [(ta, tb) for _, _, ta, tb in rows if ta is not None and tb is not None]
     if both:
         ax.scatter(*zip(*both, strict=True), s=20, color="C0", label="both converged")
-    only = [(ta if ta is not None else t_max, tb if tb is not None else t_max)
-            for _, _, ta, tb in rows if (ta is None) != (tb is None)]
+    only = [
+        (ta if ta is not None else t_max, tb if tb is not None else t_max)
+        for _, _, ta, tb in rows
+        if (ta is None) != (tb is None)
+    ]
     if only:
-        ax.scatter(*zip(*only, strict=True), s=30, marker="x", color="C3",
-                   label="one did not converge (drawn at the run length)")
+        ax.scatter(
+            *zip(*only, strict=True),
+            s=30,
+            marker="x",
+            color="C3",
+            label="one did not converge (drawn at the run length)",
+        )
     ax.plot([0, t_max], [0, t_max], color="0.5", lw=0.8, ls="--", label="equal")
     ax.set_xlim(0, t_max * 1.03)
     ax.set_ylim(0, t_max * 1.03)

@@ -41,8 +41,9 @@ def _font(size: int):
         return ImageFont.load_default()
 
 
-def label(frame: np.ndarray, lines: list[tuple[str, tuple[int, int, int]]],
-          size: int = 14) -> np.ndarray:
+def label(
+    frame: np.ndarray, lines: list[tuple[str, tuple[int, int, int]]], size: int = 14
+) -> np.ndarray:
     """Draw text lines (text, rgb) in the top-left corner on a dark box; returns a new frame."""
     from PIL import Image, ImageDraw
 
@@ -103,10 +104,15 @@ def render_trajectory(renderer, physics, angles: np.ndarray, touch: np.ndarray) 
     return frames
 
 
-def render_videos(run_dir: Path, goals: list[int] | None = None, mode: str | None = None,
-                  timelapse: bool = False, mosaic: bool = True,
-                  size: tuple[int, int] | None = None,
-                  log: Callable[[str], None] | None = None) -> list[Path]:
+def render_videos(
+    run_dir: Path,
+    goals: list[int] | None = None,
+    mode: str | None = None,
+    timelapse: bool = False,
+    mosaic: bool = True,
+    size: tuple[int, int] | None = None,
+    log: Callable[[str], None] | None = None,
+) -> list[Path]:
     """Write the videos of a run into ``run_dir/videos``; return their paths.
 
     ``goals``: which goals (default every goal with a learnt target); ``mode``: body mode of the
@@ -119,8 +125,9 @@ def render_videos(run_dir: Path, goals: list[int] | None = None, mode: str | Non
     snaps = rd.snapshots()
     n = cfg.n_goals
     if not rd.has("checkpoint.pkl"):
-        raise UserError(f"{rd.path}: missing checkpoint.pkl (the learnt agent) - "
-                        "incomplete run directory?")
+        raise UserError(
+            f"{rd.path}: missing checkpoint.pkl (the learnt agent) - incomplete run directory?"
+        )
     targets = np.asarray(snaps["targets"][-1])
     learnt = [k for k in range(n) if not np.isnan(targets[k]).any()]
     if goals is None:
@@ -132,15 +139,20 @@ def render_videos(run_dir: Path, goals: list[int] | None = None, mode: str | Non
         goals = sorted(set(goals))
         for g in goals:
             if g not in learnt:
-                log(f"warning: goal {g} has no learnt target; its video shows the untrained "
-                    "readout")
+                log(
+                    f"warning: goal {g} has no learnt target; its video shows the untrained readout"
+                )
     if not learnt:
-        log(f"{rd.path}: no learnt goals (no goal has a target yet)"
-            + ("; nothing to render" if not goals and not timelapse else ""))
+        log(
+            f"{rd.path}: no learnt goals (no goal has a target yet)"
+            + ("; nothing to render" if not goals and not timelapse else "")
+        )
     make_mosaic = bool(mosaic and goals and set(learnt) <= set(goals))
     if mosaic and goals and not make_mosaic:
-        log(f"all_goals.mp4 not made: {len(set(learnt) & set(goals))} of {len(learnt)} learnt "
-            "goals rendered (run without --goal for the mosaic)")
+        log(
+            f"all_goals.mp4 not made: {len(set(learnt) & set(goals))} of {len(learnt)} learnt "
+            "goals rendered (run without --goal for the mosaic)"
+        )
     w, h = size or SIZE
     if w % 2 or h % 2:
         raise UserError(f"video size must be even, got {w}x{h}")
@@ -155,8 +167,13 @@ def render_videos(run_dir: Path, goals: list[int] | None = None, mode: str | Non
     env = make_env(cfg, mode)
     physics = env.physics
     paths: list[Path] = []
-    stats: dict = {"backend": backend, "mode": mode or cfg.body.mode, "size": [w, h],
-                   "fps": FPS, "goals": {}}
+    stats: dict = {
+        "backend": backend,
+        "mode": mode or cfg.body.mode,
+        "size": [w, h],
+        "fps": FPS,
+        "goals": {},
+    }
     tiles: dict[int, list[np.ndarray]] = {}
     tw, th = TILE
     factor = w // tw if (w % tw == 0 and h % th == 0 and w // tw == h // th) else 0
@@ -186,13 +203,22 @@ def render_videos(run_dir: Path, goals: list[int] | None = None, mode: str | Non
             write_video(p, frames, fps=FPS)
             paths.append(p)
             if make_mosaic:
-                tiles[g] = [label(s, [(f"{g}", (255, 255, 255)), status],
-                                  size=max(9, th // 11)) for s in small]
-            stats["goals"][str(g)] = {"matched": bool(res.matched), "steps": int(res.steps),
-                                      "frames": len(frames), "learnt": g in learnt,
-                                      "mode": stats["mode"], "size": [w, h]}
-            log(f"goal {g:2d}: {'matched' if res.matched else 'not matched'} in {res.steps} "
-                f"steps, {len(frames)} frames")
+                tiles[g] = [
+                    label(s, [(f"{g}", (255, 255, 255)), status], size=max(9, th // 11))
+                    for s in small
+                ]
+            stats["goals"][str(g)] = {
+                "matched": bool(res.matched),
+                "steps": int(res.steps),
+                "frames": len(frames),
+                "learnt": g in learnt,
+                "mode": stats["mode"],
+                "size": [w, h],
+            }
+            log(
+                f"goal {g:2d}: {'matched' if res.matched else 'not matched'} in {res.steps} "
+                f"steps, {len(frames)} frames"
+            )
         stats["per_goal_seconds"] = time.perf_counter() - t_all
         stats["render_fps"] = n_frames / t_render if t_render else None
         if make_mosaic:
@@ -214,8 +240,10 @@ def render_videos(run_dir: Path, goals: list[int] | None = None, mode: str | Non
     stats["total_seconds"] = time.perf_counter() - t_all
     write_json(out / "render.json", _merge_stats(out / "render.json", stats))
     if stats["render_fps"]:
-        log(f"{n_frames} frames rendered at {stats['render_fps']:.0f} frames/s ({backend}); "
-            f"total {stats['total_seconds']:.1f} s")
+        log(
+            f"{n_frames} frames rendered at {stats['render_fps']:.0f} frames/s ({backend}); "
+            f"total {stats['total_seconds']:.1f} s"
+        )
     return paths
 
 
@@ -250,8 +278,9 @@ def _tile_renderer(physics, factor: int):
     return Renderer(physics, TILE[0], TILE[1], camera=_camera())
 
 
-def mosaic_frames(tiles: dict[int, list[np.ndarray]], n: int, side: int,
-                  tile_hw: tuple[int, int]) -> np.ndarray:
+def mosaic_frames(
+    tiles: dict[int, list[np.ndarray]], n: int, side: int, tile_hw: tuple[int, int]
+) -> np.ndarray:
     """(T, side*th, side*tw, 3): goal k's tile at map row k // side from the bottom, column
     k % side; shorter clips hold their last frame; goals without a clip stay dark."""
     th, tw = tile_hw
@@ -262,19 +291,22 @@ def mosaic_frames(tiles: dict[int, list[np.ndarray]], n: int, side: int,
         r0, c0 = row * th, col * tw
         clip = tiles.get(k)
         if clip is None:
-            out[:, r0:r0 + th, c0:c0 + tw] = label(
-                np.full((th, tw, 3), 30, np.uint8), [(f"{k}: no skill", (160, 160, 160))],
-                size=max(9, th // 11))
+            out[:, r0 : r0 + th, c0 : c0 + tw] = label(
+                np.full((th, tw, 3), 30, np.uint8),
+                [(f"{k}: no skill", (160, 160, 160))],
+                size=max(9, th // 11),
+            )
             continue
         for i in range(length):
-            out[i, r0:r0 + th, c0:c0 + tw] = clip[min(i, len(clip) - 1)]
-        out[:, r0:r0 + th, c0 + tw - 1] = 0  # thin grid lines
-        out[:, r0 + th - 1, c0:c0 + tw] = 0
+            out[i, r0 : r0 + th, c0 : c0 + tw] = clip[min(i, len(clip) - 1)]
+        out[:, r0 : r0 + th, c0 + tw - 1] = 0  # thin grid lines
+        out[:, r0 + th - 1, c0 : c0 + tw] = 0
     return out
 
 
-def timelapse_frames(rd: RunDir, renderer, physics, h: int,
-                     count: int = TIMELAPSE_FRAMES) -> list[np.ndarray]:
+def timelapse_frames(
+    rd: RunDir, renderer, physics, h: int, count: int = TIMELAPSE_FRAMES
+) -> list[np.ndarray]:
     """The body at ``count`` match events spread evenly over the run (posture and touch of the
     matching step), labelled with timestep, trial and goal."""
     m = rd.matches()
@@ -285,7 +317,14 @@ def timelapse_frames(rd: RunDir, renderer, physics, h: int,
     for i in idx:
         physics.set_posture(m["posture"][i])
         f = renderer.render(m["touch"][i])
-        frames.append(label(f, [(f"timestep {int(m['timestep'][i]):,}", (255, 255, 255)),
-                                (f"trial {int(m['trial'][i])}, goal {int(m['goal'][i])}",
-                                 (220, 220, 220))], size=max(10, h // 16)))
+        frames.append(
+            label(
+                f,
+                [
+                    (f"timestep {int(m['timestep'][i]):,}", (255, 255, 255)),
+                    (f"trial {int(m['trial'][i])}, goal {int(m['goal'][i])}", (220, 220, 220)),
+                ],
+                size=max(10, h // 16),
+            )
+        )
     return frames

@@ -57,7 +57,7 @@ def contact_touch_kernel(sensor_xy, points, hands, gap, sigma, out):
                 dx = sensor_xy[k, 0] - sensor_xy[k - 1, 0]
                 dy = sensor_xy[k, 1] - sensor_xy[k - 1, 1]
                 s += np.sqrt(dx * dx + dy * dy)
-            out[k] += np.exp(-(s - u) ** 2 * inv)
+            out[k] += np.exp(-((s - u) ** 2) * inv)
 
 
 @njit(cache=True)
@@ -96,8 +96,13 @@ class ContactTouch:
     def _bind(self, physics) -> None:
         m = physics.model.ptr
         self._hand_geoms = np.array([m.geom(name).id for name in HAND_GEOMS], dtype=np.int64)
-        self._skip = np.array([m.geom(i).name == "floor" or m.geom(i).name.endswith("_visual")
-                               for i in range(m.ngeom)], dtype=np.bool_)
+        self._skip = np.array(
+            [
+                m.geom(i).name == "floor" or m.geom(i).name.endswith("_visual")
+                for i in range(m.ngeom)
+            ],
+            dtype=np.bool_,
+        )
         self._points = np.zeros((16, 2))
         self._hands = np.zeros(16, dtype=np.int64)
         self._model_id = id(m)
@@ -115,13 +120,11 @@ class ContactTouch:
             return self._points[:0], self._hands[:0]
         contact = d.contact
         geom, pos = contact.geom, contact.pos
-        k = gather_hand_contacts(geom, pos, self._hand_geoms, self._skip, self._points,
-                                 self._hands)
+        k = gather_hand_contacts(geom, pos, self._hand_geoms, self._skip, self._points, self._hands)
         if k > self._points.shape[0]:  # more contacts than ever before: grow and redo
             self._points = np.zeros((2 * k, 2))
             self._hands = np.zeros(2 * k, dtype=np.int64)
-            gather_hand_contacts(geom, pos, self._hand_geoms, self._skip, self._points,
-                                 self._hands)
+            gather_hand_contacts(geom, pos, self._hand_geoms, self._skip, self._points, self._hands)
         return self._points[:k], self._hands[:k]
 
     def observe(self, physics, out: np.ndarray) -> np.ndarray:

@@ -147,8 +147,17 @@ class BodyPhysics(dm_mujoco.Physics):
             clip_into(target, self._lo, self._hi, self._qpos6)
             self._qvel[:6] = 0.0
         else:
-            servo_command(target, self._lo, self._hi, self._prev_target, self._inv_dt_step,
-                          self.max_ff_velocity, self._ff_gain, self._target, self._ctrl)
+            servo_command(
+                target,
+                self._lo,
+                self._hi,
+                self._prev_target,
+                self._inv_dt_step,
+                self.max_ff_velocity,
+                self._ff_gain,
+                self._target,
+                self._ctrl,
+            )
 
     def step(self, nstep: int = 1) -> None:
         """Advance one environment step's worth of simulation.

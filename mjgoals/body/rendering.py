@@ -106,8 +106,9 @@ def write_video(path, frames, fps: float = 30.0) -> None:
     import mediapy
 
     _setup_ffmpeg()
-    mediapy.write_video(str(path), list(frames) if not isinstance(frames, np.ndarray) else frames,
-                        fps=fps)
+    mediapy.write_video(
+        str(path), list(frames) if not isinstance(frames, np.ndarray) else frames, fps=fps
+    )
 
 
 class VideoWriter:

@@ -15,10 +15,19 @@ def add_config_options(p: argparse.ArgumentParser, *, per_run: bool = True) -> N
     """The options that build a run's config (shared with ``mjgoals sweep``, which passes
     ``per_run=False``: it derives each run's seed itself and has no random mode)."""
     p.add_argument("--config", metavar="FILE.toml", help="TOML file with config sections")
-    p.add_argument("--set", metavar="SECTION.KEY=VALUE", action="append", default=[],
-                   dest="sets", help="override one config value (repeatable)")
-    p.add_argument("--preset", choices=sorted(PRESETS),
-                   help="'paper': every code-vs-paper switch set to the paper's equations")
+    p.add_argument(
+        "--set",
+        metavar="SECTION.KEY=VALUE",
+        action="append",
+        default=[],
+        dest="sets",
+        help="override one config value (repeatable)",
+    )
+    p.add_argument(
+        "--preset",
+        choices=sorted(PRESETS),
+        help="'paper': every code-vs-paper switch set to the paper's equations",
+    )
     if per_run:
         p.add_argument("--seed", type=int, help="run seed (run.seed)")
     p.add_argument("--mode", choices=["physics", "kinematic"], help="body mode (body.mode)")
@@ -26,8 +35,11 @@ def add_config_options(p: argparse.ArgumentParser, *, per_run: bool = True) -> N
     g.add_argument("--timesteps", type=int, help="run length in timesteps (run.timesteps)")
     g.add_argument("--trials", type=int, help="run length in trials (run.trials)")
     if per_run:
-        p.add_argument("--random", action="store_true",
-                       help="random motor behaviour: exploration only, no learning (run.random)")
+        p.add_argument(
+            "--random",
+            action="store_true",
+            help="random motor behaviour: exploration only, no learning (run.random)",
+        )
 
 
 def config_from_args(args: argparse.Namespace) -> Config:
@@ -48,32 +60,49 @@ def config_from_args(args: argparse.Namespace) -> Config:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("run", help="run the intrinsic-goal agent on the body (the main job)",
-                       description="Run the agent headless; writes a run directory.")
+    p = sub.add_parser(
+        "run",
+        help="run the intrinsic-goal agent on the body (the main job)",
+        description="Run the agent headless; writes a run directory.",
+    )
     add_config_options(p)
-    p.add_argument("--out", metavar="DIR",
-                   help="run directory (default: runs/<time>-<mode>-s<seed>)")
+    p.add_argument(
+        "--out", metavar="DIR", help="run directory (default: runs/<time>-<mode>-s<seed>)"
+    )
     p.add_argument("--force", action="store_true", help="overwrite a non-empty --out")
     p.add_argument("--resume", metavar="DIR", help="continue an interrupted run directory")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_run)
 
-    c = sub.add_parser("config", help="print the resolved config as TOML",
-                       description="Print the config a run with these options would use; the "
-                                   "output is a valid --config file.")
+    c = sub.add_parser(
+        "config",
+        help="print the resolved config as TOML",
+        description="Print the config a run with these options would use; the "
+        "output is a valid --config file.",
+    )
     add_config_options(c)
     c.set_defaults(func=lambda args: print(to_toml(config_from_args(args)), end="") or 0)
 
-    e = sub.add_parser("evaluate", help="recall every learnt goal and tabulate success",
-                       description="Recall each goal from the rest posture (no exploration, "
-                                   "no learning) and write DIR/evaluation.csv.")
+    e = sub.add_parser(
+        "evaluate",
+        help="recall every learnt goal and tabulate success",
+        description="Recall each goal from the rest posture (no exploration, "
+        "no learning) and write DIR/evaluation.csv.",
+    )
     e.add_argument("dir", metavar="DIR")
     e.add_argument("--repeats", type=int, default=10, help="recalls per goal (default 10)")
-    e.add_argument("--start-noise", type=float, default=0.02,
-                   help="|N(0, s)| rad added to the rest posture for each repeat after the "
-                        "first (default 0.02; 0 = every repeat identical)")
-    e.add_argument("--mode", choices=["physics", "kinematic"],
-                   help="body mode for the recall (default: the run's)")
+    e.add_argument(
+        "--start-noise",
+        type=float,
+        default=0.02,
+        help="|N(0, s)| rad added to the rest posture for each repeat after the "
+        "first (default 0.02; 0 = every repeat identical)",
+    )
+    e.add_argument(
+        "--mode",
+        choices=["physics", "kinematic"],
+        help="body mode for the recall (default: the run's)",
+    )
     e.add_argument("--max-steps", type=int, help="active steps per recall (default: goal window)")
     e.set_defaults(func=_evaluate)
 
@@ -84,11 +113,23 @@ def _run(args: argparse.Namespace) -> int:
 
     command = ["mjgoals", *sys.argv[1:]]
     if args.resume:
-        extra = (args.out, args.config, args.sets, args.preset, args.force, args.seed,
-                 args.mode, args.timesteps, args.trials, args.random)
+        extra = (
+            args.out,
+            args.config,
+            args.sets,
+            args.preset,
+            args.force,
+            args.seed,
+            args.mode,
+            args.timesteps,
+            args.trials,
+            args.random,
+        )
         if any(v not in (None, False, []) for v in extra):
-            raise UserError("--resume DIR takes no config or output options: the run "
-                            "continues with its own config.toml")
+            raise UserError(
+                "--resume DIR takes no config or output options: the run "
+                "continues with its own config.toml"
+            )
         out = Path(args.resume)
         cfg = None
     else:
@@ -99,30 +140,50 @@ def _run(args: argparse.Namespace) -> int:
             stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
             out = Path("runs") / f"{stamp}-{cfg.body.mode}-s{cfg.run.seed}"
     try:
-        summary = run(cfg, out, resume=bool(args.resume), force=args.force,
-                      progress=not args.no_progress, command=command)
+        summary = run(
+            cfg,
+            out,
+            resume=bool(args.resume),
+            force=args.force,
+            progress=not args.no_progress,
+            command=command,
+        )
     except KeyboardInterrupt:
-        print(f"interrupted: checkpoint saved; continue with: mjgoals run --resume {out}",
-              file=sys.stderr)
+        print(
+            f"interrupted: checkpoint saved; continue with: mjgoals run --resume {out}",
+            file=sys.stderr,
+        )
         return 130
     _print_summary(out, summary)
     return 0
 
 
 def _print_summary(out: Path, s: dict) -> None:
-    conv = (f"converged at timestep {s['converged_timestep']} (trial {s['converged_trial']})"
-            if s["converged"] else "not converged")
-    print(f"{out}: {s['trials']} trials, {s['timesteps']} timesteps in {s['wall_seconds']:.1f} s "
-          f"({s['timesteps_per_second']} timesteps/s)")
+    conv = (
+        f"converged at timestep {s['converged_timestep']} (trial {s['converged_trial']})"
+        if s["converged"]
+        else "not converged"
+    )
+    print(
+        f"{out}: {s['trials']} trials, {s['timesteps']} timesteps in {s['wall_seconds']:.1f} s "
+        f"({s['timesteps_per_second']} timesteps/s)"
+    )
     if not s.get("random"):
-        print(f"  goals discovered {s['goals_discovered']}, competent {s['goals_competent']}/"
-              f"{len(s['competence'])}, mean competence {s['mean_competence']:.3f}, {conv}")
+        print(
+            f"  goals discovered {s['goals_discovered']}, competent {s['goals_competent']}/"
+            f"{len(s['competence'])}, mean competence {s['mean_competence']:.3f}, {conv}"
+        )
 
 
 def _evaluate(args: argparse.Namespace) -> int:
     from mjgoals.run.evaluate import evaluate
 
-    table = evaluate(Path(args.dir), repeats=args.repeats, start_noise=args.start_noise,
-                     mode=args.mode, max_steps=args.max_steps)
+    table = evaluate(
+        Path(args.dir),
+        repeats=args.repeats,
+        start_noise=args.start_noise,
+        mode=args.mode,
+        max_steps=args.max_steps,
+    )
     print(json.dumps(table["summary"]))
     return 0

@@ -11,12 +11,17 @@ from mjgoals.errors import UserError
 from mjgoals.run.rundir import atomic_write, write_json
 from mjgoals.run.runner import load_state, make_env
 
-COLUMNS = ("goal", "has_target", "competence", "repeats", "successes", "success_rate",
-           "mean_steps")
+COLUMNS = ("goal", "has_target", "competence", "repeats", "successes", "success_rate", "mean_steps")
 
 
-def evaluate(path: Path, repeats: int = 10, start_noise: float = 0.02, mode: str | None = None,
-             max_steps: int | None = None, seed: int = 0) -> dict:
+def evaluate(
+    path: Path,
+    repeats: int = 10,
+    start_noise: float = 0.02,
+    mode: str | None = None,
+    max_steps: int | None = None,
+    seed: int = 0,
+) -> dict:
     """Recall each goal ``repeats`` times; write ``path/evaluation.csv`` and ``.json``
     (``evaluation-<mode>.*`` when ``mode`` is not the run's).
 
@@ -48,8 +53,17 @@ def evaluate(path: Path, repeats: int = 10, start_noise: float = 0.02, mode: str
             succ += int(res.matched)
             if res.matched:
                 steps.append(res.steps)
-        rows.append((goal, int(has), float(agent.predictor.psi[goal]), repeats, succ,
-                     succ / repeats, float(np.mean(steps)) if steps else float("nan")))
+        rows.append(
+            (
+                goal,
+                int(has),
+                float(agent.predictor.psi[goal]),
+                repeats,
+                succ,
+                succ / repeats,
+                float(np.mean(steps)) if steps else float("nan"),
+            )
+        )
 
     def w(fh):
         fh.write(",".join(COLUMNS) + "\n")
@@ -61,13 +75,15 @@ def evaluate(path: Path, repeats: int = 10, start_noise: float = 0.02, mode: str
     atomic_write(path / f"{stem}.csv", w)
     rates = np.array([r[5] for r in rows])
     summary = {
-        "mode": mode or cfg.body.mode, "repeats": repeats, "start_noise": start_noise,
+        "mode": mode or cfg.body.mode,
+        "repeats": repeats,
+        "start_noise": start_noise,
         "mean_success_rate": float(rates.mean()),
         "goals_recalled_90": int((rates >= 0.9).sum()),
-        "mean_steps": float(np.nanmean([r[6] for r in rows])) if any(r[4] for r in rows)
-        else None,
+        "mean_steps": float(np.nanmean([r[6] for r in rows])) if any(r[4] for r in rows) else None,
     }
-    write_json(path / f"{stem}.json", {"summary": summary,
-                                             "rows": [dict(zip(COLUMNS, r, strict=True))
-                                                      for r in rows]})
+    write_json(
+        path / f"{stem}.json",
+        {"summary": summary, "rows": [dict(zip(COLUMNS, r, strict=True)) for r in rows]},
+    )
     return {"rows": rows, "summary": summary}

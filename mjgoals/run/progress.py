@@ -26,9 +26,15 @@ class Progress:
         self.bar = None
         if enabled:
             unit = "trial" if self.by_trials else "step"
-            self.bar = tqdm(total=total, initial=self._shown, unit=unit, unit_scale=True,
-                            dynamic_ncols=True, smoothing=0.1,
-                            desc="random" if cfg.run.random else "learning")
+            self.bar = tqdm(
+                total=total,
+                initial=self._shown,
+                unit=unit,
+                unit_scale=True,
+                dynamic_ncols=True,
+                smoothing=0.1,
+                desc="random" if cfg.run.random else "learning",
+            )
 
     def update(self, timestep: int, trial: int, psi: np.ndarray) -> None:
         if self.bar is None:
@@ -46,7 +52,8 @@ class Progress:
         self.bar.set_postfix_str(
             f"trial {trial}, mean psi {psi.mean():.2f}, "
             f"competent {int((psi >= COMPETENT).sum())}/{len(psi)}, {self._rate:,.0f} ts/s",
-            refresh=False)
+            refresh=False,
+        )
 
     def close(self) -> None:
         if self.bar is not None:

@@ -74,9 +74,21 @@ RANDOM_TOUCH_ARRAYS = {
 }
 
 SUMMARY_KEYS = (
-    "seed", "mode", "finished", "trials", "timesteps", "wall_seconds", "timesteps_per_second",
-    "competence", "goals_discovered", "goals_competent", "converged", "converged_trial",
-    "converged_timestep", "first_converged_timestep", "stopped_early",
+    "seed",
+    "mode",
+    "finished",
+    "trials",
+    "timesteps",
+    "wall_seconds",
+    "timesteps_per_second",
+    "competence",
+    "goals_discovered",
+    "goals_competent",
+    "converged",
+    "converged_trial",
+    "converged_timestep",
+    "first_converged_timestep",
+    "stopped_early",
 )
 
 COMPETENT = 0.9  # a goal is competent when psi >= 0.9; converged = all goals competent
@@ -107,6 +119,7 @@ def write_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
 
 def write_csv(path: Path, columns: tuple[str, ...], rows: np.ndarray) -> None:
     """``rows`` (n, len(columns)) float array; integer-valued columns are written as ints."""
+
     def w(fh):
         fh.write(",".join(columns) + "\n")
         for row in rows:
@@ -119,6 +132,7 @@ def write_table(path: Path, header: list[str] | tuple[str, ...], rows) -> None:
     """Atomic comma-separated table with a header: any values, numbers formatted as in
     :func:`write_csv` (nan/inf spelled out, integer-valued numbers as ints), None as empty and
     anything else through ``str``."""
+
     def w(fh):
         fh.write(",".join(str(h) for h in header) + "\n")
         for row in rows:
@@ -235,8 +249,11 @@ class RunDir:
                 has_rows = any(line.strip() for line in fh)
             if tuple(header) != TRIAL_COLUMNS:
                 raise ValueError("unexpected header")
-            table = (np.loadtxt(p, delimiter=",", skiprows=1, ndmin=2) if has_rows
-                     else np.zeros((0, len(TRIAL_COLUMNS))))
+            table = (
+                np.loadtxt(p, delimiter=",", skiprows=1, ndmin=2)
+                if has_rows
+                else np.zeros((0, len(TRIAL_COLUMNS)))
+            )
         except (ValueError, OSError) as exc:
             raise UserError(f"{self.path}/trials.csv is corrupt ({exc})") from None
         if table.size == 0:

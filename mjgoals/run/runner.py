@@ -85,10 +85,10 @@ class _Logs:
     steps: int = 0
     touched_steps: int = 0
     touch_sum: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(N_SENSORS))
-    touch_sum_touched: np.ndarray = dataclasses.field(
-        default_factory=lambda: np.zeros(N_SENSORS))
+    touch_sum_touched: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(N_SENSORS))
     touched_count: np.ndarray = dataclasses.field(
-        default_factory=lambda: np.zeros(N_SENSORS, dtype=np.int64))
+        default_factory=lambda: np.zeros(N_SENSORS, dtype=np.int64)
+    )
 
 
 @dataclasses.dataclass
@@ -134,8 +134,15 @@ class _Stop:
 
 
 # ----------------------------------------------------------------------------- public API
-def run(cfg: Config, out: str | Path, *, resume: bool = False, force: bool = False,
-        progress: bool = True, command: list[str] | None = None) -> dict:
+def run(
+    cfg: Config,
+    out: str | Path,
+    *,
+    resume: bool = False,
+    force: bool = False,
+    progress: bool = True,
+    command: list[str] | None = None,
+) -> dict:
     """Run (or, with ``resume``, continue) the job described by ``cfg`` into ``out``.
 
     Returns the summary (also ``out/summary.json``). A new run refuses a non-empty ``out``
@@ -148,18 +155,28 @@ def run(cfg: Config, out: str | Path, *, resume: bool = False, force: bool = Fal
         if state.finished:
             raise UserError(f"{out}: the run has already finished (summary.json)")
         meta = RunDir(out).meta()
-        meta.setdefault("resumed", []).append({
-            "at_timestep": state.agent.timestep, "versions": package_versions(),
-            "when": datetime.now(UTC).isoformat(timespec="seconds")})
+        meta.setdefault("resumed", []).append(
+            {
+                "at_timestep": state.agent.timestep,
+                "versions": package_versions(),
+                "when": datetime.now(UTC).isoformat(timespec="seconds"),
+            }
+        )
         write_json(out / "meta.json", meta)
     else:
         _prepare_out(out, force)
         atomic_write(out / "config.toml", lambda fh: fh.write(to_toml(cfg)))
-        write_json(out / "meta.json", {
-            "seed": cfg.run.seed, "mode": cfg.body.mode, "random": cfg.run.random,
-            "versions": package_versions(), "command": command or sys.argv,
-            "created": datetime.now(UTC).isoformat(timespec="seconds"),
-        })
+        write_json(
+            out / "meta.json",
+            {
+                "seed": cfg.run.seed,
+                "mode": cfg.body.mode,
+                "random": cfg.run.random,
+                "versions": package_versions(),
+                "command": command or sys.argv,
+                "created": datetime.now(UTC).isoformat(timespec="seconds"),
+            },
+        )
         agent = Agent(cfg, cfg.run.seed)
         state = _State(agent=agent, logs=_Logs())
     env = make_env(cfg)
@@ -195,8 +212,10 @@ def _prepare_out(out: Path, force: bool) -> None:
         raise UserError(f"--out {out} exists and is not a directory")
     if out.is_dir() and any(out.iterdir()):
         if not force:
-            raise UserError(f"--out {out} exists and is not empty: choose another directory, "
-                            "add --force to overwrite it, or --resume to continue it")
+            raise UserError(
+                f"--out {out} exists and is not empty: choose another directory, "
+                "add --force to overwrite it, or --resume to continue it"
+            )
         shutil.rmtree(out)
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -217,11 +236,14 @@ def _load_checkpoint(out: Path):
             raise ValueError("unknown checkpoint format")
         state = data["state"]
     except Exception as exc:
-        raise UserError(f"{out}/{CHECKPOINT} is corrupt or from another version "
-                        f"({type(exc).__name__})") from None
+        raise UserError(
+            f"{out}/{CHECKPOINT} is corrupt or from another version ({type(exc).__name__})"
+        ) from None
     if to_dict(state.agent.cfg) != to_dict(cfg):
-        raise UserError(f"{out}/config.toml no longer matches the run's checkpoint "
-                        "(edited after the run started?)")
+        raise UserError(
+            f"{out}/config.toml no longer matches the run's checkpoint "
+            "(edited after the run started?)"
+        )
     return state, cfg
 
 
@@ -277,8 +299,20 @@ def _loop(cfg: Config, st: _State, env, out: Path, stop: _Stop, bar: Progress) -
             st.readout_prev[:] = W_out
             g_psi = psi[goal] if goal >= 0 else np.nan
             g_xi = xi[goal] if goal >= 0 else np.nan
-            logs.trials.append((st.trial, start, now_t, goal, int(matched), now_t - start + 1,
-                                g_psi, g_xi, som_change, ro_change))
+            logs.trials.append(
+                (
+                    st.trial,
+                    start,
+                    now_t,
+                    goal,
+                    int(matched),
+                    now_t - start + 1,
+                    g_psi,
+                    g_xi,
+                    som_change,
+                    ro_change,
+                )
+            )
             if matched:
                 logs.match_timestep.append(now_t)
                 logs.match_trial.append(st.trial)
@@ -331,11 +365,18 @@ def _random_stats(logs: _Logs, touch: np.ndarray, threshold: float) -> None:
 
 def _snapshot(st: _State, timestep: int) -> None:
     a = st.agent
-    st.logs.snapshots.append((
-        st.trial, timestep, a.goal_generator.weights.astype(np.float32),
-        a.motor_controller.target_postures(), a.predictor.psi.copy(), a.predictor.xi.copy(),
-        a.goal_selector.discovered.copy(), a.motor_controller.match_mean.copy(),
-    ))
+    st.logs.snapshots.append(
+        (
+            st.trial,
+            timestep,
+            a.goal_generator.weights.astype(np.float32),
+            a.motor_controller.target_postures(),
+            a.predictor.psi.copy(),
+            a.predictor.xi.copy(),
+            a.goal_selector.discovered.copy(),
+            a.motor_controller.match_mean.copy(),
+        )
+    )
 
 
 def _write_all(cfg: Config, st: _State, out: Path) -> None:
@@ -348,34 +389,45 @@ def _write_all(cfg: Config, st: _State, out: Path) -> None:
     rows = np.array(logs.trials, dtype=np.float64).reshape(-1, len(TRIAL_COLUMNS))
     write_csv(out / "trials.csv", TRIAL_COLUMNS, rows)
     m = len(logs.match_goal)
-    write_npz(out / "matches.npz", {
-        "timestep": np.array(logs.match_timestep, dtype=np.int64),
-        "trial": np.array(logs.match_trial, dtype=np.int64),
-        "goal": np.array(logs.match_goal, dtype=np.int64),
-        "touch": np.array(logs.match_touch).reshape(m, N_SENSORS),
-        "posture": np.array(logs.match_posture).reshape(m, 6),
-        "chain": np.array(logs.match_chain).reshape(m, 8, 2),
-        "psi": np.array(logs.match_psi).reshape(m, cfg.n_goals),
-    })
+    write_npz(
+        out / "matches.npz",
+        {
+            "timestep": np.array(logs.match_timestep, dtype=np.int64),
+            "trial": np.array(logs.match_trial, dtype=np.int64),
+            "goal": np.array(logs.match_goal, dtype=np.int64),
+            "touch": np.array(logs.match_touch).reshape(m, N_SENSORS),
+            "posture": np.array(logs.match_posture).reshape(m, 6),
+            "chain": np.array(logs.match_chain).reshape(m, 8, 2),
+            "psi": np.array(logs.match_psi).reshape(m, cfg.n_goals),
+        },
+    )
     snaps = list(zip(*logs.snapshots, strict=True))
-    write_npz(out / "snapshots.npz", {
-        "trial": np.array(snaps[0], dtype=np.int64),
-        "timestep": np.array(snaps[1], dtype=np.int64),
-        "som_weights": np.array(snaps[2]),
-        "targets": np.array(snaps[3]),
-        "psi": np.array(snaps[4]),
-        "xi": np.array(snaps[5]),
-        "discovered": np.array(snaps[6]),
-        "match_mean": np.array(snaps[7]),
-    })
+    write_npz(
+        out / "snapshots.npz",
+        {
+            "trial": np.array(snaps[0], dtype=np.int64),
+            "timestep": np.array(snaps[1], dtype=np.int64),
+            "som_weights": np.array(snaps[2]),
+            "targets": np.array(snaps[3]),
+            "psi": np.array(snaps[4]),
+            "xi": np.array(snaps[5]),
+            "discovered": np.array(snaps[6]),
+            "match_mean": np.array(snaps[7]),
+        },
+    )
     if last_is_extra:
         logs.snapshots.pop()  # keep the periodic series identical across resumes
     if cfg.run.random:
-        write_npz(out / "random_touch.npz", {
-            "steps": np.array(logs.steps), "touched_steps": np.array(logs.touched_steps),
-            "touch_sum": logs.touch_sum, "touch_sum_when_touched": logs.touch_sum_touched,
-            "touched_count": logs.touched_count,
-        })
+        write_npz(
+            out / "random_touch.npz",
+            {
+                "steps": np.array(logs.steps),
+                "touched_steps": np.array(logs.touched_steps),
+                "touch_sum": logs.touch_sum,
+                "touch_sum_when_touched": logs.touch_sum_touched,
+                "touched_count": logs.touched_count,
+            },
+        )
     blob = pickle.dumps({"format": _FORMAT, "state": st}, protocol=pickle.HIGHEST_PROTOCOL)
     atomic_write(out / CHECKPOINT, lambda fh: fh.write(blob), mode="wb")
     write_json(out / "summary.json", _summary(cfg, st))
