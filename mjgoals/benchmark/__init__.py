@@ -1,0 +1,60 @@
+"""An agent-independent self-touch benchmark for the body (docs/benchmark.md).
+
+* ``load_targets()``: the shipped, seeded set of ~100 target touch patterns (package data).
+* ``evaluate(recall, env=..., targets=..., max_steps=K)``: from the rest posture, can
+  ``recall(target_touch) -> (T, 6) joint-angle commands`` produce a touch that matches each
+  target (``matches``: cosine similarity >= 0.9) within K steps?
+* Coverage: which sensors each hand touched at least once (``CoverageCounter``,
+  ``coverage_from_stream``, ``coverage_from_run``).
+"""
+
+from mjgoals.benchmark.coverage import (
+    COVERAGE_THRESHOLD,
+    CoverageCounter,
+    coverage_from_run,
+    coverage_from_stream,
+)
+from mjgoals.benchmark.criterion import COSINE_THRESHOLD, CRITERION, cosine_similarity, matches
+from mjgoals.benchmark.evaluate import (
+    DEFAULT_MAX_STEPS,
+    RULES,
+    BenchmarkResult,
+    evaluate,
+    random_posture_match_rate,
+)
+from mjgoals.benchmark.geometry import chain_self_intersects, hand_touch, posture_hand_touch
+from mjgoals.benchmark.targets import (
+    REGIONS,
+    VERSION,
+    TargetSet,
+    generate_targets,
+    load_targets,
+    read_targets,
+    save_targets,
+)
+
+__all__ = [
+    "COSINE_THRESHOLD",
+    "COVERAGE_THRESHOLD",
+    "CRITERION",
+    "DEFAULT_MAX_STEPS",
+    "REGIONS",
+    "RULES",
+    "VERSION",
+    "BenchmarkResult",
+    "CoverageCounter",
+    "TargetSet",
+    "chain_self_intersects",
+    "cosine_similarity",
+    "coverage_from_run",
+    "coverage_from_stream",
+    "evaluate",
+    "generate_targets",
+    "hand_touch",
+    "load_targets",
+    "matches",
+    "posture_hand_touch",
+    "random_posture_match_rate",
+    "read_targets",
+    "save_targets",
+]

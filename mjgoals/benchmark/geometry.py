@@ -1,0 +1,101 @@
+"""Body geometry the benchmark needs: self-intersection of the body line and per-hand touch.
+
+Both work on the closed-form body line of ``mjgoals.body.model.forward_kinematics`` (8 points,
+7 segments: left distal, left middle, left upper, torso, right upper, right middle, right
+distal), in body-plane link units.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mjgoals.body.model import N_SENSORS, forward_kinematics, sensor_positions_fk
+from mjgoals.body.touch import GaussianTouch
+
+HANDS = ("left", "right")
+FAR = 1.0e9
+"""Where a hand is put to take it out of the touch computation (link units)."""
+
+# Non-adjacent segment pairs (i, j) of the 7-segment body line, i < j - 1.
+_PAIRS = tuple((i, j) for i in range(7) for j in range(i + 2, 7))
+
+
+def _orient(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> float:
+    return float((b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]))
+
+
+def segments_intersect(p1, p2, q1, q2, *, tol: float = 1e-12) -> bool:
+    """True if the closed segments p1-p2 and q1-q2 (each (2,)) share a point.
+
+    Proper crossings, an endpoint lying on the other segment and collinear overlaps all count.
+    """
+    p1, p2, q1, q2 = (np.asarray(v, dtype=np.float64) for v in (p1, p2, q1, q2))
+    d1, d2 = _orient(q1, q2, p1), _orient(q1, q2, p2)
+    d3, d4 = _orient(p1, p2, q1), _orient(p1, p2, q2)
+    if ((d1 > tol and d2 < -tol) or (d1 < -tol and d2 > tol)) and (
+        (d3 > tol and d4 < -tol) or (d3 < -tol and d4 > tol)
+    ):
+        return True
+
+    def on_segment(a, b, c, d):  # c collinear with a-b (|d| <= tol) and inside its box
+        return (
+            abs(d) <= tol
+            and min(a[0], b[0]) - tol <= c[0] <= max(a[0], b[0]) + tol
+            and min(a[1], b[1]) - tol <= c[1] <= max(a[1], b[1]) + tol
+        )
+
+    return (
+        on_segment(q1, q2, p1, d1)
+        or on_segment(q1, q2, p2, d2)
+        or on_segment(p1, p2, q1, d3)
+        or on_segment(p1, p2, q2, d4)
+    )
+
+
+def chain_self_intersects(chain: np.ndarray) -> bool:
+    """True if any two non-adjacent segments of an (8, 2) body line intersect.
+
+    Adjacent segments share their joint point and never count; the arms crossing each other,
+    a hand passing through the torso or through its own arm all do.
+    """
+    c = np.asarray(chain, dtype=np.float64)
+    if c.shape != (8, 2):
+        raise ValueError(f"body line must be (8, 2), got {c.shape}")
+    return any(segments_intersect(c[i], c[i + 1], c[j], c[j + 1]) for i, j in _PAIRS)
+
+
+def posture_self_intersects(posture) -> bool:
+    """``chain_self_intersects`` of the (6,) posture's body line (angles in rad, clipped)."""
+    return chain_self_intersects(forward_kinematics(posture))
+
+
+def hand_touch(
+    sensor_xy: np.ndarray, hand_xy: np.ndarray, touch_model: GaussianTouch
+) -> np.ndarray:
+    """Each hand's own contribution to the touch, (2, n_sensors) [left, right].
+
+    The gaussian touch (``GaussianTouch``) is a sum of one term per hand, so a hand's share is
+    the touch computed with the other hand moved far away (``FAR``); the two rows add up to the
+    ``touch`` observation. sensor_xy (n, 2), hand_xy (2, 2) [left, right], link units.
+    """
+    sens = np.ascontiguousarray(sensor_xy, dtype=np.float64)
+    hands = np.ascontiguousarray(hand_xy, dtype=np.float64)
+    out = np.empty((2, touch_model.n_sensors))
+    for h in range(2):
+        one = hands.copy()
+        one[1 - h] = FAR
+        touch_model.compute(sens, one, out[h])
+    return out
+
+
+def posture_hand_touch(
+    posture, touch_model: GaussianTouch | None = None, *, sensor_layout: str = "uniform"
+) -> np.ndarray:
+    """``hand_touch`` of a (6,) posture [rad] from the closed-form kinematics, (2, 30).
+
+    The hand tips are the body line's end points; the sensors sit on it at their arc lengths.
+    """
+    tm = touch_model if touch_model is not None else GaussianTouch(n_sensors=N_SENSORS)
+    chain = forward_kinematics(posture)
+    sens = sensor_positions_fk(posture, sensor_layout)
+    return hand_touch(sens, chain[[0, 7]], tm)
