@@ -1,0 +1,185 @@
+"""Evaluate a learnt run of today's intrinsic-goal agent on the self-touch benchmark.
+
+    python scripts/benchmark_agent.py RUN_DIR [--mode kinematic|physics] [--max-steps K]
+        [--rule final|any] [--replay] [--json OUT.json]
+
+The adapter from the agent to the benchmark's ``recall(target_touch) -> (T, 6)`` (kept here,
+outside the agent package): draw the target touch on the agent's touch retina (paper Fig. 13),
+take the goal whose SOM prototype wins on it (paper eq. 4: the largest w.x^ - |w|^2/2), recall
+that goal from rest (``Agent.recall``: readout only, no noise, no learning) and return the
+joint angles of the recalled trajectory as the commands.
+
+Coverage: from ``matches.npz`` (the postures of goal matches: a lower bound), and with
+``--replay`` over every body step of learning, by re-running the run's agent from its config
+and seed with a coverage counter (the replay is checked against the run's final SOM weights).
+Loads the agent from the run's checkpoint (``mjgoals.run.runner.load_agent``), so use it only on
+run directories you made yourself.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from mjgoals.agent.agent import BODY_STEP, Agent
+from mjgoals.agent.goal_generator import encode_touch
+from mjgoals.benchmark import (
+    CoverageCounter,
+    coverage_from_run,
+    evaluate,
+    hand_touch,
+    load_targets,
+)
+from mjgoals.body.model import N_SENSORS, REST_POSTURE
+from mjgoals.body.touch import GaussianTouch
+from mjgoals.run.rundir import RunDir
+from mjgoals.run.runner import load_agent, make_env
+
+
+def retina(agent: Agent, touch: np.ndarray) -> np.ndarray:
+    """The (D,) touch-retina image of a (30,) touch, with the agent's encoding parameters."""
+    gg = agent.goal_generator
+    image = np.zeros(gg.weights.shape[1])
+    e = gg.encoding
+    encode_touch(
+        np.ascontiguousarray(touch, dtype=np.float64),
+        gg.sensor_col_x,
+        gg.col_x,
+        gg.row_y,
+        e[0],
+        e[1],
+        e[2],
+        e[3],
+        image,
+    )
+    return image
+
+
+def goal_for_target(agent: Agent, touch: np.ndarray) -> int:
+    """The goal whose SOM prototype wins on the target's retina image (paper eq. 4)."""
+    x = retina(agent, touch)
+    n = np.linalg.norm(x)
+    if n == 0.0:
+        raise ValueError("target touch is below the retina's touch threshold everywhere")
+    W = agent.goal_generator.weights
+    y = W @ (x / n) - 0.5 * np.einsum("ij,ij->i", W, W)
+    return int(np.argmax(y))
+
+
+def make_recall(agent: Agent, env, max_steps: int):
+    """``recall(target_touch) -> (T, 6)`` for the benchmark; recalls run on ``env`` (a separate
+    environment from the benchmark's) and are cached per goal (recall is deterministic)."""
+    cache: dict[int, np.ndarray] = {}
+    goals: list[int] = []
+
+    def recall(target: np.ndarray) -> np.ndarray:
+        g = goal_for_target(agent, target)
+        goals.append(g)
+        if g not in cache:
+            r = agent.recall(g, env, max_steps=max_steps)
+            angles = r.joint_angles[1:]  # row 0 is the rest posture before the skill
+            cache[g] = angles if len(angles) else r.joint_angles[:1]
+        return cache[g]
+
+    recall.goals = goals  # type: ignore[attr-defined]
+    return recall
+
+
+def replay_coverage(run_dir: Path) -> tuple[dict, dict]:
+    """Re-run the run's learning (same config and seed, the runner's loop order) counting, at
+    every body step, which sensors each hand touched. Returns (coverage, check)."""
+    rd = RunDir(run_dir)
+    cfg, summary = rd.config(), rd.summary()
+    if cfg.run.random:
+        raise ValueError("replay is for learning runs")
+    agent = Agent(cfg, cfg.run.seed)
+    env = make_env(cfg)
+    task, physics = env.task, env.physics
+    physics.set_posture(REST_POSTURE)
+    t = cfg.touch
+    tm = GaussianTouch(sigma=t.sigma, contact_distance=t.contact_distance, gap=t.gap)
+    counter = CoverageCounter(touch_model=tm, sensor_layout=cfg.body.sensor_layout)
+    touch = np.zeros(N_SENSORS)
+    posture = physics.data.qpos[:6]
+    end = int(summary["timesteps"])
+    rest = cfg.body.trial_reset == "rest"
+    while True:
+        if agent.step(touch, posture) == BODY_STEP:
+            touch = task.fast_step(physics, agent.action)
+            if touch.any():
+                sens, hands = physics.fast_positions()
+                counter.update_hand_touch(hand_touch(sens, hands, tm))
+        else:
+            agent.draw_trial_randoms()
+            if rest:
+                physics.set_posture(REST_POSTURE)
+            if agent.timestep >= end:
+                break
+    final = load_agent(run_dir)
+    check = {
+        "timesteps": agent.timestep,
+        "run_timesteps": end,
+        "som_weights_equal": bool(
+            np.array_equal(agent.goal_generator.weights, final.goal_generator.weights)
+        ),
+        "touch_steps": int(counter.steps),
+    }
+    return counter.covered(), check
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("run_dir", type=Path)
+    ap.add_argument("--mode", choices=("kinematic", "physics"), default=None)
+    ap.add_argument("--max-steps", type=int, default=100)
+    ap.add_argument("--rule", choices=("final", "any"), default="final")
+    ap.add_argument("--replay", action="store_true", help="coverage over all of learning")
+    ap.add_argument("--json", type=Path, default=None)
+    args = ap.parse_args(argv)
+    cfg = RunDir(args.run_dir).config()
+    agent = load_agent(args.run_dir)
+    targets = load_targets()
+    t0 = time.perf_counter()
+    recall = make_recall(agent, make_env(cfg, args.mode), args.max_steps)
+    res = evaluate(
+        recall,
+        env=make_env(cfg, args.mode),
+        targets=targets,
+        max_steps=args.max_steps,
+        rule=args.rule,
+    )
+    out = {
+        "run_dir": str(args.run_dir),
+        "mode": args.mode or cfg.body.mode,
+        "benchmark": res.to_dict(),
+        "goals_used": sorted(set(recall.goals)),
+        "seconds": round(time.perf_counter() - t0, 2),
+    }
+    cov = coverage_from_run(args.run_dir, source="matches")
+    out["coverage_matches"] = {h: int(v.sum()) for h, v in cov.items()}
+    out["coverage_matches_sensors"] = {h: np.flatnonzero(v).tolist() for h, v in cov.items()}
+    if args.replay:
+        full, check = replay_coverage(args.run_dir)
+        out["coverage_learning"] = {h: int(v.sum()) for h, v in full.items()}
+        out["coverage_learning_sensors"] = {h: np.flatnonzero(v).tolist() for h, v in full.items()}
+        out["replay_check"] = check
+    b = out["benchmark"]
+    print(
+        f"success {b['success_rate']:.2f} ({b['rule']}, K={b['max_steps']}), reached at any "
+        f"step {b['reached_any_rate']:.2f}, by hand {b['by_hand']}, goals used "
+        f"{len(out['goals_used'])}"
+    )
+    print(f"coverage (matches only): {out['coverage_matches']}")
+    if args.replay:
+        print(f"coverage (all of learning): {out['coverage_learning']}; {out['replay_check']}")
+    if args.json:
+        args.json.write_text(json.dumps(out, indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
