@@ -148,7 +148,7 @@ def test_physics_mode_holds_generating_postures(targets):
         for _ in range(20):
             touch = task.fast_step(physics, targets.posture[i])
         held += matches(touch, targets.touch[i])
-    # measured: all 100 held; from rest, a direct command reaches 54 (hands blocked by links)
+    # measured: all 100 held; from rest, a direct command ends in 51 (hands blocked by links)
     assert held >= 0.95 * len(targets)
     res = evaluate(_own_posture_recall(targets, 20), env=env, targets=targets, max_steps=20)
     print(f"physics: {held} held, {res.success.sum()} reached from rest by direct command")
@@ -208,6 +208,10 @@ def test_hand_touch_adds_up_to_the_observation(kin_env):
         assert np.allclose(posture_hand_touch(p, task.touch_model), per_hand, atol=1e-9)
         seen += touch.any()
     assert seen > 50
+    with pytest.raises(ValueError, match="hand_xy"):
+        hand_touch(np.zeros((30, 2)), np.zeros(2), task.touch_model)
+    with pytest.raises(ValueError, match="non-finite"):
+        hand_touch(np.full((30, 2), np.nan), np.zeros((2, 2)), task.touch_model)
 
 
 # ----------------------------------------------------------------------------- coverage

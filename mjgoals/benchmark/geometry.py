@@ -80,6 +80,13 @@ def hand_touch(
     """
     sens = np.ascontiguousarray(sensor_xy, dtype=np.float64)
     hands = np.ascontiguousarray(hand_xy, dtype=np.float64)
+    if sens.shape != (touch_model.n_sensors, 2) or hands.shape != (2, 2):
+        raise ValueError(
+            f"hand_touch: sensor_xy must be ({touch_model.n_sensors}, 2) and hand_xy (2, 2), "
+            f"got {sens.shape} and {hands.shape}"
+        )
+    if not (np.isfinite(sens).all() and np.isfinite(hands).all()):
+        raise ValueError("hand_touch: non-finite sensor or hand positions")
     out = np.empty((2, touch_model.n_sensors))
     for h in range(2):
         one = hands.copy()
