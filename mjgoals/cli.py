@@ -15,6 +15,7 @@ _COMMANDS = (
     "mjgoals.run.cli",
     "mjgoals.analysis.cli",
     "mjgoals.sweep",
+    "mjgoals.analysis.report",
 )
 
 
