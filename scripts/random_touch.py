@@ -7,7 +7,8 @@ gaussian touch: per trial a rest window of 10 steps (body at theta = 0), then 10
 controller (new frequencies per trial, state 0, phase index 0; the first active step outputs
 the fresh state). With ``restart``, every active body step that self-collides (the chain test)
 restarts the generator from the current command with new frequencies at a random phase index in
-[0, 100), as the original model does (docs/self_collision.md).
+[0, 100), as the original model does (docs/self_collision.md). ``--mode physics`` runs the same
+with MuJoCo dynamics and the contact test.
 
 Reports, over active body steps: the share with any touch, the restart rate, the most and least
 touched sensors and each arm's least touched sensor on its upper and middle links (sensors 4-10
@@ -31,8 +32,8 @@ from mjgoals.body.model import REST_POSTURE
 RESET, ACTIVE, BETA, THRESHOLD = 10, 100, 50.0, 0.1
 
 
-def simulate(trials: int, *, restart: bool, seed: int) -> dict:
-    env = mjgoals.load("kinematic")
+def simulate(trials: int, *, restart: bool, seed: int, mode: str = "kinematic") -> dict:
+    env = mjgoals.load(mode)
     physics, task = env.physics, env.task
     collides = make_self_collision(physics)
     rng = np.random.default_rng(seed)
@@ -85,11 +86,12 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--trials", type=int, default=2000)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--mode", choices=("kinematic", "physics"), default="kinematic")
     args = p.parse_args()
     for restart in (False, True):
         describe(
             "with restart" if restart else "without restart",
-            simulate(args.trials, restart=restart, seed=args.seed),
+            simulate(args.trials, restart=restart, seed=args.seed, mode=args.mode),
         )
 
 
