@@ -184,6 +184,11 @@ def test_touch_profile_and_easy_before_hard_recomputed(doc, dirs):
     assert v9["r_final"] == pytest.approx(np.corrcoef(curve, prof)[0, 1])
     first = _match_curve(run, 1, 10_000)
     assert v9["r_first_window"] == pytest.approx(np.corrcoef(first, prof)[0, 1])
+    assert v9["r_first_vs_final"] == pytest.approx(np.corrcoef(first, curve)[0, 1])
+    verdict = _claim(doc, 9)["verdict"]
+    assert verdict == (
+        "holds" if v9["r_first_window"] > v9["r_first_vs_final"] else "does not hold"
+    )
 
 
 def test_grid_organisation_recomputed(doc, dirs):

@@ -117,8 +117,8 @@ CLAIMS = (
         "easy before hard",
         "In the first 10k-timestep windows the touch profile at matches follows the "
         "random-behaviour profile, and departs from it later (Fig. 10).",
-        "Pearson r between the match profile of timesteps 1-10,000 and the random profile, "
-        "against r of the final (Fig. 3B) profile",
+        "Pearson r of the match profile of timesteps 1-10,000 with the random profile, "
+        "against its r with the final (Fig. 3B) match profile",
     ),
     Claim(
         10,
@@ -147,6 +147,7 @@ class Result:
     value: dict[str, Any]
     ok: bool | None
     detail: str
+    failures: tuple[str, ...] = ()  # the parts of the claim that failed (claims 2 and 6)
 
 
 def _f(x) -> float | None:
@@ -282,7 +283,12 @@ def claim2(run: data.RunData, ctx: dict) -> Result:
     else:
         parts.append("too few successes of age >= 200 for the duration part")
     oks = [x for x in (ok_a, ok_b) if x is not None]
-    return Result(value, (all(oks) if oks else None), "; ".join(parts))
+    failures = tuple(
+        name
+        for name, ok in (("psi at 100th success", ok_a), ("duration slope beyond 200", ok_b))
+        if ok is False
+    )
+    return Result(value, (all(oks) if oks else None), "; ".join(parts), failures)
 
 
 def claim3(run: data.RunData, ctx: dict) -> Result:
@@ -380,13 +386,15 @@ def profile_shape(curve: np.ndarray, layout: str) -> dict[str, Any]:
     }
 
 
-def _profile_ok(s: dict[str, Any]) -> bool:
-    return bool(
-        s["most_touched_on_chest"]
-        and abs(s["left_min_position"] - 0.28) <= 0.1
-        and abs(s["right_min_position"] - 0.72) <= 0.1
-        and s["hand_peaks"]
-    )
+def _profile_failures(s: dict[str, Any]) -> list[str]:
+    out = []
+    if not s["most_touched_on_chest"]:
+        out.append("chest most touched")
+    if abs(s["left_min_position"] - 0.28) > 0.1 or abs(s["right_min_position"] - 0.72) > 0.1:
+        out.append("arm minima near 0.28 / 0.72")
+    if not s["hand_peaks"]:
+        out.append("hand peaks")
+    return out
 
 
 def claim6(run: data.RunData, ctx: dict) -> Result:
@@ -407,7 +415,9 @@ def claim6(run: data.RunData, ctx: dict) -> Result:
             f"; random behaviour: most touched {r['most_touched_sensor']}, arm minima "
             f"{r['left_min_sensor']} and {r['right_min_sensor']}"
         )
-    return Result(s, _profile_ok(s), detail)
+    failing = _profile_failures(s)
+    detail += f"; fails: {', '.join(failing)}" if failing else ""
+    return Result(s, not failing, detail, tuple(failing))
 
 
 def claim7(run: data.RunData, ctx: dict) -> Result:
@@ -488,20 +498,30 @@ def claim9(run: data.RunData, ctx: dict) -> Result:
     if rp is None:
         return Result({}, None, ctx.get("random_note", "no --random-run given"))
     windows = data.history_windows(run)
-    rs = []
+    curves = []
     for _, _, means, _ in windows:
         curve, _, n = data.over_goals(means)
-        rs.append(_pearson(curve, rp) if n >= 3 else None)
+        curves.append(curve if n >= 3 else None)
+    rs = [None if c is None else _pearson(c, rp) for c in curves]
     final, n_final = _final_curve(run)
     r_final = _pearson(final, rp) if n_final >= 3 else None
-    value = {"r_first_window": rs[0], "r_final": r_final, "r_windows": rs}
-    if rs[0] is None or r_final is None:
+    first = curves[0]
+    r_ff = _pearson(first, final) if first is not None and n_final >= 3 else None
+    value = {
+        "r_first_window": rs[0],
+        "r_first_vs_final": r_ff,
+        "r_final": r_final,
+        "r_windows": rs,
+    }
+    if rs[0] is None or r_ff is None:
         return Result(value, None, "fewer than 3 goals with touches in a window")
-    ok = rs[0] > r_final
+    # both correlations share the (noisy) early curve, so its noise does not favour either
+    ok = rs[0] > r_ff
     return Result(
         value,
         ok,
-        f"r(random, matches 1-10k) = {rs[0]:.3f}; r(random, final) = {r_final:.3f}",
+        f"matches 1-10k vs random r = {rs[0]:.3f}, vs the final profile r = {r_ff:.3f}; "
+        f"final vs random r = {r_final:.3f}",
     )
 
 
@@ -710,9 +730,17 @@ def report_sweep(path: Path, *, random_run: Path | None = None) -> dict[str, Any
                 oks[i] = _ring_first_pooled(per[i][8])
         measured = [oks[i] for i in used if oks[i] is not None]
         ok = None if not measured else all(measured)
-        parts = [
-            f"{title[i]}: {_verdict(oks[i])} ({value[title[i]]['runs_holding']} runs)" for i in used
-        ]
+        parts = []
+        for i in used:
+            text = f"{title[i]}: {_verdict(oks[i])} ({value[title[i]]['runs_holding']} runs)"
+            tally: dict[str, int] = {}
+            for r in per[i][c.id]:
+                for f in r.failures:
+                    tally[f] = tally.get(f, 0) + 1
+            if tally:
+                n = len(per[i][c.id])
+                text += ", failing: " + ", ".join(f"{k} {v}/{n}" for k, v in tally.items())
+            parts.append(text)
         detail = "; ".join(parts) if parts else "no grid point this claim applies to"
         if c.id == 7 and not any(tau[i] == 1 for i in per):
             detail += "; the tau_xi = 1 part is not measurable (no tau_xi = 1 grid point)"
@@ -758,7 +786,7 @@ HEADLINE = {
     6: ("most_touched_sensor", "left_min_sensor", "right_min_sensor"),
     7: ("mean_run_length", "chance_run_length"),
     8: ("p_ring_first", "falls_below_0.9"),
-    9: ("r_first_window", "r_final"),
+    9: ("r_first_window", "r_first_vs_final"),
     10: ("shift",),
     11: ("rho_centre", "rho_width_other_diagonal"),
 }
@@ -805,6 +833,21 @@ def to_markdown(doc: dict[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _plain(x: Any) -> Any:
+    """Plain JSON: numpy scalars to Python, non-finite floats to None, tuples to lists."""
+    if isinstance(x, dict):
+        return {str(k): _plain(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_plain(v) for v in x]
+    if isinstance(x, bool | np.bool_):
+        return bool(x)
+    if isinstance(x, int | np.integer):
+        return int(x)
+    if isinstance(x, float | np.floating):
+        return float(x) if math.isfinite(x) else None
+    return x
+
+
 def write_report(path: Path, *, random_run: Path | None = None) -> dict[str, Any]:
     """Compute the report of a run or sweep directory and write report.md and report.json."""
     path = Path(path)
@@ -819,6 +862,7 @@ def write_report(path: Path, *, random_run: Path | None = None) -> dict[str, Any
             f"{path} is neither a run directory (config.toml) nor a sweep directory "
             "(sweep_spec.json)"
         )
+    doc = _plain(doc)
     write_json(path / "report.json", doc)
     md = to_markdown(doc)
     atomic_write(path / "report.md", lambda fh: fh.write(md))
