@@ -147,7 +147,7 @@ class Result:
     value: dict[str, Any]
     ok: bool | None
     detail: str
-    failures: tuple[str, ...] = ()  # the parts of the claim that failed (claims 2 and 6)
+    failures: tuple[str, ...] = ()  # the parts of the claim that failed (claims 2, 6, 7)
 
 
 def _f(x) -> float | None:
@@ -448,10 +448,10 @@ def claim7(run: data.RunData, ctx: dict) -> Result:
         f"(shuffle p = {p_shuffle:.3g}); {'converged' if conv else 'not converged'}"
     )
     if tau > 1:
-        ok = focusing
+        failures = () if focusing else ("no focusing",)
     else:
-        ok = (not focusing) and (conv is False)
-    return Result(value, ok, detail)
+        failures = tuple(name for name, bad in (("focusing", focusing), ("converged", conv)) if bad)
+    return Result(value, not failures, detail, failures)
 
 
 def claim8(run: data.RunData, ctx: dict) -> Result:
