@@ -5,11 +5,20 @@ Intrinsic Goals*. ``mjgoals.load`` gives the body as a ``dm_env`` environment; t
 ``mjgoals.agent``, runs in ``mjgoals.run``.
 """
 
+from mjgoals import numba_cache  # noqa: F401  (a writable numba cache, before numba loads)
 from mjgoals.gl import select_gl_backend
 
 select_gl_backend()  # MUJOCO_GL must be set before mujoco / dm_control are imported
 
-from mjgoals.task import load  # noqa: E402
-
 __version__ = "0.1.0"
 __all__ = ["load", "__version__"]
+
+
+def __getattr__(name: str):
+    # ``load`` is imported on first use: ``import mjgoals`` stays light, so the command line
+    # is running (and catches Ctrl-C) before dm_control and mujoco load
+    if name == "load":
+        from mjgoals.task import load
+
+        return load
+    raise AttributeError(f"module 'mjgoals' has no attribute {name!r}")

@@ -1,4 +1,8 @@
-"""The ``mjgoals`` command line: one subcommand per job, each registered by its own module."""
+"""The ``mjgoals`` command line: one subcommand per job, each registered by its own module.
+
+Every failure the user can cause or meet (bad input, a run directory in use, a full disk, a
+read-only filesystem, Ctrl-C) ends as one line on stderr and an exit code, never a traceback.
+"""
 
 from __future__ import annotations
 
@@ -9,12 +13,14 @@ import sys
 from mjgoals.config import ConfigError
 from mjgoals.errors import UserError
 
-# module -> it provides register(subparsers); the subcommand's func(args) returns an exit code
-_COMMANDS = (
+# module -> it provides register(subparsers); the subcommand's func(args) returns an exit code.
+# A new subcommand is one more line here.
+COMMANDS = (
     "mjgoals.episode",
     "mjgoals.run.cli",
     "mjgoals.analysis.cli",
-    "mjgoals.sweep",
+    "mjgoals.sweep.cli",
+    "mjgoals.analysis.report",
 )
 
 
@@ -25,7 +31,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
-    for name in _COMMANDS:
+    for name in COMMANDS:
         try:
             module = importlib.import_module(name)
         except ModuleNotFoundError as exc:
@@ -37,16 +43,27 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    command = "mjgoals"
     try:
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        command = f"mjgoals {args.command}"
         return int(args.func(args) or 0)
-    except (ConfigError, UserError) as exc:
-        print(f"mjgoals {args.command}: error: {exc}", file=sys.stderr)
-        return 2
     except KeyboardInterrupt:
-        print(f"mjgoals {args.command}: interrupted", file=sys.stderr)
+        print(f"{command}: interrupted", file=sys.stderr)
         return 130
+    except (ConfigError, UserError) as exc:
+        print(f"{command}: error: {_one_line(exc)}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # disk full, read-only, permission, file too large
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"{command}: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return 1
+
+
+def _one_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split())
+    return text or type(exc).__name__
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -61,8 +61,12 @@ def run_episode(
         parent = Path(video).resolve().parent
         if not parent.is_dir():
             raise UserError(f"--video {video}: directory {parent} does not exist")
+        from mjgoals.run.rundir import atomic_output
+
+        output = atomic_output(video)  # a full disk or a kill never leaves a truncated mp4
+        tmp = output.__enter__()
         renderer = Renderer(physics, width, height)
-        writer = VideoWriter(video, (height, width), fps=fps)
+        writer = VideoWriter(str(tmp), (height, width), fps=fps)
         writer.__enter__()
     t0 = time.perf_counter()
     sim_time = 0.0
@@ -74,10 +78,26 @@ def run_episode(
             sim_time += time.perf_counter() - ts
             if renderer is not None:
                 writer.add(renderer.render(touch))
-    finally:
+    except BaseException as exc:
         if writer is not None:
-            writer.__exit__(None, None, None)
             renderer.close()
+            try:
+                writer.__exit__(None, None, None)
+            except Exception:  # noqa: BLE001 - the original error is the one to report
+                pass
+            output.__exit__(type(exc), exc, exc.__traceback__)
+        raise
+    if writer is not None:
+        renderer.close()
+        try:
+            writer.__exit__(None, None, None)
+        except OSError as exc:
+            output.__exit__(type(exc), exc, exc.__traceback__)
+            raise UserError(f"cannot write {video}: {exc.strerror or exc}") from None
+        except Exception as exc:  # the encoder failed (e.g. ffmpeg on a full disk)
+            output.__exit__(type(exc), exc, exc.__traceback__)
+            raise UserError(f"cannot write {video}: {type(exc).__name__}") from None
+        output.__exit__(None, None, None)
     wall = time.perf_counter() - t0
     return {
         "steps": steps,
@@ -92,6 +112,8 @@ def _cmd(args: argparse.Namespace) -> int:
 
     if args.steps <= 0:
         raise UserError("--steps must be positive")
+    if not 0 <= args.seed < 2**32:
+        raise UserError(f"--seed must be in 0 .. 2**32 - 1, got {args.seed}")
     if args.video and not str(args.video).endswith(".mp4"):
         raise UserError("--video must name an .mp4 file")
     res = run_episode(args.mode, args.steps, args.seed, args.video)

@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 from pathlib import Path
 
-from mjgoals.errors import UserError
+from mjgoals.errors import RunInterrupted, UserError
+
+RANDOM_TIMESTEPS = 50_000  # length of the random-behaviour run made when none is given
 
 
 def register(sub) -> None:
@@ -24,7 +27,8 @@ def register(sub) -> None:
         type=Path,
         default=None,
         help="random-behaviour run (`mjgoals run --random`) for the reference line "
-        "of Figs 3B/10; default: make one in DIR/figures/random_run (reused later)",
+        "of Figs 3B/10; default: make one in DIR/figures/random_run (reused later; "
+        "this command makes it, the figures only read it)",
     )
     p.add_argument(
         "--random-timesteps",
@@ -86,15 +90,70 @@ def _figures(args: argparse.Namespace) -> int:
         paths = draw_sweep_figures(d)
     else:
         from mjgoals.analysis.figures import draw_figures
+        from mjgoals.run.rundir import RunDir
 
         if args.random_timesteps is not None and args.random_timesteps <= 0:
             raise UserError("--random-timesteps must be positive")
-        paths = draw_figures(
-            d, random_run=args.random_run, random_timesteps=args.random_timesteps, log=_log
-        )
+        RunDir(d)  # one-line errors for a missing or non-run directory before any work
+        random_run = args.random_run
+        if random_run is None:
+            random_run = ensure_random_run(d, timesteps=args.random_timesteps, log=_log)
+        paths = draw_figures(d, random_run=random_run, log=_log)
     for p in paths:
         print(p)
     return 0
+
+
+def ensure_random_run(run_dir: Path, *, timesteps: int | None, log) -> Path:
+    """The random-behaviour reference of ``run_dir`` in ``run_dir/figures/random_run``: made
+    with the run's config and ``run.random = true`` when missing, resumed when interrupted,
+    repaired when damaged, remade when ``timesteps`` is given and differs from its length
+    (None: reuse what is there, else RANDOM_TIMESTEPS). The one place that launches a run for
+    the figures: the figures themselves only read run directories."""
+    from mjgoals.run.rundir import RANDOM_RUN, RunDir, read_summary, run_status
+    from mjgoals.run.runner import run as run_model
+
+    out = Path(run_dir) / RANDOM_RUN
+    status = run_status(out)
+    if status == "foreign":
+        raise UserError(
+            f"{out} is not a random-behaviour run directory; remove it or pass --random-run RDIR"
+        )
+    have = None
+    if status in ("finished", "damaged", "interrupted"):
+        try:
+            have = int(RunDir(out).config().run.timesteps)
+            if status == "finished":
+                have = int((read_summary(out) or {}).get("timesteps", have))
+        except UserError:
+            status = "new"
+    if status != "absent" and timesteps is not None and have != timesteps:
+        log(f"figures: remaking {out} ({timesteps} timesteps asked, the cached one has {have})")
+        status = "new"
+    try:
+        if status == "finished":
+            return out
+        if status in ("interrupted", "damaged"):
+            log(f"figures: continuing the random run {out}")
+            run_model(None, out, resume=True, progress=False)
+            return out
+        cfg = RunDir(run_dir).config()
+        rcfg = dataclasses.replace(
+            cfg,
+            run=dataclasses.replace(
+                cfg.run,
+                random=True,
+                trials=0,
+                stop_when_converged=False,
+                timesteps=int(timesteps or RANDOM_TIMESTEPS),
+            ),
+        )
+        out.parent.mkdir(exist_ok=True)
+        log(f"figures: making the random-behaviour reference run {out}")
+        run_model(rcfg, out, force=status != "absent", progress=False)
+    except RunInterrupted as exc:
+        raise UserError(f"the random reference run was interrupted; {exc.advice()}") from None
+    return out
 
 
 def _parse_size(text: str | None) -> tuple[int, int] | None:

@@ -2,7 +2,7 @@
 
 Every function here is pure numpy on the arrays that :class:`mjgoals.run.rundir.RunDir` returns,
 so the figures (``figures.py``) only draw, and the tests can recompute each quantity on their
-own. The definitions follow ``reference-model.md`` section 5 (the authors' R scripts).
+own. The definitions follow the paper's figures and the authors' analysis scripts.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from mjgoals.config import Config
-from mjgoals.run.rundir import RunDir
+from mjgoals.run.rundir import SUMMARY, RunDir
 
 PSI_DECIMALS = 4  # the reference logs psi with {:6.4f}; the plateau is found at that precision
 
@@ -48,13 +48,16 @@ class RunData:
 
 
 def load_run(path: Path) -> RunData:
-    """Read a run directory; any missing or corrupt part raises a one-line ``UserError``."""
+    """Read a run directory; any missing or corrupt part raises a one-line ``UserError``, and
+    so does a derived file inconsistent with ``summary.json`` (row counts, last timestep)."""
     rd = RunDir(Path(path))
     cfg = rd.config()
     trials = rd.trials()
     matches = rd.matches()
     snapshots = rd.snapshots()
-    summary = rd.summary() if rd.has("summary.json") else None
+    summary = rd.summary() if rd.has(SUMMARY) else None
+    if summary is not None:
+        rd.check_consistent(summary, trials, matches, snapshots)
     return RunData(rd.path, cfg, trials, matches, snapshots, summary)
 
 

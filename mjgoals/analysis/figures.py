@@ -2,7 +2,7 @@
 
 Each figure is a PNG in ``DIR/figures/`` with the numbers it plots next to it (CSV or JSON, same
 stem), plus ``plateau.json`` (per-goal plateau, T_learnt) and ``index.html`` showing them all.
-The quantities are computed in :mod:`mjgoals.analysis.data` (reference-model.md section 5).
+The quantities are computed in :mod:`mjgoals.analysis.data` (the paper's definitions).
 Runs with a non-uniform ``body.sensor_layout`` (``"uneven"``, ``"uneven_text"``) get Figs
 11A/11B/12 instead of 3A/3B/10 (same computation, sensors drawn at their true positions along
 the body). A run that has not finished gets a note in ``index.html``.
@@ -26,9 +26,15 @@ from matplotlib.patches import Rectangle  # noqa: E402
 
 from mjgoals.analysis import data as D  # noqa: E402
 from mjgoals.errors import UserError  # noqa: E402
-from mjgoals.run.rundir import RunDir, atomic_write, write_json, write_table  # noqa: E402
+from mjgoals.run.rundir import (  # noqa: E402
+    FIGURES,
+    RANDOM_TOUCH,
+    RunDir,
+    atomic_write,
+    write_json,
+    write_table,
+)
 
-RANDOM_TIMESTEPS = 50_000  # length of the random-behaviour run made when none is given
 STYLE = {"font.size": 9, "axes.titlesize": 9, "axes.labelsize": 9, "savefig.dpi": 110}
 MATCH_COLOR = "black"
 RANDOM_COLOR = "tab:orange"
@@ -62,28 +68,14 @@ def _fig_names(layout: str) -> dict[str, str]:
 
 
 # ----------------------------------------------------------------------------- random reference
-def random_reference(
-    run: D.RunData,
-    out_dir: Path,
-    random_run: Path | None = None,
-    random_timesteps: int | None = None,
-    log: Callable[[str], None] | None = None,
-) -> tuple[dict, Path]:
-    """Sensor profile of purely random motor behaviour, for the run's body.
-
-    ``random_run`` if given (a ``mjgoals run --random`` directory); else ``out_dir/random_run``
-    (derived data), made now with the run's config and ``run.random = true`` when it is not
-    there yet, remade when ``random_timesteps`` is given and differs from its length, and
-    resumed when it was interrupted. ``random_timesteps`` None: reuse what is there, else
-    make RANDOM_TIMESTEPS.
-    """
-    if random_run is None:
-        random_run = out_dir / "random_run"
-        _ensure_random_run(run, random_run, random_timesteps, log or (lambda _m: None))
+def random_reference(run: D.RunData, random_run: Path) -> dict:
+    """Sensor profile of purely random motor behaviour for the run's body, read from the
+    random-behaviour run directory ``random_run`` (``mjgoals run --random``; ``mjgoals
+    figures`` makes one when none is given). Figures never launch runs."""
     rd = RunDir(Path(random_run))
-    if not rd.has("random_touch.npz"):
+    if not rd.has(RANDOM_TOUCH):
         raise UserError(
-            f"{random_run} is not a random-behaviour run (no random_touch.npz); "
+            f"{random_run} is not a random-behaviour run (no {RANDOM_TOUCH}); "
             "make one with `mjgoals run --random`"
         )
     rcfg = rd.config()
@@ -92,60 +84,9 @@ def random_reference(
             f"random run {random_run} has sensor_layout "
             f"{rcfg.body.sensor_layout!r} but the run has {run.layout!r}"
         )
-    return D.random_profile(rd.random_touch()), Path(random_run)
-
-
-def _cached_random_state(out: Path) -> tuple[str, int | None]:
-    """(``finished`` | ``interrupted`` | ``new``, planned timesteps) of a cached random run."""
-    if not (out / "config.toml").is_file():
-        return "new", None
-    try:
-        rd = RunDir(out)
-        planned = int(rd.config().run.timesteps)
-        summary = rd.summary() if rd.has("summary.json") else {}
-    except UserError:
-        return "new", None
-    if summary.get("finished") is True and rd.has("random_touch.npz"):
-        return "finished", int(summary.get("timesteps", planned))
-    if rd.has("checkpoint.pkl"):
-        return "interrupted", planned
-    return "new", None
-
-
-def _ensure_random_run(
-    run: D.RunData, out: Path, timesteps: int | None, log: Callable[[str], None]
-) -> None:
-    try:
-        from mjgoals.run.runner import run as run_model
-    except ImportError as exc:
-        raise UserError(
-            f"cannot make a random-behaviour run ({exc}); pass --random-run RDIR"
-        ) from None
-    state, have = _cached_random_state(out)
-    if state != "new" and timesteps is not None and have != timesteps:
-        log(
-            f"figures: remaking {out} ({timesteps} timesteps asked, the cached random run has "
-            f"{have})"
-        )
-        state = "new"
-    if state == "finished":
-        return
-    if state == "interrupted":
-        log(f"figures: resuming the interrupted random run {out}")
-        run_model(RunDir(out).config(), out, resume=True, progress=False)
-        return
-    cfg = run.cfg
-    rcfg = dataclasses.replace(
-        cfg,
-        run=dataclasses.replace(
-            cfg.run,
-            random=True,
-            trials=0,
-            stop_when_converged=False,
-            timesteps=int(timesteps or RANDOM_TIMESTEPS),
-        ),
-    )
-    run_model(rcfg, out, force=True, progress=False)
+    if rd.status() != "finished":
+        raise UserError(f"random run {random_run} has not finished ({rd.status()})")
+    return D.random_profile(rd.random_touch())
 
 
 # ----------------------------------------------------------------------------- Fig 3A / 11A
@@ -747,26 +688,28 @@ def fig_sensor_history(run: D.RunData, out: Path, name: str, rnd: dict) -> Drawn
 # ----------------------------------------------------------------------------- all
 def draw_figures(
     run_dir: Path,
-    random_run: Path | None = None,
-    random_timesteps: int | None = None,
+    random_run: Path,
     log: Callable[[str], None] | None = None,
 ) -> list[Path]:
     """Draw every figure of a run into ``run_dir/figures``; return the PNG paths.
 
-    ``random_timesteps``: length of the random run made in ``figures/random_run`` when
-    ``random_run`` is not given (None: reuse the cached one, else RANDOM_TIMESTEPS).
+    ``random_run``: a finished random-behaviour run directory of the same body (the
+    reference of Figs 3B/10). Reads only run directories; launches nothing.
     """
     t0 = time.perf_counter()
     rd = RunDir(Path(run_dir))
-    if rd.config().run.random or rd.has("random_touch.npz"):
+    if rd.config().run.random or rd.has(RANDOM_TOUCH):
         raise UserError(
             f"{rd.path}: a random-behaviour run has no goals to plot; pass it as --random-run"
         )
     run = D.load_run(rd.path)
-    out = run.path / "figures"
-    out.mkdir(exist_ok=True)
+    rnd = random_reference(run, random_run)
+    out = run.path / FIGURES
+    try:
+        out.mkdir(exist_ok=True)
+    except OSError as exc:
+        raise UserError(f"cannot create {out}: {exc.strerror or exc}") from None
     plat = D.plateau(run.matches, run.n_goals, run.last_timestep)
-    rnd, rnd_dir = random_reference(run, out, random_run, random_timesteps, log)
     t_learnt = plat["t_learnt"]
     names = _fig_names(run.layout)
     window = D.sensors_window(t_learnt)
@@ -789,7 +732,7 @@ def draw_figures(
         out / "plateau.json",
         {
             **plat,
-            "random_run": str(rnd_dir),
+            "random_run": str(random_run),
             "sensor_layout": run.layout,
             "seconds": time.perf_counter() - t0,
         },

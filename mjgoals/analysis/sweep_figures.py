@@ -27,8 +27,15 @@ from matplotlib.figure import Figure  # noqa: E402
 
 from mjgoals.analysis.figures import save_figure  # noqa: E402
 from mjgoals.errors import UserError  # noqa: E402
-from mjgoals.run.rundir import COMPETENT, RunDir, write_json, write_table  # noqa: E402
-from mjgoals.sweep import _quantiles, paired_by_seed, read_spec, read_summary  # noqa: E402
+from mjgoals.run.rundir import (  # noqa: E402
+    COMPETENT,
+    RunDir,
+    read_summary,
+    run_status,
+    write_json,
+    write_table,
+)
+from mjgoals.sweep import paired_by_seed, quantiles, read_spec, spec_run_dir  # noqa: E402
 
 CURVE_POINTS = 400  # samples of the common timestep axis
 
@@ -61,7 +68,7 @@ def _spec_entries(sweep_dir: Path) -> tuple[dict, list[dict], list[dict]]:
         for p in points:
             str(p["label"]), str(p["title"])
         for r in runs:
-            str(r["name"]), int(r["seed_index"]), r["seed"]
+            spec_run_dir(sweep_dir, r["name"]), int(r["seed_index"]), r["seed"]
             if not 0 <= int(r["point"]) < len(points):
                 raise IndexError(f"run {r['name']} has point {r['point']}")
     except (KeyError, TypeError, ValueError, IndexError) as exc:
@@ -74,10 +81,10 @@ def _load(sweep_dir: Path):
     spec, points, runs = _spec_entries(sweep_dir)
     per_point: list[list[dict]] = [[] for _ in points]
     for r in runs:
-        d = sweep_dir / "runs" / r["name"]
-        summary = read_summary(d)
-        if summary is None or summary.get("finished") is not True:
+        d = spec_run_dir(sweep_dir, r["name"])
+        if run_status(d) != "finished":
             continue
+        summary = read_summary(d) or {}
         ts, mean = _run_curve(d)
         per_point[int(r["point"])].append(
             {
@@ -166,7 +173,7 @@ def _convergence(out: Path, points, per_point) -> list[Path]:
                 "title": p["title"],
                 "finished": len(runs),
                 "converged": len(times),
-                "time_to_convergence": _quantiles(times),
+                "time_to_convergence": quantiles(times),
                 "runs": [
                     {
                         k: r[k]

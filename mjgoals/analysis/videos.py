@@ -21,7 +21,8 @@ import numpy as np
 
 from mjgoals.analysis.data import map_cell
 from mjgoals.errors import UserError
-from mjgoals.run.rundir import RunDir, write_json
+from mjgoals.run.loader import has_agent
+from mjgoals.run.rundir import CHECKPOINT, RunDir, write_json
 
 FPS = 30
 HOLD_FRAMES = 20  # the last frame of each recall is held this long (the reached posture)
@@ -124,9 +125,9 @@ def render_videos(
     cfg = rd.config()
     snaps = rd.snapshots()
     n = cfg.n_goals
-    if not rd.has("checkpoint.pkl"):
+    if not has_agent(rd.path):
         raise UserError(
-            f"{rd.path}: missing checkpoint.pkl (the learnt agent) - incomplete run directory?"
+            f"{rd.path}: missing {CHECKPOINT} (the learnt agent) - incomplete run directory?"
         )
     targets = np.asarray(snaps["targets"][-1])
     learnt = [k for k in range(n) if not np.isnan(targets[k]).any()]
@@ -159,7 +160,7 @@ def render_videos(
     backend = _check_gl()
 
     from mjgoals.body.rendering import Renderer, write_video
-    from mjgoals.run.runner import load_agent, make_env
+    from mjgoals.run.loader import load_agent, make_env
 
     out = rd.path / "videos"
     out.mkdir(exist_ok=True)

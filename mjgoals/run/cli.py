@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from datetime import datetime
 from pathlib import Path
 
-from mjgoals.config import PRESETS, Config, load_config, parse_set, to_toml
+from mjgoals.config import PRESETS, Config, ConfigError, load_config, parse_set, to_toml
+from mjgoals.errors import UserError
 
 
 def add_config_options(p: argparse.ArgumentParser, *, per_run: bool = True) -> None:
@@ -56,7 +58,12 @@ def config_from_args(args: argparse.Namespace) -> Config:
         sets.append(f"run.trials={args.trials}")
     if getattr(args, "random", False):
         sets.append("run.random=true")
-    return load_config(args.config, sets, args.preset)
+    try:
+        return load_config(args.config, sets, args.preset)
+    except UnicodeDecodeError:
+        raise ConfigError(f"--config {args.config}: not UTF-8 text") from None
+    except OSError as exc:
+        raise ConfigError(f"--config {args.config}: {exc.strerror or exc}") from None
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -69,8 +76,17 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--out", metavar="DIR", help="run directory (default: runs/<time>-<mode>-s<seed>)"
     )
-    p.add_argument("--force", action="store_true", help="overwrite a non-empty --out")
-    p.add_argument("--resume", metavar="DIR", help="continue an interrupted run directory")
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="replace --out if it is an mjgoals run or sweep directory (nothing else)",
+    )
+    p.add_argument(
+        "--resume",
+        metavar="DIR",
+        help="continue an interrupted run directory; on a finished one, regenerate "
+        "missing or damaged derived files from its checkpoint",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_run)
 
@@ -108,11 +124,11 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from mjgoals.errors import UserError
+    from mjgoals.errors import RunInterrupted
     from mjgoals.run.runner import run
 
     command = ["mjgoals", *sys.argv[1:]]
-    if args.resume:
+    if args.resume is not None:
         extra = (
             args.out,
             args.config,
@@ -130,11 +146,15 @@ def _run(args: argparse.Namespace) -> int:
                 "--resume DIR takes no config or output options: the run "
                 "continues with its own config.toml"
             )
+        if not args.resume:
+            raise UserError("--resume needs a directory (got an empty string)")
         out = Path(args.resume)
         cfg = None
     else:
+        if args.out is not None and not args.out.strip():
+            raise UserError("--out needs a directory (got an empty string)")
         cfg = config_from_args(args)
-        if args.out:
+        if args.out is not None:
             out = Path(args.out)
         else:
             stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
@@ -143,17 +163,16 @@ def _run(args: argparse.Namespace) -> int:
         summary = run(
             cfg,
             out,
-            resume=bool(args.resume),
+            resume=args.resume is not None,
             force=args.force,
             progress=not args.no_progress,
             command=command,
         )
-    except KeyboardInterrupt:
-        print(
-            f"interrupted: checkpoint saved; continue with: mjgoals run --resume {out}",
-            file=sys.stderr,
-        )
+    except RunInterrupted as exc:
+        print(exc.advice(), file=sys.stderr)
         return 130
+    if summary.get("repaired"):
+        print(f"{out}: repaired {', '.join(summary['repaired'])} from the checkpoint")
     _print_summary(out, summary)
     return 0
 
@@ -178,6 +197,8 @@ def _print_summary(out: Path, s: dict) -> None:
 def _evaluate(args: argparse.Namespace) -> int:
     from mjgoals.run.evaluate import evaluate
 
+    if not math.isfinite(args.start_noise):
+        raise UserError(f"--start-noise must be a finite number, got {args.start_noise}")
     table = evaluate(
         Path(args.dir),
         repeats=args.repeats,

@@ -2,14 +2,16 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
 
 from mjgoals.body.model import JOINT_RANGES
 from mjgoals.errors import UserError
-from mjgoals.run.rundir import atomic_write, write_json
-from mjgoals.run.runner import load_state, make_env
+from mjgoals.run.loader import load_run, make_env
+from mjgoals.run.lock import DirLock
+from mjgoals.run.rundir import write_json, write_table
 
 COLUMNS = ("goal", "has_target", "competence", "repeats", "successes", "success_rate", "mean_steps")
 
@@ -30,15 +32,14 @@ def evaluate(
     """
     if repeats < 1:
         raise UserError("--repeats must be >= 1")
-    if start_noise < 0:
-        raise UserError("--start-noise must be >= 0")
+    if not math.isfinite(start_noise) or start_noise < 0:
+        raise UserError(f"--start-noise must be a finite number >= 0, got {start_noise}")
     if max_steps is not None and max_steps < 1:
         raise UserError("--max-steps must be >= 1")
-    state, cfg = load_state(path)  # validates the run directory and its checkpoint
-    path = Path(path)
+    loaded = load_run(path)  # validates the run directory and its checkpoint
+    path, cfg, agent = Path(path), loaded.cfg, loaded.agent
     if cfg.run.random:
         raise UserError(f"{path} is a random-behaviour run: it has no learnt goals")
-    agent = state.agent
     env = make_env(cfg, mode)
     rng = np.random.default_rng(seed)
     rows = []
@@ -65,14 +66,10 @@ def evaluate(
             )
         )
 
-    def w(fh):
-        fh.write(",".join(COLUMNS) + "\n")
-        for r in rows:
-            fh.write(",".join(f"{v:.4g}" if isinstance(v, float) else str(v) for v in r) + "\n")
-
     # the run's own mode writes evaluation.csv; another mode gets a file of its own
     stem = "evaluation" if mode in (None, cfg.body.mode) else f"evaluation-{mode}"
-    atomic_write(path / f"{stem}.csv", w)
+    with DirLock(path):  # not while a run writes this directory
+        write_table(path / f"{stem}.csv", COLUMNS, rows)
     rates = np.array([r[5] for r in rows])
     summary = {
         "mode": mode or cfg.body.mode,
@@ -82,8 +79,9 @@ def evaluate(
         "goals_recalled_90": int((rates >= 0.9).sum()),
         "mean_steps": float(np.nanmean([r[6] for r in rows])) if any(r[4] for r in rows) else None,
     }
-    write_json(
-        path / f"{stem}.json",
-        {"summary": summary, "rows": [dict(zip(COLUMNS, r, strict=True)) for r in rows]},
-    )
+    with DirLock(path):
+        write_json(
+            path / f"{stem}.json",
+            {"summary": summary, "rows": [dict(zip(COLUMNS, r, strict=True)) for r in rows]},
+        )
     return {"rows": rows, "summary": summary}

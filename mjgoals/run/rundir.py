@@ -1,27 +1,42 @@
-"""The run directory: what a run writes, and a reader for figures, videos and sweeps.
+"""The run directory: every file name, how each is written, and how each is read back.
+
+This module is the one contract between running and analysis. The schema (every file, its
+columns or arrays, dtypes and units) is ``docs/rundir.md``; :data:`FORMAT_VERSION` is written
+into the marker file ``mjgoals.json`` and into ``meta.json``.
 
 Layout (``N`` goals, 30 sensors, ``M`` match events, ``S`` snapshots)::
 
+    DIR/mjgoals.json      marker: {"kind": "run", "format_version": ...}; written first
+    DIR/.lock             advisory lock of the process writing DIR (mjgoals.run.lock)
     DIR/config.toml       the resolved config (mjgoals.config.to_toml)
-    DIR/meta.json         seed, mode, package versions, command line, start time
-    DIR/trials.csv        one row per trial (TRIAL_COLUMNS), comma separated, with a header
-    DIR/matches.npz       one record per match event (MATCH_ARRAYS)
-    DIR/snapshots.npz     the learnt state every ``run.snapshot_every`` trials (SNAPSHOT_ARRAYS)
-    DIR/random_touch.npz  random-behaviour runs only (RANDOM_TOUCH_ARRAYS)
-    DIR/summary.json      SUMMARY_KEYS; ``finished`` is false while a run is interrupted
-    DIR/checkpoint.pkl    the full state, for ``mjgoals run --resume DIR``
+    DIR/meta.json         seed, mode, package versions, command line, start time, resumes
+    DIR/checkpoint.json   the run state (JSON) - names its arrays file
+    DIR/checkpoint-G.npz  the run state's arrays (generation G; loaded with allow_pickle=False)
+    DIR/trials.csv        derived: one row per trial (TRIAL_COLUMNS)
+    DIR/matches.npz       derived: one record per match event (MATCH_ARRAYS)
+    DIR/snapshots.npz     derived: the learnt state every ``run.snapshot_every`` trials
+    DIR/random_touch.npz  derived, random-behaviour runs only (RANDOM_TOUCH_ARRAYS)
+    DIR/summary.json      derived: SUMMARY_KEYS; ``finished`` is false while interrupted
 
-Timesteps count from 1. A trial is ``reset_window`` rest steps then at most ``goal_window``
-active steps; ``duration = end_timestep - start_timestep + 1``. Goal -1 means no goal was
-selectable (nothing discovered yet). Every file is written atomically (temp file, then rename).
+The derived files are a pure function of the checkpoint, so ``mjgoals run --resume DIR``
+regenerates them byte for byte. Timesteps count from 1. A trial is ``reset_window`` rest steps
+then at most ``goal_window`` active steps; ``duration = end_timestep - start_timestep + 1``.
+Goal -1 means no goal was selectable. Every file is written atomically (temp file, then
+rename) with the permissions the umask allows; nothing in a run directory is ever unpickled.
 """
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
+import math
 import os
+import re
+import shutil
 import tempfile
-from collections.abc import Callable
+import zipfile
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -31,6 +46,29 @@ import numpy as np
 from mjgoals.config import Config, ConfigError, from_dict, read_toml
 from mjgoals.errors import UserError
 
+#: version of the run-directory layout and of every file in it (docs/rundir.md)
+FORMAT_VERSION = 3
+
+# ---- every file name of a run directory
+MARKER = "mjgoals.json"
+LOCK = ".lock"
+CONFIG = "config.toml"
+META = "meta.json"
+CHECKPOINT = "checkpoint.json"
+CHECKPOINT_ARRAYS = "checkpoint-{generation}.npz"
+TRIALS = "trials.csv"
+MATCHES = "matches.npz"
+SNAPSHOTS = "snapshots.npz"
+RANDOM_TOUCH = "random_touch.npz"
+SUMMARY = "summary.json"
+FIGURES = "figures"  # mjgoals figures DIR writes here
+RANDOM_RUN = "figures/random_run"  # the random-behaviour reference made by mjgoals figures
+VIDEOS = "videos"
+#: the files regenerated from the checkpoint (``random_touch.npz`` only in random runs)
+DERIVED = (TRIALS, MATCHES, SNAPSHOTS, RANDOM_TOUCH, SUMMARY)
+_CHECKPOINT_ARRAYS_RE = re.compile(r"^checkpoint-(\d+)\.npz$")
+_TEMP_RE = re.compile(r"^\..+\.tmp(\.[A-Za-z0-9]+)?$")  # atomic_output's temp files
+
 TRIAL_COLUMNS = (
     "trial",  # 0-based trial index
     "start_timestep",  # first timestep of the trial (its reset window)
@@ -38,11 +76,12 @@ TRIAL_COLUMNS = (
     "goal",  # selected goal, -1 if none
     "matched",  # 1 if the goal was matched
     "duration",  # end - start + 1 = reset_window + active steps
-    "psi",  # competence of the goal after this trial's update (nan if no goal)
-    "xi",  # competence improvement of the goal after this trial's update (nan if no goal)
+    "psi",  # competence of the goal after this trial's update (empty = NaN if no goal)
+    "xi",  # competence improvement of the goal after this trial's update (empty if no goal)
     "som_change",  # Frobenius norm of the SOM weight change during this trial
     "readout_change",  # Frobenius norm of the readout weight change during this trial
 )
+FLOAT_TRIAL_COLUMNS = ("psi", "xi", "som_change", "readout_change")
 
 MATCH_ARRAYS = {
     "timestep": "(M,) int64, timestep of the match",
@@ -95,43 +134,132 @@ COMPETENT = 0.9  # a goal is competent when psi >= 0.9; converged = all goals co
 
 
 # ----------------------------------------------------------------------------- writing
-def atomic_write(path: Path, write: Callable[[Any], None], mode: str = "w") -> None:
-    """Write ``path`` through ``write(fileobj)`` into a temp file, then rename it in place."""
+def current_umask() -> int:
+    """The process umask (read by setting and restoring it)."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def os_error(path: Path | str, exc: OSError, verb: str = "write") -> UserError:
+    """A one-line UserError for an OSError on ``path`` (disk full, read-only, too large ...)."""
+    why = exc.strerror or str(exc) or type(exc).__name__
+    return UserError(f"cannot {verb} {path}: {why}")
+
+
+@contextlib.contextmanager
+def atomic_output(path: Path | str) -> Iterator[Path]:
+    """Yield a temp path beside ``path`` (same suffix) for a writer that wants a file name
+    (e.g. an mp4 encoder); on success it is renamed onto ``path`` with umask permissions, on
+    any failure it is removed and ``path`` is left as it was. OSErrors become UserErrors."""
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
-        with os.fdopen(fd, mode) as fh:
-            write(fh)
+        fd, tmp_s = tempfile.mkstemp(
+            dir=path.parent, prefix=f".{path.name}.", suffix=".tmp" + path.suffix
+        )
+        os.close(fd)
+    except OSError as exc:
+        raise os_error(path, exc) from None
+    tmp = Path(tmp_s)
+    try:
+        yield tmp
+        os.chmod(tmp, 0o666 & ~current_umask())
         os.replace(tmp, path)
+    except OSError as exc:
+        _unlink_quietly(tmp)
+        raise os_error(path, exc) from None
     except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+        _unlink_quietly(tmp)
         raise
 
 
-def write_json(path: Path, data: dict) -> None:
-    atomic_write(path, lambda fh: json.dump(data, fh, indent=2, default=_json_default))
+def _unlink_quietly(p: Path) -> None:
+    with contextlib.suppress(OSError):
+        os.unlink(p)
 
 
-def write_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
-    atomic_write(path, lambda fh: np.savez(fh, **arrays), mode="wb")
+def atomic_write(path: Path | str, write: Callable[[Any], None], mode: str = "w") -> None:
+    """Write ``path`` through ``write(fileobj)`` (text mode ``"w"``, UTF-8, or ``"wb"``) into a
+    temp file, then rename it in place: a reader sees the old file or the new one, never a part.
+    An OSError (disk full, read-only, ``ulimit -f``) is a one-line UserError naming ``path``."""
+    with atomic_output(path) as tmp:
+        if mode == "wb":
+            with open(tmp, "wb") as fh:
+                write(fh)
+        else:
+            with open(tmp, "w", encoding="utf-8", newline="\n") as fh:
+                write(fh)
 
 
-def write_csv(path: Path, columns: tuple[str, ...], rows: np.ndarray) -> None:
-    """``rows`` (n, len(columns)) float array; integer-valued columns are written as ints."""
-
-    def w(fh):
-        fh.write(",".join(columns) + "\n")
-        for row in rows:
-            fh.write(",".join(_fmt(v) for v in row) + "\n")
-
-    atomic_write(path, w)
+def atomic_write_bytes(path: Path | str, data: bytes) -> None:
+    atomic_write(path, lambda fh: fh.write(data), mode="wb")
 
 
-def write_table(path: Path, header: list[str] | tuple[str, ...], rows) -> None:
+def json_safe(data: Any) -> Any:
+    """``data`` with numpy scalars/arrays as Python values and NaN/inf floats as None, so that
+    the JSON written is standard (``allow_nan=False``)."""
+    if isinstance(data, dict):
+        return {str(k): json_safe(v) for k, v in data.items()}
+    if isinstance(data, list | tuple):
+        return [json_safe(v) for v in data]
+    if isinstance(data, np.ndarray):
+        return json_safe(data.tolist())
+    if isinstance(data, bool | np.bool_):
+        return bool(data)
+    if isinstance(data, int | np.integer):
+        return int(data)
+    if isinstance(data, float | np.floating):
+        f = float(data)
+        return f if math.isfinite(f) else None
+    if data is None or isinstance(data, str):
+        return data
+    if isinstance(data, Path):
+        return str(data)
+    raise TypeError(f"not JSON data: {type(data).__name__}")
+
+
+def json_bytes(data: Any) -> bytes:
+    return (json.dumps(json_safe(data), indent=2, allow_nan=False) + "\n").encode()
+
+
+def write_json(path: Path | str, data: Any) -> None:
+    atomic_write_bytes(path, json_bytes(data))
+
+
+def npz_bytes(arrays: dict[str, np.ndarray]) -> bytes:
+    """An ``.npz`` (uncompressed) of ``arrays``, byte-identical for identical arrays: fixed zip
+    timestamps, no pickled objects (object arrays are refused)."""
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_STORED) as zf:
+        for name, value in arrays.items():
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+            info.external_attr = 0o644 << 16
+            with zf.open(info, "w", force_zip64=True) as fh:
+                np.lib.format.write_array(fh, np.asanyarray(value), allow_pickle=False)
+    return buf.getvalue()
+
+
+def write_npz(path: Path | str, arrays: dict[str, np.ndarray]) -> None:
+    atomic_write_bytes(path, npz_bytes(arrays))
+
+
+def csv_bytes(columns: tuple[str, ...] | list[str], rows: np.ndarray) -> bytes:
+    """``rows`` (n, len(columns)) float array as CSV text: integer-valued numbers as ints,
+    others with 6 significant digits, NaN as an empty field (read as a float NaN/null by
+    pandas and polars alike), inf as ``inf``/``-inf``."""
+    lines = [",".join(columns)]
+    lines.extend(",".join(_fmt(float(v)) for v in row) for row in rows)
+    return ("\n".join(lines) + "\n").encode()
+
+
+def write_csv(path: Path | str, columns: tuple[str, ...], rows: np.ndarray) -> None:
+    atomic_write_bytes(path, csv_bytes(columns, rows))
+
+
+def write_table(path: Path | str, header: list[str] | tuple[str, ...], rows) -> None:
     """Atomic comma-separated table with a header: any values, numbers formatted as in
-    :func:`write_csv` (nan/inf spelled out, integer-valued numbers as ints), None as empty and
-    anything else through ``str``."""
+    :func:`write_csv` (NaN and None as an empty field, inf spelled out, integer-valued numbers
+    as ints) and anything else through ``str``."""
 
     def w(fh):
         fh.write(",".join(str(h) for h in header) + "\n")
@@ -149,8 +277,6 @@ def _cell(v: Any) -> str:
     if isinstance(v, int | np.integer):
         return str(int(v))
     if isinstance(v, float | np.floating):
-        if np.isinf(v):
-            return "inf" if v > 0 else "-inf"
         return _fmt(float(v))
     text = str(v)
     if any(c in text for c in ',"\n'):
@@ -159,21 +285,200 @@ def _cell(v: Any) -> str:
 
 
 def _fmt(v: float) -> str:
-    if np.isnan(v):
-        return "nan"
-    if float(v).is_integer() and abs(v) < 2**53:
+    if math.isnan(v):
+        return ""
+    if math.isinf(v):
+        return "inf" if v > 0 else "-inf"
+    if v.is_integer() and abs(v) < 2**53:
         return str(int(v))
     return f"{v:.6g}"
 
 
-def _json_default(o: Any) -> Any:
-    if isinstance(o, np.integer):
-        return int(o)
-    if isinstance(o, np.floating):
-        return float(o)
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    raise TypeError(type(o))
+# ----------------------------------------------------------------------------- the directory
+def write_marker(path: Path, kind: str) -> None:
+    """Mark ``path`` as an mjgoals ``run`` or ``sweep`` directory (``--force`` replaces only
+    such directories)."""
+    write_json(path / MARKER, {"kind": kind, "format_version": FORMAT_VERSION})
+
+
+def marker_kind(path: Path) -> str | None:
+    """``"run"`` / ``"sweep"`` if ``path`` holds a readable marker, else None."""
+    try:
+        data = json.loads((Path(path) / MARKER).read_text())
+    except (OSError, ValueError):
+        return None
+    kind = data.get("kind") if isinstance(data, dict) else None
+    return kind if kind in ("run", "sweep") else None
+
+
+def is_empty_dir(path: Path) -> bool:
+    """A directory holding nothing, or only a lock file and stale temp files."""
+    path = Path(path)
+    if not path.is_dir():
+        return False
+    return all(e.name == LOCK or _TEMP_RE.match(e.name) for e in path.iterdir())
+
+
+def check_replaceable(path: Path, *, option: str = "--force") -> None:
+    """Refuse to replace ``path`` unless it is absent, an empty directory, or an mjgoals run or
+    sweep directory (by its marker); never ``/``, ``$HOME``, the current directory or one of
+    its parents. A refusal is a one-line UserError."""
+    p = Path(path)
+    if not p.exists():
+        return
+    if not p.is_dir():
+        raise UserError(f"{option}: {p} exists and is not a directory")
+    real = p.resolve()
+    cwd = Path.cwd().resolve()
+    home = Path.home().resolve()
+    if real == Path(real.anchor) or real == home or cwd.is_relative_to(real):
+        raise UserError(f"{option} refuses {p}: it is /, $HOME, the current directory or a parent")
+    if home.is_relative_to(real):
+        raise UserError(f"{option} refuses {p}: it holds $HOME")
+    if is_empty_dir(p):
+        return
+    if marker_kind(p) is None:
+        raise UserError(
+            f"{option} refuses {p}: not an mjgoals run or sweep directory (no {MARKER}) "
+            "and not empty"
+        )
+
+
+def clear_dir(path: Path, *, keep: tuple[str, ...] = (LOCK,)) -> None:
+    """Delete everything in ``path`` except the names in ``keep`` (symlinks are removed, never
+    followed). Call :func:`check_replaceable` first."""
+    for entry in Path(path).iterdir():
+        if entry.name in keep:
+            continue
+        try:
+            if entry.is_dir() and not entry.is_symlink():
+                shutil.rmtree(entry)
+            else:
+                entry.unlink()
+        except OSError as exc:
+            raise os_error(entry, exc, "remove") from None
+
+
+def clean_stale(path: Path) -> list[str]:
+    """Remove temp files left by a killed process, and checkpoint array files that
+    ``checkpoint.json`` does not name. Call only while holding the directory's lock.
+    Returns the names removed."""
+    path = Path(path)
+    current = checkpoint_arrays_name(path)
+    removed = []
+    for entry in path.iterdir():
+        name = entry.name
+        stale = bool(_TEMP_RE.match(name)) and entry.is_file()
+        if _CHECKPOINT_ARRAYS_RE.match(name) and current is not None and name != current:
+            stale = True
+        if stale:
+            _unlink_quietly(entry)
+            removed.append(name)
+    return removed
+
+
+def checkpoint_info(path: Path) -> dict | None:
+    """The parsed ``checkpoint.json`` (no arrays), or None if missing or unreadable."""
+    try:
+        data = json.loads((Path(path) / CHECKPOINT).read_text())
+    except (OSError, ValueError):
+        return None
+    return data if isinstance(data, dict) else None
+
+
+def checkpoint_arrays_name(path: Path) -> str | None:
+    info = checkpoint_info(path)
+    name = info.get("arrays") if info else None
+    if isinstance(name, str) and _CHECKPOINT_ARRAYS_RE.match(name):
+        return name
+    return None
+
+
+def read_summary(path: Path) -> dict | None:
+    """``summary.json`` of a run directory, or None if missing or unreadable."""
+    try:
+        data = json.loads((Path(path) / SUMMARY).read_text())
+    except (OSError, ValueError):
+        return None
+    return data if isinstance(data, dict) else None
+
+
+def derived_names(random: bool) -> tuple[str, ...]:
+    return tuple(n for n in DERIVED if random or n != RANDOM_TOUCH)
+
+
+def _count_csv_rows(p: Path) -> int | None:
+    try:
+        with p.open("rb") as fh:
+            data = fh.read()
+    except OSError:
+        return None
+    if not data.endswith(b"\n"):
+        return None
+    return data.count(b"\n") - 1
+
+
+def quick_check(path: Path, summary: dict) -> str | None:
+    """A cheap consistency check of a finished run's derived files against its summary; the
+    name of the first missing or inconsistent file, or None."""
+    path = Path(path)
+    for name in derived_names(bool(summary.get("random"))):
+        if not (path / name).is_file():
+            return name
+    if _count_csv_rows(path / TRIALS) != summary.get("trials"):
+        return TRIALS
+    for name in (MATCHES, SNAPSHOTS):
+        try:
+            with zipfile.ZipFile(path / name) as zf:
+                if zf.testzip() is not None:
+                    return name
+        except (OSError, zipfile.BadZipFile):
+            return name
+    return None
+
+
+def run_status(path: Path) -> str:
+    """The state of a run directory, in one place for the runner, the sweeps and the CLI:
+
+    ``absent`` (no directory, or an empty one), ``foreign`` (not empty and not an mjgoals run
+    directory), ``new`` (started, but killed before its first checkpoint), ``interrupted``
+    (a checkpoint to resume), ``finished``, or ``damaged`` (finished, but a derived file is
+    missing or inconsistent: ``mjgoals run --resume`` repairs it).
+    """
+    p = Path(path)
+    if not p.is_dir() or is_empty_dir(p):
+        return "absent"
+    if marker_kind(p) != "run":
+        return "foreign"
+    info = checkpoint_info(p)
+    summary = read_summary(p)
+    if summary is not None and summary.get("finished") is True:
+        if quick_check(p, summary) is None:
+            return "finished"
+        return "damaged" if info is not None else "foreign"
+    if info is None:
+        return "new"
+    return "damaged" if info.get("finished") is True else "interrupted"
+
+
+def child_dir(root: Path, name: Any, *, what: str = "run name") -> Path:
+    """``root / name`` for a ``name`` read from a file: a single plain path component that
+    resolves inside ``root`` (no ``..``, no separators, not absolute); else a UserError."""
+    text = name if isinstance(name, str) else None
+    ok = (
+        text is not None
+        and text not in ("", ".", "..")
+        and "/" not in text
+        and "\\" not in text
+        and "\0" not in text
+        and not Path(text).is_absolute()
+    )
+    if ok:
+        candidate = Path(root) / text
+        ok = candidate.resolve().is_relative_to(Path(root).resolve())
+    if not ok:
+        raise UserError(f"{what} {name!r} does not name a directory inside {root}")
+    return Path(root) / text
 
 
 # ----------------------------------------------------------------------------- reading
@@ -189,8 +494,8 @@ class RunDir:
             raise UserError(f"run directory not found: {self.path}")
         if not self.path.is_dir():
             raise UserError(f"not a directory: {self.path}")
-        if not (self.path / "config.toml").is_file():
-            raise UserError(f"{self.path} is not an mjgoals run directory (no config.toml)")
+        if not (self.path / CONFIG).is_file():
+            raise UserError(f"{self.path} is not an mjgoals run directory (no {CONFIG})")
 
     def _file(self, name: str) -> Path:
         p = self.path / name
@@ -201,30 +506,42 @@ class RunDir:
     def has(self, name: str) -> bool:
         return (self.path / name).is_file()
 
+    def status(self) -> str:
+        return run_status(self.path)
+
     def config(self) -> Config:
         try:
-            return from_dict(read_toml(self._file("config.toml")))
+            return from_dict(read_toml(self._file(CONFIG)))
         except ConfigError as exc:
-            raise UserError(f"{self.path}/config.toml: {exc}") from None
+            raise UserError(f"{self.path}/{CONFIG}: {exc}") from None
+        except UnicodeDecodeError:
+            raise UserError(f"{self.path}/{CONFIG} is not UTF-8 text") from None
+        except OSError as exc:
+            raise os_error(self.path / CONFIG, exc, "read") from None
 
     def _json(self, name: str) -> dict:
         try:
-            return json.loads(self._file(name).read_text())
+            data = json.loads(self._file(name).read_text(encoding="utf-8"))
         except (json.JSONDecodeError, UnicodeDecodeError) as exc:
             raise UserError(f"{self.path}/{name} is corrupt ({exc})") from None
+        except OSError as exc:
+            raise os_error(self.path / name, exc, "read") from None
+        if not isinstance(data, dict):
+            raise UserError(f"{self.path}/{name} is corrupt (not a JSON object)")
+        return data
 
     def meta(self) -> dict:
-        return self._json("meta.json")
+        return self._json(META)
 
     def summary(self) -> dict:
-        return self._json("summary.json")
+        return self._json(SUMMARY)
 
     def _npz(self, name: str, keys: dict) -> dict[str, np.ndarray]:
         p = self._file(name)
         try:
-            with np.load(p) as z:
+            with np.load(p, allow_pickle=False) as z:
                 data = {k: z[k] for k in z.files}
-        except Exception as exc:  # zipfile / pickle / value errors: all mean corrupt
+        except Exception as exc:  # zipfile / value / pickle-refused errors: all mean corrupt
             raise UserError(f"{self.path}/{name} is corrupt ({type(exc).__name__})") from None
         missing = [k for k in keys if k not in data]
         if missing:
@@ -232,35 +549,77 @@ class RunDir:
         return data
 
     def matches(self) -> dict[str, np.ndarray]:
-        return self._npz("matches.npz", MATCH_ARRAYS)
+        return self._npz(MATCHES, MATCH_ARRAYS)
 
     def snapshots(self) -> dict[str, np.ndarray]:
-        return self._npz("snapshots.npz", SNAPSHOT_ARRAYS)
+        return self._npz(SNAPSHOTS, SNAPSHOT_ARRAYS)
 
     def random_touch(self) -> dict[str, np.ndarray]:
-        return self._npz("random_touch.npz", RANDOM_TOUCH_ARRAYS)
+        return self._npz(RANDOM_TOUCH, RANDOM_TOUCH_ARRAYS)
 
     def trials(self) -> dict[str, np.ndarray]:
-        """Columns of trials.csv as arrays (int64 for integer columns, float64 otherwise)."""
-        p = self._file("trials.csv")
+        """Columns of trials.csv as arrays (int64 for integer columns, float64 otherwise;
+        an empty field is NaN)."""
+        p = self._file(TRIALS)
         try:
-            with p.open() as fh:
-                header = fh.readline().strip().split(",")
-                has_rows = any(line.strip() for line in fh)
-            if tuple(header) != TRIAL_COLUMNS:
-                raise ValueError("unexpected header")
-            table = (
-                np.loadtxt(p, delimiter=",", skiprows=1, ndmin=2)
-                if has_rows
-                else np.zeros((0, len(TRIAL_COLUMNS)))
-            )
-        except (ValueError, OSError) as exc:
-            raise UserError(f"{self.path}/trials.csv is corrupt ({exc})") from None
-        if table.size == 0:
-            table = np.zeros((0, len(TRIAL_COLUMNS)))
+            text = p.read_text(encoding="utf-8")
+        except UnicodeDecodeError:
+            raise UserError(f"{self.path}/{TRIALS} is corrupt (not UTF-8)") from None
+        except OSError as exc:
+            raise os_error(p, exc, "read") from None
+        lines = text.split("\n")
+        if tuple(lines[0].split(",")) != TRIAL_COLUMNS:
+            raise UserError(f"{self.path}/{TRIALS} is corrupt (unexpected header)")
+        if lines[-1] != "":
+            raise UserError(f"{self.path}/{TRIALS} is corrupt (truncated last line)")
+        body = lines[1:-1]
+        n = len(TRIAL_COLUMNS)
+        table = np.zeros((len(body), n))
+        for i, line in enumerate(body):
+            cells = line.split(",")
+            try:
+                if len(cells) != n:
+                    raise ValueError
+                table[i] = [float(c) if c else math.nan for c in cells]
+            except ValueError:
+                raise UserError(f"{self.path}/{TRIALS} is corrupt (line {i + 2})") from None
         out = {}
         for i, name in enumerate(TRIAL_COLUMNS):
             col = table[:, i]
-            floats = ("psi", "xi", "som_change", "readout_change")
-            out[name] = col if name in floats else col.astype(np.int64)
+            if name in FLOAT_TRIAL_COLUMNS:
+                out[name] = col
+            else:
+                if np.isnan(col).any():
+                    raise UserError(f"{self.path}/{TRIALS} is corrupt (empty {name})")
+                out[name] = col.astype(np.int64)
         return out
+
+    def check_consistent(
+        self,
+        summary: dict,
+        trials: dict[str, np.ndarray],
+        matches: dict[str, np.ndarray],
+        snapshots: dict[str, np.ndarray],
+    ) -> None:
+        """Check the derived files against ``summary`` (row counts, last timestep); a
+        UserError naming the inconsistent file (``mjgoals run --resume DIR`` repairs it)."""
+        fix = f"(repair with: mjgoals run --resume {self.path})"
+        n_trials, t_end = summary.get("trials"), summary.get("timesteps")
+        n = len(trials["trial"])
+        if n != n_trials:
+            raise UserError(f"{self.path}/{TRIALS} has {n} trials, {SUMMARY} says {n_trials} {fix}")
+        if n and (
+            int(trials["end_timestep"][-1]) > t_end or not np.array_equal(trials["trial"], range(n))
+        ):
+            raise UserError(f"{self.path}/{TRIALS} does not match {SUMMARY} {fix}")
+        n_matched = int(trials["matched"].sum()) if n else 0
+        m = len(matches["timestep"])
+        if m != n_matched or (m and int(matches["timestep"][-1]) > t_end):
+            raise UserError(
+                f"{self.path}/{MATCHES} has {m} matches, {TRIALS} has {n_matched} {fix}"
+            )
+        ts = snapshots["timestep"]
+        if len(ts) == 0 or int(ts[-1]) != t_end:
+            raise UserError(
+                f"{self.path}/{SNAPSHOTS} does not end at timestep {t_end} ({SUMMARY}) {fix}"
+            )

@@ -3,14 +3,16 @@
 The hot loop talks to the body through the task's documented fast path
 (``task.fast_step(physics, action) -> touch``) instead of ``dm_env`` time steps: one timestep is
 one ``Agent.step`` plus, unless the trial ended, one body step.
+
+A run holds its directory's lock (:mod:`mjgoals.run.lock`) from start to end, writes its first
+checkpoint at timestep 0 and then one every ``run.checkpoint_seconds``; a SIGINT/SIGTERM
+checkpoints at the next trial end and stops. Files and their schema: ``docs/rundir.md``.
 """
 
 from __future__ import annotations
 
-import dataclasses
-import pickle
+import contextlib
 import platform
-import shutil
 import signal
 import sys
 import time
@@ -21,42 +23,35 @@ from pathlib import Path
 import numpy as np
 
 from mjgoals.agent.agent import BODY_STEP, RWC, TIMESTEP, Agent
-from mjgoals.body.contact_touch import ContactTouch
 from mjgoals.body.model import N_SENSORS, REST_POSTURE, forward_kinematics
-from mjgoals.body.touch import GaussianTouch
-from mjgoals.config import Config, to_dict, to_toml
-from mjgoals.errors import UserError
+from mjgoals.config import Config, to_toml
+from mjgoals.errors import RunInterrupted, UserError
+from mjgoals.run.checkpoint import check_physics_state, load_checkpoint, save_checkpoint
+from mjgoals.run.derived import derived_files, summary
+from mjgoals.run.loader import make_env
+from mjgoals.run.lock import DirLock
 from mjgoals.run.progress import Progress
 from mjgoals.run.rundir import (
     COMPETENT,
-    TRIAL_COLUMNS,
+    CONFIG,
+    FORMAT_VERSION,
+    META,
     RunDir,
     atomic_write,
-    write_csv,
+    atomic_write_bytes,
+    check_replaceable,
+    checkpoint_info,
+    clean_stale,
+    clear_dir,
+    is_empty_dir,
+    run_status,
     write_json,
-    write_npz,
+    write_marker,
 )
-from mjgoals.task import load
+from mjgoals.run.state import Logs, RunState
+from mjgoals.run.state import take_snapshot as _snapshot
 
-CHECKPOINT = "checkpoint.pkl"
-_FORMAT = 2  # 2: match chains logged at match time
-
-
-def make_env(cfg: Config, mode: str | None = None):
-    """The body environment for ``cfg`` (``mode`` overrides ``cfg.body.mode``)."""
-    t = cfg.touch
-    if t.model == "contact":
-        touch = ContactTouch(sigma=t.contact_sigma, gap=t.gap)
-    else:
-        touch = GaussianTouch(sigma=t.sigma, contact_distance=t.contact_distance, gap=t.gap)
-    return load(
-        mode=mode or cfg.body.mode,
-        seed=cfg.run.seed,
-        sensor_layout=cfg.body.sensor_layout,
-        contacts=cfg.body.contacts,
-        substeps=cfg.body.substeps,
-        touch_model=touch,
-    )
+__all__ = ["make_env", "package_versions", "repair", "run"]
 
 
 def package_versions() -> dict[str, str]:
@@ -69,50 +64,17 @@ def package_versions() -> dict[str, str]:
     return out
 
 
-# ----------------------------------------------------------------------------- the run state
-@dataclasses.dataclass
-class _Logs:
-    trials: list = dataclasses.field(default_factory=list)
-    match_timestep: list = dataclasses.field(default_factory=list)
-    match_trial: list = dataclasses.field(default_factory=list)
-    match_goal: list = dataclasses.field(default_factory=list)
-    match_touch: list = dataclasses.field(default_factory=list)
-    match_posture: list = dataclasses.field(default_factory=list)
-    match_chain: list = dataclasses.field(default_factory=list)
-    match_psi: list = dataclasses.field(default_factory=list)
-    snapshots: list = dataclasses.field(default_factory=list)
-    # random behaviour statistics
-    steps: int = 0
-    touched_steps: int = 0
-    touch_sum: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(N_SENSORS))
-    touch_sum_touched: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(N_SENSORS))
-    touched_count: np.ndarray = dataclasses.field(
-        default_factory=lambda: np.zeros(N_SENSORS, dtype=np.int64)
-    )
-
-
-@dataclasses.dataclass
-class _State:
-    agent: Agent
-    logs: _Logs
-    trial: int = 0
-    wall_seconds: float = 0.0
-    conv_since: int | None = None  # timestep since which all goals have psi >= 0.9
-    conv_since_trial: int | None = None
-    first_converged: int | None = None
-    stopped_early: bool = False
-    finished: bool = False
-    som_prev: np.ndarray | None = None
-    readout_prev: np.ndarray | None = None
-    touch: np.ndarray | None = None
-    physics: dict | None = None
-
-
 class _Stop:
-    """SIGINT/SIGTERM set a flag; the loop checkpoints at the next trial end and stops."""
+    """SIGINT/SIGTERM set a flag; the loop checkpoints at the next trial end and stops.
+
+    A second signal stops at once (KeyboardInterrupt), except while a checkpoint is being
+    written: then it takes effect right after the write, so a checkpoint is never half done.
+    """
 
     def __init__(self) -> None:
         self.requested = False
+        self._writing = False
+        self._deferred = False
         self._old: dict = {}
 
     def __enter__(self):
@@ -124,9 +86,22 @@ class _Stop:
         return self
 
     def _handle(self, signum, frame) -> None:
-        if self.requested:  # second signal: stop now
+        if self.requested:  # second signal: stop now (after a write in progress)
+            if self._writing:
+                self._deferred = True
+                return
             raise KeyboardInterrupt
         self.requested = True
+
+    @contextlib.contextmanager
+    def writing(self):
+        self._writing = True
+        try:
+            yield
+        finally:
+            self._writing = False
+        if self._deferred:
+            raise KeyboardInterrupt
 
     def __exit__(self, *exc) -> None:
         for sig, old in self._old.items():
@@ -135,7 +110,7 @@ class _Stop:
 
 # ----------------------------------------------------------------------------- public API
 def run(
-    cfg: Config,
+    cfg: Config | None,
     out: str | Path,
     *,
     resume: bool = False,
@@ -146,108 +121,155 @@ def run(
     """Run (or, with ``resume``, continue) the job described by ``cfg`` into ``out``.
 
     Returns the summary (also ``out/summary.json``). A new run refuses a non-empty ``out``
-    unless ``force``. On SIGINT/SIGTERM it checkpoints and raises KeyboardInterrupt; ``resume``
-    then continues with results identical to an uninterrupted run.
+    unless ``force``, and ``force`` replaces only an mjgoals run or sweep directory or an
+    empty one. ``resume`` continues an interrupted run (``cfg`` is ignored: the run's own
+    config.toml is used) with results identical to an uninterrupted run; on a finished run
+    whose derived files are missing or damaged it regenerates them (the returned dict then
+    has ``"repaired"``: the file names). A second process on the same ``out`` is refused.
+    On SIGINT/SIGTERM it checkpoints and raises :class:`RunInterrupted`.
     """
     out = Path(out)
-    if resume:
-        state, cfg = _load_checkpoint(out)
-        if state.finished:
-            raise UserError(f"{out}: the run has already finished (summary.json)")
-        meta = RunDir(out).meta()
-        meta.setdefault("resumed", []).append(
-            {
-                "at_timestep": state.agent.timestep,
-                "versions": package_versions(),
-                "when": datetime.now(UTC).isoformat(timespec="seconds"),
-            }
-        )
-        write_json(out / "meta.json", meta)
-    else:
-        _prepare_out(out, force)
-        atomic_write(out / "config.toml", lambda fh: fh.write(to_toml(cfg)))
-        write_json(
-            out / "meta.json",
-            {
-                "seed": cfg.run.seed,
-                "mode": cfg.body.mode,
-                "random": cfg.run.random,
-                "versions": package_versions(),
-                "command": command or sys.argv,
-                "created": datetime.now(UTC).isoformat(timespec="seconds"),
-            },
-        )
-        agent = Agent(cfg, cfg.run.seed)
-        state = _State(agent=agent, logs=_Logs())
-    env = make_env(cfg)
-    physics = env.physics
-    physics.set_posture(REST_POSTURE)
-    if state.physics is not None:
-        physics.set_full_state(state.physics)
-    if state.touch is None:
-        state.touch = np.zeros(N_SENSORS)
-    bar = Progress(cfg, state.agent.timestep, state.trial, enabled=progress)
-    try:
-        with _Stop() as stop:
-            _loop(cfg, state, env, out, stop, bar)
-    finally:
-        bar.close()
-    return _summary(cfg, state)
+    lock = DirLock(out)
+    state: RunState | None = None
+    with _Stop() as stop:
+        try:
+            if resume:
+                state, cfg, repaired = _open_resume(out, lock)
+                if repaired is not None:
+                    return {**summary(cfg, state), "repaired": repaired}
+            else:
+                if cfg is None:
+                    raise ValueError("run() needs a config for a new run")
+                _prepare_new(out, cfg, force, lock, command)
+                state = RunState(agent=Agent(cfg, cfg.run.seed), logs=Logs())
+            env = make_env(cfg)
+            physics = env.physics
+            physics.set_posture(REST_POSTURE)
+            if state.physics is not None:
+                check_physics_state(state.physics, physics.get_full_state())
+                physics.set_full_state(state.physics)
+            if state.touch is None:
+                state.touch = np.zeros(N_SENSORS)
+            if not resume:  # the first checkpoint, at timestep 0: resumable from the start
+                state.physics = physics.get_full_state()
+                _checkpoint(cfg, state, out, stop)
+                if stop.requested:
+                    raise KeyboardInterrupt
+            bar = Progress(cfg, state.agent.timestep, state.trial, enabled=progress)
+            try:
+                _loop(cfg, state, env, out, stop, bar)
+            finally:
+                bar.close()
+        except KeyboardInterrupt:
+            info = checkpoint_info(out) if lock.held else None
+            saved = info.get("timestep") if info else None
+            raise RunInterrupted(out, saved if isinstance(saved, int) else None) from None
+        finally:
+            lock.release()
+    return summary(cfg, state)
 
 
-def load_agent(path: str | Path) -> Agent:
-    """The agent as a run directory's latest checkpoint left it (the end of a finished run)."""
-    state, _ = _load_checkpoint(Path(path))
-    return state.agent
-
-
-def load_state(path: str | Path):
-    """(run state, config) from a run directory's checkpoint; a UserError if unreadable."""
-    return _load_checkpoint(Path(path))
+def repair(out: str | Path) -> list[str]:
+    """Regenerate a finished run's missing or damaged derived files from its checkpoint,
+    byte-identical to the originals; returns the names rewritten (empty: all intact)."""
+    out = Path(out)
+    with DirLock(out):
+        clean_stale(out)
+        state, cfg = load_checkpoint(out)
+        if not state.finished:
+            raise UserError(f"{out}: the run has not finished; continue it with --resume")
+        return _rewrite_derived(cfg, state, out)
 
 
 # ----------------------------------------------------------------------------- internals
-def _prepare_out(out: Path, force: bool) -> None:
+_ADVICE = {
+    "interrupted": "holds an interrupted run: continue it with --resume {out} "
+    "(or add --force to replace it)",
+    "finished": "holds a finished run: choose another --out (or add --force to replace it)",
+    "damaged": "holds a finished run: choose another --out (or add --force to replace it)",
+    "new": "holds a run stopped before its first checkpoint: add --force to start it again",
+    "foreign": "exists and is not empty: choose another directory",
+}
+
+
+def _prepare_new(
+    out: Path, cfg: Config, force: bool, lock: DirLock, command: list[str] | None
+) -> None:
     if out.exists() and not out.is_dir():
         raise UserError(f"--out {out} exists and is not a directory")
-    if out.is_dir() and any(out.iterdir()):
-        if not force:
-            raise UserError(
-                f"--out {out} exists and is not empty: choose another directory, "
-                "add --force to overwrite it, or --resume to continue it"
-            )
-        shutil.rmtree(out)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise UserError(f"cannot create --out {out}: {exc.strerror}") from None
+    status = run_status(out)
+    if force:
+        check_replaceable(out)
+    elif status != "absent":
+        raise UserError(f"--out {out} " + _ADVICE[status].format(out=out))
+    lock.acquire()
+    if force:
+        clear_dir(out)
+    elif not is_empty_dir(out):  # filled since the check above
+        raise UserError(f"--out {out} exists and is not empty")
+    clean_stale(out)
+    write_marker(out, "run")
+    atomic_write(out / CONFIG, lambda fh: fh.write(to_toml(cfg)))
+    write_json(
+        out / META,
+        {
+            "format_version": FORMAT_VERSION,
+            "seed": cfg.run.seed,
+            "mode": cfg.body.mode,
+            "random": cfg.run.random,
+            "versions": package_versions(),
+            "command": command or sys.argv,
+            "created": datetime.now(UTC).isoformat(timespec="seconds"),
+        },
+    )
 
 
-def _load_checkpoint(out: Path):
-    rd = RunDir(out)
-    cfg = rd.config()
-    p = out / CHECKPOINT
-    if not p.is_file():
-        raise UserError(f"{out}: no {CHECKPOINT} to resume from")
-    try:
-        with p.open("rb") as fh:
-            data = pickle.load(fh)
-        if data.get("format") != _FORMAT:
-            raise ValueError("unknown checkpoint format")
-        state = data["state"]
-    except Exception as exc:
-        raise UserError(
-            f"{out}/{CHECKPOINT} is corrupt or from another version ({type(exc).__name__})"
-        ) from None
-    if to_dict(state.agent.cfg) != to_dict(cfg):
-        raise UserError(
-            f"{out}/config.toml no longer matches the run's checkpoint "
-            "(edited after the run started?)"
-        )
-    return state, cfg
+def _open_resume(out: Path, lock: DirLock):
+    """Lock ``out`` and load its checkpoint. Returns (state, cfg, repaired): ``repaired`` is
+    None for a run to continue, else the derived files rewritten for a finished run."""
+    RunDir(out)  # one-line errors for a missing or non-run directory
+    lock.acquire()
+    clean_stale(out)
+    state, cfg = load_checkpoint(out)
+    if state.finished:
+        repaired = _rewrite_derived(cfg, state, out)
+        if not repaired:
+            raise UserError(f"{out}: the run has already finished (its files are intact)")
+        return state, cfg, repaired
+    meta = RunDir(out).meta()
+    meta.setdefault("resumed", []).append(
+        {
+            "at_timestep": state.agent.timestep,
+            "versions": package_versions(),
+            "when": datetime.now(UTC).isoformat(timespec="seconds"),
+        }
+    )
+    write_json(out / META, meta)
+    return state, cfg, None
 
 
-def _loop(cfg: Config, st: _State, env, out: Path, stop: _Stop, bar: Progress) -> None:
+def _rewrite_derived(cfg: Config, st: RunState, out: Path) -> list[str]:
+    fixed = []
+    for name, data in derived_files(cfg, st).items():
+        try:
+            same = (out / name).read_bytes() == data
+        except OSError:
+            same = False
+        if not same:
+            atomic_write_bytes(out / name, data)
+            fixed.append(name)
+    return fixed
+
+
+def _checkpoint(cfg: Config, st: RunState, out: Path, stop: _Stop) -> None:
+    """Save the checkpoint, then the derived files (summary last); a second signal waits."""
+    with stop.writing():
+        save_checkpoint(out, cfg, st)
+        for name, data in derived_files(cfg, st).items():
+            atomic_write_bytes(out / name, data)
+
+
+def _loop(cfg: Config, st: RunState, env, out: Path, stop: _Stop, bar: Progress) -> None:
     agent, logs = st.agent, st.logs
     task, physics = env.task, env.physics
     posture = physics.data.qpos[:6]  # a view: always the last body step's joint angles
@@ -348,111 +370,16 @@ def _loop(cfg: Config, st: _State, env, out: Path, stop: _Stop, bar: Progress) -
             st.wall_seconds = wall0 + (clock - t0)
             st.touch = touch.copy()
             st.physics = physics.get_full_state()
-            _write_all(cfg, st, out)
+            _checkpoint(cfg, st, out, stop)
             last_ckpt = clock
             if stop.requested and not done:
                 raise KeyboardInterrupt
 
 
-def _random_stats(logs: _Logs, touch: np.ndarray, threshold: float) -> None:
+def _random_stats(logs: Logs, touch: np.ndarray, threshold: float) -> None:
     logs.steps += 1
     logs.touch_sum += touch
     if touch.sum() > 0.0:
         logs.touched_steps += 1
         logs.touch_sum_touched += touch
         logs.touched_count += touch > threshold
-
-
-def _snapshot(st: _State, timestep: int) -> None:
-    a = st.agent
-    st.logs.snapshots.append(
-        (
-            st.trial,
-            timestep,
-            a.goal_generator.weights.astype(np.float32),
-            a.motor_controller.target_postures(),
-            a.predictor.psi.copy(),
-            a.predictor.xi.copy(),
-            a.goal_selector.discovered.copy(),
-            a.motor_controller.match_mean.copy(),
-        )
-    )
-
-
-def _write_all(cfg: Config, st: _State, out: Path) -> None:
-    logs = st.logs
-    if not st.logs.snapshots or st.logs.snapshots[-1][0] != st.trial:
-        _snapshot(st, st.agent.timestep)  # always end with the latest state
-        last_is_extra = True
-    else:
-        last_is_extra = False
-    rows = np.array(logs.trials, dtype=np.float64).reshape(-1, len(TRIAL_COLUMNS))
-    write_csv(out / "trials.csv", TRIAL_COLUMNS, rows)
-    m = len(logs.match_goal)
-    write_npz(
-        out / "matches.npz",
-        {
-            "timestep": np.array(logs.match_timestep, dtype=np.int64),
-            "trial": np.array(logs.match_trial, dtype=np.int64),
-            "goal": np.array(logs.match_goal, dtype=np.int64),
-            "touch": np.array(logs.match_touch).reshape(m, N_SENSORS),
-            "posture": np.array(logs.match_posture).reshape(m, 6),
-            "chain": np.array(logs.match_chain).reshape(m, 8, 2),
-            "psi": np.array(logs.match_psi).reshape(m, cfg.n_goals),
-        },
-    )
-    snaps = list(zip(*logs.snapshots, strict=True))
-    write_npz(
-        out / "snapshots.npz",
-        {
-            "trial": np.array(snaps[0], dtype=np.int64),
-            "timestep": np.array(snaps[1], dtype=np.int64),
-            "som_weights": np.array(snaps[2]),
-            "targets": np.array(snaps[3]),
-            "psi": np.array(snaps[4]),
-            "xi": np.array(snaps[5]),
-            "discovered": np.array(snaps[6]),
-            "match_mean": np.array(snaps[7]),
-        },
-    )
-    if last_is_extra:
-        logs.snapshots.pop()  # keep the periodic series identical across resumes
-    if cfg.run.random:
-        write_npz(
-            out / "random_touch.npz",
-            {
-                "steps": np.array(logs.steps),
-                "touched_steps": np.array(logs.touched_steps),
-                "touch_sum": logs.touch_sum,
-                "touch_sum_when_touched": logs.touch_sum_touched,
-                "touched_count": logs.touched_count,
-            },
-        )
-    blob = pickle.dumps({"format": _FORMAT, "state": st}, protocol=pickle.HIGHEST_PROTOCOL)
-    atomic_write(out / CHECKPOINT, lambda fh: fh.write(blob), mode="wb")
-    write_json(out / "summary.json", _summary(cfg, st))
-
-
-def _summary(cfg: Config, st: _State) -> dict:
-    psi = st.agent.predictor.psi
-    t = st.agent.timestep
-    converged = bool(psi.min() >= COMPETENT) and not cfg.run.random
-    return {
-        "seed": cfg.run.seed,
-        "mode": cfg.body.mode,
-        "random": cfg.run.random,
-        "finished": st.finished,
-        "trials": st.trial,
-        "timesteps": t,
-        "wall_seconds": round(st.wall_seconds, 3),
-        "timesteps_per_second": round(t / st.wall_seconds, 1) if st.wall_seconds > 0 else None,
-        "competence": [float(v) for v in psi],
-        "mean_competence": float(psi.mean()),
-        "goals_discovered": int(st.agent.goal_selector.discovered.sum()),
-        "goals_competent": int((psi >= COMPETENT).sum()),
-        "converged": converged,
-        "converged_trial": st.conv_since_trial if converged else None,
-        "converged_timestep": st.conv_since if converged else None,
-        "first_converged_timestep": st.first_converged,
-        "stopped_early": st.stopped_early,
-    }

@@ -1,0 +1,347 @@
+"""Checkpoints as data: the run state as ``checkpoint.json`` plus one ``.npz`` of arrays.
+
+No pickle anywhere: the arrays file is read with ``allow_pickle=False`` and checked (names,
+shapes, dtypes) before anything uses it; the JSON holds the scalars, the config, the physics
+state's strings, and the name and SHA-256 of the arrays file. A save writes a new arrays file
+``checkpoint-<generation>.npz`` first, then ``checkpoint.json`` that names it, then removes the
+previous generation: a kill at any moment leaves a complete, consistent checkpoint.
+
+Schema: ``docs/rundir.md``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mjgoals.agent.agent import Agent
+from mjgoals.body.model import N_SENSORS
+from mjgoals.config import Config, ConfigError, from_dict, to_dict
+from mjgoals.errors import UserError
+from mjgoals.run.rundir import (
+    CHECKPOINT,
+    CHECKPOINT_ARRAYS,
+    FORMAT_VERSION,
+    RunDir,
+    atomic_write_bytes,
+    checkpoint_arrays_name,
+    checkpoint_info,
+    json_bytes,
+    npz_bytes,
+)
+from mjgoals.run.state import Logs, RunState
+
+FORMAT = "mjgoals-checkpoint"
+_MATCH_LOGS = {  # log list -> (dtype, trailing shape given N goals)
+    "match_timestep": (np.int64, lambda n: ()),
+    "match_trial": (np.int64, lambda n: ()),
+    "match_goal": (np.int64, lambda n: ()),
+    "match_touch": (np.float64, lambda n: (N_SENSORS,)),
+    "match_posture": (np.float64, lambda n: (6,)),
+    "match_chain": (np.float64, lambda n: (8, 2)),
+    "match_psi": (np.float64, lambda n: (n,)),
+}
+_SNAP_FIELDS = ("trial", "timestep", "som_weights", "targets", "psi", "xi", "discovered", "mm")
+_SCALARS = (
+    "trial",
+    "wall_seconds",
+    "conv_since",
+    "conv_since_trial",
+    "first_converged",
+    "stopped_early",
+    "finished",
+)
+
+
+# ============================================================================ agent adapter
+# ADAPTER for today's Agent. The agent redesign (issue 10) offers
+#     agent.state_dict() -> dict[str, np.ndarray]   and   agent.load_state_dict(d)
+# with exactly this contract (flat, numpy arrays only, RNG state as arrays, ValueError on
+# missing or mis-shaped keys). At merge, replace the bodies of these two functions with
+#     return agent.state_dict()      /      agent.load_state_dict(d)
+_GG = ("weights", "image_prev", "delta", "raw_last", "x", "xhat", "y", "out", "o", "scratch")
+_MC = ("pot", "a", "W_out", "z", "noise", "freqs", "targets", "has_target", "match_mean")
+_U64 = (1 << 64) - 1
+
+
+def _agent_arrays(agent: Agent) -> dict[str, np.ndarray]:
+    out = {
+        "ctr": agent.ctr,
+        "pred": agent.pred,
+        "trial_rand": agent.trial_rand,
+        "psi_before": agent.psi_before,
+        "action": agent.action,
+        "goal_selector.discovered": agent.goal_selector.discovered,
+        "predictor.psi": agent.predictor.psi,
+        "predictor.xi": agent.predictor.xi,
+    }
+    out.update({f"goal_generator.{k}": getattr(agent.goal_generator, k) for k in _GG})
+    out.update({f"motor_controller.{k}": getattr(agent.motor_controller, k) for k in _MC})
+    return out
+
+
+def agent_state_dict(agent: Agent) -> dict[str, np.ndarray]:
+    """The agent's mutable state as a flat {name: array} (copies; RNG state as uint64 arrays)."""
+    d = {k: np.array(v, copy=True) for k, v in _agent_arrays(agent).items()}
+    st = agent.trial_rng.bit_generator.state
+    if st.get("bit_generator") != "PCG64":
+        raise ValueError(f"unsupported bit generator {st.get('bit_generator')!r}")
+    for k in ("state", "inc"):
+        v = int(st["state"][k])
+        d[f"trial_rng.{k}"] = np.array([v >> 64, v & _U64], dtype=np.uint64)
+    d["trial_rng.has_uint32"] = np.array(int(st["has_uint32"]), dtype=np.int64)
+    d["trial_rng.uinteger"] = np.array(int(st["uinteger"]), dtype=np.uint64)
+    return d
+
+
+def load_agent_state_dict(agent: Agent, d: dict[str, np.ndarray]) -> None:
+    """Restore :func:`agent_state_dict` output in place into an agent freshly built from the
+    same config and seed; ValueError on a missing, mis-shaped or mis-typed array."""
+    targets = _agent_arrays(agent)
+    rng_keys = {
+        "trial_rng.state": ((2,), np.uint64),
+        "trial_rng.inc": ((2,), np.uint64),
+        "trial_rng.has_uint32": ((), np.int64),
+        "trial_rng.uinteger": ((), np.uint64),
+    }
+    expected = {k: (v.shape, v.dtype) for k, v in targets.items()} | {
+        k: (s, np.dtype(t)) for k, (s, t) in rng_keys.items()
+    }
+    for k, (shape, dtype) in expected.items():
+        if k not in d:
+            raise ValueError(f"agent state lacks {k}")
+        v = d[k]
+        if not isinstance(v, np.ndarray) or v.shape != shape or v.dtype != dtype:
+            raise ValueError(f"agent state {k}: expected {dtype} {shape}")
+    for k, arr in targets.items():
+        arr[...] = d[k]
+    s, inc = (d[f"trial_rng.{k}"].astype(object) for k in ("state", "inc"))
+    agent.trial_rng.bit_generator.state = {
+        "bit_generator": "PCG64",
+        "state": {"state": int(s[0]) << 64 | int(s[1]), "inc": int(inc[0]) << 64 | int(inc[1])},
+        "has_uint32": int(d["trial_rng.has_uint32"]),
+        "uinteger": int(d["trial_rng.uinteger"]),
+    }
+
+
+# ============================================================================ save
+def state_arrays(cfg: Config, st: RunState) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """(arrays for the npz, JSON-able rest) of a run state."""
+    logs = st.logs
+    n = cfg.n_goals
+    arrays: dict[str, np.ndarray] = {f"agent/{k}": v for k, v in agent_state_dict(st.agent).items()}
+    from mjgoals.run.derived import snapshot_arrays, trial_rows
+
+    arrays["logs/trials"] = trial_rows(st)
+    for name, (dtype, tail) in _MATCH_LOGS.items():
+        arrays[f"logs/{name}"] = np.array(getattr(logs, name), dtype=dtype).reshape(
+            len(getattr(logs, name)), *tail(n)
+        )
+    if logs.snapshots:
+        snaps = snapshot_arrays(logs.snapshots)
+        for f, key in zip(_SNAP_FIELDS, snaps, strict=True):
+            arrays[f"snapshots/{f}"] = snaps[key]
+    arrays["logs/touch_sum"] = np.asarray(logs.touch_sum, dtype=np.float64)
+    arrays["logs/touch_sum_touched"] = np.asarray(logs.touch_sum_touched, dtype=np.float64)
+    arrays["logs/touched_count"] = np.asarray(logs.touched_count, dtype=np.int64)
+    for name in ("som_prev", "readout_prev", "touch"):
+        v = getattr(st, name)
+        if v is not None:
+            arrays[name] = np.asarray(v)
+    rest: dict[str, Any] = {k: getattr(st, k) for k in _SCALARS}
+    rest["logs"] = {"steps": int(logs.steps), "touched_steps": int(logs.touched_steps)}
+    rest["snapshots"] = len(logs.snapshots)
+    rest["physics_text"] = {}
+    for k, v in (st.physics or {}).items():
+        if isinstance(v, str):
+            rest["physics_text"][k] = v
+        else:
+            arrays[f"physics/{k}"] = np.asarray(v)
+    rest["has_physics"] = st.physics is not None
+    return arrays, rest
+
+
+def save_checkpoint(out: Path, cfg: Config, st: RunState) -> None:
+    """Write the run state into ``out`` (arrays file first, then ``checkpoint.json``)."""
+    out = Path(out)
+    arrays, rest = state_arrays(cfg, st)
+    blob = npz_bytes(arrays)
+    old = checkpoint_info(out)
+    old_name = checkpoint_arrays_name(out)  # validated: a plain checkpoint-G.npz name
+    g = old.get("generation") if old else 0
+    generation = g + 1 if isinstance(g, int) and not isinstance(g, bool) and g >= 0 else 1
+    name = CHECKPOINT_ARRAYS.format(generation=generation)
+    atomic_write_bytes(out / name, blob)
+    info = {
+        "format": FORMAT,
+        "format_version": FORMAT_VERSION,
+        "generation": generation,
+        "arrays": name,
+        "arrays_sha256": hashlib.sha256(blob).hexdigest(),
+        "timestep": st.agent.timestep,
+        "config": to_dict(cfg),
+        **rest,
+    }
+    atomic_write_bytes(out / CHECKPOINT, json_bytes(info))
+    if old_name is not None and old_name != name:
+        try:
+            (out / old_name).unlink()
+        except OSError:
+            pass  # cleaned at the next start
+
+
+# ============================================================================ load
+def load_checkpoint(path: Path | str) -> tuple[RunState, Config]:
+    """(run state, config) from a run directory's checkpoint; a one-line UserError if it is
+    missing, corrupt, from another format, or does not match ``config.toml``."""
+    path = Path(path)
+    rd = RunDir(path)
+    cfg = rd.config()
+    where = path / CHECKPOINT
+    if not where.is_file():
+        raise UserError(
+            f"{path}: no {CHECKPOINT} (the run was stopped before its first checkpoint "
+            "at timestep 0): start it again with --force"
+        )
+    try:
+        info = json.loads(where.read_text(encoding="utf-8"))
+        if not isinstance(info, dict) or info.get("format") != FORMAT:
+            raise ValueError("not an mjgoals checkpoint")
+        if info.get("format_version") != FORMAT_VERSION:
+            raise ValueError(f"format version {info.get('format_version')!r}")
+        name = info["arrays"]
+        if checkpoint_arrays_name(path) != name:
+            raise ValueError("bad arrays file name")
+        blob = (path / name).read_bytes()
+        if hashlib.sha256(blob).hexdigest() != info["arrays_sha256"]:
+            raise ValueError(f"{name} does not match its checksum")
+        with np.load(io.BytesIO(blob), allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files}
+        saved_cfg = from_dict(info["config"])
+    except (OSError, ValueError, KeyError, TypeError, ConfigError) as exc:
+        raise UserError(
+            f"{where} is corrupt or from another version ({type(exc).__name__}: "
+            f"{str(exc).splitlines()[0] if str(exc) else ''})"
+        ) from None
+    if to_dict(saved_cfg) != to_dict(cfg):
+        raise UserError(
+            f"{path}/config.toml no longer matches the run's checkpoint "
+            "(edited after the run started?)"
+        )
+    try:
+        st = _state_from(cfg, info, arrays)
+    except (ValueError, KeyError, TypeError) as exc:
+        raise UserError(f"{where} is corrupt ({type(exc).__name__}: {exc})") from None
+    return st, cfg
+
+
+def _arr(arrays: dict, key: str, dtype, shape: tuple) -> np.ndarray:
+    if key not in arrays:
+        raise ValueError(f"lacks array {key}")
+    v = arrays[key]
+    if v.dtype != np.dtype(dtype) or len(v.shape) != len(shape):
+        raise ValueError(f"array {key}: expected {np.dtype(dtype)} of {len(shape)} dims")
+    for have, want in zip(v.shape, shape, strict=True):
+        if want is not None and have != want:
+            raise ValueError(f"array {key}: shape {v.shape}")
+    return v
+
+
+def _int_or_none(v: Any) -> int | None:
+    if v is None:
+        return None
+    if isinstance(v, bool) or not isinstance(v, int):
+        raise TypeError(f"expected an integer, got {v!r}")
+    return v
+
+
+def _state_from(cfg: Config, info: dict, arrays: dict) -> RunState:
+    agent = Agent(cfg, cfg.run.seed)
+    load_agent_state_dict(
+        agent, {k.split("/", 1)[1]: v for k, v in arrays.items() if k.startswith("agent/")}
+    )
+    n = cfg.n_goals
+    logs = Logs()
+    rows = _arr(arrays, "logs/trials", np.float64, (None, 10))
+    logs.trials = list(rows)
+    for name, (dtype, tail) in _MATCH_LOGS.items():
+        logs_arr = _arr(arrays, f"logs/{name}", dtype, (None, *tail(n)))
+        setattr(logs, name, list(logs_arr))
+    lengths = {len(getattr(logs, name)) for name in _MATCH_LOGS}
+    if len(lengths) != 1:
+        raise ValueError("match logs of different lengths")
+    n_snap = _int_or_none(info["snapshots"])
+    if n_snap:
+        d = agent.goal_generator.weights.shape[1]
+        shapes = {
+            "trial": (np.int64, (n_snap,)),
+            "timestep": (np.int64, (n_snap,)),
+            "som_weights": (np.float32, (n_snap, n, d)),
+            "targets": (np.float64, (n_snap, n, 6)),
+            "psi": (np.float64, (n_snap, n)),
+            "xi": (np.float64, (n_snap, n)),
+            "discovered": (np.bool_, (n_snap, n)),
+            "mm": (np.float64, (n_snap, n)),
+        }
+        cols = [_arr(arrays, f"snapshots/{f}", *shapes[f]) for f in _SNAP_FIELDS]
+        logs.snapshots = [(int(c[0]), int(c[1]), *c[2:]) for c in zip(*cols, strict=True)]
+    logs.touch_sum = _arr(arrays, "logs/touch_sum", np.float64, (N_SENSORS,)).copy()
+    logs.touch_sum_touched = _arr(arrays, "logs/touch_sum_touched", np.float64, (N_SENSORS,))
+    logs.touch_sum_touched = logs.touch_sum_touched.copy()
+    logs.touched_count = _arr(arrays, "logs/touched_count", np.int64, (N_SENSORS,)).copy()
+    logs.steps = _int_or_none(info["logs"]["steps"])
+    logs.touched_steps = _int_or_none(info["logs"]["touched_steps"])
+    st = RunState(agent=agent, logs=logs)
+    st.trial = _int_or_none(info["trial"])
+    wall = info["wall_seconds"]
+    if not isinstance(wall, int | float) or isinstance(wall, bool):
+        raise TypeError("wall_seconds")
+    st.wall_seconds = float(wall)
+    st.conv_since = _int_or_none(info["conv_since"])
+    st.conv_since_trial = _int_or_none(info["conv_since_trial"])
+    st.first_converged = _int_or_none(info["first_converged"])
+    st.stopped_early = bool(info["stopped_early"])
+    st.finished = bool(info["finished"])
+    if "som_prev" in arrays:
+        st.som_prev = _arr(arrays, "som_prev", np.float64, agent.goal_generator.weights.shape)
+        st.readout_prev = _arr(
+            arrays, "readout_prev", np.float64, agent.motor_controller.W_out.shape
+        )
+        st.som_prev, st.readout_prev = st.som_prev.copy(), st.readout_prev.copy()
+    if "touch" in arrays:
+        st.touch = _arr(arrays, "touch", np.float64, (N_SENSORS,)).copy()
+    if info["has_physics"]:
+        phys: dict[str, Any] = {
+            k.split("/", 1)[1]: v.copy() for k, v in arrays.items() if k.startswith("physics/")
+        }
+        text = info["physics_text"]
+        if not isinstance(text, dict) or not all(isinstance(v, str) for v in text.values()):
+            raise TypeError("physics_text")
+        phys.update(text)
+        st.physics = phys
+    if st.trial != len(logs.trials):
+        raise ValueError("trial count does not match the trial log")
+    return st
+
+
+def check_physics_state(saved: dict, fresh: dict) -> None:
+    """Refuse a saved physics state whose keys, shapes or dtypes differ from ``fresh`` (a
+    ``get_full_state()`` of the body just built) before it reaches MuJoCo."""
+    if set(saved) != set(fresh):
+        raise UserError("the checkpoint's physics state does not fit this body (keys differ)")
+    for k, v in fresh.items():
+        s = saved[k]
+        if isinstance(v, str):
+            if not isinstance(s, str):
+                raise UserError(f"the checkpoint's physics state {k} is not text")
+        elif (
+            not isinstance(s, np.ndarray)
+            or s.shape != np.shape(v)
+            or s.dtype != np.asarray(v).dtype
+        ):
+            raise UserError(f"the checkpoint's physics state {k} does not fit this body")

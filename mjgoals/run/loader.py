@@ -1,0 +1,83 @@
+"""Load what a run directory holds, for analysis: its config, its agent, its body.
+
+The documented way for figures, videos and ``mjgoals evaluate`` to get at a run: everything
+comes from the files of the run directory (``docs/rundir.md``); nothing is unpickled.
+
+    run = load_run(DIR)           # config, the agent at the latest checkpoint, env factory
+    env = run.make_env("physics")  # a body environment (mode defaults to the run's)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from mjgoals.config import Config
+from mjgoals.errors import UserError
+from mjgoals.run.rundir import CHECKPOINT, RunDir
+
+if TYPE_CHECKING:
+    from mjgoals.agent.agent import Agent
+    from mjgoals.run.state import RunState
+
+
+def make_env(cfg: Config, mode: str | None = None):
+    """The body environment (``dm_env``) for ``cfg``; ``mode`` overrides ``cfg.body.mode``."""
+    from mjgoals.body.contact_touch import ContactTouch
+    from mjgoals.body.touch import GaussianTouch
+    from mjgoals.task import load
+
+    t = cfg.touch
+    if t.model == "contact":
+        touch = ContactTouch(sigma=t.contact_sigma, gap=t.gap)
+    else:
+        touch = GaussianTouch(sigma=t.sigma, contact_distance=t.contact_distance, gap=t.gap)
+    return load(
+        mode=mode or cfg.body.mode,
+        seed=cfg.run.seed,
+        sensor_layout=cfg.body.sensor_layout,
+        contacts=cfg.body.contacts,
+        substeps=cfg.body.substeps,
+        touch_model=touch,
+    )
+
+
+@dataclass
+class LoadedRun:
+    """A run directory's config, its run state (agent + logs) at the latest checkpoint."""
+
+    path: Path
+    cfg: Config
+    state: RunState
+
+    @property
+    def agent(self) -> Agent:
+        return self.state.agent
+
+    def make_env(self, mode: str | None = None):
+        return make_env(self.cfg, mode)
+
+
+def load_run(path: Path | str) -> LoadedRun:
+    """Read ``path``'s config and checkpoint; a one-line UserError if either is unusable."""
+    path = Path(path)
+    RunDir(path)  # the directory exists and holds a config
+    if not (path / CHECKPOINT).is_file():
+        raise UserError(
+            f"{path}: missing {CHECKPOINT} (the learnt agent) - incomplete run directory?"
+        )
+    from mjgoals.run.checkpoint import load_checkpoint
+
+    state, cfg = load_checkpoint(path)
+    return LoadedRun(path, cfg, state)
+
+
+def load_agent(path: Path | str) -> Agent:
+    """The agent as a run directory's latest checkpoint left it (the end of a finished run)."""
+    return load_run(path).agent
+
+
+def has_agent(path: Path | str) -> bool:
+    """Whether ``path`` holds a checkpoint (the learnt agent)."""
+    return (Path(path) / CHECKPOINT).is_file()

@@ -1,0 +1,72 @@
+"""The state of a run between two timesteps: the agent, the logs, the trial bookkeeping.
+
+Everything here is saved by :mod:`mjgoals.run.checkpoint` and turned into the derived files of
+the run directory by :mod:`mjgoals.run.derived`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from mjgoals.agent.agent import Agent
+from mjgoals.body.model import N_SENSORS
+
+
+@dataclasses.dataclass
+class Logs:
+    """Per-trial rows, per-match records, periodic snapshots and random-behaviour statistics."""
+
+    trials: list = dataclasses.field(default_factory=list)  # rows of TRIAL_COLUMNS
+    match_timestep: list = dataclasses.field(default_factory=list)
+    match_trial: list = dataclasses.field(default_factory=list)
+    match_goal: list = dataclasses.field(default_factory=list)
+    match_touch: list = dataclasses.field(default_factory=list)  # (30,) each
+    match_posture: list = dataclasses.field(default_factory=list)  # (6,) rad each
+    match_chain: list = dataclasses.field(default_factory=list)  # (8, 2) each
+    match_psi: list = dataclasses.field(default_factory=list)  # (N,) each
+    snapshots: list = dataclasses.field(default_factory=list)  # tuples, see take_snapshot
+    # random behaviour statistics
+    steps: int = 0
+    touched_steps: int = 0
+    touch_sum: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(N_SENSORS))
+    touch_sum_touched: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(N_SENSORS))
+    touched_count: np.ndarray = dataclasses.field(
+        default_factory=lambda: np.zeros(N_SENSORS, dtype=np.int64)
+    )
+
+
+@dataclasses.dataclass
+class RunState:
+    agent: Agent
+    logs: Logs
+    trial: int = 0
+    wall_seconds: float = 0.0
+    conv_since: int | None = None  # timestep since which all goals have psi >= 0.9
+    conv_since_trial: int | None = None
+    first_converged: int | None = None
+    stopped_early: bool = False
+    finished: bool = False
+    som_prev: np.ndarray | None = None  # (N, D) SOM weights at the last trial end
+    readout_prev: np.ndarray | None = None  # (6, R) readout weights at the last trial end
+    touch: np.ndarray | None = None  # (30,) touch of the last body step
+    physics: dict | None = None  # physics.get_full_state() at the checkpoint
+
+
+def take_snapshot(st: RunState, timestep: int) -> None:
+    """Append (trial, timestep, SOM weights float32 (N, D), targets (N, 6) rad, psi (N,),
+    xi (N,), discovered (N,) bool, match_mean (N,)) to ``st.logs.snapshots``."""
+    a = st.agent
+    st.logs.snapshots.append(
+        (
+            st.trial,
+            timestep,
+            a.goal_generator.weights.astype(np.float32),
+            a.motor_controller.target_postures(),
+            a.predictor.psi.copy(),
+            a.predictor.xi.copy(),
+            a.goal_selector.discovered.copy(),
+            a.motor_controller.match_mean.copy(),
+        )
+    )
