@@ -49,7 +49,10 @@ def runs(tmp_path_factory):
 def _csv(path: Path) -> dict[str, np.ndarray]:
     with path.open() as fh:
         rows = list(csv.reader(fh))
-    return {h: np.array([float(r[i]) for r in rows[1:]]) for i, h in enumerate(rows[0])}
+    return {
+        h: np.array([float(r[i]) if r[i] else np.nan for r in rows[1:]])
+        for i, h in enumerate(rows[0])
+    }
 
 
 def _t_learnt(psi: np.ndarray, ts: np.ndarray) -> int:

@@ -12,8 +12,9 @@ import pytest
 
 from mjgoals.cli import main
 from mjgoals.config import load_config
-from mjgoals.run.rundir import TRIAL_COLUMNS, RunDir
-from mjgoals.run.runner import load_agent, run
+from mjgoals.run.loader import load_agent, make_env
+from mjgoals.run.rundir import TRIAL_COLUMNS, RunDir, checkpoint_info
+from mjgoals.run.runner import run
 
 
 def _cfg(*sets):
@@ -92,9 +93,9 @@ def test_resume_after_sigterm_equals_uninterrupted(tmp_path, mode):
     cfg = load_config(sets=[*sets, "run.checkpoint_seconds=0.5"])
     out = tmp_path / "cut"
 
-    # SIGTERM as soon as a first checkpoint exists: the run checkpoints and stops
+    # SIGTERM as soon as a checkpoint after timestep 0 exists: the run checkpoints and stops
     def killer():
-        while not (out / "checkpoint.pkl").exists():
+        while (checkpoint_info(out) or {}).get("timestep", 0) == 0:
             time.sleep(0.01)
         os.kill(os.getpid(), signal.SIGTERM)
 
@@ -132,7 +133,7 @@ def test_resume_from_the_command_line_after_a_kill(tmp_path):
     ]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 120
-    while not (out / "checkpoint.pkl").exists() and time.time() < deadline:
+    while not (out / "checkpoint.json").exists() and time.time() < deadline:
         time.sleep(0.05)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
@@ -179,11 +180,14 @@ def test_bad_input_gives_one_line_errors(tmp_path, capsys):
     assert "not empty" in err(
         ["run", "--mode", "kinematic", "--timesteps", "300", "--out", str(keep)]
     )
+    assert "refuses" in err(
+        ["run", "--mode", "kinematic", "--timesteps", "300", "--out", str(keep), "--force"]
+    )
     assert (keep / "results.txt").read_text() == "precious"
     # a corrupt checkpoint
     out = tmp_path / "r"
     run(_cfg("run.timesteps=500"), out, progress=False)
-    (out / "checkpoint.pkl").write_bytes(b"garbage")
+    (out / "checkpoint.json").write_bytes(b"garbage")
     assert "corrupt" in err(["run", "--resume", str(out)])
     assert "corrupt" in err(["evaluate", str(out)])
     assert "not an mjgoals run directory" in err(["evaluate", str(tmp_path)])
@@ -204,8 +208,6 @@ def test_learning_shortened_run_competence_rises_and_skills_are_real(tmp_path):
     early, late = snaps["psi"][0].mean(), snaps["psi"][-1].mean()
     assert late > early + 0.3
     agent = load_agent(out)
-    from mjgoals.run.runner import make_env
-
     env = make_env(agent.cfg)
     competent = np.flatnonzero(psi >= 0.9)
     hits = [agent.recall(int(g), env).matched for g in competent]

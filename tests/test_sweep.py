@@ -15,7 +15,8 @@ import pytest
 
 from mjgoals.config import load_config
 from mjgoals.errors import UserError
-from mjgoals.sweep import derive_seeds, parse_grid, plan_sweep, read_summary, run_sweep
+from mjgoals.run.rundir import read_summary
+from mjgoals.sweep import derive_seeds, parse_grid, plan_sweep, run_sweep
 
 RUN_SETS = ["body.mode=kinematic", "run.timesteps=3000", "run.trials=0"]
 GRID = ["predictor.tau_xi=5,1"]
@@ -85,9 +86,15 @@ def test_local_sweep_outputs(local_sweep):
     agg = json.loads((local_sweep / "sweep.json").read_text())
     assert [p["runs"] for p in agg["points"]] == [2, 2]
     assert all(p["finished"] == 2 and p["failed"] == 0 for p in agg["points"])
-    for p in agg["points"]:
-        assert 0.0 <= p["converged_fraction"] <= 1.0
-        assert p["final_mean_competence"]["mean"] is not None
+    for p in agg["points"]:  # the aggregate is what the runs' own summaries say
+        runs = [r for r in agg["runs"] if r["point"] == p["index"]]
+        summaries = [read_summary(local_sweep / "runs" / r["name"]) for r in runs]
+        converged = [s["converged"] for s in summaries]
+        assert p["converged"] == sum(converged)
+        assert p["converged_fraction"] == pytest.approx(sum(converged) / len(summaries))
+        means = [float(np.mean(s["competence"])) for s in summaries]
+        assert p["final_mean_competence"]["mean"] == pytest.approx(np.mean(means))
+        assert p["final_mean_competence"]["mean"] > 0.0
     for rec in agg["runs"]:  # every run's meta records a command that reproduces it alone
         meta = json.loads((local_sweep / "runs" / rec["name"] / "meta.json").read_text())
         assert meta["command"][:2] == ["mjgoals", "run"]
@@ -161,7 +168,7 @@ def test_kill_and_rerun_resumes(tmp_path):
         return [
             d
             for d in runs.glob("*")
-            if (d / "checkpoint.pkl").is_file() and not (read_summary(d) or {}).get("finished")
+            if (d / "checkpoint.json").is_file() and not (read_summary(d) or {}).get("finished")
         ]
 
     # kill once one run finished and the next is under way
@@ -174,7 +181,7 @@ def test_kill_and_rerun_resumes(tmp_path):
     first = {d.name: (d / "summary.json").read_text() for d in done}
     mtimes = {d.name: (d / "summary.json").stat().st_mtime_ns for d in done}
     interrupted = [d for d in runs.glob("*") if d not in done]
-    assert any((d / "checkpoint.pkl").is_file() for d in interrupted)
+    assert any((d / "checkpoint.json").is_file() for d in interrupted)
 
     rerun = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=180)
     assert rerun.returncode == 0, rerun.stderr
@@ -290,7 +297,7 @@ def test_sweep_figures_per_run_goal_count(tmp_path):
         psi = {}
         for line in rd_trials:
             f = line.split(",")
-            if int(f[3]) >= 0 and f[6] != "nan":
+            if int(f[3]) >= 0 and f[6] != "":
                 psi[int(f[3])] = float(f[6])
         final = sum(psi.values()) / n_goals
         col = header.index(f"{sweep.points[run.point].label}:mean")
@@ -312,3 +319,66 @@ def test_malformed_spec_is_one_line(tmp_path):
     )
     with pytest.raises(UserError, match="malformed"):
         draw_sweep_figures(d)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/status") as fh:
+            return "State:\tZ" not in fh.read()
+    except FileNotFoundError:
+        return False
+
+
+def test_kill_9_of_the_sweep_leaves_no_worker_and_rerun_completes(tmp_path):
+    from mjgoals.run.lock import lock_holder
+
+    out = tmp_path / "k9"
+    cmd = [
+        sys.executable,
+        "-m",
+        "mjgoals",
+        "sweep",
+        "--out",
+        str(out),
+        "--seeds",
+        "3",
+        "--workers",
+        "2",
+        "--no-progress",
+        "--mode",
+        "kinematic",
+        "--timesteps",
+        "400000",
+    ]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    runs = out / "runs"
+    _wait_for(lambda: len([d for d in runs.glob("*") if lock_holder(d)]) == 2, 180, proc)
+    workers = [lock_holder(d) for d in runs.glob("*") if lock_holder(d)]
+    assert all(pid and pid != proc.pid for pid in workers)
+    proc.send_signal(signal.SIGKILL)
+    proc.communicate(timeout=30)
+    deadline = time.monotonic() + 15
+    while any(_alive(p) for p in workers) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not any(_alive(p) for p in workers), "a sweep worker outlived its parent"
+    assert all(lock_holder(d) is None for d in runs.glob("*"))
+    # the workers checkpointed on their way out; a re-run resumes, nothing runs twice
+    assert any(read_summary(d) for d in runs.glob("*"))
+
+
+def test_spec_run_names_must_stay_inside_the_sweep(tmp_path):
+    from mjgoals.analysis.sweep_figures import draw_sweep_figures
+
+    d = tmp_path / "sw"
+    (d / "runs").mkdir(parents=True)
+    outside = tmp_path / "victim"
+    outside.mkdir()
+    for name in ("../../victim", str(outside), "a/../../victim"):
+        spec = {
+            "points": [{"label": "a", "title": "a"}],
+            "runs": [{"name": name, "seed_index": 0, "seed": 1, "point": 0}],
+        }
+        (d / "sweep_spec.json").write_text(json.dumps(spec))
+        with pytest.raises(UserError, match="inside") as exc:
+            draw_sweep_figures(d)
+        assert "\n" not in str(exc.value)

@@ -45,7 +45,7 @@ def test_goal_videos_and_mosaic(learnt):
         pytest.skip(f"no off-screen GL backend: {why}")
     from mjgoals.analysis.videos import HOLD_FRAMES
     from mjgoals.run.rundir import RunDir
-    from mjgoals.run.runner import load_agent, make_env
+    from mjgoals.run.loader import load_agent, make_env
 
     targets = RunDir(learnt).snapshots()["targets"][-1]
     learnt_goals = [k for k in range(25) if not np.isnan(targets[k]).any()]
@@ -113,7 +113,7 @@ def test_video_errors_are_one_line(learnt, tmp_path, capsys):
     assert "\n" not in err and "99" in err
     broken = tmp_path / "broken"
     shutil.copytree(learnt, broken, ignore=shutil.ignore_patterns("videos"))
-    (broken / "checkpoint.pkl").unlink()
+    (broken / "checkpoint.json").unlink()
     assert main(["video", str(broken)]) == 2
     err = capsys.readouterr().err.strip()
-    assert "\n" not in err and "checkpoint.pkl" in err
+    assert "\n" not in err and "checkpoint.json" in err

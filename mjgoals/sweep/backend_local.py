@@ -50,8 +50,11 @@ def worker_main(cfg: Config, out: str, command: list[str] | None, conn, parent: 
         result = execute_run(cfg, out, command)
     except KeyboardInterrupt:  # a signal outside the runner
         result = {"status": "interrupted"}
-    conn.send(result)
-    conn.close()
+    try:
+        conn.send(result)
+        conn.close()
+    except OSError:  # the sweep is gone: the run directory holds the result anyway
+        pass
 
 
 def run_local(jobs, workers: int, on_result: Callable[[Any, dict], None], progress) -> None:
