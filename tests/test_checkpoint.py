@@ -55,8 +55,9 @@ class _Payload:
 def test_no_module_of_the_package_uses_pickle():
     for p in (ROOT / "mjgoals").rglob("*.py"):
         text = p.read_text()
-        assert not re.search(r"^\s*(import pickle|from pickle|import dill|import cloudpickle)",
-                             text, re.M), p
+        assert not re.search(
+            r"^\s*(import pickle|from pickle|import dill|import cloudpickle)", text, re.M
+        ), p
 
 
 def test_a_pickle_in_a_run_directory_runs_no_code(finished, tmp_path, capsys):
@@ -76,6 +77,10 @@ def test_a_pickle_in_a_run_directory_runs_no_code(finished, tmp_path, capsys):
     (d / "figures" / "random_run").mkdir(exist_ok=True)
     (d / "figures" / "random_run" / "checkpoint.pkl").write_bytes(blob)
     main(["figures", str(d)])
+    from mjgoals.body.rendering import gl_available
+
+    if gl_available()[0]:
+        main(["video", str(d), "--goal", "0", "--no-mosaic", "--size", "64x48"])
     # a sweep whose run holds a pickle instead of a checkpoint
     from mjgoals.sweep import plan_sweep, run_sweep
 

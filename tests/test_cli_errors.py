@@ -125,8 +125,16 @@ def test_repeated_signals_never_claim_a_checkpoint_that_is_not_there(tmp_path):
 def test_ctrl_c_during_imports_is_one_line(tmp_path):
     for delay in (0.3, 0.8, 1.5):
         proc = subprocess.Popen(
-            [sys.executable, "-m", "mjgoals", *RUN, "--timesteps", "100000", "--out",
-             str(tmp_path / f"r{delay}")],
+            [
+                sys.executable,
+                "-m",
+                "mjgoals",
+                *RUN,
+                "--timesteps",
+                "100000",
+                "--out",
+                str(tmp_path / f"r{delay}"),
+            ],
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
             text=True,
@@ -153,8 +161,11 @@ def test_file_size_limit_is_one_line_and_keeps_earlier_results(tmp_path):
     done = tmp_path / "done"
     run(load_config(sets=["body.mode=kinematic", "run.timesteps=3000"]), done, progress=False)
     rnd = tmp_path / "rnd"
-    run(load_config(sets=["body.mode=kinematic", "run.timesteps=500", "run.random=true"]), rnd,
-        progress=False)
+    run(
+        load_config(sets=["body.mode=kinematic", "run.timesteps=500", "run.random=true"]),
+        rnd,
+        progress=False,
+    )
     before = (done / "summary.json").read_bytes()
     r = _mjgoals("figures", str(done), "--random-run", str(rnd), limit_bytes=20_000)
     assert r.returncode != 0 and "Traceback" not in r.stderr, r.stderr

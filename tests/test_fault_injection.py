@@ -49,6 +49,7 @@ def test_kill_9_at_random_moments_then_resume_is_identical(tmp_path, mode):
     run(load_config(sets=_sets(mode)), ref, progress=False)
     out = tmp_path / "killed"
     kills = 0
+    landed = []  # after each kill: the timestep of the checkpoint left on disk (None: none)
     for _ in range(4 * KILLS_PER_MODE):
         status = run_status(out)
         assert status in ("absent", "new", "interrupted"), status
@@ -58,7 +59,7 @@ def test_kill_9_at_random_moments_then_resume_is_identical(tmp_path, mode):
         if kills < KILLS_PER_MODE:
             # half the kills at a random moment after start (imports, set-up, first
             # checkpoint), half at a random moment once the run is stepping
-            if rng.random() < 0.5:
+            if kills % 2 == 0:
                 time.sleep(rng.uniform(0.0, 3.0))
             else:
                 t_end = time.monotonic() + 60
@@ -80,8 +81,12 @@ def test_kill_9_at_random_moments_then_resume_is_identical(tmp_path, mode):
             out = tmp_path / f"killed{kills}-{rng.randrange(10**6)}"
             continue
         assert proc.returncode == -signal.SIGKILL, err
+        landed.append((checkpoint_info(out) or {}).get("timestep"))
         assert not [p for p in out.glob("*.npz") if p.stat().st_size == 0]
     assert kills >= KILLS_PER_MODE
+    # kills landed both early and in the middle of the run
+    assert len({t for t in landed if t}) >= 2, landed
+    print(mode, "checkpoint timesteps after each kill:", landed)
     _assert_same(out, ref)
 
 

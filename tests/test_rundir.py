@@ -159,7 +159,11 @@ def test_status_and_stale_temp_cleaning(tmp_path):
     write_json(d / "checkpoint.json", {"arrays": "checkpoint-4.npz", "finished": False})
     assert run_status(d) == "interrupted"
     removed = clean_stale(d)
-    assert sorted(removed) == [".goal_01.mp4.x9.tmp.mp4", ".trials.csv.k2j3.tmp", "checkpoint-3.npz"]
+    assert sorted(removed) == [
+        ".goal_01.mp4.x9.tmp.mp4",
+        ".trials.csv.k2j3.tmp",
+        "checkpoint-3.npz",
+    ]
     assert (d / "checkpoint-4.npz").exists()
 
 

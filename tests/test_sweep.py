@@ -219,9 +219,8 @@ def test_kill_and_rerun_resumes(tmp_path):
         ref.pop(key, None)
         got.pop(key, None)
     assert got == ref
-    ref_trials = np.loadtxt(tmp_path / "reference" / "trials.csv", delimiter=",", skiprows=1)
-    got_trials = np.loadtxt(resumed / "trials.csv", delimiter=",", skiprows=1)
-    np.testing.assert_array_equal(got_trials, ref_trials)
+    for name in ("trials.csv", "matches.npz", "snapshots.npz"):
+        assert (resumed / name).read_bytes() == (tmp_path / "reference" / name).read_bytes()
 
 
 def test_ray_missing_is_one_line(monkeypatch, tmp_path):
@@ -329,8 +328,8 @@ def _alive(pid: int) -> bool:
         return False
 
 
-def test_kill_9_of_the_sweep_leaves_no_worker_and_rerun_completes(tmp_path):
-    from mjgoals.run.lock import lock_holder
+def test_kill_9_of_the_sweep_leaves_no_worker(tmp_path):
+    from mjgoals.run.lock import DirLock, lock_holder
 
     out = tmp_path / "k9"
     cmd = [
@@ -362,8 +361,10 @@ def test_kill_9_of_the_sweep_leaves_no_worker_and_rerun_completes(tmp_path):
         time.sleep(0.1)
     assert not any(_alive(p) for p in workers), "a sweep worker outlived its parent"
     assert all(lock_holder(d) is None for d in runs.glob("*"))
-    # the workers checkpointed on their way out; a re-run resumes, nothing runs twice
-    assert any(read_summary(d) for d in runs.glob("*"))
+    # the workers checkpointed on their way out, and a re-run may take every lock now
+    assert all((read_summary(d) or {}).get("finished") is False for d in runs.glob("*"))
+    with DirLock(out):
+        pass
 
 
 def test_spec_run_names_must_stay_inside_the_sweep(tmp_path):

@@ -44,8 +44,8 @@ def test_goal_videos_and_mosaic(learnt):
     if not ok:
         pytest.skip(f"no off-screen GL backend: {why}")
     from mjgoals.analysis.videos import HOLD_FRAMES
-    from mjgoals.run.rundir import RunDir
     from mjgoals.run.loader import load_agent, make_env
+    from mjgoals.run.rundir import RunDir
 
     targets = RunDir(learnt).snapshots()["targets"][-1]
     learnt_goals = [k for k in range(25) if not np.isnan(targets[k]).any()]
