@@ -87,6 +87,8 @@ def test_nan_in_csv_reads_as_float_in_pandas_and_polars(tmp_path):
     rows = np.array([[0, 1, 110, -1, 0, 110, np.nan, np.nan, 0.5, 0.25]])
     rows = np.vstack([rows, [1, 111, 150, 3, 1, 40, 0.125, -0.5, 0.0, 1.5]])
     write_csv(p, TRIAL_COLUMNS, rows)
+    assert "nan" not in p.read_text()
+    assert p.read_text().splitlines()[1] == "0,1,110,-1,0,110,,,0.5,0.25"
     pd = pytest.importorskip("pandas")
     df = pd.read_csv(p)
     assert df["psi"].dtype == np.float64 and np.isnan(df["psi"][0]) and df["psi"][1] == 0.125
@@ -98,7 +100,6 @@ def test_nan_in_csv_reads_as_float_in_pandas_and_polars(tmp_path):
     if pl is not None:
         t = pl.read_csv(p)
         assert t.schema["psi"] == pl.Float64 and t.schema["xi"] == pl.Float64
-    assert "nan" not in p.read_text()
 
 
 def test_npz_is_deterministic_and_never_pickled(tmp_path):

@@ -383,3 +383,19 @@ def test_spec_run_names_must_stay_inside_the_sweep(tmp_path):
         with pytest.raises(UserError, match="inside") as exc:
             draw_sweep_figures(d)
         assert "\n" not in str(exc.value)
+
+
+def test_a_damaged_finished_run_is_repaired_not_failed(tmp_path):
+    """A run that lost summary.json (kill -9 after its last checkpoint) or has a damaged
+    trials.csv is repaired from its checkpoint by the next sweep invocation."""
+    sweep = _plan(tmp_path / "rep", seeds=2, grid=[])
+    run_sweep(sweep, workers=2, progress=False, echo=False)
+    a, b = (sweep.run_dir(r) for r in sweep.runs)
+    want = {d: {n: (d / n).read_bytes() for n in ("summary.json", "trials.csv")} for d in (a, b)}
+    (a / "summary.json").unlink()
+    (b / "trials.csv").write_text("trial\n")
+    agg = run_sweep(sweep, workers=2, progress=False, echo=False)
+    assert agg["complete"] and agg["points"][0]["failed"] == 0
+    for d in (a, b):
+        for n, data in want[d].items():
+            assert (d / n).read_bytes() == data, (d, n)

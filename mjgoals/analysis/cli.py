@@ -94,7 +94,11 @@ def _figures(args: argparse.Namespace) -> int:
 
         if args.random_timesteps is not None and args.random_timesteps <= 0:
             raise UserError("--random-timesteps must be positive")
-        RunDir(d)  # one-line errors for a missing or non-run directory before any work
+        rd = RunDir(d)  # one-line errors for a missing or non-run directory before any work
+        if rd.config().run.random or rd.has("random_touch.npz"):
+            raise UserError(
+                f"{rd.path}: a random-behaviour run has no goals to plot; pass it as --random-run"
+            )
         random_run = args.random_run
         if random_run is None:
             random_run = ensure_random_run(d, timesteps=args.random_timesteps, log=_log)

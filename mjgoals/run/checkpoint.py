@@ -203,6 +203,11 @@ def load_checkpoint(path: Path | str) -> tuple[RunState, Config]:
     rd = RunDir(path)
     cfg = rd.config()
     where = path / CHECKPOINT
+    if not where.is_file() and (path / "checkpoint.pkl").is_file():
+        raise UserError(
+            f"{path} is from an older mjgoals (checkpoint.pkl, a pickle: never loaded, "
+            "since unpickling can run code); run it again into a new directory"
+        )
     if not where.is_file():
         raise UserError(
             f"{path}: no {CHECKPOINT} (the run was stopped before its first checkpoint "

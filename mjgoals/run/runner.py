@@ -236,7 +236,10 @@ def _open_resume(out: Path, lock: DirLock):
         if not repaired:
             raise UserError(f"{out}: the run has already finished (its files are intact)")
         return state, cfg, repaired
-    meta = RunDir(out).meta()
+    try:
+        meta = RunDir(out).meta()
+    except UserError:  # a damaged meta.json does not stop a resume; the rest is in the checkpoint
+        meta = {"format_version": FORMAT_VERSION}
     meta.setdefault("resumed", []).append(
         {
             "at_timestep": state.agent.timestep,
