@@ -10,7 +10,7 @@ import time
 import pytest
 
 from mjgoals.cli import main
-from mjgoals.config import load_config
+from mjgoals.config import load_config, to_toml
 from mjgoals.errors import UserError
 from mjgoals.run.lock import DirLock, lock_holder
 from mjgoals.run.runner import run
@@ -47,20 +47,17 @@ def test_a_second_writer_is_refused_with_the_holders_pid(tmp_path, capsys):
 
 def test_two_resumes_of_one_directory_only_one_works(tmp_path):
     """Two processes resume the same interrupted run: one runs, the other is refused."""
-    out = tmp_path / "r"
-    cfg = load_config(sets=["body.mode=kinematic", "run.timesteps=40000", "run.seed=1"])
+    from mjgoals.agent.agent import Agent
     from mjgoals.run.checkpoint import save_checkpoint
     from mjgoals.run.derived import derived_files
     from mjgoals.run.state import Logs, RunState
 
-    run(load_config(sets=["body.mode=kinematic", "run.timesteps=40000"]), out, progress=False)
-    # rewind: turn it into an interrupted run at timestep 0 (a fresh agent)
-    from mjgoals.agent.agent import Agent
-
-    st = RunState(agent=Agent(cfg, 1), logs=Logs())
-    (out / "config.toml").write_text(
-        __import__("mjgoals.config", fromlist=["to_toml"]).to_toml(cfg)
-    )
+    out = tmp_path / "r"
+    run(_cfg("run.timesteps=100"), out, progress=False)
+    # make it an interrupted 40000-timestep run at timestep 0 (a fresh agent)
+    cfg = _cfg("run.timesteps=40000")
+    (out / "config.toml").write_text(to_toml(cfg))
+    st = RunState(agent=Agent(cfg, cfg.run.seed), logs=Logs())
     save_checkpoint(out, cfg, st)
     for name, data in derived_files(cfg, st).items():
         (out / name).write_bytes(data)

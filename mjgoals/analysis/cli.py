@@ -84,7 +84,10 @@ def _log(msg: str) -> None:
 
 def _figures(args: argparse.Namespace) -> int:
     d = Path(args.dir)
-    if (d / "sweep_spec.json").is_file():  # written first: also a sweep killed before sweep.json
+    from mjgoals.run.rundir import RANDOM_TOUCH
+    from mjgoals.sweep.plan import SPEC
+
+    if (d / SPEC).is_file():  # written first: also a sweep killed before sweep.json
         from mjgoals.analysis.sweep_figures import draw_sweep_figures
 
         paths = draw_sweep_figures(d)
@@ -95,7 +98,7 @@ def _figures(args: argparse.Namespace) -> int:
         if args.random_timesteps is not None and args.random_timesteps <= 0:
             raise UserError("--random-timesteps must be positive")
         rd = RunDir(d)  # one-line errors for a missing or non-run directory before any work
-        if rd.config().run.random or rd.has("random_touch.npz"):
+        if rd.config().run.random or rd.has(RANDOM_TOUCH):
             raise UserError(
                 f"{rd.path}: a random-behaviour run has no goals to plot; pass it as --random-run"
             )

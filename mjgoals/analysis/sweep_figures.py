@@ -29,6 +29,7 @@ from mjgoals.analysis.figures import save_figure  # noqa: E402
 from mjgoals.errors import UserError  # noqa: E402
 from mjgoals.run.rundir import (  # noqa: E402
     COMPETENT,
+    TRIALS,
     RunDir,
     read_summary,
     run_status,
@@ -45,7 +46,7 @@ def _run_curve(run_dir: Path) -> tuple[np.ndarray, np.ndarray]:
     run's own (grid points may change ``goal_generator.grid_side``)."""
     rd = RunDir(run_dir)
     n_goals = rd.config().n_goals
-    if rd.has("trials.csv"):
+    if rd.has(TRIALS):
         tr = rd.trials()
         psi = np.zeros(n_goals)
         ts, mean = [0], [0.0]

@@ -27,6 +27,7 @@ from mjgoals.run.rundir import (
     CHECKPOINT,
     CHECKPOINT_ARRAYS,
     FORMAT_VERSION,
+    LEGACY_PICKLE,
     RunDir,
     atomic_write_bytes,
     checkpoint_arrays_name,
@@ -203,9 +204,9 @@ def load_checkpoint(path: Path | str) -> tuple[RunState, Config]:
     rd = RunDir(path)
     cfg = rd.config()
     where = path / CHECKPOINT
-    if not where.is_file() and (path / "checkpoint.pkl").is_file():
+    if not where.is_file() and (path / LEGACY_PICKLE).is_file():
         raise UserError(
-            f"{path} is from an older mjgoals (checkpoint.pkl, a pickle: never loaded, "
+            f"{path} is from an older mjgoals ({LEGACY_PICKLE}, a pickle: never loaded, "
             "since unpickling can run code); run it again into a new directory"
         )
     if not where.is_file():

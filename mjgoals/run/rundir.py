@@ -61,6 +61,7 @@ MATCHES = "matches.npz"
 SNAPSHOTS = "snapshots.npz"
 RANDOM_TOUCH = "random_touch.npz"
 SUMMARY = "summary.json"
+LEGACY_PICKLE = "checkpoint.pkl"  # mjgoals < format 3: recognised, never loaded
 FIGURES = "figures"  # mjgoals figures DIR writes here
 RANDOM_RUN = "figures/random_run"  # the random-behaviour reference made by mjgoals figures
 VIDEOS = "videos"

@@ -19,7 +19,7 @@ from typing import Any
 from mjgoals.config import Config
 from mjgoals.errors import UserError
 from mjgoals.run.lock import DirLock
-from mjgoals.run.rundir import run_status, write_json
+from mjgoals.run.rundir import clean_stale, run_status, write_json
 from mjgoals.sweep.aggregate import aggregate, format_table
 from mjgoals.sweep.plan import SWEEP_JSON, PlannedRun, Sweep, check_spec, write_spec
 
@@ -135,6 +135,7 @@ def run_sweep(
     workers = workers or os.cpu_count() or 1
     exists = check_spec(sweep)
     with DirLock(sweep.out, what="sweep directory"):
+        clean_stale(sweep.out)  # temp files of a killed sweep
         if not exists:
             write_spec(sweep, command)
         return _run_locked(sweep, backend, workers, address, progress, echo)
