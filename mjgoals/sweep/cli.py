@@ -33,7 +33,7 @@ def run_option_words(args: argparse.Namespace) -> list[str]:
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "sweep",
-        help="run a battery of seeds x grid points (process pool or Ray)",
+        help="run a battery of seeds x grid points (local processes or Ray)",
         description=(
             "Run every (grid point x seed) as an ordinary run into DIR/runs/<name>/. "
             "Re-running the same command skips finished runs and resumes interrupted ones."
@@ -60,7 +60,7 @@ def register(subparsers) -> None:
         "--backend",
         choices=BACKENDS,
         default="local",
-        help="local process pool (default) or Ray tasks",
+        help="local processes, one per run (default), or Ray tasks",
     )
     p.add_argument(
         "--workers",
