@@ -428,10 +428,10 @@ def quick_check(path: Path, summary: dict) -> str | None:
             return name
     if _count_csv_rows(path / TRIALS) != summary.get("trials"):
         return TRIALS
-    for name in (MATCHES, SNAPSHOTS):
-        try:
+    for name, keys in ((MATCHES, MATCH_ARRAYS), (SNAPSHOTS, SNAPSHOT_ARRAYS)):
+        try:  # reads only the zip directory at the end: a truncated file fails here
             with zipfile.ZipFile(path / name) as zf:
-                if zf.testzip() is not None:
+                if not {f"{k}.npy" for k in keys} <= set(zf.namelist()):
                     return name
         except (OSError, zipfile.BadZipFile):
             return name
