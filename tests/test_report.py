@@ -64,7 +64,8 @@ def doc(dirs):
 def _trials(run):
     with (run / "trials.csv").open() as fh:
         rows = list(csv.DictReader(fh))
-    return {k: np.array([float(r[k]) for r in rows]) for k in rows[0]}
+    # docs/rundir.md: a missing value (NaN) is an empty field
+    return {k: np.array([float(r[k]) if r[k] != "" else np.nan for r in rows]) for k in rows[0]}
 
 
 def _claim(doc, i):
