@@ -69,7 +69,7 @@ def register(sub) -> None:
         "--size",
         default=None,
         metavar="WxH",
-        help="frame size of the per-goal videos (default 320x240)",
+        help="frame size of the per-goal videos (default 1280x720)",
     )
     v.set_defaults(func=_video)
 
@@ -92,7 +92,9 @@ def _figures(args: argparse.Namespace) -> int:
         paths = draw_figures(
             d, random_run=args.random_run, random_timesteps=args.random_timesteps, log=_log
         )
-    for p in paths:
+    from mjgoals.analysis.report_page import write_report_page
+
+    for p in [*paths, write_report_page(d)]:
         print(p)
     return 0
 

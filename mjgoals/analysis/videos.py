@@ -1,36 +1,312 @@
 """Videos of the learnt skills: ``mjgoals video DIR``.
 
 For each goal with a learnt target, the end-of-run agent recalls the skill from the rest posture
-(no exploration, no learning; ``Agent.recall``) and the trajectory is rendered off-screen with
-MuJoCo (sensor sites lit by their activation) into ``DIR/videos/goal_KK.mp4``, with the goal
-number and whether it matched drawn in the frame. ``all_goals.mp4`` shows every goal side by
-side on the goal map (goal 0 bottom-left, as in Fig 4; made only when every learnt goal is
-rendered, not for a ``--goal`` subset), and ``timelapse.mp4`` (optional) shows
-the body at the match events of the whole run, in order, from the logs alone.
+(no exploration, no learning; ``Agent.recall``, paper §5) and the trajectory is rendered
+off-screen with MuJoCo into ``DIR/videos/goal_KK.mp4``:
+
+- **frame** (default 1280x720): on the left the body, top-down, framed to its full reach (both
+  arms at full stretch in every direction fit, so no posture is clipped); on the right a panel
+  with the goal number, the step counter, the match label and the goal's touch pattern as a strip
+  of the 30 sensors (left hand at the top, right hand at the bottom): the **target** column
+  against the **now** column.
+- **the goal's target touch** is the mean touch over the goal's last ``TARGET_MATCHES`` match
+  events of the run (``matches.npz``): what touching this goal looked like when the agent
+  reached it. On the body, the target sensors carry a green halo.
+- **the body** is drawn from a render-only copy of the model (``render_model``): thick limbs,
+  blue hands, sensors lit from grey through orange to red by their activation (clipped to 1) and
+  grown with it. The model used by runs (``models/body.xml``) is not changed.
+- **timing**, the same in every video: the rest posture for ``INTRO_FRAMES`` (0.5 s), then one
+  environment step every ``FRAMES_PER_STEP`` frames (10 steps/s, postures interpolated in joint
+  space between steps), then the last posture held for ``HOLD_FRAMES`` (1 s). The "match" label
+  (and a green border) appears at the frame where the matching step is reached, not before: the
+  trial loop ends a recall at the step whose touch made the goal's SOM unit win above threshold
+  (paper eq. 17), so that is the recall's last step. A recall that does not match runs its whole
+  goal window and is labelled "no match" from its last step on.
+
+``all_goals.mp4`` shows every goal on the goal map (goal 0 bottom-left, as in Fig 4), one
+``TILE``-sized tile per goal on the same clock (shorter recalls hold their last posture). It is
+made only when every learnt goal is rendered (not for a ``--goal`` subset). ``timelapse.mp4``
+(optional) shows the body at match events spread over the whole run, from the logs alone.
+
+Files are H.264 mp4 (yuv420p, playable in browsers) written through mediapy with the
+imageio-ffmpeg binary. Rendering runs in up to ``workers`` processes (default 2), one job per
+goal video plus one for the mosaic. At the end ``DIR/report.html`` is refreshed
+(:func:`mjgoals.analysis.report_page.write_report_page`).
 """
 
 from __future__ import annotations
 
+import concurrent.futures as cf
+import dataclasses
 import functools
 import json
+import multiprocessing
+import os
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import numpy as np
 
 from mjgoals.analysis.data import map_cell
+from mjgoals.body.model import (
+    JOINT_NAMES,
+    N_SENSORS,
+    REST_POSTURE,
+    build_spec,
+    forward_kinematics,
+    joint_qpos_ids,
+    site_ids,
+)
 from mjgoals.errors import UserError
 from mjgoals.run.rundir import RunDir, write_json
 
-FPS = 30
-HOLD_FRAMES = 20  # the last frame of each recall is held this long (the reached posture)
-SIZE = (320, 240)  # per-goal videos
-TILE = (160, 120)  # mosaic tiles
+FPS = 20
+INTRO_FRAMES = 10  # the rest posture, 0.5 s, before the skill starts
+FRAMES_PER_STEP = 2  # one environment step per 2 frames: 10 steps/s
+HOLD_FRAMES = 20  # the last posture held 1 s
+SIZE = (1280, 720)  # (W, H) of the per-goal videos
+MIN_SIZE = (320, 180)
+TILE_HEIGHT = 256  # mosaic tiles: 256 px high, width from the body's aspect
+TARGET_MATCHES = 20  # the target touch is the mean over this many of the goal's last matches
 TIMELAPSE_FRAMES = 300
+CRF = 20  # H.264 constant rate factor (lower = better)
+PRESET = "veryfast"  # x264 preset
+
+# render-only look (link-length units; the body is 8 long at rest)
+LIMB_RADIUS = 0.11
+TORSO_RADIUS = 0.13
+HAND_RADIUS = 0.2
+SENSOR_RADIUS = 0.085
+SENSOR_GROWTH = 0.6  # a fully lit sensor is drawn (1 + SENSOR_GROWTH) times larger
+HALO_RADIUS = 0.17
+VIEW_MARGIN = 0.3  # beyond the hand's surface at full reach
+LIMB_RGBA = (0.24, 0.28, 0.38, 1.0)
+HAND_RGBA = (0.12, 0.45, 0.85, 1.0)
+FLOOR_RGBA = (0.95, 0.95, 0.94, 1.0)
+SENSOR_OFF = np.array([0.78, 0.8, 0.84])
+SENSOR_MID = np.array([1.0, 0.62, 0.1])  # activation 0.5
+SENSOR_ON = np.array([0.9, 0.05, 0.05])  # activation 1
+HALO_RGB = np.array([0.15, 0.75, 0.3])
+PANEL_BG = (30, 32, 40)
+MATCH_RGB = (80, 220, 110)
+MISS_RGB = (255, 110, 90)
+TEXT_RGB = (235, 235, 235)
+DIM_RGB = (150, 155, 165)
 
 
-# ----------------------------------------------------------------------------- text overlay
+# ----------------------------------------------------------------------------- recall
+@dataclasses.dataclass(frozen=True)
+class Recalled:
+    """One recalled skill: ``angles`` (T, 6) rad and ``touch`` (T, 30), row 0 the rest posture
+    and then one row per body step; ``match_row`` is the row whose touch matched (the last row)
+    or None if the goal window ran out."""
+
+    goal: int
+    angles: np.ndarray
+    touch: np.ndarray
+    matched: bool
+    steps: int
+
+    @property
+    def match_row(self) -> int | None:
+        return len(self.angles) - 1 if self.matched else None
+
+
+def recall_goal(agent, goal: int, env) -> Recalled:
+    """The one place that recalls a skill (``Agent.recall``: readout only, from rest)."""
+    res = agent.recall(goal, env)
+    angles = np.asarray(res.joint_angles, dtype=np.float64).reshape(-1, len(JOINT_NAMES))
+    touch = np.asarray(res.touch, dtype=np.float64).reshape(-1, N_SENSORS)
+    if len(angles) == 0 or len(angles) != len(touch):
+        raise UserError(f"goal {goal}: the recall returned no trajectory")
+    return Recalled(goal, angles, touch, bool(res.matched), int(res.steps))
+
+
+def goal_targets(matches: dict[str, np.ndarray], n_goals: int, last: int = TARGET_MATCHES):
+    """(n_goals, 30) target touch per goal: the mean touch over the goal's ``last`` latest match
+    events (``matches.npz``); rows of goals that never matched are NaN."""
+    out = np.full((n_goals, N_SENSORS), np.nan)
+    goal = np.asarray(matches["goal"]).astype(int)
+    touch = np.asarray(matches["touch"], dtype=np.float64)
+    for k in range(n_goals):
+        rows = np.flatnonzero(goal == k)
+        if rows.size:
+            out[k] = touch[rows[-last:]].mean(axis=0)
+    return out
+
+
+# ----------------------------------------------------------------------------- timeline
+def timeline(n_rows: int) -> np.ndarray:
+    """(F,) trajectory position (fractional row) of every frame of a recall of ``n_rows`` rows:
+    ``INTRO_FRAMES`` at row 0, ``FRAMES_PER_STEP`` frames per step ending exactly on each row,
+    ``HOLD_FRAMES`` at the last row."""
+    moves = [
+        r - 1 + (j + 1) / FRAMES_PER_STEP for r in range(1, n_rows) for j in range(FRAMES_PER_STEP)
+    ]
+    last = float(n_rows - 1)
+    return np.array([0.0] * INTRO_FRAMES + moves + [last] * HOLD_FRAMES)
+
+
+def first_frame_at(n_rows: int, row: int) -> int:
+    """Index of the first frame of :func:`timeline` that shows ``row``."""
+    return INTRO_FRAMES - 1 + FRAMES_PER_STEP * row if row > 0 else 0
+
+
+def n_frames(n_rows: int) -> int:
+    """Frames of a recall's video: ``INTRO_FRAMES + FRAMES_PER_STEP * (n_rows - 1) +
+    HOLD_FRAMES``."""
+    return INTRO_FRAMES + FRAMES_PER_STEP * (n_rows - 1) + HOLD_FRAMES
+
+
+def pose_at(rec: Recalled, pos: float) -> tuple[np.ndarray, np.ndarray]:
+    """(angles (6,), touch (30,)) at a fractional row: angles interpolated linearly, touch of
+    the last row reached."""
+    lo = int(np.floor(pos))
+    hi = min(lo + 1, len(rec.angles) - 1)
+    f = pos - lo
+    angles = rec.angles[lo] if f == 0 else (1 - f) * rec.angles[lo] + f * rec.angles[hi]
+    return angles, rec.touch[lo]
+
+
+# ----------------------------------------------------------------------------- body view
+def view_box() -> tuple[float, float, float, float]:
+    """(x0, x1, y0, y1) body-plane box holding every reachable posture: each arm's reach (the
+    shoulder-to-hand distance at rest, arm straight) in every direction around its shoulder,
+    plus the hand's radius and ``VIEW_MARGIN``."""
+    pts = forward_kinematics(REST_POSTURE)
+    shoulders = pts[[3, 4]]
+    reach = max(np.linalg.norm(pts[0] - pts[3]), np.linalg.norm(pts[7] - pts[4]))
+    r = reach + HAND_RADIUS + VIEW_MARGIN
+    return (
+        float(shoulders[:, 0].min() - r),
+        float(shoulders[:, 0].max() + r),
+        float(shoulders[:, 1].min() - r),
+        float(shoulders[:, 1].max() + r),
+    )
+
+
+def body_width(height: int) -> int:
+    """Width in pixels (even) of a body view ``height`` px high that holds :func:`view_box`."""
+    x0, x1, y0, y1 = view_box()
+    return 2 * int(np.ceil(height * (x1 - x0) / (y1 - y0) / 2))
+
+
+def render_model(sensor_layout: str = "uniform", max_size: tuple[int, int] = SIZE):
+    """A render-only MjModel of the body: collision geoms hidden, limbs ``LIMB_RADIUS`` thick,
+    hands ``HAND_RADIUS`` blue spheres, sensor sites raised above the limbs (always visible from
+    the top), a green target halo site under each sensor (``halo_KK``), a flat floor, an
+    orthographic free camera whose view height is the :func:`view_box` height."""
+    import mujoco
+
+    spec = build_spec(sensor_layout, "none")
+    for g in spec.geoms:
+        if g.name == "floor":
+            g.material = ""
+            g.rgba = FLOOR_RGBA
+        elif g.name == "torso_visual":
+            g.size = [TORSO_RADIUS, 0, 0]
+            g.rgba = LIMB_RGBA
+        elif g.name.endswith("_visual"):
+            g.size = [LIMB_RADIUS, 0, 0]
+            g.rgba = LIMB_RGBA
+        elif g.name in ("left_hand", "right_hand"):
+            g.size = [HAND_RADIUS, 0, 0]
+            g.rgba = HAND_RGBA
+            g.group = 1
+        else:
+            g.group = 3  # hidden (MjvOption shows geom groups 0-2)
+    sensors = [s for s in spec.sites if s.name.startswith("sensor_")]
+    for s in sensors:
+        parent = s.parent
+        halo = parent.add_site(name="halo_" + s.name.removeprefix("sensor_"))
+        halo.pos = [s.pos[0], s.pos[1], 0.25]
+        halo.type = mujoco.mjtGeom.mjGEOM_SPHERE
+        halo.size = [HALO_RADIUS, 0, 0]
+        halo.group = 2
+        s.pos = [s.pos[0], s.pos[1], 0.35]
+        s.size = [SENSOR_RADIUS, 0, 0]
+    for light in list(spec.lights):
+        spec.delete(light)  # headlight only: even lighting, cheaper on llvmpipe
+    x0, x1, y0, y1 = view_box()
+    spec.visual.global_.fovy = y1 - y0  # orthographic: view height in length units
+    spec.visual.global_.offwidth = max(int(max_size[0]), 640)
+    spec.visual.global_.offheight = max(int(max_size[1]), 480)
+    spec.visual.headlight.ambient = [0.55, 0.55, 0.55]
+    spec.visual.headlight.diffuse = [0.5, 0.5, 0.5]
+    spec.visual.headlight.specular = [0.0, 0.0, 0.0]
+    spec.visual.quality.numslices = 16  # coarser spheres: about half the render time on
+    spec.visual.quality.numstacks = 8  # llvmpipe, no visible difference at these sizes
+    return spec.compile()
+
+
+def _ramp(a: np.ndarray) -> np.ndarray:
+    """(n, 3) rgb in [0, 1] for activations ``a`` (n,): grey at 0, orange at 0.5, red at 1."""
+    a = np.clip(np.nan_to_num(np.asarray(a, dtype=np.float64)), 0.0, 1.0)[:, None]
+    lo = SENSOR_OFF + (SENSOR_MID - SENSOR_OFF) * np.minimum(a * 2, 1.0)
+    return np.where(a <= 0.5, lo, SENSOR_MID + (SENSOR_ON - SENSOR_MID) * (a * 2 - 1))
+
+
+class BodyView:
+    """Off-screen MuJoCo renderer of the render-only body at ``width`` x ``height``.
+
+    ``render(angles, touch, target)``: angles (6,) rad; touch (30,) activations (lit by
+    intensity); target (30,) or None (green halos, opacity by intensity). Returns (H, W, 3)
+    uint8."""
+
+    def __init__(self, width: int, height: int, sensor_layout: str = "uniform"):
+        import mujoco
+
+        self._mj = mujoco
+        self.model = render_model(sensor_layout, (width, height))
+        self.data = mujoco.MjData(self.model)
+        self._qadr = joint_qpos_ids(self.model)
+        self._sensor_ids, _ = site_ids(self.model)
+        self._halo_ids = np.array(
+            [self.model.site(f"halo_{i:02d}").id for i in range(N_SENSORS)], dtype=np.int64
+        )
+        self.width, self.height = int(width), int(height)
+        self._renderer = mujoco.Renderer(self.model, height=height, width=width)
+        x0, x1, y0, y1 = view_box()
+        cam = mujoco.MjvCamera()
+        cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+        cam.orthographic = 1
+        cam.lookat[:] = ((x0 + x1) / 2, (y0 + y1) / 2, 0.0)
+        cam.distance = 10.0
+        cam.elevation = -90.0
+        cam.azimuth = 90.0
+        self._camera = cam
+        self._opt = mujoco.MjvOption()
+        self._opt.sitegroup[:] = 0
+        self._opt.sitegroup[2] = 1
+
+    def render(self, angles, touch, target=None) -> np.ndarray:
+        m, d = self.model, self.data
+        d.qpos[self._qadr] = np.asarray(angles, dtype=np.float64)
+        self._mj.mj_kinematics(m, d)
+        a = np.clip(np.nan_to_num(np.asarray(touch, dtype=np.float64)), 0.0, 1.0)
+        m.site_rgba[self._sensor_ids, :3] = _ramp(a)
+        m.site_rgba[self._sensor_ids, 3] = 1.0
+        m.site_size[self._sensor_ids, 0] = SENSOR_RADIUS * (1 + SENSOR_GROWTH * a)
+        t = np.zeros(N_SENSORS) if target is None else np.asarray(target, dtype=np.float64)
+        t = np.clip(np.nan_to_num(t), 0.0, 1.0)
+        m.site_rgba[self._halo_ids, :3] = HALO_RGB
+        m.site_rgba[self._halo_ids, 3] = 0.85 * t
+        m.site_group[self._halo_ids] = np.where(t > 0.02, 2, 5)  # group 5 is not drawn
+        self._renderer.update_scene(d, camera=self._camera, scene_option=self._opt)
+        return self._renderer.render()
+
+    def close(self) -> None:
+        self._renderer.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+# ----------------------------------------------------------------------------- drawing
 @functools.lru_cache(maxsize=16)
 def _font(size: int):
     from PIL import ImageFont
@@ -50,40 +326,266 @@ def label(
     img = Image.fromarray(frame)
     draw = ImageDraw.Draw(img)
     font = _font(size)
-    y = 2
+    pad = max(2, size // 4)
+    y = pad
     for text, rgb in lines:
-        box = draw.textbbox((4, y), text, font=font)
-        draw.rectangle((box[0] - 2, box[1] - 1, box[2] + 2, box[3] + 1), fill=(20, 20, 20))
-        draw.text((4, y), text, fill=rgb, font=font)
-        y = box[3] + 3
+        box = draw.textbbox((pad + 2, y), text, font=font)
+        draw.rectangle(
+            (box[0] - pad, box[1] - pad // 2, box[2] + pad, box[3] + pad // 2), fill=PANEL_BG
+        )
+        draw.text((pad + 2, y), text, fill=rgb, font=font)
+        y = box[3] + pad
+    return np.array(img)  # writable
+
+
+def border(frame: np.ndarray, rgb: tuple[int, int, int], width: int) -> np.ndarray:
+    """The frame with a ``width``-px border of colour ``rgb`` (a copy)."""
+    out = frame.copy()
+    out[:width], out[-width:], out[:, :width], out[:, -width:] = rgb, rgb, rgb, rgb
+    return out
+
+
+def _rgb255(rgb: np.ndarray) -> tuple[int, int, int]:
+    return tuple(int(round(255 * float(v))) for v in rgb)
+
+
+def status_text(rec: Recalled, row: int) -> tuple[str, tuple[int, int, int]] | None:
+    """The match label shown when the trajectory is at ``row``: None before the last row."""
+    if row < len(rec.angles) - 1:
+        return None
+    if rec.matched:
+        return f"MATCH at step {row}", MATCH_RGB
+    return f"no match by step {row}", MISS_RGB
+
+
+def draw_panel(
+    width: int,
+    height: int,
+    *,
+    title: str,
+    lines: list[tuple[str, tuple[int, int, int]]],
+    target: np.ndarray | None,
+    now: np.ndarray,
+    note: str,
+) -> np.ndarray:
+    """(H, W, 3) uint8 side panel: a title, text lines, the 30-sensor strip (target against
+    now, sensor 0 = left hand tip at the top) and a note at the bottom."""
+    from PIL import Image, ImageDraw
+
+    img = Image.new("RGB", (width, height), PANEL_BG)
+    draw = ImageDraw.Draw(img)
+    pad = max(4, height // 40)
+    big, mid, small = (
+        _font(max(12, height // 14)),
+        _font(max(10, height // 26)),
+        _font(max(8, height // 44)),
+    )
+    y = pad
+    draw.text((pad, y), title, fill=TEXT_RGB, font=big)
+    y = draw.textbbox((pad, y), title, font=big)[3] + pad // 2
+    for text, rgb in lines:
+        draw.text((pad, y), text, fill=rgb, font=mid)
+        y = draw.textbbox((pad, y), text, font=mid)[3] + pad // 3
+    y += pad // 2
+    # the strip
+    note_lines = _wrap(draw, note, small, width - 2 * pad)
+    note_h = len(note_lines) * (draw.textbbox((0, 0), "Ag", font=small)[3] + 2) + pad
+    head_h = draw.textbbox((0, 0), "Ag", font=small)[3] + 4
+    top = y + head_h
+    cell_h = max(2, (height - note_h - top - pad) // N_SENSORS)
+    label_w = draw.textbbox((0, 0), "29 R hand", font=small)[2] + pad
+    col_w = max(6, (width - 2 * pad - label_w - pad) // 2)
+    cx = (pad + label_w, pad + label_w + col_w + pad // 2)
+    draw.text((cx[0], y), "target", fill=MATCH_RGB, font=small)
+    draw.text((cx[1], y), "now", fill=_rgb255(SENSOR_MID), font=small)
+    t = np.zeros(N_SENSORS) if target is None else np.nan_to_num(target)
+    t = np.clip(t, 0.0, 1.0)
+    now_rgb = _ramp(now)
+    names = {0: "0 L hand", N_SENSORS - 1: f"{N_SENSORS - 1} R hand"}
+    for i in range(N_SENSORS):
+        y0 = top + i * cell_h
+        y1 = y0 + cell_h - (1 if cell_h > 3 else 0)
+        tr = (
+            PANEL_BG
+            if target is None
+            else _rgb255((1 - t[i]) * SENSOR_OFF * 0.35 + t[i] * HALO_RGB)
+        )
+        draw.rectangle((cx[0], y0, cx[0] + col_w, y1), fill=tr)
+        draw.rectangle((cx[1], y0, cx[1] + col_w, y1), fill=_rgb255(now_rgb[i]))
+        if i in names or (i % 5 == 0 and i < N_SENSORS - 2):
+            draw.text((pad, y0), names.get(i, str(i)), fill=DIM_RGB, font=small)
+    if target is None:
+        draw.text((cx[0] + 2, top + 2), "none", fill=DIM_RGB, font=small)
+    y = top + N_SENSORS * cell_h + pad
+    for line in note_lines:
+        draw.text((pad, y), line, fill=DIM_RGB, font=small)
+        y = draw.textbbox((pad, y), line, font=small)[3] + 2
     return np.asarray(img)
 
 
-def _status(matched: bool) -> tuple[str, tuple[int, int, int]]:
-    return ("matched", (90, 230, 90)) if matched else ("not matched", (255, 110, 90))
+def _wrap(draw, text: str, font, width: int) -> list[str]:
+    lines, cur = [], ""
+    for word in text.split():
+        trial = f"{cur} {word}".strip()
+        if cur and draw.textbbox((0, 0), trial, font=font)[2] > width:
+            lines.append(cur)
+            cur = word
+        else:
+            cur = trial
+    return [*lines, cur] if cur else lines
 
 
-def downsample(frame: np.ndarray, factor: int) -> np.ndarray:
-    """Block-mean downsampling by an integer factor (H and W must be multiples)."""
-    if factor == 1:
-        return frame
-    h, w, c = frame.shape
-    f = frame.reshape(h // factor, factor, w // factor, factor, c).mean(axis=(1, 3))
-    return f.astype(np.uint8)
+def goal_frames(view: BodyView, rec: Recalled, target: np.ndarray | None, size) -> Iterator:
+    """The frames of one goal's video, (H, W, 3) uint8 each, ``n_frames(len(rec.angles))``."""
+    w, h = size
+    bw = body_width(h)
+    pw = w - bw
+    frame = np.empty((h, w, 3), np.uint8)
+    last = None
+    note = (
+        f"target: mean touch over the goal's last {TARGET_MATCHES} matches of the run "
+        "(matches.npz), also shown as green halos on the body. now: the touch at this step. "
+        f"One step every {FRAMES_PER_STEP} frames ({FPS // FRAMES_PER_STEP} steps/s)."
+    )
+    bw_px = max(3, h // 90)
+    panels: dict[tuple[int, bool], np.ndarray] = {}  # one panel per row (and label state)
+    for pos in timeline(len(rec.angles)):
+        if pos != last:
+            row = int(np.floor(pos))
+            angles, touch = pose_at(rec, pos)
+            body = view.render(angles, touch, target)
+            st = status_text(rec, row) if pos == row else None
+            if st is not None:
+                body = border(body, st[1], bw_px)
+            key = (row, st is not None)
+            if key not in panels:
+                lines = [(f"step {row} of {len(rec.angles) - 1}", TEXT_RGB)]
+                lines.append(st if st else ("rest posture" if row == 0 else "", DIM_RGB))
+                panels[key] = draw_panel(
+                    pw,
+                    h,
+                    title=f"goal {rec.goal}",
+                    lines=lines,
+                    target=target,
+                    now=touch,
+                    note=note,
+                )
+            frame[:, :bw] = body
+            frame[:, bw:] = panels[key]
+            last = pos
+        yield frame
 
 
-# ----------------------------------------------------------------------------- rendering
-def _camera():
-    """Free top-down camera framing the body's reachable area (x right, y up)."""
-    import mujoco
+def mosaic_frames(
+    view: BodyView, recs: dict[int, Recalled], targets: np.ndarray, n: int, side: int
+) -> Iterator[np.ndarray]:
+    """Frames (side*th, side*tw, 3) of the goal map: goal k's tile at map row k // side from the
+    bottom, column k % side, all on the same clock; shorter clips hold their last frame; goals
+    without a clip stay dark with a note. Tiles are re-rendered only when their pose changes."""
+    th, tw = view.height, view.width
+    canvas = np.full((side * th, side * tw, 3), 30, np.uint8)
+    lines = {k: timeline(len(r.angles)) for k, r in recs.items()}
+    length = max(len(v) for v in lines.values())
+    fsize = max(10, th // 12)
+    for k in range(n):
+        if k not in recs:
+            r0, c0 = (v * s for v, s in zip(map_cell(k, side), (th, tw), strict=True))
+            canvas[r0 : r0 + th, c0 : c0 + tw] = label(
+                np.full((th, tw, 3), 30, np.uint8), [(f"{k}: no skill", DIM_RGB)], size=fsize
+            )
+    shown: dict[int, float] = {}
+    for i in range(length):
+        for k, rec in recs.items():
+            tl = lines[k]
+            pos = float(tl[min(i, len(tl) - 1)])
+            if shown.get(k) == pos:
+                continue
+            shown[k] = pos
+            angles, touch = pose_at(rec, pos)
+            tile = view.render(angles, touch, targets[k])
+            row = int(pos)
+            st = status_text(rec, row) if pos == row else None
+            text = [(f"{k}", TEXT_RGB)]
+            if st is not None:
+                tile = border(tile, st[1], max(3, th // 50))
+                text.append(("match" if rec.matched else "no match", st[1]))
+            tile = label(tile, text, size=fsize)
+            tile[:, -1] = 0
+            tile[-1, :] = 0
+            r0, c0 = (v * s for v, s in zip(map_cell(k, side), (th, tw), strict=True))
+            canvas[r0 : r0 + th, c0 : c0 + tw] = tile
+        yield canvas
 
-    cam = mujoco.MjvCamera()
-    cam.type = mujoco.mjtCamera.mjCAMERA_FREE
-    cam.lookat[:] = (0.0, 0.9, 0.0)
-    cam.distance = 7.4
-    cam.elevation = -90.0
-    cam.azimuth = 90.0
-    return cam
+
+# ----------------------------------------------------------------------------- writing
+def write_mp4(path: Path, frames, shape_hw: tuple[int, int], fps: float = FPS) -> int:
+    """Stream frames (H, W, 3) uint8 into an H.264 mp4 (yuv420p, browser-playable) through
+    mediapy and the imageio-ffmpeg binary; returns the frame count. Written to a temporary
+    name, then renamed."""
+    import imageio_ffmpeg
+    import mediapy
+
+    mediapy.set_ffmpeg(imageio_ffmpeg.get_ffmpeg_exe())
+    tmp = path.with_name(path.stem + ".tmp.mp4")
+    count = 0
+    with mediapy.VideoWriter(
+        str(tmp),
+        shape=tuple(shape_hw),
+        fps=fps,
+        codec="h264",
+        crf=CRF,
+        ffmpeg_args=["-preset", PRESET, "-movflags", "+faststart"],
+    ) as w:
+        for f in frames:
+            w.add_image(f)
+            count += 1
+    os.replace(tmp, path)
+    return count
+
+
+@dataclasses.dataclass(frozen=True)
+class _Job:
+    kind: str  # "goal" | "mosaic"
+    path: Path
+    layout: str
+    size: tuple[int, int]
+    recs: tuple[Recalled, ...]
+    targets: np.ndarray  # (n_goals, 30)
+    n_goals: int
+    side: int
+
+
+def _run_job(job: _Job) -> dict:
+    """Render one video (in a worker process or inline); returns its stats."""
+    t0 = time.perf_counter()
+    w, h = job.size
+    if job.kind == "goal":
+        rec = job.recs[0]
+        target = job.targets[rec.goal]
+        target = None if np.isnan(target).any() else target
+        with BodyView(body_width(h), h, job.layout) as view:
+            count = write_mp4(job.path, goal_frames(view, rec, target, job.size), (h, w))
+    else:
+        recs = {r.goal: r for r in job.recs}
+        with BodyView(w, h, job.layout) as view:
+            count = write_mp4(
+                job.path,
+                mosaic_frames(view, recs, job.targets, job.n_goals, job.side),
+                (job.side * h, job.side * w),
+            )
+    return {"frames": count, "seconds": time.perf_counter() - t0}
+
+
+def _run_jobs(jobs: list[_Job], workers: int) -> Iterator[tuple[_Job, dict]]:
+    if workers <= 1 or len(jobs) <= 1:
+        for j in jobs:
+            yield j, _run_job(j)
+        return
+    ctx = multiprocessing.get_context("spawn")  # no GL context or numba state is inherited
+    with cf.ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=ctx) as pool:
+        futures = {pool.submit(_run_job, j): j for j in jobs}
+        for fut in cf.as_completed(futures):
+            yield futures[fut], fut.result()
 
 
 def _check_gl() -> str:
@@ -95,13 +597,20 @@ def _check_gl() -> str:
     return what
 
 
-def render_trajectory(renderer, physics, angles: np.ndarray, touch: np.ndarray) -> list:
-    """One frame per row of ``angles`` (T, 6) rad with sensors lit by ``touch`` (T, 30)."""
-    frames = []
-    for a, t in zip(angles, touch, strict=True):
-        physics.set_posture(a)
-        frames.append(renderer.render(t))
-    return frames
+def check_size(size: tuple[int, int]) -> tuple[int, int]:
+    """(W, H) of a goal video, checked: even, at least ``MIN_SIZE``, wide enough for the body
+    view plus a side panel of at least a quarter of the height."""
+    w, h = (int(v) for v in size)
+    if w % 2 or h % 2:
+        raise UserError(f"video size must be even, got {w}x{h}")
+    if w < MIN_SIZE[0] or h < MIN_SIZE[1]:
+        raise UserError(f"video size {w}x{h} is below the minimum {MIN_SIZE[0]}x{MIN_SIZE[1]}")
+    if w - body_width(h) < h // 4:
+        raise UserError(
+            f"video size {w}x{h} is too narrow: the body view needs {body_width(h)} px and the "
+            f"side panel {h // 4} px at height {h}"
+        )
+    return w, h
 
 
 def render_videos(
@@ -112,14 +621,20 @@ def render_videos(
     mosaic: bool = True,
     size: tuple[int, int] | None = None,
     log: Callable[[str], None] | None = None,
+    *,
+    workers: int | None = None,
+    report: bool = True,
 ) -> list[Path]:
     """Write the videos of a run into ``run_dir/videos``; return their paths.
 
     ``goals``: which goals (default every goal with a learnt target); ``mode``: body mode of the
-    recall (default the run's); ``size``: (W, H) of the per-goal videos, even numbers.
-    Timings go to ``videos/render.json`` (per-goal entries merged into what is there).
+    recall (default the run's); ``size``: (W, H) of the per-goal videos (default ``SIZE``);
+    ``workers``: rendering processes (default min(2, CPUs)); ``report``: refresh
+    ``run_dir/report.html`` at the end. Timings go to ``videos/render.json`` (per-goal entries
+    merged into what is there).
     """
     log = log or (lambda _m: None)
+    t_all = time.perf_counter()
     rd = RunDir(Path(run_dir))
     cfg = rd.config()
     snaps = rd.snapshots()
@@ -128,8 +643,8 @@ def render_videos(
         raise UserError(
             f"{rd.path}: missing checkpoint.pkl (the learnt agent) - incomplete run directory?"
         )
-    targets = np.asarray(snaps["targets"][-1])
-    learnt = [k for k in range(n) if not np.isnan(targets[k]).any()]
+    targets_posture = np.asarray(snaps["targets"][-1])
+    learnt = [k for k in range(n) if not np.isnan(targets_posture[k]).any()]
     if goals is None:
         goals = learnt
     else:
@@ -153,97 +668,105 @@ def render_videos(
             f"all_goals.mp4 not made: {len(set(learnt) & set(goals))} of {len(learnt)} learnt "
             "goals rendered (run without --goal for the mosaic)"
         )
-    w, h = size or SIZE
-    if w % 2 or h % 2:
-        raise UserError(f"video size must be even, got {w}x{h}")
+    w, h = check_size(size or SIZE)
+    if workers is None:
+        workers = min(2, os.cpu_count() or 1)
+    if workers < 1:
+        raise UserError(f"workers must be >= 1, got {workers}")
     backend = _check_gl()
 
-    from mjgoals.body.rendering import Renderer, write_video
     from mjgoals.run.runner import load_agent, make_env
 
     out = rd.path / "videos"
     out.mkdir(exist_ok=True)
     agent = load_agent(rd.path)
     env = make_env(cfg, mode)
-    physics = env.physics
-    paths: list[Path] = []
+    targets = goal_targets(rd.matches(), n)
+    layout = cfg.body.sensor_layout
+    t0 = time.perf_counter()
+    recs = {g: recall_goal(agent, g, env) for g in goals}
+    t_recall = time.perf_counter() - t0
+    tile = (body_width(TILE_HEIGHT), TILE_HEIGHT)
+    jobs = []
+    if make_mosaic:  # the longest job first
+        jobs.append(
+            _Job(
+                "mosaic",
+                out / "all_goals.mp4",
+                layout,
+                tile,
+                tuple(recs.values()),
+                targets,
+                n,
+                cfg.goal_generator.grid_side,
+            )
+        )
+    jobs += [
+        _Job("goal", out / f"goal_{g:02d}.mp4", layout, (w, h), (recs[g],), targets, n, 0)
+        for g in goals
+    ]
     stats: dict = {
         "backend": backend,
         "mode": mode or cfg.body.mode,
         "size": [w, h],
+        "tile": list(tile),
         "fps": FPS,
+        "timing": {
+            "intro_frames": INTRO_FRAMES,
+            "frames_per_step": FRAMES_PER_STEP,
+            "hold_frames": HOLD_FRAMES,
+        },
+        "target": f"mean touch over each goal's last {TARGET_MATCHES} matches (matches.npz)",
+        "workers": workers,
+        "recall_seconds": t_recall,
         "goals": {},
     }
-    tiles: dict[int, list[np.ndarray]] = {}
-    tw, th = TILE
-    factor = w // tw if (w % tw == 0 and h % th == 0 and w // tw == h // th) else 0
-    t_render = 0.0
-    n_frames = 0
-    t_all = time.perf_counter()
-    with Renderer(physics, w, h, camera=_camera()) as r, _tile_renderer(physics, factor) as rt:
-        for g in goals:
-            res = agent.recall(g, env)
-            t0 = time.perf_counter()
-            raw = render_trajectory(r, physics, res.joint_angles, res.touch)
-            small = []
-            if make_mosaic:
-                if factor:
-                    small = [downsample(f, factor) for f in raw]
-                else:
-                    small = render_trajectory(rt, physics, res.joint_angles, res.touch)
-                small += [small[-1]] * HOLD_FRAMES
-            raw += [raw[-1]] * HOLD_FRAMES
-            t_render += time.perf_counter() - t0
-            n_frames += len(res.joint_angles) * (2 if make_mosaic and not factor else 1)
-            status = _status(res.matched)
-            head = (f"goal {g}", (255, 255, 255))
-            steps = (f"{res.steps} steps", (220, 220, 220))
-            frames = [label(f, [head, status, steps], size=max(10, h // 16)) for f in raw]
-            p = out / f"goal_{g:02d}.mp4"
-            write_video(p, frames, fps=FPS)
-            paths.append(p)
-            if make_mosaic:
-                tiles[g] = [
-                    label(s, [(f"{g}", (255, 255, 255)), status], size=max(9, th // 11))
-                    for s in small
-                ]
-            stats["goals"][str(g)] = {
-                "matched": bool(res.matched),
-                "steps": int(res.steps),
-                "frames": len(frames),
-                "learnt": g in learnt,
-                "mode": stats["mode"],
-                "size": [w, h],
-            }
-            log(
-                f"goal {g:2d}: {'matched' if res.matched else 'not matched'} in {res.steps} "
-                f"steps, {len(frames)} frames"
-            )
-        stats["per_goal_seconds"] = time.perf_counter() - t_all
-        stats["render_fps"] = n_frames / t_render if t_render else None
-        if make_mosaic:
-            t0 = time.perf_counter()
-            p = out / "all_goals.mp4"
-            frames = mosaic_frames(tiles, n, cfg.goal_generator.grid_side, (th, tw))
-            write_video(p, frames, fps=FPS)
-            paths.append(p)
-            stats["mosaic_seconds"] = time.perf_counter() - t0
-            stats["mosaic_frames"] = len(frames)
-        if timelapse:
-            t0 = time.perf_counter()
-            p = out / "timelapse.mp4"
-            frames = timelapse_frames(rd, r, physics, h)
-            write_video(p, frames, fps=FPS)
-            paths.append(p)
-            stats["timelapse_seconds"] = time.perf_counter() - t0
-            stats["timelapse_frames"] = len(frames)
+    paths: list[Path] = []
+    for job, st in _run_jobs(jobs, workers):
+        paths.append(job.path)
+        if job.kind == "mosaic":
+            stats["mosaic_seconds"] = st["seconds"]
+            stats["mosaic_frames"] = st["frames"]
+            continue
+        rec = job.recs[0]
+        stats["goals"][str(rec.goal)] = {
+            "matched": rec.matched,
+            "steps": rec.steps,
+            "frames": st["frames"],
+            "match_frame": None
+            if rec.match_row is None
+            else first_frame_at(len(rec.angles), rec.match_row),
+            "seconds": st["seconds"],
+            "learnt": rec.goal in learnt,
+            "mode": stats["mode"],
+            "size": [w, h],
+        }
+        log(
+            f"goal {rec.goal:2d}: {'matched' if rec.matched else 'not matched'} in {rec.steps} "
+            f"steps, {st['frames']} frames"
+        )
+    paths.sort()
+    stats["videos_seconds"] = time.perf_counter() - t_all
+    if timelapse:
+        t0 = time.perf_counter()
+        p = out / "timelapse.mp4"
+        with BodyView(body_width(h), h, layout) as view:
+            count = write_mp4(p, timelapse_frames(rd, view, (w, h), targets), (h, w))
+        paths.append(p)
+        stats["timelapse_seconds"] = time.perf_counter() - t0
+        stats["timelapse_frames"] = count
     stats["total_seconds"] = time.perf_counter() - t_all
     write_json(out / "render.json", _merge_stats(out / "render.json", stats))
-    if stats["render_fps"]:
+    if goals:
         log(
-            f"{n_frames} frames rendered at {stats['render_fps']:.0f} frames/s ({backend}); "
+            f"{len(goals)} goal videos{' + mosaic' if make_mosaic else ''} in "
+            f"{stats['videos_seconds']:.1f} s ({backend}, {workers} processes); "
             f"total {stats['total_seconds']:.1f} s"
         )
+    if report:
+        from mjgoals.analysis.report_page import write_report_page
+
+        write_report_page(rd.path)
     return paths
 
 
@@ -261,70 +784,36 @@ def _merge_stats(path: Path, stats: dict) -> dict:
     return {**old, **stats, "goals": dict(sorted(goals.items(), key=lambda kv: int(kv[0])))}
 
 
-class _Null:
-    def __enter__(self):
-        return None
-
-    def __exit__(self, *exc):
-        return False
-
-
-def _tile_renderer(physics, factor: int):
-    """A second renderer at tile size, only when tiles cannot be downsampled from frames."""
-    if factor:
-        return _Null()
-    from mjgoals.body.rendering import Renderer
-
-    return Renderer(physics, TILE[0], TILE[1], camera=_camera())
-
-
-def mosaic_frames(
-    tiles: dict[int, list[np.ndarray]], n: int, side: int, tile_hw: tuple[int, int]
-) -> np.ndarray:
-    """(T, side*th, side*tw, 3): goal k's tile at map row k // side from the bottom, column
-    k % side; shorter clips hold their last frame; goals without a clip stay dark."""
-    th, tw = tile_hw
-    length = max(len(v) for v in tiles.values())
-    out = np.full((length, side * th, side * tw, 3), 30, dtype=np.uint8)
-    for k in range(n):
-        row, col = map_cell(k, side)
-        r0, c0 = row * th, col * tw
-        clip = tiles.get(k)
-        if clip is None:
-            out[:, r0 : r0 + th, c0 : c0 + tw] = label(
-                np.full((th, tw, 3), 30, np.uint8),
-                [(f"{k}: no skill", (160, 160, 160))],
-                size=max(9, th // 11),
-            )
-            continue
-        for i in range(length):
-            out[i, r0 : r0 + th, c0 : c0 + tw] = clip[min(i, len(clip) - 1)]
-        out[:, r0 : r0 + th, c0 + tw - 1] = 0  # thin grid lines
-        out[:, r0 + th - 1, c0 : c0 + tw] = 0
-    return out
-
-
 def timelapse_frames(
-    rd: RunDir, renderer, physics, h: int, count: int = TIMELAPSE_FRAMES
-) -> list[np.ndarray]:
+    rd: RunDir,
+    view: BodyView,
+    size: tuple[int, int],
+    targets: np.ndarray,
+    count: int = TIMELAPSE_FRAMES,
+) -> Iterator[np.ndarray]:
     """The body at ``count`` match events spread evenly over the run (posture and touch of the
-    matching step), labelled with timestep, trial and goal."""
+    matching step), with the matched goal's target, timestep, trial and goal in the panel."""
     m = rd.matches()
     if m["timestep"].size == 0:
         raise UserError(f"{rd.path}: no match events, nothing to show in a time-lapse")
+    w, h = size
+    bw = body_width(h)
     idx = np.unique(np.round(np.linspace(0, m["timestep"].size - 1, count)).astype(int))
-    frames = []
+    frame = np.empty((h, w, 3), np.uint8)
     for i in idx:
-        physics.set_posture(m["posture"][i])
-        f = renderer.render(m["touch"][i])
-        frames.append(
-            label(
-                f,
-                [
-                    (f"timestep {int(m['timestep'][i]):,}", (255, 255, 255)),
-                    (f"trial {int(m['trial'][i])}, goal {int(m['goal'][i])}", (220, 220, 220)),
-                ],
-                size=max(10, h // 16),
-            )
+        g = int(m["goal"][i])
+        target = targets[g] if 0 <= g < len(targets) and not np.isnan(targets[g]).any() else None
+        frame[:, :bw] = view.render(m["posture"][i], m["touch"][i], target)
+        frame[:, bw:] = draw_panel(
+            w - bw,
+            h,
+            title=f"goal {g}",
+            lines=[
+                (f"timestep {int(m['timestep'][i]):,}", TEXT_RGB),
+                (f"trial {int(m['trial'][i])}: match", MATCH_RGB),
+            ],
+            target=target,
+            now=m["touch"][i],
+            note="time-lapse: the body at match events over the whole run, in order",
         )
-    return frames
+        yield frame
