@@ -191,8 +191,11 @@ def browser():
             "Chromium is not installed (/usr/bin/chromium, /usr/bin/chromedriver: "
             "apt-get install chromium chromium-driver, as .ci/run does)"
         )
-    webdriver = pytest.importorskip("selenium.webdriver", reason="selenium is not installed")
-    from selenium.webdriver.chrome.service import Service
+    try:
+        from selenium import webdriver
+        from selenium.webdriver.chrome.service import Service
+    except ImportError:
+        pytest.fail("Chromium is installed but selenium is not: pip install -e '.[test]'")
 
     opts = webdriver.ChromeOptions()
     opts.binary_location = str(CHROMIUM)

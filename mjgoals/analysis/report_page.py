@@ -363,8 +363,9 @@ def _videos_section(directory: Path) -> str:
         key = p.stem.removeprefix("goal_").lstrip("0") or "0"
         info = per_goal.get(key) if isinstance(per_goal.get(key), dict) else {}
         if info:
-            what = "matched" if info.get("matched") else "not matched"
-            cap = f"goal {key}: {what} in {_fmt(info.get('steps'))} steps"
+            what = "matched at step" if info.get("matched") else "no match by step"
+            step = info.get("body_steps", info.get("steps"))
+            cap = f"goal {key}: {what} {_fmt(step)}"
         else:
             cap = f"goal {key}"
         cells.append(

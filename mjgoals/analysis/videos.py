@@ -100,7 +100,9 @@ DIM_RGB = (150, 155, 165)
 class Recalled:
     """One recalled skill: ``angles`` (T, 6) rad and ``touch`` (T, 30), row 0 the rest posture
     and then one row per body step; ``match_row`` is the row whose touch matched (the last row)
-    or None if the goal window ran out."""
+    or None if the goal window ran out. ``steps`` is the agent's count of active timesteps: one
+    more than the body steps of a matched recall (the match is declared at the timestep that
+    reads the last body step's touch)."""
 
     goal: int
     angles: np.ndarray
@@ -383,9 +385,10 @@ def draw_panel(
     y = pad
     draw.text((pad, y), title, fill=TEXT_RGB, font=big)
     y = draw.textbbox((pad, y), title, font=big)[3] + pad // 2
+    line_h = draw.textbbox((0, 0), "Ag", font=mid)[3] + pad // 3  # fixed: no layout shift
     for text, rgb in lines:
         draw.text((pad, y), text, fill=rgb, font=mid)
-        y = draw.textbbox((pad, y), text, font=mid)[3] + pad // 3
+        y += line_h
     y += pad // 2
     # the strip
     note_lines = _wrap(draw, note, small, width - 2 * pad)
@@ -435,7 +438,9 @@ def _wrap(draw, text: str, font, width: int) -> list[str]:
     return [*lines, cur] if cur else lines
 
 
-def goal_frames(view: BodyView, rec: Recalled, target: np.ndarray | None, size) -> Iterator:
+def goal_frames(
+    view: BodyView, rec: Recalled, target: np.ndarray | None, size: tuple[int, int]
+) -> Iterator[np.ndarray]:
     """The frames of one goal's video, (H, W, 3) uint8 each, ``n_frames(len(rec.angles))``."""
     w, h = size
     bw = body_width(h)
@@ -732,6 +737,7 @@ def render_videos(
         stats["goals"][str(rec.goal)] = {
             "matched": rec.matched,
             "steps": rec.steps,
+            "body_steps": len(rec.angles) - 1,
             "frames": st["frames"],
             "match_frame": None
             if rec.match_row is None
@@ -742,8 +748,8 @@ def render_videos(
             "size": [w, h],
         }
         log(
-            f"goal {rec.goal:2d}: {'matched' if rec.matched else 'not matched'} in {rec.steps} "
-            f"steps, {st['frames']} frames"
+            f"goal {rec.goal:2d}: {'matched' if rec.matched else 'not matched'} at body step "
+            f"{len(rec.angles) - 1} ({rec.steps} agent timesteps), {st['frames']} frames"
         )
     paths.sort()
     stats["videos_seconds"] = time.perf_counter() - t_all
