@@ -726,6 +726,7 @@ def render_videos(
         "recall_seconds": t_recall,
         "goals": {},
     }
+    stats["processes"] = min(workers, len(jobs)) if len(jobs) > 1 else 1
     paths: list[Path] = []
     for job, st in _run_jobs(jobs, workers):
         paths.append(job.path)
@@ -766,7 +767,7 @@ def render_videos(
     if goals:
         log(
             f"{len(goals)} goal videos{' + mosaic' if make_mosaic else ''} in "
-            f"{stats['videos_seconds']:.1f} s ({backend}, {workers} processes); "
+            f"{stats['videos_seconds']:.1f} s ({backend}, {stats['processes']} processes); "
             f"total {stats['total_seconds']:.1f} s"
         )
     if report:
