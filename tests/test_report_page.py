@@ -87,6 +87,7 @@ def _refs(page_text: str) -> list[str]:
 
 
 # ----------------------------------------------------------------------------- without a browser
+@pytest.mark.slow
 def test_run_page_content(full_run):
     page = write_report_page(full_run)
     text = _text(page)
@@ -108,6 +109,7 @@ def test_run_page_content(full_run):
             assert (full_run / unquote(ref)).is_file(), ref
 
 
+@pytest.mark.slow
 def test_claims_table_and_escaping(full_run, tmp_path):
     d = tmp_path / "run"
     shutil.copytree(full_run, d, ignore=shutil.ignore_patterns("random_run", "*.mp4"))
@@ -166,6 +168,7 @@ def test_missing_parts_are_notes(tmp_path):
         write_report_page(tmp_path / "nope")
 
 
+@pytest.mark.slow
 def test_sweep_page(sweep_dir):
     out = sweep_dir.out
     text = _text(out / "report.html")  # written by `mjgoals figures SWEEP`
@@ -269,6 +272,7 @@ def _is_h264_mp4(path: Path) -> bool:
     return meta.get("codec") == "h264" and path.read_bytes()[4:8] == b"ftyp"
 
 
+@pytest.mark.slow
 def test_run_page_in_chromium(full_run, browser):
     page = write_report_page(full_run)
     _check_page(browser, page)
@@ -294,6 +298,7 @@ def test_run_page_in_chromium(full_run, browser):
     assert _is_h264_mp4(full_run / "videos" / "all_goals.mp4")
 
 
+@pytest.mark.slow
 def test_sweep_page_in_chromium(sweep_dir, browser):
     out = sweep_dir.out
     _check_page(browser, out / "report.html")

@@ -177,6 +177,7 @@ def test_goal_targets_from_matches():
 
 
 # ----------------------------------------------------------------------------- the command
+@pytest.mark.slow
 def test_goal_videos_and_mosaic(learnt, gl):
     from mjgoals.run.rundir import RunDir
     from mjgoals.run.runner import load_agent, make_env
