@@ -73,7 +73,7 @@ def register(sub) -> None:
         "--size",
         default=None,
         metavar="WxH",
-        help="frame size of the per-goal videos (default 320x240)",
+        help="frame size of the per-goal videos (default 1280x720)",
     )
     v.set_defaults(func=_video)
 
@@ -106,7 +106,9 @@ def _figures(args: argparse.Namespace) -> int:
         if random_run is None:
             random_run = ensure_random_run(d, timesteps=args.random_timesteps, log=_log)
         paths = draw_figures(d, random_run=random_run, log=_log)
-    for p in paths:
+    from mjgoals.analysis.report_page import write_report_page
+
+    for p in [*paths, write_report_page(d)]:
         print(p)
     return 0
 
