@@ -1,9 +1,11 @@
 """The dm_control task of the body and ``load``, which builds the environment.
 
 One environment step = one timestep of the agent's loop. Action: (6,) target joint angles [rad]
-in ``JOINT_NAMES`` order, bounded by ``JOINT_RANGES``. Observations (float64, all copies):
-``joint_angles`` (6,) rad, ``touch`` (30,), ``hand_positions`` (2, 2) [left, right] and
-``sensor_positions`` (30, 2), in body-plane link units (x right, y up, torso (-1,0)-(1,0)).
+in ``JOINT_NAMES`` order. Anything that is not 6 finite numbers raises a ``ValueError``; values
+outside ``JOINT_RANGES`` are clipped to it (the action spec's bounds). Observations (float64,
+all copies): ``joint_angles`` (6,) rad, ``touch`` (n_sensors,) >= 0, ``hand_positions`` (2, 2)
+[left, right] and ``sensor_positions`` (n_sensors, 2), in body-plane link units (x right, y up,
+torso (-1,0)-(1,0)). ``observation_spec`` gives their real bounds.
 """
 
 from __future__ import annotations
@@ -19,15 +21,38 @@ from mjgoals.body import model as body_model
 from mjgoals.body.physics import DEFAULT_SUBSTEPS, MODES, BodyPhysics
 from mjgoals.body.touch import GaussianTouch
 
-__all__ = ["BodyTask", "load"]
+__all__ = ["LIMIT_TOLERANCE", "REACH", "BodyTask", "load", "observation_bounds"]
+
+LIMIT_TOLERANCE = 0.05
+"""rad: in physics mode a joint may sit this far outside its range (measured maximum under the
+three probes of ``scripts/bench.py tracking`` is well below it); kinematic mode: 0."""
+
+REACH = np.array([[-4.0, -3.0], [4.0, 3.0]])
+"""[[x_min, y_min], [x_max, y_max]] of every body point: each arm (3 links) reaches 3 link
+units around its shoulder at (-1, 0) / (1, 0)."""
+
+
+def observation_bounds(mode: str, n_sensors: int = body_model.N_SENSORS) -> dict:
+    """{name: (minimum, maximum)} float64 arrays of each observation's real bounds.
+
+    joint_angles: ``JOINT_RANGES`` (widened by ``LIMIT_TOLERANCE`` in physics mode); touch:
+    [0, inf); hand_positions (2, 2) and sensor_positions (n_sensors, 2): ``REACH``."""
+    tol = LIMIT_TOLERANCE if mode == "physics" else 0.0
+    lo, hi = body_model.JOINT_RANGES[:, 0] - tol, body_model.JOINT_RANGES[:, 1] + tol
+    return {
+        "joint_angles": (lo, hi),
+        "touch": (np.zeros(n_sensors), np.full(n_sensors, np.inf)),
+        "hand_positions": (np.tile(REACH[0], (2, 1)), np.tile(REACH[1], (2, 1))),
+        "sensor_positions": (np.tile(REACH[0], (n_sensors, 1)), np.tile(REACH[1], (n_sensors, 1))),
+    }
 
 
 class BodyTask(base.Task):
     """The body task: no reward (returns 0.0), no termination; the agent supplies its own goals.
 
-    mode: ``"physics"`` | ``"kinematic"``; touch_model: any object with
-    ``observe(physics, out) -> (30,)`` (default :class:`GaussianTouch`); contacts and substeps
-    are used by ``load`` to build the physics (kept here for reference).
+    mode: ``"physics"`` | ``"kinematic"``; touch_model: any object with ``n_sensors`` and
+    ``observe(physics, out) -> (n_sensors,)`` (default :class:`GaussianTouch`); contacts and
+    substeps are used by ``load`` to build the physics (kept here for reference).
     """
 
     def __init__(
@@ -37,15 +62,27 @@ class BodyTask(base.Task):
         contacts: str = body_model.DEFAULT_CONTACTS,
         substeps: int = DEFAULT_SUBSTEPS,
         random=None,
+        *,
+        n_sensors: int = body_model.N_SENSORS,
     ):
         if mode not in MODES:
             raise ValueError(f"unknown mode {mode!r}; expected one of {MODES}")
         super().__init__(random=random)
+        n = body_model.check_n_sensors(n_sensors)
+        if touch_model is None:
+            touch_model = GaussianTouch(n_sensors=n, gap=n // 4)
+        got = getattr(touch_model, "n_sensors", None)
+        if got != n or not callable(getattr(touch_model, "observe", None)):
+            raise ValueError(
+                f"touch_model must have observe(physics, out) and n_sensors == {n}; "
+                f"got {type(touch_model).__name__} with n_sensors={got}"
+            )
         self.mode = mode
-        self.touch_model = touch_model if touch_model is not None else GaussianTouch()
+        self.touch_model = touch_model
         self.contacts = contacts
         self.substeps = int(substeps)
-        self._touch = np.zeros(body_model.N_SENSORS)
+        self.n_sensors = n
+        self._touch = np.zeros(n)
         self._spec = specs.BoundedArray(
             shape=(6,),
             dtype=np.float64,
@@ -53,10 +90,19 @@ class BodyTask(base.Task):
             maximum=body_model.JOINT_RANGES[:, 1].copy(),
             name="target_joint_angles",
         )
+        self._obs_spec = collections.OrderedDict(
+            (name, specs.BoundedArray(lo.shape, np.float64, lo, hi, name=name))
+            for name, (lo, hi) in observation_bounds(mode, n).items()
+        )
 
     def action_spec(self, physics):
-        """(6,) float64 target joint angles [rad], bounded by ``JOINT_RANGES``."""
+        """(6,) float64 target joint angles [rad], bounded by ``JOINT_RANGES``: values outside
+        are clipped to the range; anything that is not 6 finite numbers is a ``ValueError``."""
         return self._spec
+
+    def observation_spec(self, physics):
+        """Bounded specs of the observations (see :func:`observation_bounds`)."""
+        return self._obs_spec
 
     def initialize_episode(self, physics):
         """Rest posture theta = 0, at rest."""
@@ -65,11 +111,16 @@ class BodyTask(base.Task):
     def before_step(self, action, physics):
         physics.apply_target(action)
 
+    def _observe_touch(self, physics) -> np.ndarray:
+        touch = self.touch_model.observe(physics, self._touch)
+        physics.touch_sensordata()[:] = touch  # the touch_NN user sensors, for MuJoCo readers
+        return touch
+
     def get_observation(self, physics):
-        self.touch_model.observe(physics, self._touch)
+        touch = self._observe_touch(physics)
         obs = collections.OrderedDict()
         obs["joint_angles"] = physics.joint_angles()
-        obs["touch"] = self._touch.copy()
+        obs["touch"] = touch.copy()
         obs["hand_positions"] = physics.hand_positions()
         obs["sensor_positions"] = physics.sensor_positions()
         return obs
@@ -78,11 +129,13 @@ class BodyTask(base.Task):
         return 0.0
 
     def fast_step(self, physics, action) -> np.ndarray:
-        """One environment step without dm_env overhead; returns the (30,) touch in a
+        """One environment step without dm_env overhead; returns the (n_sensors,) touch in a
         preallocated array (overwritten next call) equal to env.step's ``touch`` observation.
-        Joint angles: ``physics.data.qpos[:6]``; positions: ``physics.fast_positions()``."""
+        The action gets the same checks as ``env.step`` (``ValueError`` unless 6 finite
+        numbers; clipped to the joint ranges). Joint angles: ``physics.data.qpos[:6]``;
+        positions: ``physics.fast_positions()``."""
         physics.fast_step(action)
-        return self.touch_model.observe(physics, self._touch)
+        return self._observe_touch(physics)
 
 
 def load(
@@ -95,17 +148,21 @@ def load(
     time_limit: float = float("inf"),
     step_limit: int | None = None,
     environment_kwargs: dict | None = None,
+    *,
+    n_sensors: int = body_model.N_SENSORS,
 ) -> control.Environment:
     """Build the body environment (a ``dm_env.Environment``).
 
     mode: ``"physics"`` | ``"kinematic"``. seed: for the task's RandomState (the task itself
-    draws nothing). sensor_layout: ``"uniform"`` | ``"uneven"`` | ``"uneven_text"``.
-    contacts: ``"none"`` | ``"hands"`` | ``"all"``. substeps: MuJoCo steps (2 ms each) per env
-    step in physics mode. step_limit: episode length in env steps (default: unlimited).
-    The fast path: ``env.task.fast_step(env.physics, action)``.
+    draws nothing). sensor_layout: ``"uniform"`` | ``"uneven"`` | ``"uneven_text"``;
+    n_sensors: how many sensors that layout places (30 in the paper; the default touch model
+    then uses ``gap = n_sensors // 4``). contacts: ``"none"`` | ``"hands"`` | ``"all"``.
+    substeps: MuJoCo steps (2 ms each) per env step in physics mode. step_limit: episode
+    length in env steps (default: unlimited). The fast path:
+    ``env.task.fast_step(env.physics, action)``.
     """
-    physics = BodyPhysics.from_body(mode, sensor_layout, contacts, substeps)
-    task = BodyTask(mode, touch_model, contacts, substeps, random=seed)
+    physics = BodyPhysics.from_body(mode, sensor_layout, contacts, substeps, n_sensors=n_sensors)
+    task = BodyTask(mode, touch_model, contacts, substeps, random=seed, n_sensors=n_sensors)
     control_timestep = physics.model.opt.timestep * substeps
     if step_limit is not None:
         time_limit = step_limit * control_timestep

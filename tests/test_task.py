@@ -89,6 +89,7 @@ def test_hands_stop_at_the_body_surface():
         env.reset()
         start = target.copy()
         start[5] = 0.3  # hand above the torso first, then lower it smoothly onto it
+        env.physics.set_posture(start)  # (a jump from rest could tunnel through the torso)
         ys = []
         for k in range(110):
             a = start + (target - start) * np.clip((k - 30) / 60, 0, 1)

@@ -17,8 +17,9 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-MODELS_DIR = Path(__file__).resolve().parents[2] / "models"
-"""Directory holding ``body.xml`` and ``scene.xml``."""
+MODELS_DIR = Path(__file__).resolve().parent / "mjcf"
+"""Directory holding ``body.xml`` and ``scene.xml``: inside the package, so that every install
+(editable, ``pip install .``, a wheel) has them; the model card is ``models/README.md``."""
 
 BODY_XML = MODELS_DIR / "body.xml"
 SCENE_XML = MODELS_DIR / "scene.xml"
@@ -68,7 +69,13 @@ _SEGMENTS = (
 
 
 def sensor_name(i: int) -> str:
+    """Name of sensor ``i``'s site."""
     return f"sensor_{i:02d}"
+
+
+def touch_sensor_name(i: int) -> str:
+    """Name of sensor ``i``'s MuJoCo ``user`` sensor (1 value, filled by the touch layer)."""
+    return f"touch_{i:02d}"
 
 
 def sensor_arclengths(layout: str = "uniform", n: int = N_SENSORS) -> np.ndarray:
@@ -158,9 +165,9 @@ def chain_points_at(points: np.ndarray, arclengths) -> np.ndarray:
     return points[idx] + t[:, None] * (points[idx + 1] - points[idx])
 
 
-def sensor_positions_fk(angles, layout: str = "uniform") -> np.ndarray:
-    """(30, 2) closed-form sensor positions for a posture (see ``forward_kinematics``)."""
-    return chain_points_at(forward_kinematics(angles), sensor_arclengths(layout))
+def sensor_positions_fk(angles, layout: str = "uniform", n: int = N_SENSORS) -> np.ndarray:
+    """(n, 2) closed-form sensor positions for a posture (see ``forward_kinematics``)."""
+    return chain_points_at(forward_kinematics(angles), sensor_arclengths(layout, n))
 
 
 def _apply_contact_policy(spec: mujoco.MjSpec, contacts: str) -> None:
@@ -187,24 +194,50 @@ def _apply_contact_policy(spec: mujoco.MjSpec, contacts: str) -> None:
             geom.contype, geom.conaffinity = 1, 2
 
 
+def check_n_sensors(n_sensors: int) -> int:
+    """``n_sensors`` as an int, or a ValueError if it is not an integer in [4, 100]."""
+    if isinstance(n_sensors, bool) or not isinstance(n_sensors, int | np.integer):
+        raise ValueError(f"n_sensors must be an integer, got {n_sensors!r}")
+    if not 4 <= int(n_sensors) <= 100:
+        raise ValueError(f"n_sensors must be in [4, 100], got {n_sensors}")
+    return int(n_sensors)
+
+
 def build_spec(
     sensor_layout: str = "uniform",
     contacts: str = DEFAULT_CONTACTS,
     xml_path: str | Path = SCENE_XML,
+    *,
+    n_sensors: int = N_SENSORS,
 ) -> mujoco.MjSpec:
-    """Load ``xml_path`` as an MjSpec, re-place the 30 sensor sites for ``sensor_layout`` (each
-    on the body it rides on) and apply the contact policy."""
+    """Load ``xml_path`` as an MjSpec, re-place the sensor sites for ``sensor_layout`` (each on
+    the body it rides on; ``n_sensors`` of them, 30 in the paper), give each its ``user`` touch
+    sensor, and apply the contact policy."""
+    n = check_n_sensors(n_sensors)
+    arclengths = sensor_arclengths(sensor_layout, n)  # validates the layout name
     spec = mujoco.MjSpec.from_file(str(xml_path))
     template = spec.site(sensor_name(0))
     size, rgba, group = np.array(template.size), np.array(template.rgba), template.group
-    for i in range(N_SENSORS):
-        spec.delete(spec.site(sensor_name(i)))
-    for i, s in enumerate(sensor_arclengths(sensor_layout)):
+    for site in [s for s in spec.sites if s.name.startswith("sensor_")]:
+        spec.delete(site)
+    for sensor in [s for s in spec.sensors if s.name.startswith("touch_")]:
+        spec.delete(sensor)
+    for i, s in enumerate(arclengths):
         body_name, x = sensor_placement(s)
         body = spec.worldbody if body_name == "world" else spec.body(body_name)
         site = body.add_site(name=sensor_name(i), pos=[x, 0.0, 0.0])
         site.type = mujoco.mjtGeom.mjGEOM_SPHERE
         site.size, site.rgba, site.group = size, rgba, group
+    for i in range(n):
+        spec.add_sensor(
+            name=touch_sensor_name(i),
+            type=mujoco.mjtSensor.mjSENS_USER,
+            objtype=mujoco.mjtObj.mjOBJ_SITE,
+            objname=sensor_name(i),
+            dim=1,
+            datatype=mujoco.mjtDataType.mjDATATYPE_POSITIVE,
+            needstage=mujoco.mjtStage.mjSTAGE_POS,
+        )
     for k, name in enumerate(JOINT_NAMES):
         spec.joint(name).range = JOINT_RANGES[k]
     _apply_contact_policy(spec, contacts)
@@ -215,22 +248,50 @@ def build_model(
     sensor_layout: str = "uniform",
     contacts: str = DEFAULT_CONTACTS,
     xml_path: str | Path = SCENE_XML,
+    *,
+    n_sensors: int = N_SENSORS,
 ) -> mujoco.MjModel:
     """Compile the body (with its scene: lights, camera, visual-only floor) for a sensor layout
-    (``"uniform"`` | ``"uneven"``) and a contact policy (``"none"`` | ``"hands"`` | ``"all"``)."""
-    return build_spec(sensor_layout, contacts, xml_path).compile()
+    (``"uniform"`` | ``"uneven"`` | ``"uneven_text"``), a contact policy (``"none"`` |
+    ``"hands"`` | ``"all"``) and a sensor count. ``build_model()`` equals
+    ``mujoco.MjModel.from_xml_path(SCENE_XML)``."""
+    return build_spec(sensor_layout, contacts, xml_path, n_sensors=n_sensors).compile()
+
+
+def n_sensors_of(model: mujoco.MjModel) -> int:
+    """Number of ``sensor_NN`` sites of a compiled body model."""
+    n = 0
+    while mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, sensor_name(n)) >= 0:
+        n += 1
+    return n
 
 
 def site_ids(model: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
-    """(sensor site ids (30,), hand site ids (2,)) as int64 arrays, in sensor / [left, right]
-    order."""
+    """(sensor site ids (n_sensors,), hand site ids (2,)) as int64 arrays, in sensor /
+    [left, right] order."""
+    n = n_sensors_of(model)
     sens = np.array(
-        [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, sensor_name(i)) for i in range(30)]
+        [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, sensor_name(i)) for i in range(n)]
     )
     hands = np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, n) for n in HAND_SITES])
-    if (sens < 0).any() or (hands < 0).any():
+    if n == 0 or (hands < 0).any():
         raise ValueError("model lacks sensor or hand sites")
     return sens.astype(np.int64), hands.astype(np.int64)
+
+
+def touch_sensordata_slice(model: mujoco.MjModel) -> slice:
+    """Where the ``touch_NN`` user sensors live in ``data.sensordata`` (contiguous, in sensor
+    order), or a ValueError if the model lacks them."""
+    n = n_sensors_of(model)
+    adr = []
+    for i in range(n):
+        sid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, touch_sensor_name(i))
+        if sid < 0:
+            raise ValueError(f"model lacks the user sensor {touch_sensor_name(i)!r}")
+        adr.append(int(model.sensor_adr[sid]))
+    if adr != list(range(adr[0], adr[0] + n)):
+        raise ValueError("the touch user sensors are not contiguous in sensordata")
+    return slice(adr[0], adr[0] + n)
 
 
 def joint_qpos_ids(model: mujoco.MjModel) -> np.ndarray:

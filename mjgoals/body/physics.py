@@ -12,7 +12,12 @@ Modes:
   match the new qpos. The servo control is ``target + (kv/kp) * v_ff`` where ``v_ff`` is the
   target's velocity estimated from the previous step's target (clipped to ``max_ff_velocity``):
   a PD servo with velocity feed-forward, so the arms follow smoothly changing targets without
-  the lag of a plain position servo.
+  the lag of a plain position servo. The previous target lives in ``data.userdata[0:6]``, i.e.
+  in MuJoCo's own state: ``get_state`` / ``set_state`` (``mjSTATE_INTEGRATION``), copies and
+  pickles carry it.
+
+Actions are checked at this edge (:func:`check_action`): anything that is not 6 finite numbers
+raises a ``ValueError``; values outside ``JOINT_RANGES`` are clipped to it.
 """
 
 from __future__ import annotations
@@ -25,9 +30,59 @@ from numba import njit
 from mjgoals.body import model as body_model
 from mjgoals.body.touch import gather_xy
 
+__all__ = ["DEFAULT_SUBSTEPS", "MODES", "BodyPhysics", "check_action"]
+
 MODES = ("physics", "kinematic")
 DEFAULT_SUBSTEPS = 10
 """MuJoCo steps (timestep 2 ms) per environment step in physics mode: one env step = 20 ms."""
+
+
+SERVO_MEMORY = slice(0, 6)
+"""``data.userdata`` slots holding the servo's previous clipped target [rad]."""
+
+STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
+"""What ``get_state`` saves: qpos, qvel, act, ctrl, userdata (servo memory), warm start,
+time, ... everything the next ``mj_step`` reads."""
+
+
+def _describe(action) -> str:
+    try:
+        a = np.asarray(action)
+    except Exception:  # noqa: BLE001 - any object; we only describe it
+        return type(action).__name__
+    if a.dtype == object:
+        return f"{type(action).__name__} {action!r:.60}"
+    return f"shape {a.shape}, dtype {a.dtype}"
+
+
+def check_action(action) -> np.ndarray:
+    """``action`` as a C-contiguous (6,) float64 array, or a one-line ``ValueError`` saying
+    what was expected and what arrived (wrong shape, not numbers, NaN or inf).
+
+    Values are not clipped here; the servo / kinematic step clips them to ``JOINT_RANGES``."""
+    if (
+        type(action) is np.ndarray
+        and action.dtype == np.float64
+        and action.shape == (6,)
+        and action.flags.c_contiguous
+    ):
+        a = action
+    else:
+        try:
+            a = np.ascontiguousarray(action, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ValueError(
+                f"action must be 6 finite numbers (target joint angles, rad, shape (6,)); "
+                f"got {_describe(action)}"
+            ) from None
+        if a.shape != (6,):
+            raise ValueError(
+                f"action must be 6 finite numbers (target joint angles, rad, shape (6,)); "
+                f"got {_describe(action)}"
+            )
+    if not np.isfinite(a).all():
+        raise ValueError(f"action must be 6 finite numbers; got {a.tolist()}")
+    return a
 
 
 @njit(cache=True)
@@ -44,6 +99,7 @@ def servo_command(target, lo, hi, prev_target, inv_dt, max_v, ff_gain, clipped, 
 
     clipped = clip(target); v = clip((clipped - prev_target) * inv_dt, +-max_v) [rad/s];
     ctrl[:6] = clipped + ff_gain * v (ff_gain = kv/kp [s]); prev_target = clipped.
+    MuJoCo clamps ctrl to the actuators' ctrlrange (= the joint range).
     """
     clip_into(target, lo, hi, clipped)
     for j in range(clipped.shape[0]):
@@ -56,6 +112,11 @@ def servo_command(target, lo, hi, prev_target, inv_dt, max_v, ff_gain, clipped, 
 class BodyPhysics(dm_mujoco.Physics):
     """Physics of the body. Build it with :meth:`from_body`.
 
+    A normal dm_control ``Physics``: ``copy()``, pickling and ``copy.deepcopy`` keep the mode,
+    substeps and layout; ``get_state()`` / ``set_state()`` save and restore everything the
+    next step depends on (MuJoCo's ``mjSTATE_INTEGRATION``, servo memory included), so a
+    replay from a saved state is bit-identical in both modes.
+
     Fast path (used by the agent's runner, bypassing dm_env): ``fast_step(target)`` then
     ``fast_positions()`` (or ``task.fast_step`` which also computes touch). Readouts returned by
     ``fast_*`` are preallocated buffers overwritten by the next call; copy them to keep them.
@@ -63,6 +124,8 @@ class BodyPhysics(dm_mujoco.Physics):
 
     mode: str = "physics"
     substeps: int = DEFAULT_SUBSTEPS
+    sensor_layout: str = "uniform"
+    contacts: str = body_model.DEFAULT_CONTACTS
     max_ff_velocity: float = 15.0  # rad/s cap on the feed-forward velocity estimate
 
     @classmethod
@@ -73,20 +136,28 @@ class BodyPhysics(dm_mujoco.Physics):
         contacts: str = body_model.DEFAULT_CONTACTS,
         substeps: int = DEFAULT_SUBSTEPS,
         xml_path=body_model.SCENE_XML,
+        *,
+        n_sensors: int = body_model.N_SENSORS,
     ) -> BodyPhysics:
+        """Build the body's physics. ``n_sensors`` sensor sites (30 in the paper) are placed
+        by ``sensor_layout``; see :func:`mjgoals.body.model.build_model`."""
         if mode not in MODES:
             raise ValueError(f"unknown mode {mode!r}; expected one of {MODES}")
-        m = body_model.build_model(sensor_layout, contacts, xml_path)
+        m = body_model.build_model(sensor_layout, contacts, xml_path, n_sensors=n_sensors)
         physics = cls.from_model(dm_mujoco.wrapper.MjModel(m))
-        physics.configure(mode, substeps)
         physics.sensor_layout = sensor_layout
         physics.contacts = contacts
+        physics.configure(mode, substeps)
         return physics
 
     def configure(self, mode: str, substeps: int = DEFAULT_SUBSTEPS) -> None:
         """Set the mode and substeps and (re)build the fast-path caches."""
         if mode not in MODES:
             raise ValueError(f"unknown mode {mode!r}; expected one of {MODES}")
+        if isinstance(substeps, bool) or not isinstance(substeps, int | np.integer):
+            raise ValueError(f"substeps must be an integer, got {substeps!r}")
+        if substeps < 1:
+            raise ValueError(f"substeps must be >= 1, got {substeps}")
         self.mode = mode
         self.substeps = int(substeps)
         self._setup_fast_path()
@@ -95,25 +166,58 @@ class BodyPhysics(dm_mujoco.Physics):
         m, d = self.model.ptr, self.data.ptr
         self._m, self._d = m, d
         self._sensor_ids, self._hand_ids = body_model.site_ids(m)
+        self.n_sensors = len(self._sensor_ids)
         qadr = body_model.joint_qpos_ids(m)
         if not np.array_equal(qadr, np.arange(6)):
             raise ValueError("expected the 6 joints to occupy qpos[0:6] in JOINT_NAMES order")
+        if m.nuserdata < SERVO_MEMORY.stop:
+            raise ValueError(f"the model needs nuserdata >= {SERVO_MEMORY.stop} (servo memory)")
         self._qpos = d.qpos  # numpy views on MuJoCo memory
         self._qpos6 = d.qpos[:6]
         self._qvel = d.qvel
         self._ctrl = d.ctrl
         self._site_xpos = d.site_xpos
+        self._prev_target = d.userdata[SERVO_MEMORY]
+        self._touch_data = d.sensordata[body_model.touch_sensordata_slice(m)]
         self._lo = np.ascontiguousarray(body_model.JOINT_RANGES[:, 0])
         self._hi = np.ascontiguousarray(body_model.JOINT_RANGES[:, 1])
         self._target = np.zeros(6)
-        self._prev_target = np.zeros(6)
-        self._sensor_buf = np.zeros((body_model.N_SENSORS, 2))
+        self._sensor_buf = np.zeros((self.n_sensors, 2))
         self._hand_buf = np.zeros((2, 2))
         gp = m.actuator_gainprm[:6, 0]
         bp = m.actuator_biasprm[:6, 2]
         self._ff_gain = (-bp / gp).copy()  # kv / kp  [s]
         self._dt_step = m.opt.timestep * self.substeps
         self._inv_dt_step = 1.0 / self._dt_step
+        self._kinematic = self.mode == "kinematic"
+
+    # ------------------------------------------------------------------ copy / pickle
+    def copy(self, share_model: bool = False) -> BodyPhysics:
+        """A copy with its own data (and model unless ``share_model``), same mode/substeps."""
+        new = super().copy(share_model=share_model)
+        new.sensor_layout, new.contacts = self.sensor_layout, self.contacts
+        new.max_ff_velocity = self.max_ff_velocity
+        new.configure(self.mode, self.substeps)
+        return new
+
+    def __getstate__(self) -> dict:
+        return {
+            "data": self.data,
+            "mode": self.mode,
+            "substeps": self.substeps,
+            "sensor_layout": self.sensor_layout,
+            "contacts": self.contacts,
+            "max_ff_velocity": self.max_ff_velocity,
+        }
+
+    def __setstate__(self, state) -> None:
+        if not isinstance(state, dict):  # a plain dm_control pickle: MjData only
+            state = {"data": state}
+        super().__setstate__(state["data"])
+        self.sensor_layout = state.get("sensor_layout", type(self).sensor_layout)
+        self.contacts = state.get("contacts", type(self).contacts)
+        self.max_ff_velocity = state.get("max_ff_velocity", type(self).max_ff_velocity)
+        self.configure(state.get("mode", "physics"), state.get("substeps", DEFAULT_SUBSTEPS))
 
     # ------------------------------------------------------------------ readouts (copies)
     def joint_angles(self) -> np.ndarray:
@@ -125,25 +229,31 @@ class BodyPhysics(dm_mujoco.Physics):
         return self.data.site_xpos[self._hand_ids, :2].copy()
 
     def sensor_positions(self) -> np.ndarray:
-        """(30, 2) sensor site positions, body-plane link units (copy)."""
+        """(n_sensors, 2) sensor site positions, body-plane link units (copy)."""
         return self.data.site_xpos[self._sensor_ids, :2].copy()
+
+    def touch_sensordata(self) -> np.ndarray:
+        """(n_sensors,) view of the ``touch_NN`` user sensors in ``data.sensordata``: the last
+        touch the task computed (MuJoCo zeroes them in every mj_step / mj_forward)."""
+        return self._touch_data
 
     # ------------------------------------------------------------------ fast path
     def fast_positions(self) -> tuple[np.ndarray, np.ndarray]:
-        """(sensor_xy (30, 2), hand_xy (2, 2)) in preallocated buffers (overwritten next call).
-
-        Valid after ``fast_step``, ``set_posture``, ``step`` or ``forward``."""
+        """(sensor_xy (n_sensors, 2), hand_xy (2, 2)) in preallocated buffers (overwritten
+        next call). Valid after ``fast_step``, ``set_posture``, ``step`` or ``forward``."""
         gather_xy(self._site_xpos, self._sensor_ids, self._sensor_buf)
         gather_xy(self._site_xpos, self._hand_ids, self._hand_buf)
         return self._sensor_buf, self._hand_buf
 
     def apply_target(self, target) -> None:
-        """Apply a (6,) target posture [rad] for the coming step (clipped to JOINT_RANGES).
+        """Apply a (6,) target posture [rad] for the coming step.
 
-        kinematic: qpos = clipped target, qvel = 0. physics: ctrl = servo command (see module
-        docstring). Call ``step(substeps)`` (or use ``fast_step``) afterwards."""
-        target = np.asarray(target, dtype=np.float64)
-        if self.mode == "kinematic":
+        ``target`` must be 6 finite numbers (else ``ValueError``, see :func:`check_action`);
+        it is clipped to ``JOINT_RANGES``. kinematic: qpos = clipped target, qvel = 0.
+        physics: ctrl = servo command (see module docstring). Call ``step(substeps)`` (or use
+        ``fast_step``) afterwards."""
+        target = check_action(target)
+        if self._kinematic:
             clip_into(target, self._lo, self._hi, self._qpos6)
             self._qvel[:6] = 0.0
         else:
@@ -165,7 +275,7 @@ class BodyPhysics(dm_mujoco.Physics):
         kinematic: ``mj_kinematics`` only (``nstep`` ignored). physics: ``mj_step`` ``nstep``
         times, then ``mj_kinematics`` so that site positions correspond to the new qpos."""
         m, d = self._m, self._d
-        if self.mode == "kinematic":
+        if self._kinematic:
             mujoco.mj_kinematics(m, d)
         else:
             with self.check_invalid_state():
@@ -175,16 +285,15 @@ class BodyPhysics(dm_mujoco.Physics):
     def fast_step(self, target, mode: str | None = None) -> None:
         """Exactly what one environment step does to the physics, without dm_env overhead.
 
-        target: (6,) target angles [rad] (clipped). ``mode`` defaults to ``self.mode`` (passing
-        another mode switches this physics to it). No invalid-state check in physics mode; check
+        target: (6,) target angles [rad], checked like :meth:`apply_target` (ValueError unless
+        6 finite numbers) and clipped. ``mode`` defaults to ``self.mode`` (passing another mode
+        switches this physics to it). No invalid-state check in physics mode; check
         ``data.warning`` yourself if needed. Read results with ``fast_positions()`` or
         ``data.qpos[:6]``."""
         if mode is not None and mode != self.mode:
-            if mode not in MODES:
-                raise ValueError(f"unknown mode {mode!r}")
-            self.mode = mode
+            self.configure(mode, self.substeps)
         self.apply_target(target)
-        if self.mode == "kinematic":
+        if self._kinematic:
             mujoco.mj_kinematics(self._m, self._d)
         else:
             mujoco.mj_step(self._m, self._d, self.substeps)
@@ -192,8 +301,9 @@ class BodyPhysics(dm_mujoco.Physics):
 
     def set_posture(self, angles) -> None:
         """Teleport: qpos = clipped angles, qvel = 0, ctrl = angles (servo at rest there),
-        kinematics computed. Also resets the feed-forward velocity estimate."""
-        t = body_model.clip_angles(angles)
+        kinematics computed. Also resets the feed-forward memory. ``angles``: 6 finite
+        numbers [rad] (else ``ValueError``)."""
+        t = body_model.clip_angles(check_action(angles))
         d = self._d
         d.qpos[:6] = t
         d.qvel[:] = 0.0
@@ -202,19 +312,31 @@ class BodyPhysics(dm_mujoco.Physics):
         self._prev_target[:] = t
         mujoco.mj_forward(self._m, d)
 
-    # ------------------------------------------------------------------ checkpointing
+    # ------------------------------------------------------------------ state
+    def get_state(self, sig=None) -> np.ndarray:
+        """(mj_stateSize,) float64: MuJoCo's ``mjSTATE_INTEGRATION`` state by default
+        (qpos, qvel, act, ctrl, userdata = servo memory, warm start, time, ...), i.e.
+        everything the next step reads. ``sig``: another ``mjtState`` signature."""
+        return super().get_state(STATE_SPEC if sig is None else sig)
+
+    def set_state(self, physics_state, sig=None) -> None:
+        """Restore a :meth:`get_state` array (then recompute positions with ``mj_forward``);
+        the following steps are bit-identical to those after the save."""
+        spec = STATE_SPEC if sig is None else sig
+        a = np.asarray(physics_state, dtype=np.float64)
+        size = mujoco.mj_stateSize(self._m, spec)
+        if a.shape != (size,):
+            raise ValueError(f"physics state must have shape ({size},), got {a.shape}")
+        super().set_state(a, spec)
+        mujoco.mj_forward(self._m, self._d)
+
     def get_full_state(self) -> dict:
-        """Everything a later step depends on: MuJoCo's integration state (qpos, qvel, act,
-        ctrl, warm start, time ...) and the servo's feed-forward memory. For checkpoints."""
-        spec = mujoco.mjtState.mjSTATE_INTEGRATION
-        state = np.empty(mujoco.mj_stateSize(self._m, spec))
-        mujoco.mj_getState(self._m, self._d, state, spec)
-        return {"state": state, "prev_target": self._prev_target.copy(), "mode": self.mode}
+        """``{"state": get_state() (float64 array), "mode": str}``: a flat dict for
+        checkpoints; everything a later step depends on, plus the mode."""
+        return {"state": self.get_state(), "mode": self.mode}
 
     def set_full_state(self, full: dict) -> None:
         """Restore :meth:`get_full_state` output; the next steps are then bit-identical."""
         if full["mode"] != self.mode:
-            self.configure(full["mode"], self.substeps)
-        mujoco.mj_setState(self._m, self._d, full["state"], mujoco.mjtState.mjSTATE_INTEGRATION)
-        self._prev_target[:] = full["prev_target"]
-        mujoco.mj_forward(self._m, self._d)
+            self.configure(str(full["mode"]), self.substeps)
+        self.set_state(full["state"])

@@ -3,21 +3,28 @@
      Length unit = 1 link length. The body lies in the horizontal x-y plane; hinge axes
      and gravity are along z, so gravity loads no joint. Sensor sites: uniform layout,
      arc length 8*i/29 from the left hand tip (mjgoals.body.model.build_model can
-     re-place them). See README.md. -->
+     re-place them). This file, loaded as it is, is the model the default environment runs:
+     contact policy "hands" (contype/conaffinity below), actuator ctrlrange = joint range,
+     stiff joint limits, 6 userdata slots holding the servo's previous target (the
+     feed-forward memory, part of MuJoCo's state) and 30 "user" sensors touch_NN that the
+     touch layer fills after every environment step. Model card: models/README.md. -->
 <mujoco model="mjgoals_body">
   <compiler angle="radian" autolimits="true"/>
   <option timestep="0.002" integrator="implicitfast"/>
+  <!-- userdata[0:6]: the servo's previous (clipped) target, rad (mjgoals.body.physics) -->
+  <size nuserdata="6"/>
 
   <default>
     <default class="body">
-      <geom type="capsule" size="0.04" rgba="0.85 0.65 0.5 1" contype="1" conaffinity="1"
+      <geom type="capsule" size="0.04" rgba="0.85 0.65 0.5 1" contype="1" conaffinity="2"
             condim="1" solref="0.004 1" solimp="0.95 0.99 0.001"/>
       <site type="sphere" group="3"/>
       <default class="link">
         <geom fromto="0 0 0 1 0 0" mass="0.1"/>
       </default>
       <default class="hand">
-        <geom type="sphere" size="0.045" mass="0.01" rgba="0.75 0.45 0.35 1"/>
+        <geom type="sphere" size="0.045" mass="0.01" rgba="0.75 0.45 0.35 1" contype="2"
+              conaffinity="3"/>
         <site size="0.02" rgba="0.2 0.2 0.9 1" group="4"/>
       </default>
       <default class="visual">
@@ -29,18 +36,21 @@
       <default class="sensor">
         <site size="0.09" rgba="0.5 0.5 0.5 0.6" group="2"/>
       </default>
-      <joint type="hinge" damping="0" armature="0.05"/>
+      <!-- stiff limits (time constant 2 timesteps, like the contacts): a joint never sits more
+           than 0.05 rad outside its range (scripts/bench.py tracking) -->
+      <joint type="hinge" damping="0" armature="0.05" solreflimit="0.004 1"
+             solimplimit="0.95 0.99 0.001"/>
       <default class="shoulder">
         <joint/>
-        <position kp="6000" dampratio="1" ctrlrange="-10 20"/>
+        <position kp="6000" dampratio="1" ctrlrange="0 4.3982297150257104"/>
       </default>
       <default class="elbow">
         <joint/>
-        <position kp="2500" dampratio="1" ctrlrange="-10 20"/>
+        <position kp="2500" dampratio="1" ctrlrange="0 3.7699111843077517"/>
       </default>
       <default class="wrist">
         <joint/>
-        <position kp="1000" dampratio="1" ctrlrange="-10 20"/>
+        <position kp="1000" dampratio="1" ctrlrange="0 3.7699111843077517"/>
       </default>
     </default>
   </default>
@@ -128,4 +138,38 @@
     <position name="right_elbow" class="elbow" joint="right_elbow"/>
     <position name="right_wrist" class="wrist" joint="right_wrist"/>
   </actuator>
+
+  <!-- touch: filled by the touch layer (mjgoals.body.touch) after each env step -->
+  <sensor>
+    <user name="touch_00" objtype="site" objname="sensor_00" dim="1" datatype="positive" needstage="pos"/>
+    <user name="touch_01" objtype="site" objname="sensor_01" dim="1" datatype="positive" needstage="pos"/>
+    <user name="touch_02" objtype="site" objname="sensor_02" dim="1" datatype="positive" needstage="pos"/>
+    <user name="touch_03" objtype="site" objname="sensor_03" dim="1" datatype="positive" needstage="pos"/>
+    <user name="touch_04" objtype="site" objname="sensor_04" dim="1" datatype="positive" needstage="pos"/>
+    <user name="touch_05" objtype="site" objname="sensor_05" dim="1" datatype="positive" needstage="pos"/>
+    <user name="touch_06" objtype="site" objname="sensor_06" dim="1" datatype="positive" needstage="pos"/>
+    <user name="touch_07" objtype="site" objname="sensor_07" dim="1" datatype="positive" needstage="pos"/>
+    <user name="touch_08" objtype="site" objname="sensor_08" dim="1" datatype="positive" needstage="pos"/>
+    <user name="touch_09" objtype="site" objname="sensor_09" dim="1" datatype="positive" needstage="pos"/>
+    <user name="touch_10" objtype="site" objname="sensor_10" dim="1" datatype="positive" needstage="pos"/>
+    <user name="touch_11" objtype="site" objname="sensor_11" dim="1" datatype="positive" needstage="pos"/>
+    <user name="touch_12" objtype="site" objname="sensor_12" dim="1" datatype="positive" needstage="pos"/>
+    <user name="touch_13" objtype="site" objname="sensor_13" dim="1" datatype="positive" needstage="pos"/>
+    <user name="touch_14" objtype="site" objname="sensor_14" dim="1" datatype="positive" needstage="pos"/>
+    <user name="touch_15" objtype="site" objname="sensor_15" dim="1" datatype="positive" needstage="pos"/>
+    <user name="touch_16" objtype="site" objname="sensor_16" dim="1" datatype="positive" needstage="pos"/>
+    <user name="touch_17" objtype="site" objname="sensor_17" dim="1" datatype="positive" needstage="pos"/>
+    <user name="touch_18" objtype="site" objname="sensor_18" dim="1" datatype="positive" needstage="pos"/>
+    <user name="touch_19" objtype="site" objname="sensor_19" dim="1" datatype="positive" needstage="pos"/>
+    <user name="touch_20" objtype="site" objname="sensor_20" dim="1" datatype="positive" needstage="pos"/>
+    <user name="touch_21" objtype="site" objname="sensor_21" dim="1" datatype="positive" needstage="pos"/>
+    <user name="touch_22" objtype="site" objname="sensor_22" dim="1" datatype="positive" needstage="pos"/>
+    <user name="touch_23" objtype="site" objname="sensor_23" dim="1" datatype="positive" needstage="pos"/>
+    <user name="touch_24" objtype="site" objname="sensor_24" dim="1" datatype="positive" needstage="pos"/>
+    <user name="touch_25" objtype="site" objname="sensor_25" dim="1" datatype="positive" needstage="pos"/>
+    <user name="touch_26" objtype="site" objname="sensor_26" dim="1" datatype="positive" needstage="pos"/>
+    <user name="touch_27" objtype="site" objname="sensor_27" dim="1" datatype="positive" needstage="pos"/>
+    <user name="touch_28" objtype="site" objname="sensor_28" dim="1" datatype="positive" needstage="pos"/>
+    <user name="touch_29" objtype="site" objname="sensor_29" dim="1" datatype="positive" needstage="pos"/>
+  </sensor>
 </mujoco>
