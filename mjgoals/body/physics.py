@@ -9,12 +9,14 @@ Modes:
   dynamics); hand positions then equal the closed-form forward kinematics (to ~1e-15).
 * ``"physics"``: a step sets the 6 position-servo controls and runs ``substeps`` MuJoCo steps
   (``mj_step(model, data, nstep=substeps)``), then ``mj_kinematics`` so that site positions
-  match the new qpos. The servo control is ``target + (kv/kp) * v_ff`` where ``v_ff`` is the
-  target's velocity estimated from the previous step's target (clipped to ``max_ff_velocity``):
-  a PD servo with velocity feed-forward, so the arms follow smoothly changing targets without
-  the lag of a plain position servo. The previous target lives in ``data.userdata[0:6]``, i.e.
-  in MuJoCo's own state: ``get_state`` / ``set_state`` (``mjSTATE_INTEGRATION``), copies and
-  pickles carry it.
+  match the new qpos. The servo (:func:`servo_command`) is a PD position servo with velocity
+  feed-forward, so the arms follow smoothly changing targets without the lag of a plain
+  position servo: the commanded target moves toward the action at most ``MAX_TARGET_SPEED``
+  and ctrl = commanded target + (kv/kp) * its velocity, but never more than
+  ``MAX_SERVO_ERROR`` ahead of the joint. Both bounds keep joint speeds low enough that the
+  stiff joint limits hold (< 0.05 rad overshoot, models/README.md). The commanded target lives
+  in ``data.userdata[0:6]``, i.e. in MuJoCo's own state: ``get_state`` / ``set_state``
+  (``mjSTATE_INTEGRATION``), copies and pickles carry it.
 
 Actions are checked at this edge (:func:`check_action`): anything that is not 6 finite numbers
 raises a ``ValueError``; values outside ``JOINT_RANGES`` are clipped to it.
@@ -30,12 +32,25 @@ from numba import njit
 from mjgoals.body import model as body_model
 from mjgoals.body.touch import gather_xy
 
-__all__ = ["DEFAULT_SUBSTEPS", "MODES", "BodyPhysics", "check_action"]
+__all__ = [
+    "DEFAULT_SUBSTEPS",
+    "MAX_SERVO_ERROR",
+    "MAX_TARGET_SPEED",
+    "MODES",
+    "BodyPhysics",
+    "as_action",
+    "check_action",
+]
 
 MODES = ("physics", "kinematic")
 DEFAULT_SUBSTEPS = 10
 """MuJoCo steps (timestep 2 ms) per environment step in physics mode: one env step = 20 ms."""
 
+
+MAX_TARGET_SPEED = 15.0
+"""rad/s: the fastest the servo's commanded target moves (a target jump is a ramp)."""
+MAX_SERVO_ERROR = 0.8
+"""rad: the servo never pulls a joint toward a point more than this far from where it is."""
 
 SERVO_MEMORY = slice(0, 6)
 """``data.userdata`` slots holding the servo's previous clipped target [rad]."""
@@ -50,63 +65,94 @@ def _describe(action) -> str:
         a = np.asarray(action)
     except Exception:  # noqa: BLE001 - any object; we only describe it
         return type(action).__name__
-    if a.dtype == object:
+    if a.dtype == object or a.dtype.kind not in "biuf":
         return f"{type(action).__name__} {action!r:.60}"
     return f"shape {a.shape}, dtype {a.dtype}"
 
 
-def check_action(action) -> np.ndarray:
-    """``action`` as a C-contiguous (6,) float64 array, or a one-line ``ValueError`` saying
-    what was expected and what arrived (wrong shape, not numbers, NaN or inf).
+_EXPECTED = "action must be 6 finite numbers (target joint angles, rad, shape (6,))"
 
-    Values are not clipped here; the servo / kinematic step clips them to ``JOINT_RANGES``."""
+
+def as_action(action) -> np.ndarray:
+    """``action`` as a C-contiguous (6,) float64 array (no copy if it already is one), or a
+    one-line ``ValueError`` naming the expected shape and what arrived. Finiteness is checked
+    by the step kernels (see :func:`check_action` for a standalone full check)."""
     if (
         type(action) is np.ndarray
         and action.dtype == np.float64
         and action.shape == (6,)
         and action.flags.c_contiguous
     ):
-        a = action
-    else:
-        try:
-            a = np.ascontiguousarray(action, dtype=np.float64)
-        except (TypeError, ValueError):
-            raise ValueError(
-                f"action must be 6 finite numbers (target joint angles, rad, shape (6,)); "
-                f"got {_describe(action)}"
-            ) from None
-        if a.shape != (6,):
-            raise ValueError(
-                f"action must be 6 finite numbers (target joint angles, rad, shape (6,)); "
-                f"got {_describe(action)}"
-            )
-    if not np.isfinite(a).all():
-        raise ValueError(f"action must be 6 finite numbers; got {a.tolist()}")
+        return action
+    try:
+        a = np.ascontiguousarray(action, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"{_EXPECTED}; got {_describe(action)}") from None
+    if a.shape != (6,) or np.asarray(action).dtype.kind not in "biuf":
+        raise ValueError(f"{_EXPECTED}; got {_describe(action)}")
     return a
 
 
+def check_action(action) -> np.ndarray:
+    """``action`` as a C-contiguous (6,) float64 array, or a one-line ``ValueError`` saying
+    what was expected and what arrived (wrong shape, not numbers, NaN or inf). Values are not
+    clipped here; the step clips them to ``JOINT_RANGES``."""
+    a = as_action(action)
+    if not np.isfinite(a).all():
+        raise ValueError(f"{_EXPECTED}; got non-finite values {a.tolist()}")
+    return a
+
+
+def _non_finite(a: np.ndarray) -> ValueError:
+    return ValueError(f"{_EXPECTED}; got non-finite values {a.tolist()}")
+
+
 @njit(cache=True)
-def clip_into(target, lo, hi, out):
-    """out = clip(target, lo, hi), elementwise (6,)."""
-    for j in range(out.shape[0]):
+def kinematic_command(target, prm, qpos6, qvel6):
+    """qpos6 = clip(target, prm[0], prm[1]), qvel6 = 0; returns False (writing nothing) if
+    ``target`` (6,) holds a NaN or inf."""
+    for j in range(6):
+        if not np.isfinite(target[j]):
+            return False
+    for j in range(6):
         v = target[j]
-        out[j] = lo[j] if v < lo[j] else (hi[j] if v > hi[j] else v)
+        lo, hi = prm[0, j], prm[1, j]
+        qpos6[j] = lo if v < lo else (hi if v > hi else v)
+        qvel6[j] = 0.0
+    return True
 
 
 @njit(cache=True)
-def servo_command(target, lo, hi, prev_target, inv_dt, max_v, ff_gain, clipped, ctrl):
-    """Position-servo control with velocity feed-forward, in one pass (no allocation).
+def servo_command(target, prm, prev_target, q, ctrl):
+    """Rate- and error-limited position servo with velocity feed-forward, in one pass (no
+    allocation). Returns False, writing nothing, if ``target`` (6,) holds a NaN or inf.
 
-    clipped = clip(target); v = clip((clipped - prev_target) * inv_dt, +-max_v) [rad/s];
-    ctrl[:6] = clipped + ff_gain * v (ff_gain = kv/kp [s]); prev_target = clipped.
-    MuJoCo clamps ctrl to the actuators' ctrlrange (= the joint range).
+    prm (4, 6): rows lo, hi [rad], ff_gain = kv/kp [s], and (inv_dt [1/s], max_v [rad/s],
+    max_err [rad], ...). Per joint j, with dt = 1 / inv_dt the env step [s]:
+    clipped = clip(target, lo, hi); the commanded target moves toward it by at most
+    max_v * dt: cmd = prev_target + clip(clipped - prev_target, +-max_v * dt); feed-forward
+    v = (cmd - prev_target) / dt [rad/s]; ctrl = q + clip(cmd + ff_gain * v - q, +-max_err)
+    (q the joint angle now), so the servo never pulls more than max_err ahead of the joint
+    and joint speeds stay bounded; prev_target = cmd. MuJoCo then clamps ctrl to the
+    actuators' ctrlrange (= the joint range).
     """
-    clip_into(target, lo, hi, clipped)
-    for j in range(clipped.shape[0]):
-        v = (clipped[j] - prev_target[j]) * inv_dt
-        v = -max_v if v < -max_v else (max_v if v > max_v else v)
-        ctrl[j] = clipped[j] + ff_gain[j] * v
-        prev_target[j] = clipped[j]
+    for j in range(6):
+        if not np.isfinite(target[j]):
+            return False
+    inv_dt, max_v, max_err = prm[3, 0], prm[3, 1], prm[3, 2]
+    max_d = max_v / inv_dt
+    for j in range(6):
+        v = target[j]
+        lo, hi = prm[0, j], prm[1, j]
+        v = lo if v < lo else (hi if v > hi else v)
+        d = v - prev_target[j]
+        d = -max_d if d < -max_d else (max_d if d > max_d else d)
+        cmd = prev_target[j] + d
+        e = cmd + prm[2, j] * (d * inv_dt) - q[j]
+        e = -max_err if e < -max_err else (max_err if e > max_err else e)
+        ctrl[j] = q[j] + e
+        prev_target[j] = cmd
+    return True
 
 
 class BodyPhysics(dm_mujoco.Physics):
@@ -126,7 +172,6 @@ class BodyPhysics(dm_mujoco.Physics):
     substeps: int = DEFAULT_SUBSTEPS
     sensor_layout: str = "uniform"
     contacts: str = body_model.DEFAULT_CONTACTS
-    max_ff_velocity: float = 15.0  # rad/s cap on the feed-forward velocity estimate
 
     @classmethod
     def from_body(
@@ -179,24 +224,30 @@ class BodyPhysics(dm_mujoco.Physics):
         self._site_xpos = d.site_xpos
         self._prev_target = d.userdata[SERVO_MEMORY]
         self._touch_data = d.sensordata[body_model.touch_sensordata_slice(m)]
-        self._lo = np.ascontiguousarray(body_model.JOINT_RANGES[:, 0])
-        self._hi = np.ascontiguousarray(body_model.JOINT_RANGES[:, 1])
-        self._target = np.zeros(6)
+        self._qvel6 = d.qvel[:6]
         self._sensor_buf = np.zeros((self.n_sensors, 2))
         self._hand_buf = np.zeros((2, 2))
+        self._position_sources = (
+            self._site_xpos,
+            self._sensor_ids,
+            self._hand_ids,
+            self._sensor_buf,
+            self._hand_buf,
+        )
         gp = m.actuator_gainprm[:6, 0]
         bp = m.actuator_biasprm[:6, 2]
-        self._ff_gain = (-bp / gp).copy()  # kv / kp  [s]
         self._dt_step = m.opt.timestep * self.substeps
-        self._inv_dt_step = 1.0 / self._dt_step
         self._kinematic = self.mode == "kinematic"
+        self._prm = np.zeros((4, 6))  # servo_command's parameters
+        self._prm[0], self._prm[1] = body_model.JOINT_RANGES[:, 0], body_model.JOINT_RANGES[:, 1]
+        self._prm[2] = -bp / gp  # kv / kp  [s]
+        self._prm[3, :3] = 1.0 / self._dt_step, MAX_TARGET_SPEED, MAX_SERVO_ERROR
 
     # ------------------------------------------------------------------ copy / pickle
     def copy(self, share_model: bool = False) -> BodyPhysics:
         """A copy with its own data (and model unless ``share_model``), same mode/substeps."""
         new = super().copy(share_model=share_model)
         new.sensor_layout, new.contacts = self.sensor_layout, self.contacts
-        new.max_ff_velocity = self.max_ff_velocity
         new.configure(self.mode, self.substeps)
         return new
 
@@ -207,7 +258,6 @@ class BodyPhysics(dm_mujoco.Physics):
             "substeps": self.substeps,
             "sensor_layout": self.sensor_layout,
             "contacts": self.contacts,
-            "max_ff_velocity": self.max_ff_velocity,
         }
 
     def __setstate__(self, state) -> None:
@@ -216,7 +266,6 @@ class BodyPhysics(dm_mujoco.Physics):
         super().__setstate__(state["data"])
         self.sensor_layout = state.get("sensor_layout", type(self).sensor_layout)
         self.contacts = state.get("contacts", type(self).contacts)
-        self.max_ff_velocity = state.get("max_ff_velocity", type(self).max_ff_velocity)
         self.configure(state.get("mode", "physics"), state.get("substeps", DEFAULT_SUBSTEPS))
 
     # ------------------------------------------------------------------ readouts (copies)
@@ -245,6 +294,12 @@ class BodyPhysics(dm_mujoco.Physics):
         gather_xy(self._site_xpos, self._hand_ids, self._hand_buf)
         return self._sensor_buf, self._hand_buf
 
+    def fast_position_sources(self) -> tuple:
+        """(site_xpos (nsite, 3) view, sensor site ids (n,), hand site ids (2,), sensor_xy
+        buffer (n, 2), hand_xy buffer (2, 2)): what ``fast_positions`` gathers from and into,
+        for touch models that gather inside their own compiled kernel."""
+        return self._position_sources
+
     def apply_target(self, target) -> None:
         """Apply a (6,) target posture [rad] for the coming step.
 
@@ -252,22 +307,13 @@ class BodyPhysics(dm_mujoco.Physics):
         it is clipped to ``JOINT_RANGES``. kinematic: qpos = clipped target, qvel = 0.
         physics: ctrl = servo command (see module docstring). Call ``step(substeps)`` (or use
         ``fast_step``) afterwards."""
-        target = check_action(target)
+        target = as_action(target)
         if self._kinematic:
-            clip_into(target, self._lo, self._hi, self._qpos6)
-            self._qvel[:6] = 0.0
+            ok = kinematic_command(target, self._prm, self._qpos6, self._qvel6)
         else:
-            servo_command(
-                target,
-                self._lo,
-                self._hi,
-                self._prev_target,
-                self._inv_dt_step,
-                self.max_ff_velocity,
-                self._ff_gain,
-                self._target,
-                self._ctrl,
-            )
+            ok = servo_command(target, self._prm, self._prev_target, self._qpos6, self._ctrl)
+        if not ok:
+            raise _non_finite(target)
 
     def step(self, nstep: int = 1) -> None:
         """Advance one environment step's worth of simulation.
@@ -292,10 +338,14 @@ class BodyPhysics(dm_mujoco.Physics):
         ``data.qpos[:6]``."""
         if mode is not None and mode != self.mode:
             self.configure(mode, self.substeps)
-        self.apply_target(target)
+        target = as_action(target)
         if self._kinematic:
+            if not kinematic_command(target, self._prm, self._qpos6, self._qvel6):
+                raise _non_finite(target)
             mujoco.mj_kinematics(self._m, self._d)
         else:
+            if not servo_command(target, self._prm, self._prev_target, self._qpos6, self._ctrl):
+                raise _non_finite(target)
             mujoco.mj_step(self._m, self._d, self.substeps)
             mujoco.mj_kinematics(self._m, self._d)
 

@@ -1,6 +1,6 @@
 """Touch: a sensor layer on top of the body model.
 
-A touch model maps the current body state to 30 non-negative sensor activations (the ``touch``
+A touch model maps the current body state to n_sensors (30) non-negative sensor activations (the ``touch``
 observation). The task only talks to it through :class:`TouchModel`, so a different
 implementation (e.g. MuJoCo's native contact ``touch`` sensors in physics mode) can be swapped in
 without changing the task.
@@ -99,6 +99,17 @@ def gather_xy(site_xpos, ids, out):
         out[k, 1] = site_xpos[ids[k], 1]
 
 
+@njit(cache=True, nogil=True)
+def gaussian_observe_kernel(
+    site_xpos, sensor_ids, hand_ids, sensor_buf, hand_buf, prm, gap, out, chain_u, tp
+):
+    """Gather the sensor / hand sites' (x, y) into the buffers and compute the touch into
+    ``out`` in one call. prm = (sigma, contact_distance)."""
+    gather_xy(site_xpos, sensor_ids, sensor_buf)
+    gather_xy(site_xpos, hand_ids, hand_buf)
+    gaussian_touch_kernel(sensor_buf, hand_buf, prm[0], prm[1], gap, out, chain_u, tp)
+
+
 class GaussianTouch:
     """The reference model's hand-driven gaussian touch (reference-model.md section 1.3).
 
@@ -129,9 +140,13 @@ class GaussianTouch:
         self.contact_distance = float(contact_distance)
         self.gap = int(gap)
         self.n_sensors = int(n_sensors)
+        if self.n_sensors < 2 or not 0 <= self.gap < self.n_sensors - 1:
+            raise ValueError(f"need n_sensors >= 2 and 0 <= gap < n_sensors - 1, got {self!r}")
+        if not (self.sigma > 0 and self.contact_distance > 0):
+            raise ValueError(f"sigma and contact_distance must be > 0, got {self!r}")
         self._chain_u = np.empty(self.n_sensors)
         self._tp = np.empty(4 * self.n_sensors)
-        self._out = np.zeros(self.n_sensors)
+        self._prm = np.array([self.sigma, self.contact_distance])
 
     def compute(self, sensor_xy, hand_xy, out: np.ndarray | None = None) -> np.ndarray:
         """Touch activations.
@@ -140,8 +155,17 @@ class GaussianTouch:
         float64 [left, right] hand positions. Returns ``out`` (30,) float64 if given, else a new
         array. C-contiguous float64 inputs are fastest (~1 us per call).
         """
+        sensor_xy = np.ascontiguousarray(sensor_xy, dtype=np.float64)
+        hand_xy = np.ascontiguousarray(hand_xy, dtype=np.float64)
+        if sensor_xy.shape != (self.n_sensors, 2) or hand_xy.shape != (2, 2):
+            raise ValueError(
+                f"expected sensor_xy ({self.n_sensors}, 2) and hand_xy (2, 2), got "
+                f"{sensor_xy.shape} and {hand_xy.shape}"
+            )
         if out is None:
             out = np.empty(self.n_sensors)
+        elif out.shape != (self.n_sensors,) or out.dtype != np.float64:
+            raise ValueError(f"out must be a ({self.n_sensors},) float64 array")
         gaussian_touch_kernel(
             sensor_xy,
             hand_xy,
@@ -155,9 +179,13 @@ class GaussianTouch:
         return out
 
     def observe(self, physics, out: np.ndarray) -> np.ndarray:
-        """Touch from a :class:`mjgoals.body.physics.BodyPhysics`' current sensor/hand sites."""
-        sens, hands = physics.fast_positions()
-        return self.compute(sens, hands, out)
+        """Touch from a :class:`mjgoals.body.physics.BodyPhysics`' current sensor/hand sites,
+        written into ``out`` (n_sensors,) (the task's preallocated buffer); one compiled call.
+        Also refreshes ``physics.fast_positions()``'s buffers."""
+        gaussian_observe_kernel(
+            *physics.fast_position_sources(), self._prm, self.gap, out, self._chain_u, self._tp
+        )
+        return out
 
     def __repr__(self) -> str:
         return (
