@@ -32,16 +32,19 @@ REACH = np.array([[-4.0, -3.0], [4.0, 3.0]])
 units around its shoulder at (-1, 0) / (1, 0)."""
 
 
-def observation_bounds(mode: str, n_sensors: int = body_model.N_SENSORS) -> dict:
+def observation_bounds(
+    mode: str, n_sensors: int = body_model.N_SENSORS, touch_max: float = np.inf
+) -> dict:
     """{name: (minimum, maximum)} float64 arrays of each observation's real bounds.
 
     joint_angles: ``JOINT_RANGES`` (widened by ``LIMIT_TOLERANCE`` in physics mode); touch:
-    [0, inf); hand_positions (2, 2) and sensor_positions (n_sensors, 2): ``REACH``."""
+    [0, touch_max] (the touch model's ``max_activation``); hand_positions (2, 2) and
+    sensor_positions (n_sensors, 2): ``REACH``."""
     tol = LIMIT_TOLERANCE if mode == "physics" else 0.0
     lo, hi = body_model.JOINT_RANGES[:, 0] - tol, body_model.JOINT_RANGES[:, 1] + tol
     return {
         "joint_angles": (lo, hi),
-        "touch": (np.zeros(n_sensors), np.full(n_sensors, np.inf)),
+        "touch": (np.zeros(n_sensors), np.full(n_sensors, float(touch_max))),
         "hand_positions": (np.tile(REACH[0], (2, 1)), np.tile(REACH[1], (2, 1))),
         "sensor_positions": (np.tile(REACH[0], (n_sensors, 1)), np.tile(REACH[1], (n_sensors, 1))),
     }
@@ -92,7 +95,9 @@ class BodyTask(base.Task):
         )
         self._obs_spec = collections.OrderedDict(
             (name, specs.BoundedArray(lo.shape, np.float64, lo, hi, name=name))
-            for name, (lo, hi) in observation_bounds(mode, n).items()
+            for name, (lo, hi) in observation_bounds(
+                mode, n, getattr(touch_model, "max_activation", np.inf)
+            ).items()
         )
 
     def action_spec(self, physics):
@@ -111,13 +116,16 @@ class BodyTask(base.Task):
     def before_step(self, action, physics):
         physics.apply_target(action)
 
-    def _observe_touch(self, physics) -> np.ndarray:
+    def observe_touch(self, physics) -> np.ndarray:
+        """The (n_sensors,) touch of the physics as it is now, in the task's preallocated
+        buffer (overwritten by the next step), also written to the ``touch_NN`` user
+        sensors in ``physics.data.sensordata``."""
         touch = self.touch_model.observe(physics, self._touch)
         physics.touch_sensordata()[:] = touch  # the touch_NN user sensors, for MuJoCo readers
         return touch
 
     def get_observation(self, physics):
-        touch = self._observe_touch(physics)
+        touch = self.observe_touch(physics)
         obs = collections.OrderedDict()
         obs["joint_angles"] = physics.joint_angles()
         obs["touch"] = touch.copy()
@@ -135,7 +143,7 @@ class BodyTask(base.Task):
         numbers; clipped to the joint ranges). Joint angles: ``physics.data.qpos[:6]``;
         positions: ``physics.fast_positions()``."""
         physics.fast_step(action)
-        return self._observe_touch(physics)
+        return self.observe_touch(physics)
 
 
 def load(

@@ -90,6 +90,11 @@ class ContactTouch:
         self.sigma = float(sigma)
         self.gap = int(gap)
         self.n_sensors = int(n_sensors)
+        if self.n_sensors < 2 or not 0 <= self.gap < self.n_sensors - 1 or not self.sigma > 0:
+            raise ValueError(f"need sigma > 0, n_sensors >= 2, 0 <= gap < n_sensors - 1: {self!r}")
+        # A hand sphere meets at most 8 body geoms (6 links, the torso, the other hand) with
+        # one contact each (condim 1); each contact adds at most 1 to a sensor.
+        self.max_activation = 16.0
         self._hand_geoms: np.ndarray | None = None
         self._model_id = None
 
@@ -127,11 +132,17 @@ class ContactTouch:
             gather_hand_contacts(geom, pos, self._hand_geoms, self._skip, self._points, self._hands)
         return self._points[:k], self._hands[:k]
 
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        state["_model_id"] = None  # rebind to whatever physics it observes after unpickling
+        return state
+
     def observe(self, physics, out: np.ndarray) -> np.ndarray:
         """(30,) activations from the physics' current contacts and sensor sites."""
         sensor_xy, _ = physics.fast_positions()
         points, hands = self.contact_points(physics)
         contact_touch_kernel(sensor_xy, points, hands, self.gap, self.sigma, out)
+        np.minimum(out, self.max_activation, out=out)
         return out
 
     def __repr__(self) -> str:

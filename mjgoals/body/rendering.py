@@ -1,7 +1,10 @@
 """Off-screen rendering of the body and mp4 writing.
 
-``select_gl_backend()`` must run before mujoco / dm_control are imported (importing
-``mjgoals.body`` does it). Nothing in this module imports mujoco at import time.
+The renderer makes its own off-screen GL context for the backend ``select_gl_backend()``
+chooses (``MUJOCO_GL`` if set, else egl, else osmesa), so it works whatever was imported
+first: mujoco fixes its own default context type when it is first imported (with
+``MUJOCO_GL`` unset that is GLFW, which needs a display), but this module does not use it.
+Nothing in this module imports mujoco at import time.
 """
 
 from __future__ import annotations
@@ -12,40 +15,88 @@ from mjgoals.gl import select_gl_backend
 
 __all__ = [
     "Renderer",
+    "RenderingError",
     "VideoWriter",
     "gl_available",
+    "make_gl_context",
     "render_posture",
     "select_gl_backend",
     "write_video",
 ]
 
 
+class RenderingError(RuntimeError):
+    """No off-screen GL context could be made (one-line message saying what to set)."""
+
+
+_HINT = "set MUJOCO_GL=egl (or MUJOCO_GL=osmesa) before starting Python"
+
+
+def make_gl_context(width: int, height: int):
+    """A current off-screen GL context (mujoco's EGL / OSMesa / GLFW ``GLContext``) for the
+    chosen backend; ``RenderingError`` with a one-line hint if none can be made."""
+    backend = select_gl_backend()
+    try:
+        if backend == "egl":
+            from mujoco.egl import GLContext
+        elif backend == "osmesa":
+            from mujoco.osmesa import GLContext
+        elif backend in ("glfw", "glx"):
+            from mujoco.glfw import GLContext
+        else:
+            raise RenderingError(
+                f"no off-screen GL backend (MUJOCO_GL={backend!r}; no EGL or OSMesa library "
+                "found: install libegl1 or libosmesa6)"
+            )
+        ctx = GLContext(width, height)
+        ctx.make_current()
+    except RenderingError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - any GL failure becomes one line
+        msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise RenderingError(f"cannot create a {backend} GL context ({msg}); {_HINT}") from None
+    return ctx
+
+
 def gl_available() -> tuple[bool, str]:
     """(True, backend) if an off-screen GL context can be created, else (False, reason)."""
-    backend = select_gl_backend()
-    if backend is None:
-        return False, "no EGL or OSMesa library found (install libegl1 or libosmesa6)"
     try:
-        import mujoco
-
-        ctx = mujoco.GLContext(16, 16)
-        ctx.make_current()
-        ctx.free()
-    except Exception as exc:  # pragma: no cover - depends on the machine
-        return False, f"cannot create a {backend} GL context: {exc}"
-    return True, backend
+        ctx = make_gl_context(16, 16)
+    except RenderingError as exc:
+        return False, str(exc)
+    ctx.free()
+    return True, select_gl_backend() or "?"
 
 
 SENSOR_OFF_RGBA = np.array([0.45, 0.45, 0.5, 1.0])
 SENSOR_ON_RGBA = np.array([1.0, 0.1, 0.05, 1.0])
 
 
+def _camera(model, camera):
+    import mujoco
+
+    if isinstance(camera, mujoco.MjvCamera):
+        return camera
+    cam = mujoco.MjvCamera()
+    if camera is None or (isinstance(camera, int) and camera < 0):
+        mujoco.mjv_defaultFreeCamera(model, cam)
+        return cam
+    cam_id = camera if isinstance(camera, int) else model.camera(camera).id
+    if not 0 <= cam_id < model.ncam:
+        raise ValueError(f"camera id {cam_id} out of range [0, {model.ncam})")
+    cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
+    cam.fixedcamid = cam_id
+    return cam
+
+
 class Renderer:
     """Render frames of a body physics (``BodyPhysics``), sensor sites lit by activation.
 
-    ``render(touch)``: touch is a (30,) activation vector (>= 0; 1 = fully lit, values are
-    clipped to [0, 1] for the colour). Returns an (H, W, 3) uint8 frame. The camera defaults to
-    the scene's top-down ``"top"`` camera.
+    ``render(touch)``: touch is a (n_sensors,) activation vector (>= 0; 1 = fully lit, values
+    are clipped to [0, 1] for the colour). Returns an (H, W, 3) uint8 frame. ``camera``: a
+    camera name or id of the model, an ``mujoco.MjvCamera``, or None (free camera); default
+    the scene's top-down ``"top"`` camera. Raises ``RenderingError`` (one line) if no
+    off-screen GL context can be made.
     """
 
     def __init__(self, physics, width: int = 320, height: int = 240, camera="top"):
@@ -54,30 +105,61 @@ class Renderer:
         from mjgoals.body.model import site_ids
 
         self.physics = physics
-        self._m = physics.model.ptr
+        self._m = m = physics.model.ptr
         self._d = physics.data.ptr
-        self.camera = camera
-        self._renderer = mujoco.Renderer(self._m, height=height, width=width)
-        self._sensor_ids, _ = site_ids(self._m)
+        self.width, self.height = int(width), int(height)
+        if not (0 < self.width <= m.vis.global_.offwidth) or not (
+            0 < self.height <= m.vis.global_.offheight
+        ):
+            raise ValueError(
+                f"frame size {self.width}x{self.height} outside 1..{m.vis.global_.offwidth} x "
+                f"1..{m.vis.global_.offheight} (the model's offscreen buffer)"
+            )
+        self.camera = _camera(m, camera)
+        self._sensor_ids, _ = site_ids(m)
         self._opt = mujoco.MjvOption()
         self._opt.sitegroup[:] = 0
         self._opt.sitegroup[2] = 1  # sensor sites
+        self._pert = mujoco.MjvPerturb()
+        self._gl = make_gl_context(self.width, self.height)
+        self._scene = mujoco.MjvScene(m, maxgeom=2000)
+        self._mjr = mujoco.MjrContext(m, mujoco.mjtFontScale.mjFONTSCALE_150.value)
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self._mjr)
+        self._rect = mujoco.MjrRect(0, 0, self.width, self.height)
+        self._buf = np.empty((self.height, self.width, 3), dtype=np.uint8)
 
     def render(self, touch=None) -> np.ndarray:
+        """(H, W, 3) uint8 frame of the physics as it is now (a new array)."""
+        import mujoco
+
         m = self._m
         saved = m.site_rgba[self._sensor_ids].copy()
         if touch is not None:
             a = np.clip(np.asarray(touch, dtype=np.float64), 0.0, 1.0)[:, None]
             m.site_rgba[self._sensor_ids] = (1 - a) * SENSOR_OFF_RGBA + a * SENSOR_ON_RGBA
         try:
-            self._renderer.update_scene(self._d, camera=self.camera, scene_option=self._opt)
-            frame = self._renderer.render()
+            self._gl.make_current()
+            mujoco.mjv_updateScene(
+                m,
+                self._d,
+                self._opt,
+                self._pert,
+                self.camera,
+                mujoco.mjtCatBit.mjCAT_ALL.value,
+                self._scene,
+            )
+            mujoco.mjr_render(self._rect, self._scene, self._mjr)
+            mujoco.mjr_readPixels(self._buf, None, self._rect, self._mjr)
         finally:
             m.site_rgba[self._sensor_ids] = saved
-        return frame
+        return np.flipud(self._buf).copy()
 
     def close(self) -> None:
-        self._renderer.close()
+        if self._gl is not None:
+            self._gl.make_current()
+            self._mjr.free()
+            self._gl.free()
+            self._gl = None
 
     def __enter__(self):
         return self
@@ -88,7 +170,7 @@ class Renderer:
 
 def render_posture(physics, touch=None, width: int = 320, height: int = 240, camera="top"):
     """One (H, W, 3) uint8 frame of ``physics`` as it is now, with sensors lit by ``touch``
-    (30,) (or all unlit if None). For many frames use :class:`Renderer` (reuses the context)."""
+    (n_sensors,) (or all unlit if None). For many frames use :class:`Renderer` (reuses the context)."""
     with Renderer(physics, width, height, camera) as r:
         return r.render(touch)
 

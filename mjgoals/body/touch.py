@@ -18,12 +18,13 @@ from numba import njit
 class TouchModel(Protocol):
     """Protocol for touch layers.
 
-    ``observe(physics, out)`` is what the task calls each step; it must write the (30,) float64
-    activations into ``out`` and return it. ``compute(sensor_xy, hand_xy, out=None)`` is the pure
+    ``observe(physics, out)`` is what the task calls each step; it must write the
+    (n_sensors,) float64 activations (in [0, max_activation]) into ``out`` and return it. ``compute(sensor_xy, hand_xy, out=None)`` is the pure
     geometric form (optional for models that need the physics, e.g. contact-based ones).
     """
 
     n_sensors: int
+    max_activation: float  # upper bound of every activation (may be inf)
 
     def observe(self, physics, out: np.ndarray) -> np.ndarray: ...
 
@@ -144,6 +145,9 @@ class GaussianTouch:
             raise ValueError(f"need n_sensors >= 2 and 0 <= gap < n_sensors - 1, got {self!r}")
         if not (self.sigma > 0 and self.contact_distance > 0):
             raise ValueError(f"sigma and contact_distance must be > 0, got {self!r}")
+        # Each hand registers at most one touch point per chord of its partial chain, each
+        # adding at most 1 to a sensor: an upper bound of every activation.
+        self.max_activation = 2.0 * (self.n_sensors - 1 - self.gap)
         self._chain_u = np.empty(self.n_sensors)
         self._tp = np.empty(4 * self.n_sensors)
         self._prm = np.array([self.sigma, self.contact_distance])
