@@ -18,8 +18,9 @@ Importing this module registers the ids ``mjgoals/Body-v0`` (physics mode) and
 * **Observations**: a ``Dict`` of float32 ``Box`` es with the real bounds:
   ``joint_angles`` (6,) within the joint ranges (physics mode: widened by
   ``mjgoals.task.LIMIT_TOLERANCE`` = 0.05 rad, the most a joint may sit outside a limit);
-  ``touch`` (n_sensors,) in [0, the touch model's ``max_activation``]; ``hand_positions`` (2, 2) and ``sensor_positions``
-  (n_sensors, 2) within the body's reach, x in [-4, 4], y in [-3, 3] link units.
+  ``touch`` (n_sensors,) in [0, the touch model's ``max_activation``]; ``hand_positions``
+  (2, 2) and ``sensor_positions`` (n_sensors, 2) within the body's reach, x in [-4, 4],
+  y in [-3, 3] link units.
   Values are clipped into the box (they are inside it up to float32 rounding).
 * **Reset**: ``reset(seed=...)`` seeds ``np_random``; the start is the rest posture
   (deterministic) unless ``start="random"`` (constructor) or ``options={"start": "random"}``:

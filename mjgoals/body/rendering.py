@@ -170,7 +170,8 @@ class Renderer:
 
 def render_posture(physics, touch=None, width: int = 320, height: int = 240, camera="top"):
     """One (H, W, 3) uint8 frame of ``physics`` as it is now, with sensors lit by ``touch``
-    (n_sensors,) (or all unlit if None). For many frames use :class:`Renderer` (reuses the context)."""
+    (n_sensors,) (or all unlit if None). For many frames use :class:`Renderer` (reuses the
+    context)."""
     with Renderer(physics, width, height, camera) as r:
         return r.render(touch)
 

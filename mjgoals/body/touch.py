@@ -1,7 +1,7 @@
 """Touch: a sensor layer on top of the body model.
 
-A touch model maps the current body state to n_sensors (30) non-negative sensor activations (the ``touch``
-observation). The task only talks to it through :class:`TouchModel`, so a different
+A touch model maps the current body state to n_sensors (30) non-negative sensor activations
+(the ``touch`` observation). The task only talks to it through :class:`TouchModel`, so a different
 implementation (e.g. MuJoCo's native contact ``touch`` sensors in physics mode) can be swapped in
 without changing the task.
 """
@@ -19,8 +19,9 @@ class TouchModel(Protocol):
     """Protocol for touch layers.
 
     ``observe(physics, out)`` is what the task calls each step; it must write the
-    (n_sensors,) float64 activations (in [0, max_activation]) into ``out`` and return it. ``compute(sensor_xy, hand_xy, out=None)`` is the pure
-    geometric form (optional for models that need the physics, e.g. contact-based ones).
+    (n_sensors,) float64 activations (in [0, max_activation]) into ``out`` and return it.
+    ``compute(sensor_xy, hand_xy, out=None)`` is the pure geometric form (optional for models
+    that need the physics, e.g. contact-based ones).
     """
 
     n_sensors: int
