@@ -6,6 +6,7 @@ import pytest
 import mjgoals
 from mjgoals.body.contact_touch import ContactTouch, contact_touch_kernel
 from mjgoals.body.model import forward_kinematics, sensor_positions_fk
+from mjgoals.body.touch import GaussianTouch
 from mjgoals.config import load_config
 from mjgoals.run.runner import run
 
@@ -51,7 +52,17 @@ def test_kernel_gaussian_in_arc_length_and_hands_add_up():
     assert not none.any()
 
 
-def test_a_run_uses_the_contact_model(tmp_path):
+def test_a_run_uses_the_contact_model(tmp_path, monkeypatch):
+    calls = {"contact": 0, "gaussian": 0}
+    for cls, key in ((ContactTouch, "contact"), (GaussianTouch, "gaussian")):
+        original = cls.observe
+
+        def counted(self, physics, out, _original=original, _key=key):
+            calls[_key] += 1
+            return _original(self, physics, out)
+
+        monkeypatch.setattr(cls, "observe", counted)
     cfg = load_config(sets=["touch.model=contact", "body.mode=physics", "run.timesteps=3000"])
     s = run(cfg, tmp_path / "r", progress=False)
     assert s["finished"] and s["timesteps"] == 3000
+    assert calls["contact"] >= 2500 and calls["gaussian"] == 0  # (nearly) every step

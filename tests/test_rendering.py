@@ -1,5 +1,10 @@
 """Off-screen rendering of the body (skipped only where no GL backend exists)."""
 
+import os
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -10,18 +15,42 @@ from mjgoals.task import load
 _OK, _WHY = gl_available()
 pytestmark = pytest.mark.skipif(not _OK, reason=f"no off-screen GL backend: {_WHY}")
 
+LIMB = np.array([0.3, 0.35, 0.45]) * 255  # the visual limb colour (body.xml class "visual")
 
-def test_render_one_frame_non_blank():
+
+def _pixel(x, y, width=160, height=120):
+    """(row, col) of body-plane point (x, y) in a frame of the scene's top camera (at
+    (0, 0.4, 9) looking down, fovy 45; the body plane is 9 units below it)."""
+    half_h = 9.0 * np.tan(np.radians(22.5))
+    half_w = half_h * width / height
+    return int(round((1 - (y - 0.4) / half_h) / 2 * height)), int(round((x / half_w + 1) / 2 * width))
+
+
+def _is_limb(frame, x, y) -> bool:
+    r, c = _pixel(x, y)
+    patch = frame[r - 2 : r + 3, c - 2 : c + 3].reshape(-1, 3).astype(float)
+    return bool((np.abs(patch - LIMB).max(axis=1) < 40).any())
+
+
+def test_render_one_frame_shows_the_body_where_it_is():
     env = load("kinematic")
     env.reset()
-    touch = env.task.fast_step(env.physics, np.array([1.2, 1.0, 0.8, 1.2, 1.0, 0.8]))
-    frame = render_posture(env.physics, touch, width=160, height=120)
-    assert frame.shape == (120, 160, 3) and frame.dtype == np.uint8
-    assert frame.std() > 2.0  # not a uniform image
-    assert len(np.unique(frame.reshape(-1, 3), axis=0)) > 10
+    rest = render_posture(env.physics, width=160, height=120)
+    assert rest.shape == (120, 160, 3) and rest.dtype == np.uint8
+    assert rest.std() > 2.0 and len(np.unique(rest.reshape(-1, 3), axis=0)) > 10
+    # at rest both arms lie along the x axis: limb pixels there, none above
+    assert _is_limb(rest, 2.5, 0.0) and _is_limb(rest, -2.5, 0.0) and _is_limb(rest, 0.0, 0.0)
+    assert not _is_limb(rest, 1.0, 1.5)
+    up = np.array([0.0, 0.0, 0.0, np.pi / 2, 0.0, 0.0])  # right arm straight up from (1, 0)
+    env.task.fast_step(env.physics, up)
+    raised = render_posture(env.physics, width=160, height=120)
+    assert _is_limb(raised, 1.0, 1.5) and not _is_limb(raised, 2.5, 0.0)
+    assert _is_limb(raised, -2.5, 0.0)  # the left arm stayed
 
 
-def test_touched_sensors_are_lit(tmp_path):
+def test_touched_sensors_are_lit_and_the_video_reads_back(tmp_path):
+    import mediapy
+
     env = load("kinematic")
     env.reset()
     with Renderer(env.physics, 160, 120) as r:
@@ -30,5 +59,38 @@ def test_touched_sensors_are_lit(tmp_path):
         assert np.abs(lit.astype(int) - dark).sum() > 0
         # red channel dominates where sensors are lit
         assert (lit[..., 0].astype(int) - lit[..., 2]).max() > 100
+        assert (dark[..., 0].astype(int) - dark[..., 2]).max() < 60
         write_video(tmp_path / "v.mp4", [dark, lit, dark], fps=10)
-    assert (tmp_path / "v.mp4").stat().st_size > 0
+    video = mediapy.read_video(str(tmp_path / "v.mp4"))
+    assert video.shape == (3, 120, 160, 3)
+    for got, want in zip(video, [dark, lit, dark], strict=True):
+        assert np.abs(got.astype(float) - want).mean() < 6  # lossy codec, same picture
+    assert np.abs(video[1].astype(float) - video[0]).mean() > 0.5
+
+
+def test_bad_frame_size_is_a_value_error():
+    env = load("kinematic")
+    with pytest.raises(ValueError, match="frame size"):
+        Renderer(env.physics, 5000, 100)
+
+
+def test_rendering_works_when_dm_control_is_imported_first(tmp_path):
+    code = """
+import dm_control.suite  # noqa: F401  (first, with MUJOCO_GL unset)
+from dm_control import mujoco as dm_mujoco  # noqa: F401
+import numpy as np
+import mjgoals
+from mjgoals.body.rendering import render_posture
+env = mjgoals.load("kinematic")
+env.reset()
+frame = render_posture(env.physics, width=64, height=48)
+print("std", float(frame.std()))
+"""
+    env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "PYOPENGL_PLATFORM")}
+    root = Path(__file__).resolve().parents[1]
+    env["PYTHONPATH"] = os.pathsep.join([str(root), env.get("PYTHONPATH", "")])
+    out = subprocess.run(
+        [sys.executable, "-c", code], env=env, cwd=tmp_path, capture_output=True, text=True
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert float(out.stdout.split("std")[1]) > 2.0

@@ -126,8 +126,17 @@ def test_touch_model_is_swappable():
 
     env = load("kinematic", touch_model=Constant())
     np.testing.assert_array_equal(env.reset().observation["touch"], 0.5)
-    env = load("kinematic", touch_model=GaussianTouch(sigma=0.1))
-    assert env.task.touch_model.sigma == 0.1
+    chest = np.array([1.97305403, 1.2997157, 2.08783445, 0.0, 0.0, 0.0])  # left hand on chest
+    spread = {}
+    for sigma in (0.06, 0.2):
+        env = load("kinematic", touch_model=GaussianTouch(sigma=sigma))
+        env.reset()
+        spread[sigma] = int((env.step(chest).observation["touch"] > 0.05).sum())
+    assert spread[0.2] > spread[0.06] > 0  # the task uses the model it was given
+    with pytest.raises(ValueError, match="n_sensors == 30"):
+        load("kinematic", touch_model=GaussianTouch(n_sensors=20))
+    with pytest.raises(ValueError, match="observe"):
+        load("kinematic", touch_model=object())
 
 
 def test_step_limit():

@@ -47,9 +47,9 @@ DEFAULT_SUBSTEPS = 10
 """MuJoCo steps (timestep 2 ms) per environment step in physics mode: one env step = 20 ms."""
 
 
-MAX_TARGET_SPEED = 15.0
+MAX_TARGET_SPEED = 12.0
 """rad/s: the fastest the servo's commanded target moves (a target jump is a ramp)."""
-MAX_SERVO_ERROR = 0.8
+MAX_SERVO_ERROR = 0.6
 """rad: the servo never pulls a joint toward a point more than this far from where it is."""
 
 SERVO_MEMORY = slice(0, 6)

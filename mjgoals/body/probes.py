@@ -1,0 +1,102 @@
+"""Probes of the physics body: joint-limit overshoot and tracking, shared by the tests and
+``scripts/bench.py tracking``.
+
+Overshoot of a posture q (6,) [rad]: how far the joint furthest outside its range is outside
+it, ``max_j max(lo_j - q_j, q_j - hi_j, 0)``. The three probes of models/README.md:
+
+* ``random_targets``: a new uniformly random target inside the action spec every env step;
+* ``smooth``: a smooth random trajectory over the full joint ranges (:func:`smooth_trajectory`);
+* ``push``: the left hand lowered onto the right upper link (its shoulder at its lower limit,
+  0 rad), pushing the link toward the limit, at three points along the link.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mjgoals.body.model import JOINT_RANGES
+
+__all__ = [
+    "left_hand_ik",
+    "overshoot",
+    "push_probe",
+    "random_target_probe",
+    "smooth_probe",
+    "smooth_trajectory",
+]
+
+LO, HI = JOINT_RANGES[:, 0], JOINT_RANGES[:, 1]
+
+
+def overshoot(q) -> float:
+    """Largest distance [rad] of a joint of q (6,) outside its range (0 if all inside)."""
+    q = np.asarray(q, dtype=np.float64)
+    return float(max(0.0, (LO - q).max(), (q - HI).max()))
+
+
+def smooth_trajectory(n_steps: int, seed: int = 0) -> np.ndarray:
+    """(n_steps, 6) smooth random targets [rad]: per joint a sum of two sinusoids with random
+    periods of 50-100 env steps, spanning most of the joint range (like the agent's random
+    exploration, whose targets change over ~50-100 steps), clipped to the full range."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(n_steps)[:, None]
+    u = np.zeros((n_steps, 6))
+    for _ in range(2):
+        period = rng.uniform(50, 100, size=6)
+        phase = rng.uniform(0, 2 * np.pi, size=6)
+        u += 0.25 * np.sin(2 * np.pi * t / period + phase)
+    u = 0.5 + u  # in [0, 1]
+    return LO + (HI - LO) * np.clip(u, 0.0, 1.0)
+
+
+def _run(env, targets) -> np.ndarray:
+    task, physics = env.task, env.physics
+    out = np.empty(len(targets))
+    for k, a in enumerate(targets):
+        task.fast_step(physics, a)
+        out[k] = overshoot(physics.data.qpos[:6])
+    return out
+
+
+def random_target_probe(env, n: int = 2000, *, seed: int = 0) -> np.ndarray:
+    """(n,) overshoot [rad] after each of n env steps with a fresh uniformly random target in
+    the joint ranges (the action spec) each step, from rest."""
+    env.reset()
+    return _run(env, np.random.default_rng(seed).uniform(LO, HI, size=(n, 6)))
+
+
+def smooth_probe(env, n: int = 5000, *, seed: int = 0) -> np.ndarray:
+    """(n,) overshoot [rad] along :func:`smooth_trajectory` (n steps), from rest."""
+    env.reset()
+    return _run(env, smooth_trajectory(n, seed))
+
+
+def left_hand_ik(point, *, n: int = 100_000, seed: int = 0) -> tuple[np.ndarray, float]:
+    """(left-arm angles (3,) rad, error) of the best of n random left-arm postures for putting
+    the left hand at ``point`` (x, y) (closed-form kinematics)."""
+    rng = np.random.default_rng(seed)
+    th = rng.uniform(LO[:3], HI[:3], size=(n, 3))
+    phi = -th
+    phi[:, 0] += np.pi  # the left arm is mirrored (models/README.md)
+    c = np.cumsum(phi, axis=1)
+    hand = np.array([-1.0, 0.0]) + np.stack([np.cos(c).sum(1), np.sin(c).sum(1)], axis=1)
+    err = np.linalg.norm(hand - np.asarray(point), axis=1)
+    k = int(np.argmin(err))
+    return th[k], float(err[k])
+
+
+def push_probe(env, xs=(1.2, 1.5, 1.8), *, steps: int = 120) -> np.ndarray:
+    """(len(xs),) worst overshoot [rad] while the left hand, starting 0.35 above the right upper
+    link at x, is lowered smoothly (over 40 steps) to a target 0.4 below it and held there:
+    the hand presses the link toward its shoulder's lower limit (right arm at rest, 0 rad)."""
+    worst = []
+    for x in xs:
+        above, _ = left_hand_ik((x, 0.35))
+        below, _ = left_hand_ik((x, -0.4))
+        start = np.concatenate([above, np.zeros(3)])
+        end = np.concatenate([below, np.zeros(3)])
+        env.reset()
+        env.physics.set_posture(start)
+        ramp = np.clip((np.arange(steps) - 10) / 40.0, 0.0, 1.0)[:, None]
+        worst.append(_run(env, start + (end - start) * ramp).max())
+    return np.array(worst)
