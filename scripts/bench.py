@@ -3,9 +3,12 @@
 Sections (default: all):
 
 * ``env``: environment steps per second, both modes, fast path (``task.fast_step``, touch
-  included) and ``Environment.step``.
+  included) and ``Environment.step``; in physics mode also the floor, MuJoCo's own
+  ``mj_step(model, data, nstep=substeps)`` on the shipped model, and the ratio; and where a
+  fast-path step's time goes.
 * ``tracking``: tracking error (commanded vs reached joint angles) on a smooth random
-  trajectory and on the reset manoeuvre, and the contact-policy comparison, in physics mode.
+  trajectory and on the reset manoeuvre, the contact-policy comparison and the joint-limit
+  overshoot under the three probes (``mjgoals.body.probes``), in physics mode.
 * ``render``: off-screen render frames per second.
 * ``agent``: end to end, agent + body timesteps per second of ``mjgoals run`` (the runner's
   hot loop with logging, no progress bar), both modes, one process.
@@ -20,28 +23,48 @@ import time
 import numpy as np
 
 import mjgoals.body  # noqa: F401  (selects the GL backend first)
-from mjgoals.body.model import JOINT_RANGES
+from mjgoals.body import probes
+from mjgoals.body.model import JOINT_RANGES, SCENE_XML
 from mjgoals.task import load
 
 LO, HI = JOINT_RANGES[:, 0], JOINT_RANGES[:, 1]
+smooth_trajectory = probes.smooth_trajectory
 
 
-def smooth_trajectory(n_steps: int, seed: int = 0) -> np.ndarray:
-    """(n_steps, 6) smooth random targets [rad]: per joint a sum of two sinusoids with random
-    periods of 50-100 env steps, spanning most of the joint range (like the agent's random
-    exploration, whose targets change over ~50-100 steps)."""
-    rng = np.random.default_rng(seed)
-    t = np.arange(n_steps)[:, None]
-    u = np.zeros((n_steps, 6))
-    for _ in range(2):
-        period = rng.uniform(50, 100, size=6)
-        phase = rng.uniform(0, 2 * np.pi, size=6)
-        u += 0.25 * np.sin(2 * np.pi * t / period + phase)
-    u = 0.5 + u  # in [0, 1]
-    return LO + (HI - LO) * np.clip(u, 0.0, 1.0)
+def _rate(fn, n: int) -> float:
+    """Calls per second of fn(k) for k in range(n)."""
+    t0 = time.perf_counter()
+    for k in range(n):
+        fn(k)
+    return n / (time.perf_counter() - t0)
+
+
+def _profile_fast_step(env, traj, n: int) -> None:
+    """Microseconds per call of each part of a physics-mode ``task.fast_step``."""
+    import mujoco
+
+    task, physics = env.task, env.physics
+    m, d = physics.model.ptr, physics.data.ptr
+    touch_out = np.zeros(physics.n_sensors)
+    env.reset()
+    parts = {
+        "task.fast_step (all of it)": lambda k: task.fast_step(physics, traj[k]),
+        "  physics.fast_step": lambda k: physics.fast_step(traj[k]),
+        "    mj_step(nstep=substeps)": lambda k: mujoco.mj_step(m, d, physics.substeps),
+        "    mj_kinematics": lambda k: mujoco.mj_kinematics(m, d),
+        "    servo + action check": lambda k: physics.apply_target(traj[k]),
+        "  touch model observe": lambda k: task.touch_model.observe(physics, touch_out),
+        "  touch -> sensordata": lambda k: physics.touch_sensordata().__setitem__(
+            slice(None), touch_out
+        ),
+    }
+    for name, fn in parts.items():
+        print(f"    {name:32s} {1e6 / _rate(fn, n):7.2f} us")
 
 
 def bench_env(n: int = 30000) -> None:
+    import mujoco
+
     print("== env: steps per second (one core) ==")
     traj = smooth_trajectory(n)
     for mode in ("kinematic", "physics"):
@@ -50,20 +73,31 @@ def bench_env(n: int = 30000) -> None:
         task, physics = env.task, env.physics
         for k in range(200):  # warm up numba and caches
             task.fast_step(physics, traj[k])
-        t0 = time.perf_counter()
-        for k in range(n):
-            task.fast_step(physics, traj[k])
-        fast = n / (time.perf_counter() - t0)
-        m = n // 5
+        fast = _rate(lambda k, t=task, p=physics: t.fast_step(p, traj[k]), n)
         env.reset()
-        t0 = time.perf_counter()
-        for k in range(m):
-            env.step(traj[k])
-        slow = m / (time.perf_counter() - t0)
+        slow = _rate(lambda k, e=env: e.step(traj[k]), n // 5)
         print(
             f"{mode:9s}  fast path (task.fast_step, touch incl.): {fast:9.0f} steps/s   "
             f"Environment.step: {slow:7.0f} steps/s"
         )
+    # The floor: MuJoCo's own step on the shipped model, ctrl set from numpy, nothing else.
+    m = mujoco.MjModel.from_xml_path(str(SCENE_XML))
+    d = mujoco.MjData(m)
+    substeps = load("physics").physics.substeps
+
+    def bare(k):
+        d.ctrl[:] = traj[k]
+        mujoco.mj_step(m, d, substeps)
+
+    for k in range(200):
+        bare(k)
+    floor = _rate(bare, n)
+    print(
+        f"physics floor: bare mujoco.mj_step(model, data, nstep={substeps}): {floor:9.0f} "
+        f"steps/s; fast path / floor = {fast / floor:.2f}"
+    )
+    print(f"  where a physics fast-path step goes ({n // 3} calls each):")
+    _profile_fast_step(load("physics"), traj, n // 3)
 
 
 def _contacts(physics) -> tuple[int, float]:
@@ -135,6 +169,36 @@ def reset_error(contacts: str = "hands", seed: int = 2, n: int = 200) -> np.ndar
     return res
 
 
+def limit_overshoot(contacts: str) -> dict:
+    """Joint-limit overshoot [rad] (max, p99) under the three probes (mjgoals.body.probes)."""
+    env = load("physics", contacts=contacts)
+    out = {}
+    for name, values in (
+        ("random", np.concatenate([probes.random_target_probe(env, 3000, seed=s) for s in (0, 1)])),
+        ("smooth", np.concatenate([probes.smooth_probe(env, 20000, seed=s) for s in (0, 1)])),
+        ("push", probes.push_probe(env)),
+    ):
+        out[name] = (float(values.max()), float(np.percentile(values, 99)))
+    return out
+
+
+def raw_model_random_ctrl(seconds: float = 20.0, seed: int = 0) -> tuple[int, float]:
+    """(MuJoCo warnings, max overshoot [rad]) of the shipped MJCF stepped with uniformly random
+    ctrl in ctrlrange, changed every 20 ms."""
+    import mujoco
+
+    m = mujoco.MjModel.from_xml_path(str(SCENE_XML))
+    d = mujoco.MjData(m)
+    rng = np.random.default_rng(seed)
+    worst = 0.0
+    for k in range(int(seconds / m.opt.timestep)):
+        if k % 10 == 0:
+            d.ctrl[:] = rng.uniform(m.actuator_ctrlrange[:, 0], m.actuator_ctrlrange[:, 1])
+        mujoco.mj_step(m, d)
+        worst = max(worst, probes.overshoot(d.qpos[:6]))
+    return int(sum(w.number for w in d.warning)), worst
+
+
 def bench_tracking() -> None:
     print("== tracking: physics mode, smooth random trajectory (20000 steps) ==")
     for contacts in ("none", "hands", "all"):
@@ -157,6 +221,19 @@ def bench_tracking() -> None:
     print(
         f"  within 0.05 rad after 10 steps: {100 * np.mean(res[:, -1] < 0.05):.0f}%, "
         f"within 0.2 rad: {100 * np.mean(res[:, -1] < 0.2):.0f}%"
+    )
+    print("joint-limit overshoot [rad], max / p99 (random: 2 x 3000 steps of a new random")
+    print("target each step; smooth: 2 x 20000 steps full range; push: hand presses a link):")
+    for contacts in ("none", "hands", "all"):
+        o = limit_overshoot(contacts)
+        print(
+            f"  contacts={contacts:5s} "
+            + "  ".join(f"{k} {v[0]:.4f} / {v[1]:.4f}" for k, v in o.items())
+        )
+    warn, worst = raw_model_random_ctrl()
+    print(
+        f"shipped MJCF, 20 s of random ctrl in ctrlrange (no servo bounds): MuJoCo warnings "
+        f"{warn}, max overshoot {worst:.4f} rad"
     )
 
 

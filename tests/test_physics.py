@@ -324,8 +324,8 @@ def test_the_wheel_holds_the_mjcf_and_loads_from_anywhere(tmp_path):
         check=True,
     )
     code = (
-        "import mjgoals, numpy as np; assert mjgoals.__file__.startswith(%r), mjgoals.__file__; "
-        "e = mjgoals.load('physics'); e.reset(); e.step(np.ones(6)); print('ok')" % str(site)
+        f"import mjgoals, numpy as np; assert mjgoals.__file__.startswith({str(site)!r}); "
+        "e = mjgoals.load('physics'); e.reset(); e.step(np.ones(6)); print('ok')"
     )
     env = {**os.environ, "PYTHONPATH": str(site)}
     out = subprocess.run(

@@ -23,7 +23,9 @@ def _pixel(x, y, width=160, height=120):
     (0, 0.4, 9) looking down, fovy 45; the body plane is 9 units below it)."""
     half_h = 9.0 * np.tan(np.radians(22.5))
     half_w = half_h * width / height
-    return int(round((1 - (y - 0.4) / half_h) / 2 * height)), int(round((x / half_w + 1) / 2 * width))
+    return int(round((1 - (y - 0.4) / half_h) / 2 * height)), int(
+        round((x / half_w + 1) / 2 * width)
+    )
 
 
 def _is_limb(frame, x, y) -> bool:
