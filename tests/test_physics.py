@@ -305,6 +305,8 @@ def test_specs_are_bounded_with_the_real_bounds(mode):
 @pytest.mark.slow
 def test_the_wheel_holds_the_mjcf_and_loads_from_anywhere(tmp_path):
     root = Path(__file__).resolve().parents[1]
+    if not (root / "pyproject.toml").is_file():
+        pytest.skip("not in a source checkout (e.g. the installed-wheel check of .ci/run)")
     build = subprocess.run(
         [sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q"]
         + ["-w", str(tmp_path / "dist"), str(root)],
