@@ -81,20 +81,32 @@ def bench_env(n: int = 30000) -> None:
             f"Environment.step: {slow:7.0f} steps/s"
         )
     # The floor: MuJoCo's own step on the shipped model, ctrl set from numpy, nothing else.
+    # Measured in alternating blocks with the fast path (best block of each), so that a
+    # change of machine load between the two does not skew the ratio.
     m = mujoco.MjModel.from_xml_path(str(SCENE_XML))
     d = mujoco.MjData(m)
-    substeps = load("physics").physics.substeps
+    env = load("physics")
+    env.reset()
+    substeps = env.physics.substeps
 
     def bare(k):
         d.ctrl[:] = traj[k]
         mujoco.mj_step(m, d, substeps)
 
+    def fast_step(k, t=env.task, p=env.physics):
+        t.fast_step(p, traj[k])
+
     for k in range(200):
         bare(k)
-    floor = _rate(bare, n)
+        fast_step(k)
+    floor, fast = 0.0, 0.0
+    for _ in range(5):
+        floor = max(floor, _rate(bare, n // 5))
+        fast = max(fast, _rate(fast_step, n // 5))
     print(
         f"physics floor: bare mujoco.mj_step(model, data, nstep={substeps}): {floor:9.0f} "
-        f"steps/s; fast path / floor = {fast / floor:.2f}"
+        f"steps/s; fast path (same blocks) {fast:9.0f} steps/s; fast path / floor = "
+        f"{fast / floor:.2f}"
     )
     print(f"  where a physics fast-path step goes ({n // 3} calls each):")
     _profile_fast_step(load("physics"), traj, n // 3)
