@@ -1,7 +1,8 @@
 """mjgoals: a simulated body that learns to know itself through intrinsic goals.
 
 A re-implementation, on MuJoCo physics, of Mannella et al. (2018), *Know Your Body Through
-Intrinsic Goals*. ``mjgoals.load`` gives the body as a ``dm_env`` environment; the agent lives in
+Intrinsic Goals*. ``mjgoals.load`` gives the body as a ``dm_env`` environment (``import
+mjgoals.gym`` registers it with Gymnasium as ``mjgoals/Body-v0``); the agent lives in
 ``mjgoals.agent``, runs in ``mjgoals.run``.
 """
 
