@@ -283,7 +283,7 @@ class BodyPhysics(dm_mujoco.Physics):
 
     def touch_sensordata(self) -> np.ndarray:
         """(n_sensors,) view of the ``touch_NN`` user sensors in ``data.sensordata``: the last
-        touch the task computed (MuJoCo zeroes them in every mj_step / mj_forward)."""
+        touch the task computed (the model disables MuJoCo's own sensor evaluation)."""
         return self._touch_data
 
     # ------------------------------------------------------------------ fast path

@@ -10,7 +10,11 @@
      touch layer fills after every environment step. Model card: models/README.md. -->
 <mujoco model="mjgoals_body">
   <compiler angle="radian" autolimits="true"/>
-  <option timestep="0.002" integrator="implicitfast"/>
+  <!-- sensor="disable": MuJoCo computes no sensor; the touch_NN user sensors below hold what
+       the touch layer last wrote (skipping them saves ~5% of an mj_step) -->
+  <option timestep="0.002" integrator="implicitfast">
+    <flag sensor="disable"/>
+  </option>
   <!-- userdata[0:6]: the servo's previous (clipped) target, rad (mjgoals.body.physics) -->
   <size nuserdata="6"/>
 
