@@ -89,6 +89,7 @@ def test_hands_stop_at_the_body_surface():
         env.reset()
         start = target.copy()
         start[5] = 0.3  # hand above the torso first, then lower it smoothly onto it
+        env.physics.set_posture(start)  # (a jump from rest could tunnel through the torso)
         ys = []
         for k in range(110):
             a = start + (target - start) * np.clip((k - 30) / 60, 0, 1)
@@ -125,8 +126,17 @@ def test_touch_model_is_swappable():
 
     env = load("kinematic", touch_model=Constant())
     np.testing.assert_array_equal(env.reset().observation["touch"], 0.5)
-    env = load("kinematic", touch_model=GaussianTouch(sigma=0.1))
-    assert env.task.touch_model.sigma == 0.1
+    chest = np.array([1.97305403, 1.2997157, 2.08783445, 0.0, 0.0, 0.0])  # left hand on chest
+    spread = {}
+    for sigma in (0.06, 0.2):
+        env = load("kinematic", touch_model=GaussianTouch(sigma=sigma))
+        env.reset()
+        spread[sigma] = int((env.step(chest).observation["touch"] > 0.05).sum())
+    assert spread[0.2] > spread[0.06] > 0  # the task uses the model it was given
+    with pytest.raises(ValueError, match="n_sensors == 30"):
+        load("kinematic", touch_model=GaussianTouch(n_sensors=20))
+    with pytest.raises(ValueError, match="observe"):
+        load("kinematic", touch_model=object())
 
 
 def test_step_limit():
