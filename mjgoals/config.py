@@ -1,9 +1,11 @@
 """Typed run configuration: dataclasses, TOML loading, ``--set`` overrides, validation.
 
-Every parameter of a run lives here, one section per part of the model. Defaults are the
-effective values of the authors' code (``reference-model.md`` §0); ``PRESETS["paper"]`` turns
-every code-vs-paper switch (reference §6) to the paper's version. Validation happens once, in
-:func:`validate`, and raises :class:`ConfigError` with a one-line message.
+Every parameter of a run lives here, one section per part of the model. Defaults are the values
+of the authors' published code; ``PRESETS["paper"]`` turns every code-versus-paper switch to the
+paper's version (the table of switches is in ``docs/model.md``). Validation happens once, in
+:func:`validate`, and raises :class:`ConfigError` with a one-line message. The string choices of
+every switch (``CHOICES``) are also the integer codes the agent's kernel compares against
+(:func:`choice_code`), so there is one mapping from names to numbers.
 """
 
 from __future__ import annotations
@@ -26,17 +28,17 @@ class BodyConfig:
     sensor_layout: str = "uniform"  # "uniform" | "uneven" (Figs 11/12 as plotted) | "uneven_text"
     contacts: str = "hands"  # physics mode only: "none" | "hands" | "all" (models/README.md)
     substeps: int = 10  # physics mode only: MuJoCo steps (2 ms) per timestep
-    # trial end: "rest" puts the body back at theta = 0, at rest (the reference's body reset);
+    # trial end: "rest" puts the body back at theta = 0, at rest (the code's body reset);
     # "move" leaves it where it is, so in physics mode the reset window has to bring it back
     trial_reset: str = "rest"
 
 
 @dataclass(frozen=True)
 class TouchConfig:
-    model: str = "gaussian"  # "gaussian" (reference §1.3) | "contact" (MuJoCo's contacts)
+    model: str = "gaussian"  # "gaussian" (docs/model.md, touch) | "contact" (MuJoCo's contacts)
     contact_sigma: float = 0.36  # contact model: gaussian width, link units of arc length
-    sigma: float = 0.06  # gaussian width in partial-chain arc length units (ref §1.3)
-    contact_distance: float = 0.05  # |cross| tolerance of the hand-to-chord test (ref §1.3)
+    sigma: float = 0.06  # gaussian width in partial-chain arc length units
+    contact_distance: float = 0.05  # |cross| tolerance of the hand-to-chord test
     gap: int = 7  # sensors next to each hand that feel only the other hand
 
 
@@ -48,11 +50,11 @@ class GoalGeneratorConfig:
     retina_x: tuple[float, float] = (-5.0, 5.0)
     retina_y: tuple[float, float] = (-2.0, 4.0)
     retina_sensor_y: float = 1.0
-    retina_sigma_x: float = 0.2  # sigma_x = 1e-5 + 0.2 * touch (ref §1.4)
+    retina_sigma_x: float = 0.2  # sigma_x = 1e-5 + 0.2 * touch (paper Fig. 13)
     retina_sigma_y: float = 0.6  # sigma_y = 1e-5 + 0.6 * touch
     touch_threshold: float = 0.1  # a sensor enters the retina only if touch > threshold
-    input_change: str = "second_difference"  # ref §6 row 7 | "first_difference" (paper)
-    learning_rule: str = "code"  # ref §6 row 6: "code" (gaussian, 0.25(1-psi_sel)) | "paper"
+    input_change: str = "second_difference"  # code | "first_difference" (paper, §4.1.1)
+    learning_rule: str = "code"  # "code" (gaussian, 0.25(1-psi_sel)) | "paper" (eq. 6)
     learning_rate: float = 0.25  # eta_som
     neighbourhood_baseline: float = 0.01  # sigma = baseline + scale * (1 - mean psi)
     neighbourhood_scale: float = 5.0
@@ -63,27 +65,36 @@ class GoalGeneratorConfig:
 @dataclass(frozen=True)
 class GoalSelectorConfig:
     temperature: float = 0.01  # softmax temperature gamma (paper eq. 7)
-    discovered_only: bool = True  # ref §6 row 19: select among discovered goals only
+    discovered_only: bool = True  # code: select among discovered goals only (paper: all)
 
 
 @dataclass(frozen=True)
 class MotorControllerConfig:
-    reservoir_size: int = 200  # ref §6 row 1 (paper Table 2: 150)
+    reservoir_size: int = 200  # code (paper Table 2: 150)
     tau: float = 100.0  # reservoir time constant tau_dr, in timesteps
-    symmetric_share: float = 0.04  # W_rr = 0.04 sym + 0.96 antisym (ref §2.3)
+    symmetric_share: float = 0.04  # W_rr = 0.04 sym + 0.96 antisym (docs/model.md)
     epsilon: float = 1e-10  # spectral-radius margin of eq. 10
     goal_gain: float = 5.0  # gain of the goal input to the reservoir
     readout_init: float = 0.1  # W_out initial scale
-    readout_rectify: bool = False  # ref §6 row 2: paper eq. 11 z = [tanh(W a)]^+
+    readout_rectify: bool = False  # code: z = tanh(W a); paper eq. 11: z = [tanh(W a)]^+
     readout_learning_rate: float = 4.0  # alpha of eq. 12
-    readout_learn_start: int = 10  # readout learns when the active-step counter > this (row 8)
-    readout_stop_competence: float = 0.98  # readout frozen once mean psi > this (row 8)
-    noise: str = "leaky_tanh"  # ref §6 row 5 | "cosine" (paper eq. 13)
+    readout_learn_start: int = 10  # readout learns when the active-step counter > this
+    readout_stop_competence: float = 0.98  # readout frozen once mean psi > this
+    noise: str = "leaky_tanh"  # code | "cosine" (paper eq. 13)
     noise_period_scale: float = 50.0  # beta of eq. 13
-    mix_weight: str = "match_mean"  # ref §6 row 3: "match_mean" | "competence" (paper eq. 14)
-    command_scale: str = "joint_range"  # ref §6 row 3: "joint_range" | "pi" (paper eq. 14)
-    target_rate: str = "match_mean"  # ref §6 row 4: "match_mean" | "competence" (eq. 15-16)
+    mix_weight: str = "match_mean"  # code: "match_mean" | "competence" (paper eq. 14)
+    command_scale: str = "joint_range"  # code: "joint_range" | "pi" (paper eq. 14)
+    target_rate: str = "match_mean"  # code: "match_mean" | "competence" (eqs. 15-16)
     match_decay: float = 0.9  # rate of the leaky match average per goal
+    # code: at every active step whose last body step self-collided, the random trajectory
+    # restarts from the current posture with new frequencies at a random phase index in
+    # [0, collision_restart_phases); the paper does not describe it (docs/model.md)
+    collision_restart: bool = True
+    collision_restart_phases: int = 100
+    # the posture the agent keeps of the last body step, stored as a goal's posture at a match
+    # (eqs. 15-16) and used as the restart point above: "command" (code: the motor command
+    # before the joint limits clip it) | "reached" (the body's clipped/reached joint angles)
+    posture_memory: str = "command"
 
 
 @dataclass(frozen=True)
@@ -103,7 +114,7 @@ class RunConfig:
     converged_hold: int = 50_000  # stop once all goals stayed psi >= 0.9 for this many steps
     snapshot_every: int = 100  # trials between snapshots of the learnt state
     checkpoint_seconds: float = 120.0
-    random: bool = False  # exploration only, no learning (reference behaviour for Fig 3B)
+    random: bool = False  # exploration only, no learning (the random baseline of Figs 3B, 10)
 
 
 @dataclass(frozen=True)
@@ -121,23 +132,24 @@ class Config:
         return self.goal_generator.grid_side**2
 
 
-#: Named sets of overrides. ``paper`` switches every code-vs-paper disagreement that changes
-#: behaviour (reference §6 rows 1-8) to the paper's equations.
+#: Named sets of overrides. ``paper`` switches every code-versus-paper disagreement that changes
+#: behaviour to the paper's equations (docs/model.md, table of switches).
 PRESETS: dict[str, dict[str, dict[str, Any]]] = {
     "paper": {
         "motor_controller": {
-            "reservoir_size": 150,  # row 1
-            "readout_rectify": True,  # row 2
-            "mix_weight": "competence",  # row 3
-            "command_scale": "pi",  # row 3
-            "target_rate": "competence",  # row 4
-            "noise": "cosine",  # row 5
-            "readout_learn_start": 0,  # row 8: learn at each step of the trial
-            "readout_stop_competence": math.inf,  # row 8: never frozen by a threshold
+            "reservoir_size": 150,  # Table 2
+            "readout_rectify": True,  # eq. 11
+            "mix_weight": "competence",  # eq. 14
+            "command_scale": "pi",  # eq. 14
+            "target_rate": "competence",  # eqs. 15-16
+            "noise": "cosine",  # eq. 13
+            "readout_learn_start": 0,  # eq. 12: learn "at each step" of the trial
+            "readout_stop_competence": math.inf,  # eq. 12: never frozen by a threshold
+            "posture_memory": "reached",  # eqs. 15-16: "the experienced postures p"
         },
         "goal_generator": {
-            "learning_rule": "paper",  # row 6
-            "input_change": "first_difference",  # row 7
+            "learning_rule": "paper",  # eq. 6
+            "input_change": "first_difference",  # §4.1.1: "positive change" of the touch
         },
     },
 }
@@ -154,7 +166,20 @@ CHOICES: dict[tuple[str, str], tuple[str, ...]] = {
     ("motor_controller", "mix_weight"): ("match_mean", "competence"),
     ("motor_controller", "command_scale"): ("joint_range", "pi"),
     ("motor_controller", "target_rate"): ("match_mean", "competence"),
+    ("motor_controller", "posture_memory"): ("command", "reached"),
 }
+
+
+def choice_code(section: str, key: str, value: str) -> int:
+    """The integer code of a switch's value: its position in ``CHOICES[(section, key)]``.
+
+    The agent's kernel compares against constants made with this function, so the config and
+    the kernel share one mapping. Raises ConfigError for an unknown value."""
+    choices = CHOICES[(section, key)]
+    if value not in choices:
+        raise ConfigError(f"{section}.{key} must be one of {', '.join(choices)}, got {value!r}")
+    return choices.index(value)
+
 
 # keys for which infinity is meaningful (never stop / never checkpoint by time)
 INFINITE_OK = {("motor_controller", "readout_stop_competence"), ("run", "checkpoint_seconds")}
@@ -165,7 +190,7 @@ RANGES: dict[tuple[str, str], tuple[float | None, float | None]] = {
     ("touch", "sigma"): (1e-9, None),
     ("touch", "contact_sigma"): (1e-9, None),
     ("touch", "contact_distance"): (0.0, None),
-    ("touch", "gap"): (0, 14),
+    ("touch", "gap"): (0, None),  # checked against the body's sensor count by the runner
     ("goal_generator", "grid_side"): (2, 20),
     ("goal_generator", "retina_rows"): (2, 200),
     ("goal_generator", "retina_cols"): (2, 200),
@@ -189,6 +214,7 @@ RANGES: dict[tuple[str, str], tuple[float | None, float | None]] = {
     ("motor_controller", "readout_stop_competence"): (0.0, None),
     ("motor_controller", "noise_period_scale"): (1e-6, None),
     ("motor_controller", "match_decay"): (0.0, 1.0),
+    ("motor_controller", "collision_restart_phases"): (1, 1_000_000),
     ("predictor", "learning_rate"): (1e-9, 1.0),
     ("predictor", "tau_xi"): (1.0, None),
     ("run", "seed"): (0, 2**32 - 1),

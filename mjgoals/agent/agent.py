@@ -1,407 +1,380 @@
 """The intrinsic-goal agent: the four components wired into one timestep of the trial loop.
 
-One call of :meth:`Agent.step` is one timestep of reference §3, in the reference's order:
-reset window (``reset_window`` rest steps), goal selection once per trial, a goal window of at
-most ``goal_window`` active steps, a goal match ends the trial early, and every update happens
-where the authors' code does it. The body is outside: the agent gets the touch and the joint
-angles of the last body step and returns the next joint-angle command (or ends the trial, in
-which case no body step happens that timestep).
+One call of :meth:`Agent.step` is one timestep of the trial loop (``docs/model.md``): a reset
+window of ``reset_window`` rest steps, goal selection once per trial, a goal window of at most
+``goal_window`` active steps, a goal match ends the trial early. The body is outside: the agent
+gets the touch, the joint angles and the self-collision flag of the last body step and returns
+the next joint-angle command (or ends the trial, in which case no body step happens that
+timestep). Everything the agent knows about the body (sensor count, joint limits, rest posture)
+comes from :class:`BodySpec`, usually read from the environment by :meth:`Agent.for_env`.
 """
 
 from __future__ import annotations
 
-import copy
+import functools
+import types
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
-from mjgoals.agent.goal_generator import (
-    RULE_CODE,
-    GoalGenerator,
-    observe_touch,
-    som_input,
-    som_learn,
-    som_step,
+from mjgoals.agent.goal_generator import init_goal_generator
+from mjgoals.agent.kernel import trial_step
+from mjgoals.agent.motor_controller import init_motor_controller
+from mjgoals.agent.recall import RecallResult, recall
+from mjgoals.agent.state import (
+    ACTIVE_STEP,
+    BAD_INPUT,
+    CHOOSE,
+    NO_GOAL,
+    REST_STEP,
+    STREAM_EXPLORATION,
+    STREAM_RESTART,
+    STREAM_SELECTION,
+    TRIAL_END,
+    Dims,
+    consumer_seed,
+    param_dtype,
+    state_dtype,
 )
-from mjgoals.agent.goal_selector import GoalSelector, select_goal
-from mjgoals.agent.motor_controller import (
-    MotorController,
-    noise_step,
-    readout,
-    readout_learn,
-    reservoir_step,
-    update_target,
-)
-from mjgoals.agent.predictor import Predictor, predictor_update
-from mjgoals.body.model import N_SENSORS, REST_POSTURE
-from mjgoals.config import Config
+from mjgoals.config import Config, choice_code
 
-# agent_step return codes
-BODY_STEP = 0  # ``action`` holds the next command: step the body, pass back its touch/posture
-TRIAL_END = 1  # the trial ended this timestep; no body step
-
-# integer state (ctr) slots
-TIMESTEP, RWC, GWC, SEL, SELECTED, PENDING, OSC_T, OSC_FRESH = range(8)
-TRIAL_START, MATCHED, ENDED_GOAL, FORCED, LEARNING, EXPLORATION, ENDED_STEPS = range(8, 15)
-N_CTR = 15
-FORCE_SELECT = -1  # FORCED value: the goal selector chooses
-FORCE_NONE = -2  # no goal at all (random motor behaviour)
-
-# integer parameter (ipar) slots
-(
-    P_INPUT,
-    P_RULE,
-    P_NOISE,
-    P_MIX,
-    P_TRATE,
-    P_RECTIFY,
-    P_DISC_ONLY,
-    P_GOAL_WINDOW,
-    P_RESET_WINDOW,
-    P_LEARN_START,
-) = range(10)
-# float parameter (fpar) slots
-(
-    F_SOM_LR,
-    F_NB_BASE,
-    F_NB_SCALE,
-    F_MATCH_TH,
-    F_RO_LR,
-    F_RO_STOP,
-    F_BETA,
-    F_MATCH_DECAY,
-    F_PRED_LR,
-    F_XI_RATE,
-    F_TEMP,
-    F_H,
-) = range(12)
+__all__ = [
+    "ACTIVE_STEP",
+    "BAD_INPUT",
+    "REST_STEP",
+    "TRIAL_END",
+    "Agent",
+    "BodySpec",
+    "LastTrial",
+    "RecallResult",
+]
 
 
-@njit(cache=True)
-def agent_step(
-    ctr,
-    pred,
-    ipar,
-    fpar,
-    touch,
-    posture,
-    action,
-    trial_rand,
-    psi_before,
-    W,
-    image_prev,
-    delta,
-    raw_last,
-    x,
-    xhat,
-    y,
-    out,
-    o,
-    scratch,
-    grid,
-    sensor_col_x,
-    col_x,
-    row_y,
-    enc,
-    discovered,
-    Wrr,
-    Win_t,
-    zero_in,
-    pot,
-    a,
-    Wout,
-    z,
-    noise,
-    freqs,
-    targets,
-    has_target,
-    match_mean,
-    scale,
-    psi,
-    xi,
-):
-    """One timestep of the trial loop (reference §3). Returns BODY_STEP or TRIAL_END."""
-    ctr[TIMESTEP] += 1
-    if ctr[PENDING] == 1:  # encode the touch of the last body step (ref §1.4)
-        observe_touch(touch, sensor_col_x, col_x, row_y, enc, image_prev, delta, scratch)
-        ctr[PENDING] = 0
-    learning = ctr[LEARNING] == 1
-    active = ctr[RWC] >= ipar[P_RESET_WINDOW]
-    if active:
-        if learning:
-            for j in range(o.shape[0]):
-                if o[j] > 0.0:
-                    discovered[j] = True
-        if ctr[SELECTED] == 0:
-            forced = ctr[FORCED]
-            if forced == FORCE_SELECT:
-                sel = select_goal(
-                    xi, discovered, ipar[P_DISC_ONLY] == 1, fpar[F_TEMP], trial_rand[0]
-                )
-            elif forced == FORCE_NONE:
-                sel = -1
-            else:
-                sel = forced
-            ctr[SEL] = sel
-            ctr[SELECTED] = 1
-            for j in range(6):
-                freqs[j] = trial_rand[1 + j]
-                noise[j] = 0.0
-            ctr[OSC_T] = 0
-            ctr[OSC_FRESH] = 1
-        sel = ctr[SEL]
-        if ctr[GWC] == 0:
-            pred[0] = psi[sel] if sel >= 0 else 0.0
-        mean_psi = psi.mean()
-        # Goal Generator: SOM on the positive touch change
-        win = -1
-        if som_input(delta, raw_last, x, ipar[P_INPUT]):
-            sigma = max(fpar[F_NB_BASE] + fpar[F_NB_SCALE] * (1.0 - mean_psi), 1e-6)
-            win = som_step(W, x, xhat, y, out, o, grid, sigma, fpar[F_MATCH_TH])
-        else:
-            out[:] = 0.0
-            o[:] = 0.0
-        if learning and win >= 0:
-            if ipar[P_RULE] == RULE_CODE:
-                rate = fpar[F_SOM_LR] * (1.0 - (psi[sel] if sel >= 0 else 0.0))
-            else:
-                rate = 1.0 - mean_psi
-            som_learn(
-                W,
-                xhat,
-                out,
-                grid,
-                psi,
-                rate,
-                ipar[P_RULE],
-                win,
-                fpar[F_NB_SCALE] * (1.0 - mean_psi),
+@dataclass(frozen=True)
+class BodySpec:
+    """What the agent needs to know about a body.
+
+    n_sensors: length of the touch vector; lower, upper (J,) joint limits [rad] (lower need not
+    be 0); rest (J,) the rest posture [rad] the reset window commands.
+    """
+
+    n_sensors: int
+    lower: np.ndarray
+    upper: np.ndarray
+    rest: np.ndarray
+
+    def __post_init__(self) -> None:
+        lo = np.asarray(self.lower, dtype=np.float64).ravel()
+        hi = np.asarray(self.upper, dtype=np.float64).ravel()
+        rest = np.asarray(self.rest, dtype=np.float64).ravel()
+        if int(self.n_sensors) < 2:
+            raise ValueError(f"the body needs at least 2 touch sensors, got {self.n_sensors}")
+        if lo.shape != hi.shape or lo.shape != rest.shape or lo.size == 0:
+            raise ValueError(
+                f"joint limits and rest posture must have one entry per joint, got "
+                f"{lo.shape}, {hi.shape}, {rest.shape}"
             )
-        # Motor Controller: readout learning toward the goal's stored posture (eq. 12)
-        if (
-            learning
-            and sel >= 0
-            and ctr[GWC] > ipar[P_LEARN_START]
-            and has_target[sel]
-            and mean_psi < fpar[F_RO_STOP]
-        ):
-            readout_learn(Wout, a, z, targets[sel], fpar[F_RO_LR], ipar[P_RECTIFY] == 1)
-        ctr[GWC] += 1
-        matched = sel >= 0 and o[sel] > 0.0  # eq. 17
-        if matched or ctr[GWC] >= ipar[P_GOAL_WINDOW]:
-            psi_before[:] = psi
-            ctr[ENDED_GOAL] = sel
-            ctr[MATCHED] = 1 if matched else 0
-            ctr[ENDED_STEPS] = ctr[GWC]
-            if learning and sel >= 0:
-                m = 1.0 if matched else 0.0
-                predictor_update(psi, xi, sel, m, pred[0], fpar[F_PRED_LR], fpar[F_XI_RATE])
-                if matched:  # eqs. 15-16; the code's rate uses match_mean before its update
-                    if ipar[P_TRATE] == 0:
-                        rate = 1.0 - match_mean[sel]
-                    else:  # paper: competence, as just updated by this trial's match
-                        rate = 1.0 - psi[sel]
-                    update_target(targets, has_target, sel, posture / scale, rate)
-                match_mean[sel] += fpar[F_MATCH_DECAY] * (m - match_mean[sel])
-            ctr[SELECTED] = 0
-            ctr[GWC] = 0
-            ctr[RWC] = 0
-            pot[:] = 0.0
-            a[:] = 0.0
-            z[:] = 0.0
-            noise[:] = 0.0
-            image_prev[:] = 0.0
-            return TRIAL_END
-    else:
-        out[:] = 0.0  # reset window: the SOM sees a zero input
-        o[:] = 0.0
-        raw_last[:] = 0.0
-        if ctr[RWC] == 0:
-            ctr[TRIAL_START] = ctr[TIMESTEP]
-        ctr[RWC] += 1
-    if active:
-        sel = ctr[SEL]
-        reservoir_step(Wrr, Win_t[sel] if sel >= 0 else zero_in, pot, a, fpar[F_H])
-        readout(Wout, a, z, ipar[P_RECTIFY] == 1)
-        if ctr[OSC_FRESH] == 1:
-            ctr[OSC_FRESH] = 0
-        else:
-            noise_step(noise, freqs, ctr[OSC_T], fpar[F_BETA], ipar[P_NOISE])
-            ctr[OSC_T] += 1
-        if ctr[EXPLORATION] == 0:
-            m = 1.0
-        elif sel < 0:
-            m = 0.0
-        elif ipar[P_MIX] == 0:
-            m = match_mean[sel]
-        else:
-            m = psi[sel]
-        for j in range(6):
-            action[j] = (m * z[j] + (1.0 - m) * noise[j]) * scale[j]  # eq. 14
-    else:
-        action[:] = 0.0
-    ctr[PENDING] = 1
-    return BODY_STEP
+        if not (np.isfinite(lo).all() and np.isfinite(hi).all() and (hi > lo).all()):
+            raise ValueError("every joint needs finite limits with lower < upper")
+        if not (np.isfinite(rest).all() and (rest >= lo).all() and (rest <= hi).all()):
+            raise ValueError("the rest posture lies outside the joint limits")
+        object.__setattr__(self, "n_sensors", int(self.n_sensors))
+        object.__setattr__(self, "lower", lo)
+        object.__setattr__(self, "upper", hi)
+        object.__setattr__(self, "rest", rest)
+
+    @property
+    def n_joints(self) -> int:
+        return int(self.lower.shape[0])
+
+    @classmethod
+    def from_env(cls, env) -> BodySpec:
+        """From a ``dm_env`` environment: the action spec's bounds are the joint limits, and
+        ``env.reset()``'s observation gives the touch vector's length and the rest posture
+        (observation keys ``touch`` and ``joint_angles``). Resets ``env``."""
+        spec = env.action_spec()
+        obs = env.reset().observation
+        try:
+            touch, angles = obs["touch"], obs["joint_angles"]
+        except (KeyError, TypeError):
+            raise ValueError(
+                "the environment's observation needs 'touch' and 'joint_angles'"
+            ) from None
+        return cls(
+            n_sensors=int(np.asarray(touch).shape[0]),
+            lower=np.asarray(spec.minimum, dtype=np.float64) * np.ones(spec.shape),
+            upper=np.asarray(spec.maximum, dtype=np.float64) * np.ones(spec.shape),
+            rest=np.asarray(angles, dtype=np.float64),
+        )
 
 
-@dataclass
-class RecallResult:
-    """One recalled skill. joint_angles (T, 6) rad and touch (T, 30): the rest posture, then one
-    row per active step's body step."""
+@dataclass(frozen=True)
+class LastTrial:
+    """The trial that ended last: its goal (-1: none), whether it matched, its active steps and
+    the timestep of its first reset step."""
 
     goal: int
     matched: bool
     steps: int
-    joint_angles: np.ndarray
-    touch: np.ndarray
+    start: int
 
 
 class Agent:
-    """Goal Generator + Goal Selector + Motor Controller + Predictor, with one trial-loop state.
+    """Goal Generator + Goal Selector + Motor Controller + Predictor, one trial-loop state.
 
-    ``seed`` seeds a ``numpy.random.SeedSequence`` whose children initialise the SOM, the
-    reservoir and readout, and (``trial_rng``) draw each trial's selection coin and noise
-    frequencies.
+    ``seed`` (int or SeedSequence) seeds one child SeedSequence per random consumer
+    (``mjgoals.agent.state.CONSUMERS``): SOM init, reservoir init, readout init, and the
+    in-kernel streams of goal selection, exploration frequencies and collision restarts.
+
+    State lives in two one-element record arrays, ``params`` (fixed) and ``state`` (changes);
+    their fields are listed in ``mjgoals.agent.state``. Use the readouts below rather than
+    the fields.
     """
 
-    def __init__(self, cfg: Config, seed: int | np.random.SeedSequence):
+    def __init__(self, cfg: Config, seed: int | np.random.SeedSequence, body: BodySpec):
         self.cfg = cfg
+        self.body = body
         root = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
-        som_ss, motor_ss, trial_ss = root.spawn(3)
-        n = cfg.n_goals
         gg, mc = cfg.goal_generator, cfg.motor_controller
-        self.goal_generator = GoalGenerator(gg, np.random.default_rng(som_ss))
-        self.goal_selector = GoalSelector(cfg.goal_selector, n)
-        self.motor_controller = MotorController(
-            mc, n, gg.grid_side, np.random.default_rng(motor_ss)
+        dims = Dims(
+            n_goals=cfg.n_goals,
+            rows=gg.retina_rows,
+            cols=gg.retina_cols,
+            n_sensors=body.n_sensors,
+            n_joints=body.n_joints,
+            n_units=mc.reservoir_size,
         )
-        self.predictor = Predictor(cfg.predictor, n)
-        self.trial_rng = np.random.default_rng(trial_ss)
-        self.ctr = np.zeros(N_CTR, dtype=np.int64)
-        self.ctr[SEL] = -1
-        self.ctr[FORCED] = FORCE_NONE if cfg.run.random else FORCE_SELECT
-        self.ctr[LEARNING] = 0 if cfg.run.random else 1
-        self.ctr[EXPLORATION] = 1
-        self.pred = np.zeros(1)
-        self.ipar = np.array(
-            [
-                self.goal_generator.input_mode,
-                self.goal_generator.rule,
-                self.motor_controller.noise_kind,
-                0 if mc.mix_weight == "match_mean" else 1,
-                0 if mc.target_rate == "match_mean" else 1,
-                int(mc.readout_rectify),
-                int(cfg.goal_selector.discovered_only),
-                cfg.run.goal_window,
-                cfg.run.reset_window,
-                mc.readout_learn_start,
-            ],
-            dtype=np.int64,
+        self.dims = dims
+        params = np.zeros(1, dtype=param_dtype(dims))
+        state = np.zeros(1, dtype=state_dtype(dims))
+        p, s = params[0], state[0]
+        # switch codes: the config's CHOICES order (mjgoals.config.choice_code)
+        p["input_change"] = choice_code("goal_generator", "input_change", gg.input_change)
+        p["learning_rule"] = choice_code("goal_generator", "learning_rule", gg.learning_rule)
+        p["noise"] = choice_code("motor_controller", "noise", mc.noise)
+        p["mix_weight"] = choice_code("motor_controller", "mix_weight", mc.mix_weight)
+        p["target_rate"] = choice_code("motor_controller", "target_rate", mc.target_rate)
+        p["posture_memory"] = choice_code("motor_controller", "posture_memory", mc.posture_memory)
+        p["discovered_only"] = int(cfg.goal_selector.discovered_only)
+        p["temperature"] = cfg.goal_selector.temperature
+        p["goal_window"] = cfg.run.goal_window
+        p["reset_window"] = cfg.run.reset_window
+        p["predictor_rate"] = cfg.predictor.learning_rate
+        p["xi_rate"] = 1.0 / cfg.predictor.tau_xi
+        init_goal_generator(
+            gg,
+            p,
+            s,
+            n_sensors=body.n_sensors,
+            rng=np.random.default_rng(consumer_seed(root, "som_init")),
         )
-        self.fpar = np.array(
-            [
-                gg.learning_rate,
-                gg.neighbourhood_baseline,
-                gg.neighbourhood_scale,
-                gg.match_threshold,
-                mc.readout_learning_rate,
-                mc.readout_stop_competence,
-                mc.noise_period_scale,
-                mc.match_decay,
-                cfg.predictor.learning_rate,
-                self.predictor.xi_rate,
-                cfg.goal_selector.temperature,
-                self.motor_controller.h,
-            ]
+        init_motor_controller(
+            mc,
+            p,
+            s,
+            n_goals=cfg.n_goals,
+            grid_side=gg.grid_side,
+            reservoir_rng=np.random.default_rng(consumer_seed(root, "reservoir_init")),
+            readout_rng=np.random.default_rng(consumer_seed(root, "readout_init")),
         )
-        self.trial_rand = np.zeros(7)
-        self.psi_before = np.zeros(n)
-        self.action = np.zeros(6)
-        self.draw_trial_randoms()
+        p["lower"] = body.lower
+        p["scale"] = (
+            body.upper - body.lower
+            if mc.command_scale == "joint_range"
+            else np.full(dims.n_joints, np.pi)
+        )
+        p["rest"] = body.rest
+        s["goal"] = -1
+        s["ended_goal"] = -1
+        s["forced"] = NO_GOAL if cfg.run.random else CHOOSE
+        s["learning"] = 0 if cfg.run.random else 1
+        s["exploration"] = 1
+        for name, stream in (
+            ("goal_selection", STREAM_SELECTION),
+            ("exploration", STREAM_EXPLORATION),
+            ("collision_restart", STREAM_RESTART),
+        ):
+            s["rng_key"][stream] = consumer_seed(root, name).generate_state(1, np.uint64)[0]
+        self.params = params
+        self.state = state
         self._bind()
 
+    @classmethod
+    def for_env(cls, cfg: Config, seed: int | np.random.SeedSequence, env) -> Agent:
+        """An agent for the body of ``env`` (see :meth:`BodySpec.from_env`; resets ``env``)."""
+        return cls(cfg, seed, BodySpec.from_env(env))
+
+    # -- views, pickling -------------------------------------------------------------------
     def _bind(self) -> None:
-        self._args = (self.ctr, self.pred, self.ipar, self.fpar)
-        self._state = (
-            self.trial_rand,
-            self.psi_before,
-            *self.goal_generator.arrays(),
-            self.goal_selector.discovered,
-            *self.motor_controller.arrays(),
-            self.predictor.psi,
-            self.predictor.xi,
-        )
+        s = self.state[0]
+        #: (J,) rad: the command of the last REST_STEP/ACTIVE_STEP (a view, overwritten)
+        self.action = s["action"]
+        #: the fast path: ``stepper(touch, posture, collided) -> code`` without input checks.
+        #: Check the buffers once with :meth:`check_inputs` before a loop.
+        self.stepper = functools.partial(trial_step, self.params, self.state)
+        # kept for the runner's summary until the checkpoint rewrite is merged
+        self.predictor = types.SimpleNamespace(psi=s["psi"], xi=s["xi"])
+        self.goal_selector = types.SimpleNamespace(discovered=s["discovered"])
 
     def __getstate__(self) -> dict:
-        d = self.__dict__.copy()
-        d.pop("_args", None)
-        d.pop("_state", None)
-        return d
+        return {
+            "cfg": self.cfg,
+            "body": self.body,
+            "dims": self.dims,
+            "params": self.params,
+            "state": self.state,
+        }
 
     def __setstate__(self, d: dict) -> None:
         self.__dict__.update(d)
         self._bind()
 
-    # -- hot path ------------------------------------------------------------------------
-    def step(self, touch: np.ndarray, posture: np.ndarray) -> int:
-        """One timestep. touch (30,) and posture (6,) rad are the last body step's; returns
-        BODY_STEP (then ``self.action`` (6,) rad is the command) or TRIAL_END."""
-        return agent_step(*self._args, touch, posture, self.action, *self._state)
+    # -- stepping --------------------------------------------------------------------------
+    def check_inputs(self, touch: np.ndarray, posture: np.ndarray) -> None:
+        """ValueError unless touch is (S,) and posture (J,) C-contiguous float64 arrays."""
+        for name, arr, n in (
+            ("touch", touch, self.dims.n_sensors),
+            ("posture", posture, self.dims.n_joints),
+        ):
+            if not isinstance(arr, np.ndarray) or arr.dtype != np.float64 or arr.shape != (n,):
+                got = getattr(arr, "shape", type(arr).__name__)
+                raise ValueError(f"{name} must be a float64 array of shape ({n},), got {got}")
+            if not arr.flags.c_contiguous:
+                raise ValueError(f"{name} must be C-contiguous")
 
-    def draw_trial_randoms(self) -> None:
-        """Draw the next trial's selection coin and 6 noise frequencies U[0, 1)."""
-        self.trial_rand[:] = self.trial_rng.random(7)
+    def step(self, touch: np.ndarray, posture: np.ndarray, collided: bool = False) -> int:
+        """One timestep. touch (S,) and posture (J,) rad are the last body step's, collided
+        whether it self-collided. Returns REST_STEP or ACTIVE_STEP (then ``self.action`` (J,)
+        rad is the next command) or TRIAL_END (no body step)."""
+        self.check_inputs(touch, posture)
+        return self.stepper(touch, posture, bool(collided))
 
-    # -- readouts -------------------------------------------------------------------------
+    # -- readouts --------------------------------------------------------------------------
     @property
     def timestep(self) -> int:
-        return int(self.ctr[TIMESTEP])
+        """Timesteps done."""
+        return int(self.state[0]["timestep"])
 
-    def last_trial(self) -> tuple[int, bool, int, int]:
-        """(goal, matched, active steps, start timestep) of the trial that just ended."""
-        return (
-            int(self.ctr[ENDED_GOAL]),
-            bool(self.ctr[MATCHED]),
-            int(self.ctr[ENDED_STEPS]),
-            int(self.ctr[TRIAL_START]),
+    @property
+    def in_reset_window(self) -> bool:
+        """True if the next timestep is a reset-window (rest) step."""
+        s = self.state[0]
+        return bool(s["reset_count"] < self.params[0]["reset_window"])
+
+    @property
+    def goal(self) -> int:
+        """The current trial's goal (-1: none or not chosen yet)."""
+        return int(self.state[0]["goal"]) if self.state[0]["goal_chosen"] else -1
+
+    @property
+    def restarts(self) -> int:
+        """Exploration restarts at self-collisions so far."""
+        return int(self.state[0]["restarts"])
+
+    def last_trial(self) -> LastTrial:
+        """The trial that ended last."""
+        s = self.state[0]
+        return LastTrial(
+            int(s["ended_goal"]),
+            bool(s["ended_matched"]),
+            int(s["ended_steps"]),
+            int(s["trial_start"]),
         )
+
+    @property
+    def competence(self) -> np.ndarray:
+        """(N,) psi, the predicted probability of matching each goal (a live view)."""
+        return self.state[0]["psi"]
+
+    @property
+    def competence_before_last_trial(self) -> np.ndarray:
+        """(N,) psi before the last ended trial's update (a live view)."""
+        return self.state[0]["psi_before"]
+
+    @property
+    def improvement(self) -> np.ndarray:
+        """(N,) xi, the competence improvement (a live view)."""
+        return self.state[0]["xi"]
+
+    @property
+    def som_weights(self) -> np.ndarray:
+        """(N, rows*cols) SOM prototypes (a live view)."""
+        return self.state[0]["W_som"]
+
+    @property
+    def readout_weights(self) -> np.ndarray:
+        """(J, n) readout weights W_out (a live view)."""
+        return self.state[0]["W_out"]
+
+    @property
+    def discovered(self) -> np.ndarray:
+        """(N,) bool, goals the selector may choose (a copy)."""
+        return self.state[0]["discovered"].astype(bool)
+
+    @property
+    def has_target(self) -> np.ndarray:
+        """(N,) bool, goals with a stored posture (a copy)."""
+        return self.state[0]["has_target"].astype(bool)
+
+    @property
+    def match_mean(self) -> np.ndarray:
+        """(N,) leaky average of each goal's match outcome (a copy)."""
+        return self.state[0]["match_mean"].copy()
+
+    def target_postures(self) -> np.ndarray:
+        """(N, J) goal postures in radians (nan where a goal has no target yet); values may
+        lie outside the joint limits with posture_memory = "command"."""
+        p = self.params[0]
+        return p["lower"] + self.state[0]["targets"] * p["scale"]
+
+    # -- checkpoints ----------------------------------------------------------------------
+    def state_dict(self) -> dict[str, np.ndarray]:
+        """Every changing field as a numpy array (0-d for scalars), copies; includes the
+        random streams' keys and counters (``rng_key``, ``rng_counter``)."""
+        s = self.state[0]
+        return {name: np.array(s[name]) for name in self.state.dtype.names}
+
+    def load_state_dict(self, d: dict[str, np.ndarray]) -> None:
+        """Restore :meth:`state_dict` output in place (into an agent built from the same config,
+        seed and body). ValueError naming the key on a missing, unknown or mis-shaped entry."""
+        names = self.state.dtype.names
+        unknown = sorted(set(d) - set(names))
+        if unknown:
+            raise ValueError(f"agent state: unknown key {unknown[0]!r}")
+        values = {}
+        for name in names:
+            if name not in d:
+                raise ValueError(f"agent state: missing key {name!r}")
+            v = np.asarray(d[name])
+            ft = self.state.dtype.fields[name][0]
+            want = ft.shape
+            base = ft.base if ft.subdtype is not None else ft
+            if v.shape != want:
+                raise ValueError(f"agent state: {name!r} has shape {v.shape}, expected {want}")
+            if not np.can_cast(v.dtype, base, casting="same_kind"):
+                raise ValueError(f"agent state: {name!r} has dtype {v.dtype}, expected {base}")
+            values[name] = v
+        s = self.state[0]
+        for name, v in values.items():
+            s[name] = v
+
+    @classmethod
+    def from_state_dict(
+        cls, cfg: Config, seed: int | np.random.SeedSequence, body: BodySpec, d: dict
+    ) -> Agent:
+        """An agent for ``cfg``/``seed``/``body`` with ``d`` (see :meth:`state_dict`) loaded."""
+        agent = cls(cfg, seed, body)
+        agent.load_state_dict(d)
+        return agent
 
     # -- goal recall (paper §5: goals as pointers to skills) -------------------------------
     def recall(
-        self, goal: int, env, max_steps: int | None = None, start_posture: np.ndarray | None = None
+        self,
+        goal: int,
+        env,
+        *,
+        max_steps: int | None = None,
+        start_posture: np.ndarray | None = None,
     ) -> RecallResult:
-        """Run the learnt skill for ``goal`` from the rest posture: readout only, no exploration
-        noise, no learning; this agent is left unchanged. ``env`` is an environment from
-        ``mjgoals.load`` (its physics is reset to the start posture)."""
-        if not 0 <= goal < self.cfg.n_goals:
-            raise ValueError(f"goal {goal} out of range 0..{self.cfg.n_goals - 1}")
-        probe = copy.deepcopy(self)
-        if max_steps is not None:
-            probe.ipar[P_GOAL_WINDOW] = max_steps
-        c = probe.ctr
-        c[FORCED], c[LEARNING], c[EXPLORATION] = goal, 0, 0
-        c[RWC], c[GWC], c[SELECTED], c[PENDING] = 0, 0, 0, 0
-        for arr in (
-            probe.motor_controller.pot,
-            probe.motor_controller.a,
-            probe.motor_controller.z,
-            probe.goal_generator.image_prev,
-            probe.goal_generator.delta,
-            probe.goal_generator.raw_last,
-            probe.goal_generator.o,
-        ):
-            arr[:] = 0.0
-        physics, task = env.physics, env.task
-        physics.set_posture(REST_POSTURE if start_posture is None else start_posture)
-        touch, posture = np.zeros(N_SENSORS), physics.data.qpos[:6]  # posture: a live view
-        angles, touches = [], []
-        while probe.step(touch, posture) == BODY_STEP:  # reset window, then the skill
-            touch = task.fast_step(physics, probe.action)
-            angles.append(posture.copy())
-            touches.append(touch.copy())
-        _, matched, steps, _ = probe.last_trial()
-        first = probe.ipar[P_RESET_WINDOW] - 1  # the last rest step, then the active steps
-        return RecallResult(
-            goal, matched, steps, np.array(angles[first:]), np.array(touches[first:])
-        )
+        """See :func:`mjgoals.agent.recall.recall`; this agent is left unchanged."""
+        return recall(self, goal, env, max_steps=max_steps, start_posture=start_posture)

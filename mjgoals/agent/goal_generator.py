@@ -1,9 +1,9 @@
-"""Goal Generator: touch-change encoding and the competence-modulated SOM (paper §4.1.1).
+"""Goal Generator (paper §4.1.1): touch-change encoding and the competence-modulated SOM.
 
-The 30 touch activations are drawn onto a 20x20 "touch retina" (reference §1.4, paper Fig. 13):
-column = sensor identity, row = activation amplitude. The positive change of that image is the
-SOM input. The SOM's thresholded winner ``o`` is the goal-outcome representation that the trial
-loop compares with the selected goal (paper eq. 17).
+The S touch activations are drawn onto a rows x cols "touch retina" (paper Fig. 13): column =
+sensor identity, row = activation amplitude. The positive change of that image is the SOM input.
+The SOM's thresholded winner ``o`` is the goal-outcome representation that the trial loop
+compares with the selected goal (paper eq. 17). Equations: ``docs/model.md``.
 """
 
 from __future__ import annotations
@@ -11,21 +11,37 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from mjgoals.agent.state import (
+    INPUT_FIRST_DIFFERENCE,
+    INPUT_SECOND_DIFFERENCE,
+    RULE_CODE,
+    RULE_PAPER,
+)
 from mjgoals.config import GoalGeneratorConfig
 
-INPUT_SECOND_DIFFERENCE = 0  # reference code, §6 row 7
-INPUT_FIRST_DIFFERENCE = 1  # paper text
-RULE_CODE = 0  # reference code, §6 row 6
-RULE_PAPER = 1  # paper eq. 6
+__all__ = [
+    "INPUT_FIRST_DIFFERENCE",
+    "INPUT_SECOND_DIFFERENCE",
+    "RULE_CODE",
+    "RULE_PAPER",
+    "encode_touch",
+    "init_goal_generator",
+    "observe_touch",
+    "som_input",
+    "som_learn",
+    "som_step",
+]
 
 
 @njit(cache=True)
-def encode_touch(touch, sensor_col_x, col_x, row_y, sensor_y, sx, sy, threshold, image):
-    """Touch retina (ref §1.4): sum of unnormalised 2-D gaussians, one per touched sensor.
+def encode_touch(touch, sensor_col_x, col_x, row_y, sensor_y, sx, sy, threshold, image, ex):
+    """Touch retina (paper Fig. 13): a sum of unnormalised 2-D gaussians, one per touched sensor.
 
-    touch (30,); sensor_col_x (30,) retina x of each sensor; col_x (C,), row_y (R,) retina grid;
-    image (R*C,) output, row major. A sensor contributes only if touch > threshold; its blob has
-    sigma_x = 1e-5 + sx*touch, sigma_y = 1e-5 + sy*touch.
+    touch (S,); sensor_col_x (S,) retina x of each sensor; col_x (C,), row_y (R,) retina grid;
+    image (R*C,) output, row major; ex (C,) scratch. A sensor contributes only if
+    touch > threshold; its blob exp(-dx^2 / 2 sigma_x^2) exp(-dy^2 / 2 sigma_y^2) has
+    sigma_x = 1e-5 + sx*touch, sigma_y = 1e-5 + sy*touch (computed as the product of a row
+    factor and a column factor).
     """
     n_rows = row_y.shape[0]
     n_cols = col_x.shape[0]
@@ -36,6 +52,9 @@ def encode_touch(touch, sensor_col_x, col_x, row_y, sensor_y, sx, sy, threshold,
             continue
         gx = 1e-5 + sx * t
         gy = 1e-5 + sy * t
+        for c in range(n_cols):
+            dx = col_x[c] - sensor_col_x[i]
+            ex[c] = np.exp(-dx * dx / (2.0 * gx * gx))
         for r in range(n_rows):
             dy = row_y[r] - sensor_y
             ey = np.exp(-dy * dy / (2.0 * gy * gy))
@@ -43,28 +62,37 @@ def encode_touch(touch, sensor_col_x, col_x, row_y, sensor_y, sx, sy, threshold,
                 continue
             base = r * n_cols
             for c in range(n_cols):
-                dx = col_x[c] - sensor_col_x[i]
-                image[base + c] += ey * np.exp(-dx * dx / (2.0 * gx * gx))
+                image[base + c] += ey * ex[c]
 
 
 @njit(cache=True)
-def observe_touch(touch, sensor_col_x, col_x, row_y, enc, image_prev, delta, scratch):
-    """One body step's encoding: delta <- T_t - T_{t-1}; image_prev <- T_t (ref §1.4).
-
-    enc = [sensor_y, sigma_x scale, sigma_y scale, touch threshold].
-    """
-    encode_touch(touch, sensor_col_x, col_x, row_y, enc[0], enc[1], enc[2], enc[3], scratch)
-    for j in range(image_prev.shape[0]):
-        delta[j] = scratch[j] - image_prev[j]
-        image_prev[j] = scratch[j]
+def observe_touch(p, s, touch):
+    """One body step's encoding (docs/model.md, Goal Generator): T_t = retina(touch),
+    delta <- T_t - T_{t-1}, image_prev <- T_t. ``p``/``s``: the parameter and state records."""
+    image, prev, delta = s.image, s.image_prev, s.delta
+    encode_touch(
+        touch,
+        p.sensor_col_x,
+        p.col_x,
+        p.row_y,
+        p.retina_sensor_y,
+        p.retina_sigma_x,
+        p.retina_sigma_y,
+        p.touch_threshold,
+        image,
+        s.col_scratch,
+    )
+    for j in range(prev.shape[0]):
+        delta[j] = image[j] - prev[j]
+        prev[j] = image[j]
 
 
 @njit(cache=True)
 def som_input(delta, raw_last, x, mode):
     """SOM input x from the last touch change; returns True if any element is non-zero.
 
-    mode 0 (code): x = [delta - delta_prev]^+ (second difference); mode 1 (paper): x = [delta]^+.
-    ``raw_last`` keeps the previous call's delta.
+    INPUT_SECOND_DIFFERENCE (code): x = [delta - delta_prev]^+; INPUT_FIRST_DIFFERENCE (paper
+    §4.1.1, "positive change"): x = [delta]^+. ``raw_last`` keeps the previous call's delta.
     """
     nonzero = False
     for j in range(delta.shape[0]):
@@ -122,10 +150,10 @@ def som_step(W, x, xhat, y, out, o, grid, sigma, threshold):
 def som_learn(W, xhat, out, grid, psi, rate, rule, win, radius):
     """SOM prototype update, modulated by competence.
 
-    rule 0 (code, ref §2.1): dw_j = rate * (1 - psi_j) * out_j * (xhat - w_j), with
+    rule RULE_CODE (the authors' code): dw_j = rate * (1 - psi_j) * out_j * (xhat - w_j), with
       rate = eta_som * (1 - psi_selected) and out the gaussian neighbourhood.
-    rule 1 (paper eq. 6): dw_j = rate * (1 - psi_j) * [d(win, j) <= radius] * (xhat - w_j), with
-      rate = 1 - mean(psi) and radius = scale * (1 - mean(psi)) map units.
+    rule RULE_PAPER (paper eq. 6): dw_j = rate * (1 - psi_j) * [d(win, j) <= radius] *
+      (xhat - w_j), with rate = 1 - mean(psi) and radius = scale * (1 - mean(psi)) map units.
     """
     n_units, dim = W.shape
     if win < 0:
@@ -144,59 +172,26 @@ def som_learn(W, xhat, out, grid, psi, rate, rule, win, radius):
             W[j, k] += f * (xhat[k] - W[j, k])
 
 
-class GoalGenerator:
-    """SOM state and parameters. Arrays (N goals, D = rows*cols retina pixels):
+def init_goal_generator(
+    cfg: GoalGeneratorConfig, p: np.void, s: np.void, *, n_sensors: int, rng: np.random.Generator
+) -> None:
+    """Fill the Goal Generator's fields of the records ``p`` (params) and ``s`` (state).
 
-    weights (N, D); image_prev (D,) last touch retina; delta (D,) its last change; raw_last (D,);
-    x, xhat (D,) last input and its normalised copy; y (N,) activations; out (N,) neighbourhood;
-    o (N,) thresholded winner (the goal-outcome pattern).
+    SOM weights ``init_scale * N(0, 1)`` from ``rng``; unit j sits at map coordinates
+    (j // side, j % side); the n_sensors sensors are spread evenly over the retina's x range.
     """
-
-    def __init__(self, cfg: GoalGeneratorConfig, rng: np.random.Generator, n_sensors: int = 30):
-        self.cfg = cfg
-        n = cfg.grid_side**2
-        d = cfg.retina_rows * cfg.retina_cols
-        self.weights = cfg.init_scale * rng.standard_normal((n, d))
-        self.image_prev = np.zeros(d)
-        self.delta = np.zeros(d)
-        self.raw_last = np.zeros(d)
-        self.x = np.zeros(d)
-        self.xhat = np.zeros(d)
-        self.y = np.zeros(n)
-        self.out = np.zeros(n)
-        self.o = np.zeros(n)
-        self.scratch = np.zeros(d)
-        side = cfg.grid_side
-        self.grid = np.array([[j // side, j % side] for j in range(n)], dtype=np.float64)
-        self.col_x = np.linspace(*cfg.retina_x, cfg.retina_cols)
-        self.row_y = np.linspace(*cfg.retina_y, cfg.retina_rows)
-        self.sensor_col_x = np.linspace(*cfg.retina_x, n_sensors)  # by sensor identity
-        self.encoding = np.array(
-            [cfg.retina_sensor_y, cfg.retina_sigma_x, cfg.retina_sigma_y, cfg.touch_threshold]
-        )
-        self.input_mode = (
-            INPUT_SECOND_DIFFERENCE
-            if cfg.input_change == "second_difference"
-            else INPUT_FIRST_DIFFERENCE
-        )
-        self.rule = RULE_CODE if cfg.learning_rule == "code" else RULE_PAPER
-
-    def arrays(self) -> tuple:
-        """State arrays in the order the trial-loop kernel takes them."""
-        return (
-            self.weights,
-            self.image_prev,
-            self.delta,
-            self.raw_last,
-            self.x,
-            self.xhat,
-            self.y,
-            self.out,
-            self.o,
-            self.scratch,
-            self.grid,
-            self.sensor_col_x,
-            self.col_x,
-            self.row_y,
-            self.encoding,
-        )
+    side = cfg.grid_side
+    n, d = side * side, cfg.retina_rows * cfg.retina_cols
+    s["W_som"] = cfg.init_scale * rng.standard_normal((n, d))
+    p["grid"] = np.array([[j // side, j % side] for j in range(n)], dtype=np.float64)
+    p["col_x"] = np.linspace(*cfg.retina_x, cfg.retina_cols)
+    p["row_y"] = np.linspace(*cfg.retina_y, cfg.retina_rows)
+    p["sensor_col_x"] = np.linspace(*cfg.retina_x, n_sensors)
+    p["retina_sensor_y"] = cfg.retina_sensor_y
+    p["retina_sigma_x"] = cfg.retina_sigma_x
+    p["retina_sigma_y"] = cfg.retina_sigma_y
+    p["touch_threshold"] = cfg.touch_threshold
+    p["som_rate"] = cfg.learning_rate
+    p["sigma_base"] = cfg.neighbourhood_baseline
+    p["sigma_scale"] = cfg.neighbourhood_scale
+    p["match_threshold"] = cfg.match_threshold

@@ -5,15 +5,14 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from mjgoals.config import GoalSelectorConfig
-
 
 @njit(cache=True)
 def select_goal(xi, discovered, discovered_only, temperature, coin):
     """Sample a goal with p_j = softmax(xi_j / temperature) (paper eq. 7); -1 if none.
 
-    Only goals with ``discovered`` set take part when ``discovered_only`` (ref §2.2). ``coin``
-    is a uniform [0, 1) draw: the winner is the first j whose cumulative probability >= coin.
+    xi (N,); discovered (N,) nonzero = discovered. Only discovered goals take part when
+    ``discovered_only`` (the authors' code). ``coin`` is a U[0, 1) draw: the winner is the
+    first j whose cumulative probability is >= coin.
     """
     n = xi.shape[0]
     top = -np.inf
@@ -26,26 +25,23 @@ def select_goal(xi, discovered, discovered_only, temperature, coin):
     if count == 0:
         return -1
     total = 0.0
-    p = np.zeros(n)
     for j in range(n):
         if discovered[j] or not discovered_only:
-            p[j] = np.exp((xi[j] - top) / temperature)
-            total += p[j]
+            total += np.exp((xi[j] - top) / temperature)
     acc = 0.0
     last = -1
     for j in range(n):
-        if p[j] > 0.0:
-            acc += p[j] / total
+        if discovered[j] or not discovered_only:
+            acc += np.exp((xi[j] - top) / temperature) / total
             last = j
             if coin <= acc:
                 return j
     return last
 
 
-class GoalSelector:
-    """Discovered-goal mask (N,) bool: a goal is selectable once its SOM unit has been an
-    above-threshold winner during an active step (ref §2.2)."""
-
-    def __init__(self, cfg: GoalSelectorConfig, n_goals: int):
-        self.cfg = cfg
-        self.discovered = np.zeros(n_goals, dtype=np.bool_)
+@njit(cache=True)
+def update_discovered(discovered, o):
+    """A goal becomes selectable once its SOM unit was an above-threshold winner (o_j > 0)."""
+    for j in range(o.shape[0]):
+        if o[j] > 0.0:
+            discovered[j] = 1

@@ -1,8 +1,10 @@
 """Motor Controller (paper §4.1.3): echo-state network, random trajectory generator and the
 associative memory of goal postures, mixed by competence.
 
-Units: the controller works in *scaled* angles u; the body receives theta = u * scale, with
-scale = the joint ranges (1.4pi, 1.2pi, 1.2pi per arm; reference §2.3) or pi (paper eq. 14).
+Units: the controller works in *command units* u; joint j of the body receives
+theta_j = lower_j + u_j * scale_j, with lower the joint's lower limit and scale its range (the
+code) or pi (paper eq. 14). Both come from the environment's action spec. Equations:
+``docs/model.md``.
 """
 
 from __future__ import annotations
@@ -10,13 +12,20 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from mjgoals.body.model import JOINT_RANGES
-from mjgoals.config import MotorControllerConfig
+from mjgoals.agent.state import NOISE_COSINE, NOISE_LEAKY_TANH, uniform
 
-NOISE_LEAKY_TANH = 0  # reference code, §6 row 5
-NOISE_COSINE = 1  # paper eq. 13
-
-JOINT_SPAN = JOINT_RANGES[:, 1] - JOINT_RANGES[:, 0]  # (6,) rad; lo = 0, so theta = u * span
+__all__ = [
+    "NOISE_COSINE",
+    "NOISE_LEAKY_TANH",
+    "goal_input_weights",
+    "noise_step",
+    "readout",
+    "readout_learn",
+    "reservoir_step",
+    "reservoir_weights",
+    "restart_noise",
+    "update_target",
+]
 
 
 def reservoir_weights(
@@ -25,7 +34,7 @@ def reservoir_weights(
     """Recurrent weights W_rr (n, n) satisfying paper eq. 10.
 
     M ~ N(0,1), M <- s (M + M^T) + (1 - s)(M - M^T), W = M / rho(M), then W is scaled by the
-    largest factor c for which rho(h c W + (1 - h) I) <= 1 - epsilon/2 (ref §2.3), h = dt/tau.
+    largest factor c for which rho(h c W + (1 - h) I) <= 1 - epsilon/2, h = dt/tau.
     """
     m = rng.standard_normal((n, n))
     m = symmetric_share * (m + m.T) + (1.0 - symmetric_share) * (m - m.T)
@@ -42,7 +51,7 @@ def reservoir_weights(
 
 
 def goal_input_weights(n: int, n_goals: int, gain: float, grid_side: int) -> np.ndarray:
-    """Goal-to-reservoir weights W_gr (n, n_goals) (ref §2.3): gain * G2E * GF.
+    """Goal-to-reservoir weights W_gr (n, n_goals): gain * G2E * GF (the authors' code).
 
     GF is a gaussian (sigma 0.3 map units) over the goal map; G2E lets goal block p inhibit
     k reservoir units of the first half (-1/n_goals) and excite k of the second (+1/n_goals),
@@ -62,18 +71,32 @@ def goal_input_weights(n: int, n_goals: int, gain: float, grid_side: int) -> np.
 
 
 @njit(cache=True)
-def reservoir_step(W, w_in_col, pot, a, h):
-    """Leaky ESN step (paper eqs. 8-9): pot += h(-pot + W a + in); a = [tanh(pot)]^+.
+def reservoir_step(W_T, W_gr, goal, pot, a, h, drive):
+    """Leaky ESN step (paper eqs. 8-9): pot += h(-pot + W a + W_gr g); a = [tanh(pot)]^+.
 
-    ``w_in_col`` (n,) is the goal input column (zeros when no goal is selected).
+    W_T (n, n) the recurrent weights *transposed* (W_T[k] is column k of W); W_gr (N, n) one
+    row of goal input per goal; goal: the one-hot g's index, -1 for g = 0; pot, a (n,);
+    drive (n,) scratch. Since a >= 0, W a sums only the columns of active units, and tanh is
+    only evaluated where pot > 0 (elsewhere a = 0).
     """
     n = pot.shape[0]
-    drive = W @ a
+    drive[:] = 0.0
+    for k in range(n):
+        ak = a[k]
+        if ak != 0.0:
+            row = W_T[k]
+            for i in range(n):
+                drive[i] += ak * row[i]
+    if goal >= 0:
+        gin = W_gr[goal]
+        for i in range(n):
+            pot[i] += h * (-pot[i] + drive[i] + gin[i])
+    else:
+        for i in range(n):
+            pot[i] += h * (-pot[i] + drive[i])
     for i in range(n):
-        pot[i] += h * (-pot[i] + drive[i] + w_in_col[i])
-    for i in range(n):
-        t = np.tanh(pot[i])
-        a[i] = t if t > 0.0 else 0.0
+        v = pot[i]
+        a[i] = np.tanh(v) if v > 0.0 else 0.0
 
 
 @njit(cache=True)
@@ -103,8 +126,9 @@ def readout_learn(W_out, a, z, target, rate, rectify):
 def noise_step(n, freqs, t, beta, kind):
     """Random trajectory generator, advanced one step at phase index t.
 
-    kind 0 (code, ref §2.3): n <- tanh(0.99 n + 0.05 sin(2 pi f t / beta)), |n| <~ 0.49.
-    kind 1 (paper eq. 13): n = cos(2 pi f t / beta + pi), in [-1, 1].
+    NOISE_LEAKY_TANH (code): n <- tanh(n + 0.01 (-n - 5 sin(2 pi f t / beta + pi))), i.e.
+    tanh(0.99 n + 0.05 sin(2 pi f t / beta)), |n| <~ 0.49. NOISE_COSINE (paper eq. 13):
+    n = cos(2 pi f t / beta + pi), in [-1, 1].
     """
     for j in range(n.shape[0]):
         phase = 2.0 * np.pi * freqs[j] * t / beta
@@ -125,58 +149,37 @@ def update_target(targets, has_target, goal, posture, rate):
             targets[goal, j] += rate * (posture[j] - targets[goal, j])
 
 
-class MotorController:
-    """ESN + readout + noise + target memory. Arrays (n reservoir units, N goals):
+@njit(cache=True)
+def restart_noise(noise, freqs, start, s, stream, phases):
+    """Restart the random trajectory at a self-collision (the authors' code; docs/model.md):
+    noise <- start (command units), a random phase index t in [0, phases), new frequencies
+    U[0, 1), all drawn from counter stream ``stream`` of state record ``s``. Returns t."""
+    t = int(uniform(s, stream) * phases)
+    if t >= phases:
+        t = phases - 1
+    for j in range(noise.shape[0]):
+        freqs[j] = uniform(s, stream)
+        noise[j] = start[j]
+    return t
 
-    W (n, n) recurrent weights; W_in_t (N, n) goal input rows; pot, a (n,) potential and
-    activation;
-    W_out (6, n) readout; z (6,) readout output; noise (6,) random trajectory; freqs (6,);
-    targets (N, 6) goal postures in scaled units; has_target (N,) bool; match_mean (N,);
-    scale (6,) radians per scaled unit.
-    """
 
-    def __init__(
-        self, cfg: MotorControllerConfig, n_goals: int, grid_side: int, rng: np.random.Generator
-    ):
-        self.cfg = cfg
-        n = cfg.reservoir_size
-        self.h = 1.0 / cfg.tau
-        self.W = reservoir_weights(n, cfg.symmetric_share, self.h, cfg.epsilon, rng)
-        # (N, n): one row per goal, the goal's input column of W_gr
-        self.W_in_t = np.ascontiguousarray(
-            goal_input_weights(n, n_goals, cfg.goal_gain, grid_side).T
-        )
-        self.zero_in = np.zeros(n)
-        self.pot = np.zeros(n)
-        self.a = np.zeros(n)
-        self.W_out = cfg.readout_init * rng.standard_normal((6, n))
-        self.z = np.zeros(6)
-        self.noise = np.zeros(6)
-        self.freqs = np.zeros(6)
-        self.targets = np.full((n_goals, 6), np.nan)
-        self.has_target = np.zeros(n_goals, dtype=np.bool_)
-        self.match_mean = np.zeros(n_goals)
-        self.scale = JOINT_SPAN.copy() if cfg.command_scale == "joint_range" else np.full(6, np.pi)
-        self.noise_kind = NOISE_LEAKY_TANH if cfg.noise == "leaky_tanh" else NOISE_COSINE
-
-    def arrays(self) -> tuple:
-        """State arrays in the order the trial-loop kernel takes them."""
-        return (
-            self.W,
-            self.W_in_t,
-            self.zero_in,
-            self.pot,
-            self.a,
-            self.W_out,
-            self.z,
-            self.noise,
-            self.freqs,
-            self.targets,
-            self.has_target,
-            self.match_mean,
-            self.scale,
-        )
-
-    def target_postures(self) -> np.ndarray:
-        """(N, 6) goal postures in radians (nan where a goal has no target yet)."""
-        return self.targets * self.scale
+def init_motor_controller(
+    cfg, p: np.void, s: np.void, *, n_goals: int, grid_side: int, reservoir_rng, readout_rng
+) -> None:
+    """Fill the Motor Controller's fields of the records: W_rr (eq. 10) from ``reservoir_rng``,
+    W_gr, and W_out = readout_init * N(0, 1) from ``readout_rng``; no goal has a target yet."""
+    n = cfg.reservoir_size
+    h = 1.0 / cfg.tau
+    p["h"] = h
+    p["W_rr_T"] = reservoir_weights(n, cfg.symmetric_share, h, cfg.epsilon, reservoir_rng).T
+    p["W_gr"] = goal_input_weights(n, n_goals, cfg.goal_gain, grid_side).T
+    s["W_out"] = cfg.readout_init * readout_rng.standard_normal(s["W_out"].shape)
+    s["targets"] = np.nan
+    p["readout_rate"] = cfg.readout_learning_rate
+    p["readout_stop"] = cfg.readout_stop_competence
+    p["readout_learn_start"] = cfg.readout_learn_start
+    p["readout_rectify"] = int(cfg.readout_rectify)
+    p["beta"] = cfg.noise_period_scale
+    p["match_decay"] = cfg.match_decay
+    p["collision_restart"] = int(cfg.collision_restart)
+    p["restart_phases"] = cfg.collision_restart_phases

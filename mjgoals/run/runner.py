@@ -20,11 +20,11 @@ from pathlib import Path
 
 import numpy as np
 
-from mjgoals.agent.agent import BODY_STEP, RWC, TIMESTEP, Agent
+from mjgoals.agent.agent import ACTIVE_STEP, BAD_INPUT, TRIAL_END, Agent
 from mjgoals.body.contact_touch import ContactTouch
 from mjgoals.body.model import N_SENSORS, REST_POSTURE, forward_kinematics
 from mjgoals.body.touch import GaussianTouch
-from mjgoals.config import Config, to_dict, to_toml
+from mjgoals.config import Config, ConfigError, to_dict, to_toml
 from mjgoals.errors import UserError
 from mjgoals.run.progress import Progress
 from mjgoals.run.rundir import (
@@ -45,6 +45,8 @@ _FORMAT = 2  # 2: match chains logged at match time
 def make_env(cfg: Config, mode: str | None = None):
     """The body environment for ``cfg`` (``mode`` overrides ``cfg.body.mode``)."""
     t = cfg.touch
+    if 2 * t.gap >= N_SENSORS:
+        raise ConfigError(f"touch.gap = {t.gap} must be < half the {N_SENSORS} sensors")
     if t.model == "contact":
         touch = ContactTouch(sigma=t.contact_sigma, gap=t.gap)
     else:
@@ -177,7 +179,7 @@ def run(
                 "created": datetime.now(UTC).isoformat(timespec="seconds"),
             },
         )
-        agent = Agent(cfg, cfg.run.seed)
+        agent = Agent.for_env(cfg, cfg.run.seed, make_env(cfg))
         state = _State(agent=agent, logs=_Logs())
     env = make_env(cfg)
     physics = env.physics
@@ -251,48 +253,52 @@ def _loop(cfg: Config, st: _State, env, out: Path, stop: _Stop, bar: Progress) -
     agent, logs = st.agent, st.logs
     task, physics = env.task, env.physics
     posture = physics.data.qpos[:6]  # a view: always the last body step's joint angles
-    ctr = agent.ctr
-    W = agent.goal_generator.weights
-    W_out = agent.motor_controller.W_out
-    psi, xi = agent.predictor.psi, agent.predictor.xi
+    W, W_out = agent.som_weights, agent.readout_weights  # live views
+    psi, xi = agent.competence, agent.improvement
     if st.som_prev is None:
         st.som_prev, st.readout_prev = W.copy(), W_out.copy()
     max_t = cfg.run.timesteps if cfg.run.trials == 0 else np.iinfo(np.int64).max
     max_trials = cfg.run.trials if cfg.run.trials > 0 else np.iinfo(np.int64).max
     hold = cfg.run.converged_hold
     random_mode = cfg.run.random
+    threshold = cfg.goal_generator.touch_threshold
     rest_between_trials = cfg.body.trial_reset == "rest"
-    step, fast_step = agent.step, task.fast_step
+    rest = agent.body.rest
+    step, fast_step, action = agent.stepper, task.fast_step, agent.action
     touch = st.touch
+    agent.check_inputs(touch, posture)  # the kernel itself refuses wrong shapes (BAD_INPUT)
     t0 = time.perf_counter()
     wall0 = st.wall_seconds
     last_ckpt = t0
-    done = ctr[TIMESTEP] >= max_t or st.trial >= max_trials
+    done = agent.timestep >= max_t or st.trial >= max_trials
     while not done:
         # ---- hot loop: body steps until the trial ends or the run's timesteps are used up
         ended = False
+        code = -1
+        left = max_t - agent.timestep
+        collided = False  # wired at merge: the body's self-collision flag of its last step
         if random_mode:
-            rw = cfg.run.reset_window
-            while ctr[TIMESTEP] < max_t:
-                was_active = ctr[RWC] >= rw
-                if step(touch, posture) == BODY_STEP:
-                    touch = fast_step(physics, agent.action)
-                    if was_active:
-                        _random_stats(logs, touch, cfg.goal_generator.touch_threshold)
-                else:
-                    ended = True
+            for _ in range(left):
+                code = step(touch, posture, collided)
+                if code >= TRIAL_END:
                     break
+                touch = fast_step(physics, action)
+                if code == ACTIVE_STEP:
+                    _random_stats(logs, touch, threshold)
         else:
-            while ctr[TIMESTEP] < max_t:
-                if step(touch, posture) == BODY_STEP:
-                    touch = fast_step(physics, agent.action)
-                else:
-                    ended = True
+            for _ in range(left):
+                code = step(touch, posture, collided)
+                if code >= TRIAL_END:
                     break
+                touch = fast_step(physics, action)
+        if code == BAD_INPUT:
+            raise ValueError("the body's touch or posture does not fit the agent's body spec")
+        ended = code == TRIAL_END
         # ---- trial end (or the end of the run's timesteps)
-        now_t = int(ctr[TIMESTEP])
+        now_t = agent.timestep
         if ended:
-            goal, matched, _, start = agent.last_trial()
+            last = agent.last_trial()
+            goal, matched, start = last.goal, last.matched, last.start
             som_change = float(np.linalg.norm(W - st.som_prev))
             ro_change = float(np.linalg.norm(W_out - st.readout_prev))
             st.som_prev[:] = W
@@ -320,11 +326,10 @@ def _loop(cfg: Config, st: _State, env, out: Path, stop: _Stop, bar: Progress) -
                 logs.match_touch.append(touch.copy())
                 logs.match_posture.append(posture.copy())
                 logs.match_chain.append(forward_kinematics(posture))
-                logs.match_psi.append(agent.psi_before.copy())
+                logs.match_psi.append(agent.competence_before_last_trial.copy())
             st.trial += 1
-            agent.draw_trial_randoms()
             if rest_between_trials:
-                physics.set_posture(REST_POSTURE)
+                physics.set_posture(rest)
             if not random_mode:
                 if psi.min() >= COMPETENT:
                     if st.conv_since is None:
@@ -369,12 +374,12 @@ def _snapshot(st: _State, timestep: int) -> None:
         (
             st.trial,
             timestep,
-            a.goal_generator.weights.astype(np.float32),
-            a.motor_controller.target_postures(),
-            a.predictor.psi.copy(),
-            a.predictor.xi.copy(),
-            a.goal_selector.discovered.copy(),
-            a.motor_controller.match_mean.copy(),
+            a.som_weights.astype(np.float32),
+            a.target_postures(),
+            a.competence.copy(),
+            a.improvement.copy(),
+            a.discovered,
+            a.match_mean,
         )
     )
 
