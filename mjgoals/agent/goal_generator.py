@@ -19,7 +19,10 @@ from mjgoals.agent.state import (
 )
 from mjgoals.config import GoalGeneratorConfig
 
+SOM_TIE = 1e-12  # activations closer than this to the best one tie; the lowest index wins
+
 __all__ = [
+    "SOM_TIE",
     "INPUT_FIRST_DIFFERENCE",
     "INPUT_SECOND_DIFFERENCE",
     "RULE_CODE",
@@ -113,7 +116,9 @@ def som_step(W, x, xhat, y, out, o, grid, sigma, threshold):
 
     W (N, D) prototypes; x (D,) input. If x == 0 the output is all zero (no winner).
     y_j = w_j . xhat - |w_j|^2 / 2 with xhat = x/|x|; out_j = exp(-|r_j - r_win|^2 / 2 sigma^2);
-    o_win = 1 if y_win > threshold. ``grid`` (N, 2) holds each unit's map coordinates.
+    o_win = 1 if y_win > threshold. ``grid`` (N, 2) holds each unit's map coordinates. The winner
+    is the first unit whose activation is within SOM_TIE of the largest: the paper's rule (eq. 6)
+    can make prototypes equal, and such ties must not be broken by rounding.
     """
     n_units, dim = W.shape
     norm = 0.0
@@ -126,7 +131,7 @@ def som_step(W, x, xhat, y, out, o, grid, sigma, threshold):
     norm = np.sqrt(norm)
     for k in range(dim):
         xhat[k] = x[k] / norm
-    win = 0
+    top = -np.inf
     for j in range(n_units):
         s = 0.0
         ww = 0.0
@@ -135,8 +140,13 @@ def som_step(W, x, xhat, y, out, o, grid, sigma, threshold):
             s += w * xhat[k]
             ww += w * w
         y[j] = s - 0.5 * ww
-        if y[j] > y[win]:
+        if y[j] > top:
+            top = y[j]
+    win = 0
+    for j in range(n_units):  # the first unit within SOM_TIE of the best
+        if y[j] >= top - SOM_TIE:
             win = j
+            break
     for j in range(n_units):
         d0 = grid[j, 0] - grid[win, 0]
         d1 = grid[j, 1] - grid[win, 1]

@@ -1,0 +1,86 @@
+"""The compiled trial loop against the plain-numpy reference (mjgoals.agent.reference)."""
+
+import numpy as np
+import pytest
+
+from mjgoals.agent.agent import TRIAL_END, Agent
+from mjgoals.agent.reference import reference_state, reference_step
+from mjgoals.config import load_config
+from mjgoals.run.runner import make_env
+
+SCRATCH = {"image", "col_scratch", "drive", "remembered"}
+
+
+def _collided(t):
+    """A scripted self-collision flag, on about 10% of timesteps."""
+    return (t * 2654435761) % 97 < 10
+
+
+def lockstep(sets, preset=None, steps=4000, seed=0):
+    """Drive the kernel agent on the kinematic body, feed the reference the same inputs;
+    return the largest action difference and the final (kernel, reference) states."""
+    cfg = load_config(sets=["body.mode=kinematic", *sets], preset=preset)
+    env = make_env(cfg)
+    agent = Agent.for_env(cfg, seed, env)
+    p, s = reference_state(agent)
+    physics, task = env.physics, env.task
+    touch, posture = np.zeros(30), physics.data.qpos[:6]
+    worst, codes = 0.0, []
+    for t in range(steps):
+        col = _collided(t)
+        ref_posture = posture.copy()
+        code = agent.step(touch, posture, col)
+        ref = reference_step(p, s, touch.copy(), ref_posture, col)
+        assert code == ref, f"step {t}: kernel {code}, reference {ref}"
+        codes.append(code)
+        if code == TRIAL_END:
+            physics.set_posture(np.zeros(6))
+        else:
+            worst = max(worst, float(np.abs(agent.action - s["action"]).max()))
+            touch = task.fast_step(physics, agent.action)
+    return worst, agent, s, codes
+
+
+def _assert_states_close(agent, s):
+    k = agent.state_dict()
+    for name, v in k.items():
+        if name in SCRATCH:
+            continue
+        assert np.allclose(v, s[name], rtol=1e-7, atol=1e-9, equal_nan=True), name
+
+
+SWITCHES = [
+    [],
+    ["goal_generator.input_change=first_difference"],
+    ["goal_generator.learning_rule=paper"],
+    ["goal_selector.discovered_only=false"],
+    ["motor_controller.readout_rectify=true"],
+    ["motor_controller.noise=cosine"],
+    ["motor_controller.mix_weight=competence"],
+    ["motor_controller.command_scale=pi"],
+    ["motor_controller.target_rate=competence"],
+    ["motor_controller.readout_learn_start=0"],
+    ["motor_controller.readout_stop_competence=0.3"],
+    ["motor_controller.posture_memory=reached"],
+    ["motor_controller.collision_restart=false"],
+    ["predictor.tau_xi=1"],
+]
+
+
+@pytest.mark.parametrize("sets", SWITCHES, ids=lambda s: s[0] if s else "default")
+def test_kernel_equals_reference(sets):
+    worst, agent, s, codes = lockstep(sets)
+    assert worst < 1e-9
+    _assert_states_close(agent, s)
+    # the run did learn something, so the comparison covered the learning paths
+    assert codes.count(TRIAL_END) > 20 and agent.has_target.any() and agent.discovered.any()
+    if "motor_controller.collision_restart=false" not in sets:
+        assert agent.restarts > 0
+
+
+@pytest.mark.slow
+def test_kernel_equals_reference_paper_preset():
+    worst, agent, s, codes = lockstep([], preset="paper", steps=3000)
+    assert worst < 1e-9
+    _assert_states_close(agent, s)
+    assert agent.has_target.any()
