@@ -5,13 +5,13 @@ from mjgoals.agent.goal_generator import (
     INPUT_SECOND_DIFFERENCE,
     RULE_CODE,
     RULE_PAPER,
-    GoalGenerator,
     encode_touch,
     som_input,
     som_learn,
     som_step,
 )
-from mjgoals.config import GoalGeneratorConfig
+from mjgoals.agent.agent import Agent, BodySpec
+from mjgoals.config import load_config
 
 
 def _grid(side):
@@ -25,7 +25,7 @@ def test_encode_touch_places_blob_at_sensor_column_and_centre_row():
     touch = np.zeros(30)
     touch[0] = 1.0  # sensor 0 sits exactly on column 0
     image = np.zeros(400)
-    encode_touch(touch, sensor_x, col_x, row_y, 1.0, 0.2, 0.6, 0.1, image)
+    encode_touch(touch, sensor_x, col_x, row_y, 1.0, 0.2, 0.6, 0.1, image, np.zeros(20))
     img = image.reshape(20, 20)
     r, c = np.unravel_index(img.argmax(), img.shape)
     assert c == 0 and r in (9, 10)  # y = 1 lies between rows 9 and 10
@@ -49,6 +49,7 @@ def test_encode_touch_ignores_sub_threshold_sensors():
         0.6,
         0.1,
         image,
+        np.zeros(20),
     )
     assert not image.any()
 
@@ -99,10 +100,40 @@ def test_som_learn_paper_rule_hard_neighbourhood():
     assert np.allclose(W[:, 0], [0, 0.5, 0, 0.5, 0.5, 0.5, 0, 0.5, 0])
 
 
+def test_encode_touch_two_sensors_add_up_and_match_the_direct_formula():
+    col_x, row_y = np.linspace(-5, 5, 20), np.linspace(-2, 4, 20)
+    sensor_x = np.linspace(-5, 5, 30)
+    touch = np.zeros(30)
+    touch[[4, 17]] = [0.5, 1.3]
+    image = np.zeros(400)
+    encode_touch(touch, sensor_x, col_x, row_y, 1.0, 0.2, 0.6, 0.1, image, np.zeros(20))
+    expect = np.zeros((20, 20))
+    for i in (4, 17):
+        gx, gy = 1e-5 + 0.2 * touch[i], 1e-5 + 0.6 * touch[i]
+        expect += np.exp(
+            -((col_x[None, :] - sensor_x[i]) ** 2) / (2 * gx * gx)
+            - (row_y[:, None] - 1.0) ** 2 / (2 * gy * gy)
+        )
+    assert np.allclose(image.reshape(20, 20), expect, rtol=1e-12, atol=1e-300)
+
+
+def test_som_ties_go_to_the_lowest_index():
+    W = np.full((4, 2), 0.5)
+    xhat, y, out, o = np.zeros(2), np.zeros(4), np.zeros(4), np.zeros(4)
+    W[2] += 1e-14  # within the tie tolerance of the others
+    assert som_step(W, np.array([1.0, 1.0]), xhat, y, out, o, _grid(2), 1.0, 0.1) == 0
+    W[3] += 1e-6  # a real difference wins
+    assert som_step(W, np.array([1.0, 1.0]), xhat, y, out, o, _grid(2), 1.0, 0.1) == 3
+
+
+def _body(n_sensors=30):
+    return BodySpec(n_sensors, np.zeros(6), np.full(6, 3.0), np.zeros(6))
+
+
 def test_generator_initialisation_is_seeded():
-    cfg = GoalGeneratorConfig()
-    a = GoalGenerator(cfg, np.random.default_rng(1)).weights
-    b = GoalGenerator(cfg, np.random.default_rng(1)).weights
-    c = GoalGenerator(cfg, np.random.default_rng(2)).weights
+    cfg = load_config()
+    a = Agent(cfg, 1, _body()).som_weights
+    b = Agent(cfg, 1, _body()).som_weights
+    c = Agent(cfg, 2, _body()).som_weights
     assert a.shape == (25, 400) and np.array_equal(a, b) and not np.array_equal(a, c)
     assert abs(a.std() - 0.001) < 2e-4

@@ -3,7 +3,6 @@ import numpy as np
 from mjgoals.agent.motor_controller import (
     NOISE_COSINE,
     NOISE_LEAKY_TANH,
-    MotorController,
     goal_input_weights,
     noise_step,
     readout,
@@ -38,10 +37,18 @@ def test_goal_input_drives_its_own_units():
 def test_reservoir_step_eq8_9():
     W = np.array([[0.0, 1.0], [-1.0, 0.0]])
     pot, a = np.array([0.5, -0.5]), np.array([0.2, 0.0])
-    reservoir_step(W, np.array([1.0, 1.0]), pot, a, 0.1)
+    W_gr = np.array([[1.0, 1.0], [3.0, -2.0]])
+    reservoir_step(np.ascontiguousarray(W.T), W_gr, 0, pot, a, 0.1, np.zeros(2))
     exp_pot = np.array([0.5, -0.5]) + 0.1 * (-np.array([0.5, -0.5]) + W @ [0.2, 0.0] + 1.0)
     assert np.allclose(pot, exp_pot)
     assert np.allclose(a, np.maximum(np.tanh(exp_pot), 0))
+    # goal 1's row drives the units; goal -1 means no input
+    pot2, a2 = np.array([0.5, -0.5]), np.array([0.2, 0.0])
+    reservoir_step(np.ascontiguousarray(W.T), W_gr, 1, pot2, a2, 0.1, np.zeros(2))
+    assert np.allclose(pot2, [0.5, -0.5] + 0.1 * (-np.array([0.5, -0.5]) + W @ [0.2, 0] + W_gr[1]))
+    pot3, a3 = np.array([0.5, -0.5]), np.array([0.2, 0.0])
+    reservoir_step(np.ascontiguousarray(W.T), W_gr, -1, pot3, a3, 0.1, np.zeros(2))
+    assert np.allclose(pot3, [0.5, -0.5] + 0.1 * (-np.array([0.5, -0.5]) + W @ [0.2, 0]))
 
 
 def test_readout_and_learning_rule_eq11_12():
@@ -95,11 +102,15 @@ def test_target_memory_first_match_then_leaky():
 
 
 def test_controller_shapes_and_paper_scale():
-    mc = MotorController(
-        MotorControllerConfig(reservoir_size=150, command_scale="pi"),
-        25,
-        5,
-        np.random.default_rng(0),
-    )
-    assert mc.W.shape == (150, 150) and mc.W_out.shape == (6, 150) and mc.W_in_t.shape == (25, 150)
-    assert np.allclose(mc.scale, np.pi)
+    from mjgoals.agent.agent import Agent, BodySpec
+    from mjgoals.config import load_config
+
+    lo = np.array([-0.5, 0.0, 0.1, -0.5, 0.0, 0.1])
+    body = BodySpec(30, lo, lo + 3.0, lo)
+    agent = Agent(load_config(preset="paper"), 0, body)
+    p = agent.params[0]
+    assert p["W_rr_T"].shape == (150, 150) and agent.readout_weights.shape == (6, 150)
+    assert p["W_gr"].shape == (25, 150)
+    assert np.allclose(p["scale"], np.pi) and np.allclose(p["lower"], lo)
+    code = Agent(load_config(), 0, body).params[0]
+    assert np.allclose(code["scale"], 3.0)  # joint_range: upper - lower, lower need not be 0
