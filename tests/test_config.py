@@ -48,6 +48,7 @@ def test_paper_preset_switches_every_discrepancy():
         ("motor_controller", "noise"),
         ("motor_controller", "readout_learn_start"),
         ("motor_controller", "readout_stop_competence"),
+        ("motor_controller", "posture_memory"),
         ("goal_generator", "learning_rule"),
         ("goal_generator", "input_change"),
     }
@@ -71,6 +72,28 @@ def test_bad_values_give_one_line_errors(sets, message):
     with pytest.raises(ConfigError) as exc:
         load_config(sets=sets)
     assert message in str(exc.value) and "\n" not in str(exc.value)
+
+
+def test_fidelity_switches_default_to_the_code():
+    mc = Config().motor_controller
+    assert mc.collision_restart and mc.collision_restart_phases == 100
+    assert mc.posture_memory == "command"
+    paper = load_config(preset="paper").motor_controller
+    assert paper.collision_restart  # the paper does not describe the restart
+    assert paper.posture_memory == "reached"  # eqs. 15-16: "experienced postures"
+    with pytest.raises(ConfigError, match="posture_memory must be one of command, reached"):
+        load_config(sets=["motor_controller.posture_memory=clipped"])
+
+
+def test_switch_codes_are_the_choice_positions():
+    from mjgoals.agent import state
+    from mjgoals.config import CHOICES, choice_code
+
+    assert choice_code("motor_controller", "noise", "cosine") == 1 == state.NOISE_COSINE
+    assert CHOICES[("motor_controller", "posture_memory")][state.MEMORY_REACHED] == "reached"
+    assert CHOICES[("goal_generator", "learning_rule")][state.RULE_CODE] == "code"
+    with pytest.raises(ConfigError, match="must be one of"):
+        choice_code("motor_controller", "noise", "pink")
 
 
 def test_bad_files(tmp_path):

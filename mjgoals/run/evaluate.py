@@ -6,7 +6,6 @@ from pathlib import Path
 
 import numpy as np
 
-from mjgoals.body.model import JOINT_RANGES
 from mjgoals.errors import UserError
 from mjgoals.run.rundir import atomic_write, write_json
 from mjgoals.run.runner import load_state, make_env
@@ -25,8 +24,10 @@ def evaluate(
     """Recall each goal ``repeats`` times; write ``path/evaluation.csv`` and ``.json``
     (``evaluation-<mode>.*`` when ``mode`` is not the run's).
 
-    Repeat 0 starts exactly at the rest posture; later repeats add |N(0, start_noise)| rad
-    (the rest posture sits at the joints' lower limits). Returns {"rows": [...], "summary": {}}.
+    Repeat 0 starts exactly at the rest posture; later repeats add |N(0, start_noise)| rad,
+    kept inside the joint limits (the rest posture sits at the lower limits). The recall's
+    reset window brings the body to that start posture (``mjgoals.agent.recall``).
+    Returns {"rows": [...], "summary": {}}.
     """
     if repeats < 1:
         raise UserError("--repeats must be >= 1")
@@ -43,12 +44,14 @@ def evaluate(
     rng = np.random.default_rng(seed)
     rows = []
     for goal in range(cfg.n_goals):
-        has = bool(agent.motor_controller.has_target[goal])
+        has = bool(agent.has_target[goal])
+        body = agent.body
         succ, steps = 0, []
         for r in range(repeats):
-            start = np.zeros(6)
+            start = body.rest.copy()
             if r > 0 and start_noise > 0:
-                start = np.minimum(np.abs(rng.normal(0.0, start_noise, 6)), JOINT_RANGES[:, 1])
+                jitter = np.abs(rng.normal(0.0, start_noise, body.n_joints))
+                start = np.clip(body.rest + jitter, body.lower, body.upper)
             res = agent.recall(goal, env, max_steps=max_steps, start_posture=start)
             succ += int(res.matched)
             if res.matched:
@@ -57,7 +60,7 @@ def evaluate(
             (
                 goal,
                 int(has),
-                float(agent.predictor.psi[goal]),
+                float(agent.competence[goal]),
                 repeats,
                 succ,
                 succ / repeats,
