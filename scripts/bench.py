@@ -8,7 +8,9 @@ Sections (default: all):
   trajectory and on the reset manoeuvre, and the contact-policy comparison, in physics mode.
 * ``render``: off-screen render frames per second.
 * ``agent``: end to end, agent + body timesteps per second of ``mjgoals run`` (the runner's
-  hot loop with logging, no progress bar), both modes, one process.
+  hot loop with logging, no progress bar), both modes, one process; then a profile of one
+  kinematic timestep: the agent kernel alone (replaying recorded real inputs), the body's fast
+  step alone, the rest (the runner's loop), and the kernel's parts.
 """
 
 from __future__ import annotations
@@ -188,6 +190,7 @@ def bench_agent(timesteps: int = 200_000) -> None:
     from mjgoals.run.runner import run
 
     print(f"agent + body, end to end ({timesteps:,} timesteps, seed 0, early stop off):")
+    rates = {}
     with tempfile.TemporaryDirectory() as tmp:
         for mode in ("kinematic", "physics"):
             sets = [f"body.mode={mode}", "run.stop_when_converged=false", "run.seed=0"]
@@ -203,10 +206,100 @@ def bench_agent(timesteps: int = 200_000) -> None:
                 progress=False,
             )
             dt = time.perf_counter() - t0
+            rates[mode] = timesteps / dt
             print(
                 f"  {mode:9s}: {timesteps / dt:10,.0f} timesteps/s  ({dt:.1f} s, "
                 f"{s['trials']} trials, {s['goals_competent']} goals competent)"
             )
+    profile_agent(timesteps // 2, rates["kinematic"])
+
+
+def _best_of(fn, repeats: int = 5) -> float:
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def profile_agent(n: int = 100_000, e2e_rate: float | None = None) -> None:
+    """Where a kinematic timestep goes (microseconds, best of 5 repeats)."""
+    from numba import njit
+
+    from mjgoals.agent.agent import TRIAL_END, Agent
+    from mjgoals.agent.goal_generator import observe_touch, som_learn, som_step
+    from mjgoals.agent.motor_controller import readout, reservoir_step
+    from mjgoals.config import load_config
+    from mjgoals.run.runner import make_env
+
+    cfg = load_config(sets=["body.mode=kinematic"])
+    env = make_env(cfg)
+    agent = Agent.for_env(cfg, 0, env)
+    physics, task = env.physics, env.task
+    touch, posture = np.zeros(30), physics.data.qpos[:6]
+    inputs, actions = [], []
+    for _ in range(n):  # record n real timesteps of a learning run from its start
+        inputs.append((touch.copy(), posture.copy()))
+        if agent.step(touch, posture) == TRIAL_END:
+            physics.set_posture(np.zeros(6))
+        else:
+            actions.append(agent.action.copy())
+            touch = task.fast_step(physics, agent.action)
+    start = Agent.for_env(cfg, 0, env).state_dict()
+    replay = Agent.for_env(cfg, 0, env)
+
+    def kernel():
+        replay.load_state_dict(start)
+        step = replay.stepper
+        for t, p in inputs:
+            step(t, p, False)
+
+    def body():
+        for a in actions:
+            task.fast_step(physics, a)
+
+    k_us = _best_of(kernel) / n * 1e6
+    b_us = _best_of(body) / len(actions) * 1e6 * len(actions) / n
+    print(f"profile, kinematic, {n:,} recorded timesteps of a learning run (best of 5):")
+    print(f"  agent kernel        {k_us:6.2f} us/timestep (dispatch of its 5 arguments included)")
+    print(f"  body fast_step      {b_us:6.2f} us/timestep (MuJoCo kinematics + touch)")
+    if e2e_rate:
+        rest = 1e6 / e2e_rate - k_us - b_us
+        print(f"  runner loop + logs  {rest:6.2f} us/timestep (end to end minus the two above)")
+
+    P, S = agent.params, agent.state
+
+    @njit
+    def dispatch_only(P, S, touch, posture, collided):
+        return 0
+
+    t_, p_ = inputs[-1]
+    m = 200_000
+    d_us = _best_of(lambda: [dispatch_only(P, S, t_, p_, False) for _ in range(m)]) / m * 1e6
+
+    @njit
+    def parts(P, S, touch, reps, which):
+        p, s = P[0], S[0]
+        for _ in range(reps):
+            if which == 0:
+                reservoir_step(p.W_rr_T, p.W_gr, 3, s.pot, s.a, p.h, s.drive)
+            elif which == 1:
+                readout(s.W_out, s.a, s.z, False)
+            elif which == 2:
+                observe_touch(p, s, touch)
+            elif which == 3:
+                som_step(s.W_som, s.x_hat, s.x, s.y, s.neighbourhood, s.o, p.grid, 1.0, 0.1)
+            else:
+                som_learn(s.W_som, s.x_hat, s.neighbourhood, p.grid, s.psi, 1e-9, 0, 0, 0.0)
+
+    touched = next(t for t, _ in inputs if (t > 0.1).sum() >= 3)
+    names = ("reservoir step", "readout", "touch retina (3+ sensors)", "SOM step", "SOM learn")
+    print(f"  kernel parts (in isolation): empty call with the same arguments {d_us:.2f} us")
+    for which, name in enumerate(names):
+        parts(P, S, touched, 1, which)
+        us = _best_of(lambda w=which: parts(P, S, touched, 5000, w)) / 5000 * 1e6
+        print(f"    {name:26s} {us:6.2f} us per call")
 
 
 SECTIONS = {
@@ -214,6 +307,7 @@ SECTIONS = {
     "tracking": bench_tracking,
     "render": bench_render,
     "agent": bench_agent,
+    "profile": profile_agent,
 }
 
 

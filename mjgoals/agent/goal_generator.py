@@ -110,7 +110,7 @@ def som_input(delta, raw_last, x, mode):
     return nonzero
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath={"reassoc", "contract"})
 def som_step(W, x, xhat, y, out, o, grid, sigma, threshold):
     """SOM activation (paper eq. 4) and thresholded winner; returns the winner or -1.
 
@@ -118,7 +118,8 @@ def som_step(W, x, xhat, y, out, o, grid, sigma, threshold):
     y_j = w_j . xhat - |w_j|^2 / 2 with xhat = x/|x|; out_j = exp(-|r_j - r_win|^2 / 2 sigma^2);
     o_win = 1 if y_win > threshold. ``grid`` (N, 2) holds each unit's map coordinates. The winner
     is the first unit whose activation is within SOM_TIE of the largest: the paper's rule (eq. 6)
-    can make prototypes equal, and such ties must not be broken by rounding.
+    can make prototypes equal, and such ties must not be broken by rounding. The sums may be
+    reassociated (vectorised): their rounding differs from a sequential sum by ~1e-16.
     """
     n_units, dim = W.shape
     norm = 0.0
