@@ -49,13 +49,14 @@ def test_goal_videos_and_mosaic(learnt):
 
     targets = RunDir(learnt).snapshots()["targets"][-1]
     learnt_goals = [k for k in range(25) if not np.isnan(targets[k]).any()]
-    assert 0 in learnt_goals and 7 in learnt_goals
+    assert len(learnt_goals) >= 3
+    ga, gb = learnt_goals[0], learnt_goals[-1]  # two learnt goals (which ones depends on the seed)
     vids = learnt / "videos"
     shutil.rmtree(vids, ignore_errors=True)
-    assert main(["video", str(learnt), "--goal", "0", "7", "--timelapse"]) == 0
+    assert main(["video", str(learnt), "--goal", str(ga), str(gb), "--timelapse"]) == 0
     agent, env = load_agent(learnt), make_env(RunDir(learnt).config())
     lengths = []
-    for g in (0, 7):
+    for g in (ga, gb):
         expected = len(agent.recall(g, env).joint_angles) + HOLD_FRAMES
         v = _read(vids / f"goal_{g:02d}.mp4")
         assert v.shape == (expected, 240, 320, 3)
@@ -63,12 +64,12 @@ def test_goal_videos_and_mosaic(learnt):
         assert np.abs(v[0].astype(int) - v[-1].astype(int)).mean() > 0.1  # the body moved
         lengths.append(expected)
     # a --goal subset of the learnt goals makes no mosaic (it would show the rest as "no skill")
-    if set(learnt_goals) > {0, 7}:
+    if set(learnt_goals) > {ga, gb}:
         assert not (vids / "all_goals.mp4").exists()
     tl = _read(vids / "timelapse.mp4")
     assert tl.shape[0] > 10 and tl.std() > 5
     stats = json.loads((vids / "render.json").read_text())
-    assert stats["render_fps"] > 0 and set(stats["goals"]) == {"0", "7"}
+    assert stats["render_fps"] > 0 and set(stats["goals"]) == {str(ga), str(gb)}
     assert "timelapse_seconds" in stats
 
     # every learnt goal: the mosaic
@@ -84,7 +85,7 @@ def test_goal_videos_and_mosaic(learnt):
 
     # a later --goal run keeps the full mosaic and the other goals' stats
     before = (vids / "all_goals.mp4").stat().st_mtime_ns
-    assert main(["video", str(learnt), "--goal", "7"]) == 0
+    assert main(["video", str(learnt), "--goal", str(gb)]) == 0
     assert (vids / "all_goals.mp4").stat().st_mtime_ns == before
     assert set(json.loads((vids / "render.json").read_text())["goals"]) == set(stats["goals"])
 
