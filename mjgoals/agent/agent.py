@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mjgoals.agent.goal_generator import init_goal_generator
-from mjgoals.agent.kernel import trial_step
+from mjgoals.agent.kernel import change_since, trial_step
 from mjgoals.agent.motor_controller import init_motor_controller
 from mjgoals.agent.recall import RecallResult, recall
 from mjgoals.agent.state import (
@@ -47,6 +47,7 @@ __all__ = [
     "BodySpec",
     "LastTrial",
     "RecallResult",
+    "change_since",
 ]
 
 

@@ -13,6 +13,7 @@ ends it early. The body is outside: the agent sees it only through these argumen
 
 from __future__ import annotations
 
+import numpy as np
 from numba import njit
 
 from mjgoals.agent.goal_generator import observe_touch, som_input, som_learn, som_step
@@ -220,3 +221,16 @@ def trial_step(params, state, touch, posture, collided):
     s.body_stepped = 1
     s.body_step_active = 1
     return ACTIVE_STEP
+
+
+@njit(cache=True)
+def change_since(current, previous):
+    """Frobenius norm of current - previous (2-D arrays of one shape); then previous <- current.
+    The runner's per-trial weight-change log, without temporaries."""
+    total = 0.0
+    for i in range(current.shape[0]):
+        for j in range(current.shape[1]):
+            d = current[i, j] - previous[i, j]
+            total += d * d
+            previous[i, j] = current[i, j]
+    return np.sqrt(total)

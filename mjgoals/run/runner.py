@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mjgoals.agent.agent import ACTIVE_STEP, BAD_INPUT, TRIAL_END, Agent
+from mjgoals.agent.agent import ACTIVE_STEP, BAD_INPUT, TRIAL_END, Agent, change_since
 from mjgoals.body.contact_touch import ContactTouch
 from mjgoals.body.model import N_SENSORS, REST_POSTURE, forward_kinematics
 from mjgoals.body.touch import GaussianTouch
@@ -299,10 +299,8 @@ def _loop(cfg: Config, st: _State, env, out: Path, stop: _Stop, bar: Progress) -
         if ended:
             last = agent.last_trial()
             goal, matched, start = last.goal, last.matched, last.start
-            som_change = float(np.linalg.norm(W - st.som_prev))
-            ro_change = float(np.linalg.norm(W_out - st.readout_prev))
-            st.som_prev[:] = W
-            st.readout_prev[:] = W_out
+            som_change = change_since(W, st.som_prev)  # and som_prev <- W
+            ro_change = change_since(W_out, st.readout_prev)
             g_psi = psi[goal] if goal >= 0 else np.nan
             g_xi = xi[goal] if goal >= 0 else np.nan
             logs.trials.append(
