@@ -70,14 +70,15 @@ def goal_input_weights(n: int, n_goals: int, gain: float, grid_side: int) -> np.
     return gain * g2e @ gf
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath={"reassoc", "contract"})
 def reservoir_step(W_T, W_gr, goal, pot, a, h, drive):
     """Leaky ESN step (paper eqs. 8-9): pot += h(-pot + W a + W_gr g); a = [tanh(pot)]^+.
 
     W_T (n, n) the recurrent weights *transposed* (W_T[k] is column k of W); W_gr (N, n) one
     row of goal input per goal; goal: the one-hot g's index, -1 for g = 0; pot, a (n,);
     drive (n,) scratch. Since a >= 0, W a sums only the columns of active units, and tanh is
-    only evaluated where pot > 0 (elsewhere a = 0).
+    only evaluated where pot > 0 (elsewhere a = 0). Multiply-adds may be fused (rounding
+    differs from numpy's by ~1e-16).
     """
     n = pot.shape[0]
     drive[:] = 0.0
