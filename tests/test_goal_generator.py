@@ -1,5 +1,6 @@
 import numpy as np
 
+from mjgoals.agent.agent import Agent, BodySpec
 from mjgoals.agent.goal_generator import (
     INPUT_FIRST_DIFFERENCE,
     INPUT_SECOND_DIFFERENCE,
@@ -10,7 +11,6 @@ from mjgoals.agent.goal_generator import (
     som_learn,
     som_step,
 )
-from mjgoals.agent.agent import Agent, BodySpec
 from mjgoals.config import load_config
 
 

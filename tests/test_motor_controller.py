@@ -11,7 +11,6 @@ from mjgoals.agent.motor_controller import (
     reservoir_weights,
     update_target,
 )
-from mjgoals.config import MotorControllerConfig
 
 
 def test_reservoir_spectral_radius_condition_eq10():
