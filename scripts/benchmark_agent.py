@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mjgoals.agent.agent import BODY_STEP, Agent
+from mjgoals.agent.agent import TRIAL_END, Agent
 from mjgoals.agent.goal_generator import encode_touch
 from mjgoals.benchmark import (
     CoverageCounter,
@@ -34,10 +34,11 @@ from mjgoals.benchmark import (
     hand_touch,
     load_targets,
 )
+from mjgoals.body.collision import make_self_collision
 from mjgoals.body.model import N_SENSORS, REST_POSTURE
 from mjgoals.body.touch import GaussianTouch
+from mjgoals.run.loader import load_agent, make_env
 from mjgoals.run.rundir import RunDir
-from mjgoals.run.runner import load_agent, make_env
 
 
 def retina(agent: Agent, touch: np.ndarray) -> np.ndarray:
@@ -65,7 +66,7 @@ def goal_for_target(agent: Agent, touch: np.ndarray) -> int:
     n = np.linalg.norm(x)
     if n == 0.0:
         raise ValueError("target touch is below the retina's touch threshold everywhere")
-    W = agent.goal_generator.weights
+    W = agent.som_weights
     y = W @ (x / n) - 0.5 * np.einsum("ij,ij->i", W, W)
     return int(np.argmax(y))
 
@@ -96,8 +97,8 @@ def replay_coverage(run_dir: Path) -> tuple[dict, dict]:
     cfg, summary = rd.config(), rd.summary()
     if cfg.run.random:
         raise ValueError("replay is for learning runs")
-    agent = Agent(cfg, cfg.run.seed)
     env = make_env(cfg)
+    agent = Agent.for_env(cfg, cfg.run.seed, env)
     task, physics = env.task, env.physics
     physics.set_posture(REST_POSTURE)
     t = cfg.touch
@@ -107,14 +108,17 @@ def replay_coverage(run_dir: Path) -> tuple[dict, dict]:
     posture = physics.data.qpos[:6]
     end = int(summary["timesteps"])
     rest = cfg.body.trial_reset == "rest"
-    while True:
-        if agent.step(touch, posture) == BODY_STEP:
+    collide = make_self_collision(physics) if cfg.motor_controller.collision_restart else None
+    collided = False
+    while True:  # the runner's loop order (mjgoals/run/runner.py)
+        if agent.step(touch, posture, collided) != TRIAL_END:
             touch = task.fast_step(physics, agent.action)
+            collided = collide() if collide is not None else False
             if touch.any():
                 sens, hands = physics.fast_positions()
                 counter.update_hand_touch(hand_touch(sens, hands, tm))
         else:
-            agent.draw_trial_randoms()
+            collided = False
             if rest:
                 physics.set_posture(REST_POSTURE)
             if agent.timestep >= end:
@@ -123,9 +127,7 @@ def replay_coverage(run_dir: Path) -> tuple[dict, dict]:
     check = {
         "timesteps": agent.timestep,
         "run_timesteps": end,
-        "som_weights_equal": bool(
-            np.array_equal(agent.goal_generator.weights, final.goal_generator.weights)
-        ),
+        "som_weights_equal": bool(np.array_equal(agent.som_weights, final.som_weights)),
         "touch_steps": int(counter.steps),
     }
     return counter.covered(), check

@@ -286,7 +286,8 @@ def test_coverage_from_run(targets, tmp_path):
 
 # ----------------------------------------------------------------------------- a learnt agent
 def test_agent_adapter_on_a_short_run(targets, kin_env, tmp_path):
-    from mjgoals.run.runner import load_agent, make_env, run
+    from mjgoals.run.loader import load_agent, make_env
+    from mjgoals.run.runner import run
 
     cfg = load_config(sets=["body.mode=kinematic", "run.timesteps=20000", "run.seed=1"])
     run(cfg, tmp_path / "r", progress=False)
@@ -303,6 +304,6 @@ def test_agent_adapter_on_a_short_run(targets, kin_env, tmp_path):
     # the goal chosen for a target is the SOM winner on the target's retina image
     g = adapter.goal_for_target(agent, sub.touch[0])
     x = adapter.retina(agent, sub.touch[0])
-    W = agent.goal_generator.weights
+    W = agent.som_weights
     y = W @ (x / np.linalg.norm(x)) - 0.5 * (W**2).sum(axis=1)
     assert g == int(np.argmax(y))

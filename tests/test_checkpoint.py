@@ -17,7 +17,7 @@ from mjgoals.cli import main
 from mjgoals.config import load_config
 from mjgoals.errors import UserError
 from mjgoals.run import rundir
-from mjgoals.run.checkpoint import agent_state_dict, load_agent_state_dict, load_checkpoint
+from mjgoals.run.checkpoint import load_checkpoint, save_checkpoint
 from mjgoals.run.rundir import (
     CHECKPOINT,
     FORMAT_VERSION,
@@ -94,26 +94,37 @@ def test_a_pickle_in_a_run_directory_runs_no_code(finished, tmp_path, capsys):
     assert not pwned.exists()
 
 
-def test_agent_state_round_trip_is_exact():
+def test_checkpoint_holds_the_agent_state_and_body(tmp_path):
+    """save_checkpoint -> load_checkpoint gives back the agent's exact state_dict and body
+    spec, and the loaded agent steps on identically (no environment needed to load)."""
     from mjgoals.agent.agent import Agent
+    from mjgoals.config import to_toml
+    from mjgoals.run.loader import make_env
+    from mjgoals.run.rundir import CONFIG
+    from mjgoals.run.state import Logs, RunState
 
-    cfg = _cfg()
-    a = Agent(cfg, 5)
-    touch, posture = np.zeros(30), np.zeros(6)
+    cfg = _cfg("run.seed=5")
+    env = make_env(cfg)
+    a = Agent.for_env(cfg, 5, env)
+    rng = np.random.default_rng(0)
+    posture = a.body.rest.copy()
     for _ in range(300):
-        a.step(touch, posture)
-    a.draw_trial_randoms()
-    d = agent_state_dict(a)
+        a.step(rng.uniform(0, 0.3, a.body.n_sensors) * (rng.random() < 0.2), posture)
+    out = tmp_path / "ck"
+    out.mkdir()
+    (out / CONFIG).write_text(to_toml(cfg))
+    save_checkpoint(out, cfg, RunState(agent=a, logs=Logs()))
+    st, _ = load_checkpoint(out)
+    b = st.agent
+    d = a.state_dict()
     assert all(isinstance(v, np.ndarray) and v.dtype != object for v in d.values())
-    b = Agent(cfg, 5)
-    load_agent_state_dict(b, d)
-    for k, v in agent_state_dict(b).items():
+    for k, v in b.state_dict().items():
         assert np.array_equal(v, d[k], equal_nan=True), k
-    assert np.array_equal(a.trial_rng.random(5), b.trial_rng.random(5))
-    with pytest.raises(ValueError, match="lacks"):
-        load_agent_state_dict(b, {k: v for k, v in d.items() if k != "ctr"})
-    with pytest.raises(ValueError, match="predictor.psi"):
-        load_agent_state_dict(b, {**d, "predictor.psi": np.zeros(3)})
+    assert np.array_equal(b.body.lower, a.body.lower) and b.body.n_sensors == a.body.n_sensors
+    for _ in range(500):
+        touch = rng.uniform(0, 0.3, a.body.n_sensors) * (rng.random() < 0.2)
+        assert a.step(touch, posture) == b.step(touch, posture)
+        assert np.array_equal(a.action, b.action)
 
 
 def _corrupt(finished: Path, tmp_path: Path, name: str) -> Path:

@@ -213,7 +213,7 @@ def test_learning_shortened_run_competence_rises_and_skills_are_real(tmp_path):
     hits = [agent.recall(int(g), env).matched for g in competent]
     assert np.mean(hits) >= 0.8
     # recall leaves the agent untouched
-    assert np.array_equal(agent.predictor.psi, load_agent(out).predictor.psi)
+    assert np.array_equal(agent.competence, load_agent(out).competence)
     # mjgoals evaluate tabulates the same recalls
     assert main(["evaluate", str(out), "--repeats", "2"]) == 0
     table = np.genfromtxt(out / "evaluation.csv", delimiter=",", names=True)

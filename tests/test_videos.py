@@ -185,15 +185,16 @@ def test_goal_videos_and_mosaic(learnt, gl):
 
     targets = RunDir(learnt).snapshots()["targets"][-1]
     learnt_goals = [k for k in range(25) if not np.isnan(targets[k]).any()]
-    assert 0 in learnt_goals and 7 in learnt_goals
+    assert len(learnt_goals) >= 3
+    ga, gb = learnt_goals[0], learnt_goals[-1]  # two learnt goals (which ones depends on the seed)
     vids = learnt / "videos"
     shutil.rmtree(vids, ignore_errors=True)
     size = ["--size", f"{SMALL[0]}x{SMALL[1]}"]
-    assert main(["video", str(learnt), "--goal", "0", "7", "--timelapse", *size]) == 0
+    assert main(["video", str(learnt), "--goal", str(ga), str(gb), "--timelapse", *size]) == 0
     agent, env = load_agent(learnt), make_env(RunDir(learnt).config())
     stats = json.loads((vids / "render.json").read_text())
     bw = V.body_width(SMALL[1])
-    for g in (0, 7):
+    for g in (ga, gb):
         rec = V.recall_goal(agent, g, env)
         v = _read(vids / f"goal_{g:02d}.mp4")
         assert v.shape == (V.n_frames(len(rec.angles)), SMALL[1], SMALL[0], 3)
@@ -213,11 +214,11 @@ def test_goal_videos_and_mosaic(learnt, gl):
         # the target column is green in the panel from the first frame (the goal is shown)
         assert _green_rows(panel[0], panel.shape[2] // 5).size >= 3
     # a --goal subset of the learnt goals makes no mosaic (it would show the rest as "no skill")
-    if set(learnt_goals) > {0, 7}:
+    if set(learnt_goals) > {ga, gb}:
         assert not (vids / "all_goals.mp4").exists()
     tl = _read(vids / "timelapse.mp4")
     assert tl.shape[0] > 10 and tl.std() > 5
-    assert set(stats["goals"]) == {"0", "7"} and "timelapse_seconds" in stats
+    assert set(stats["goals"]) == {str(ga), str(gb)} and "timelapse_seconds" in stats
     assert (learnt / "report.html").is_file()  # the video command refreshes the page
 
     # every learnt goal: the mosaic, on one clock with the goal videos
@@ -232,15 +233,16 @@ def test_goal_videos_and_mosaic(learnt, gl):
     assert "timelapse_seconds" in stats  # merged, not replaced
     # goal 0 bottom-left: its tile gets its green match border at its match frame
     g0 = V.recall_goal(agent, 0, env)
-    mf = V.first_frame_at(len(g0.angles), g0.match_row)
-    r0, c0 = 4 * th, 0
-    assert not _green(mosaic[mf - 1, r0 + 1, c0 + tw // 2])
-    assert _green(mosaic[mf, r0 + 1, c0 + tw // 2])
-    assert _green(mosaic[-1, r0 + 1, c0 + tw // 2])  # held to the end of the mosaic
+    if 0 in learnt_goals and g0.matched:
+        mf = V.first_frame_at(len(g0.angles), g0.match_row)
+        r0, c0 = 4 * th, 0
+        assert not _green(mosaic[mf - 1, r0 + 1, c0 + tw // 2])
+        assert _green(mosaic[mf, r0 + 1, c0 + tw // 2])
+        assert _green(mosaic[-1, r0 + 1, c0 + tw // 2])  # held to the end of the mosaic
 
     # a later --goal run keeps the full mosaic and the other goals' stats
     before = (vids / "all_goals.mp4").stat().st_mtime_ns
-    assert main(["video", str(learnt), "--goal", "7", *size]) == 0
+    assert main(["video", str(learnt), "--goal", str(gb), *size]) == 0
     assert (vids / "all_goals.mp4").stat().st_mtime_ns == before
     assert set(json.loads((vids / "render.json").read_text())["goals"]) == set(stats["goals"])
 

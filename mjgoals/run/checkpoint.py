@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from mjgoals.agent.agent import Agent
+from mjgoals.agent.agent import Agent, BodySpec
 from mjgoals.body.model import N_SENSORS
 from mjgoals.config import Config, ConfigError, from_dict, to_dict
 from mjgoals.errors import UserError
@@ -59,75 +59,28 @@ _SCALARS = (
 )
 
 
-# ============================================================================ agent adapter
-# ADAPTER for today's Agent. The agent redesign (issue 10) offers
-#     agent.state_dict() -> dict[str, np.ndarray]   and   agent.load_state_dict(d)
-# with exactly this contract (flat, numpy arrays only, RNG state as arrays, ValueError on
-# missing or mis-shaped keys). At merge, replace the bodies of these two functions with
-#     return agent.state_dict()      /      agent.load_state_dict(d)
-_GG = ("weights", "image_prev", "delta", "raw_last", "x", "xhat", "y", "out", "o", "scratch")
-_MC = ("pot", "a", "W_out", "z", "noise", "freqs", "targets", "has_target", "match_mean")
-_U64 = (1 << 64) - 1
+# ============================================================================ agent
+_BODY_KEYS = ("n_sensors", "lower", "upper", "rest")
 
 
-def _agent_arrays(agent: Agent) -> dict[str, np.ndarray]:
-    out = {
-        "ctr": agent.ctr,
-        "pred": agent.pred,
-        "trial_rand": agent.trial_rand,
-        "psi_before": agent.psi_before,
-        "action": agent.action,
-        "goal_selector.discovered": agent.goal_selector.discovered,
-        "predictor.psi": agent.predictor.psi,
-        "predictor.xi": agent.predictor.xi,
+def _body_arrays(body: BodySpec) -> dict[str, np.ndarray]:
+    """The agent's body spec (so that loading needs no environment)."""
+    return {
+        "body/n_sensors": np.array(body.n_sensors, dtype=np.int64),
+        "body/lower": body.lower,
+        "body/upper": body.upper,
+        "body/rest": body.rest,
     }
-    out.update({f"goal_generator.{k}": getattr(agent.goal_generator, k) for k in _GG})
-    out.update({f"motor_controller.{k}": getattr(agent.motor_controller, k) for k in _MC})
-    return out
 
 
-def agent_state_dict(agent: Agent) -> dict[str, np.ndarray]:
-    """The agent's mutable state as a flat {name: array} (copies; RNG state as uint64 arrays)."""
-    d = {k: np.array(v, copy=True) for k, v in _agent_arrays(agent).items()}
-    st = agent.trial_rng.bit_generator.state
-    if st.get("bit_generator") != "PCG64":
-        raise ValueError(f"unsupported bit generator {st.get('bit_generator')!r}")
-    for k in ("state", "inc"):
-        v = int(st["state"][k])
-        d[f"trial_rng.{k}"] = np.array([v >> 64, v & _U64], dtype=np.uint64)
-    d["trial_rng.has_uint32"] = np.array(int(st["has_uint32"]), dtype=np.int64)
-    d["trial_rng.uinteger"] = np.array(int(st["uinteger"]), dtype=np.uint64)
-    return d
-
-
-def load_agent_state_dict(agent: Agent, d: dict[str, np.ndarray]) -> None:
-    """Restore :func:`agent_state_dict` output in place into an agent freshly built from the
-    same config and seed; ValueError on a missing, mis-shaped or mis-typed array."""
-    targets = _agent_arrays(agent)
-    rng_keys = {
-        "trial_rng.state": ((2,), np.uint64),
-        "trial_rng.inc": ((2,), np.uint64),
-        "trial_rng.has_uint32": ((), np.int64),
-        "trial_rng.uinteger": ((), np.uint64),
-    }
-    expected = {k: (v.shape, v.dtype) for k, v in targets.items()} | {
-        k: (s, np.dtype(t)) for k, (s, t) in rng_keys.items()
-    }
-    for k, (shape, dtype) in expected.items():
-        if k not in d:
-            raise ValueError(f"agent state lacks {k}")
-        v = d[k]
-        if not isinstance(v, np.ndarray) or v.shape != shape or v.dtype != dtype:
-            raise ValueError(f"agent state {k}: expected {dtype} {shape}")
-    for k, arr in targets.items():
-        arr[...] = d[k]
-    s, inc = (d[f"trial_rng.{k}"].astype(object) for k in ("state", "inc"))
-    agent.trial_rng.bit_generator.state = {
-        "bit_generator": "PCG64",
-        "state": {"state": int(s[0]) << 64 | int(s[1]), "inc": int(inc[0]) << 64 | int(inc[1])},
-        "has_uint32": int(d["trial_rng.has_uint32"]),
-        "uinteger": int(d["trial_rng.uinteger"]),
-    }
+def _body_from(arrays: dict) -> BodySpec:
+    j = _arr(arrays, "body/lower", np.float64, (None,)).shape[0]
+    return BodySpec(
+        n_sensors=int(_arr(arrays, "body/n_sensors", np.int64, ())),
+        lower=_arr(arrays, "body/lower", np.float64, (j,)),
+        upper=_arr(arrays, "body/upper", np.float64, (j,)),
+        rest=_arr(arrays, "body/rest", np.float64, (j,)),
+    )
 
 
 # ============================================================================ save
@@ -135,7 +88,8 @@ def state_arrays(cfg: Config, st: RunState) -> tuple[dict[str, np.ndarray], dict
     """(arrays for the npz, JSON-able rest) of a run state."""
     logs = st.logs
     n = cfg.n_goals
-    arrays: dict[str, np.ndarray] = {f"agent/{k}": v for k, v in agent_state_dict(st.agent).items()}
+    arrays: dict[str, np.ndarray] = {f"agent/{k}": v for k, v in st.agent.state_dict().items()}
+    arrays.update(_body_arrays(st.agent.body))
     from mjgoals.run.derived import snapshot_arrays, trial_rows
 
     arrays["logs/trials"] = trial_rows(st)
@@ -267,9 +221,11 @@ def _int_or_none(v: Any) -> int | None:
 
 
 def _state_from(cfg: Config, info: dict, arrays: dict) -> RunState:
-    agent = Agent(cfg, cfg.run.seed)
-    load_agent_state_dict(
-        agent, {k.split("/", 1)[1]: v for k, v in arrays.items() if k.startswith("agent/")}
+    agent = Agent.from_state_dict(
+        cfg,
+        cfg.run.seed,
+        _body_from(arrays),
+        {k.split("/", 1)[1]: v for k, v in arrays.items() if k.startswith("agent/")},
     )
     n = cfg.n_goals
     logs = Logs()
@@ -283,12 +239,12 @@ def _state_from(cfg: Config, info: dict, arrays: dict) -> RunState:
         raise ValueError("match logs of different lengths")
     n_snap = _int_or_none(info["snapshots"])
     if n_snap:
-        d = agent.goal_generator.weights.shape[1]
+        d = agent.som_weights.shape[1]
         shapes = {
             "trial": (np.int64, (n_snap,)),
             "timestep": (np.int64, (n_snap,)),
             "som_weights": (np.float32, (n_snap, n, d)),
-            "targets": (np.float64, (n_snap, n, 6)),
+            "targets": (np.float64, (n_snap, n, agent.body.n_joints)),
             "psi": (np.float64, (n_snap, n)),
             "xi": (np.float64, (n_snap, n)),
             "discovered": (np.bool_, (n_snap, n)),
@@ -314,10 +270,8 @@ def _state_from(cfg: Config, info: dict, arrays: dict) -> RunState:
     st.stopped_early = bool(info["stopped_early"])
     st.finished = bool(info["finished"])
     if "som_prev" in arrays:
-        st.som_prev = _arr(arrays, "som_prev", np.float64, agent.goal_generator.weights.shape)
-        st.readout_prev = _arr(
-            arrays, "readout_prev", np.float64, agent.motor_controller.W_out.shape
-        )
+        st.som_prev = _arr(arrays, "som_prev", np.float64, agent.som_weights.shape)
+        st.readout_prev = _arr(arrays, "readout_prev", np.float64, agent.readout_weights.shape)
         st.som_prev, st.readout_prev = st.som_prev.copy(), st.readout_prev.copy()
     if "touch" in arrays:
         st.touch = _arr(arrays, "touch", np.float64, (N_SENSORS,)).copy()

@@ -95,7 +95,7 @@ def derived_files(cfg: Config, st: RunState) -> dict[str, bytes]:
 
 def summary(cfg: Config, st: RunState) -> dict:
     """The run's summary (``summary.json``, SUMMARY_KEYS and a few more)."""
-    psi = st.agent.predictor.psi
+    psi = st.agent.competence
     t = st.agent.timestep
     converged = bool(psi.min() >= COMPETENT) and not cfg.run.random
     return {
@@ -109,7 +109,7 @@ def summary(cfg: Config, st: RunState) -> dict:
         "timesteps_per_second": round(t / st.wall_seconds, 1) if st.wall_seconds > 0 else None,
         "competence": [float(v) for v in psi],
         "mean_competence": float(psi.mean()),
-        "goals_discovered": int(st.agent.goal_selector.discovered.sum()),
+        "goals_discovered": int(np.sum(st.agent.discovered)),
         "goals_competent": int((psi >= COMPETENT).sum()),
         "converged": converged,
         "converged_trial": st.conv_since_trial if converged else None,

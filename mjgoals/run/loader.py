@@ -25,10 +25,14 @@ if TYPE_CHECKING:
 def make_env(cfg: Config, mode: str | None = None):
     """The body environment (``dm_env``) for ``cfg``; ``mode`` overrides ``cfg.body.mode``."""
     from mjgoals.body.contact_touch import ContactTouch
+    from mjgoals.body.model import N_SENSORS
     from mjgoals.body.touch import GaussianTouch
+    from mjgoals.config import ConfigError
     from mjgoals.task import load
 
     t = cfg.touch
+    if 2 * t.gap >= N_SENSORS:
+        raise ConfigError(f"touch.gap = {t.gap} must be < half the {N_SENSORS} sensors")
     if t.model == "contact":
         touch = ContactTouch(sigma=t.contact_sigma, gap=t.gap)
     else:

@@ -22,7 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
-from mjgoals.agent.agent import BODY_STEP, RWC, TIMESTEP, Agent
+from mjgoals.agent.agent import ACTIVE_STEP, BAD_INPUT, TRIAL_END, Agent, change_since
+from mjgoals.body.collision import make_self_collision
 from mjgoals.body.model import N_SENSORS, REST_POSTURE, forward_kinematics
 from mjgoals.config import Config, to_toml
 from mjgoals.errors import RunInterrupted, UserError
@@ -141,8 +142,9 @@ def run(
                 if cfg is None:
                     raise ValueError("run() needs a config for a new run")
                 _prepare_new(out, cfg, force, lock, command)
-                state = RunState(agent=Agent(cfg, cfg.run.seed), logs=Logs())
             env = make_env(cfg)
+            if state is None:
+                state = RunState(agent=Agent.for_env(cfg, cfg.run.seed, env), logs=Logs())
             physics = env.physics
             physics.set_posture(REST_POSTURE)
             if state.physics is not None:
@@ -276,52 +278,61 @@ def _loop(cfg: Config, st: RunState, env, out: Path, stop: _Stop, bar: Progress)
     agent, logs = st.agent, st.logs
     task, physics = env.task, env.physics
     posture = physics.data.qpos[:6]  # a view: always the last body step's joint angles
-    ctr = agent.ctr
-    W = agent.goal_generator.weights
-    W_out = agent.motor_controller.W_out
-    psi, xi = agent.predictor.psi, agent.predictor.xi
+    W, W_out = agent.som_weights, agent.readout_weights  # live views
+    psi, xi = agent.competence, agent.improvement
     if st.som_prev is None:
         st.som_prev, st.readout_prev = W.copy(), W_out.copy()
     max_t = cfg.run.timesteps if cfg.run.trials == 0 else np.iinfo(np.int64).max
     max_trials = cfg.run.trials if cfg.run.trials > 0 else np.iinfo(np.int64).max
     hold = cfg.run.converged_hold
     random_mode = cfg.run.random
+    threshold = cfg.goal_generator.touch_threshold
     rest_between_trials = cfg.body.trial_reset == "rest"
-    step, fast_step = agent.step, task.fast_step
+    rest = agent.body.rest
+    step, fast_step, action = agent.stepper, task.fast_step, agent.action
+    # the body's self-collision after each body step: the exploration restart's trigger
+    # (docs/self_collision.md); a constant False when the switch is off
+    self_collision = (
+        make_self_collision(physics) if cfg.motor_controller.collision_restart else _never
+    )
     touch = st.touch
+    agent.check_inputs(touch, posture)  # the kernel itself refuses wrong shapes (BAD_INPUT)
     t0 = time.perf_counter()
     wall0 = st.wall_seconds
     last_ckpt = t0
-    done = ctr[TIMESTEP] >= max_t or st.trial >= max_trials
+    done = agent.timestep >= max_t or st.trial >= max_trials
     while not done:
         # ---- hot loop: body steps until the trial ends or the run's timesteps are used up
         ended = False
+        code = -1
+        left = max_t - agent.timestep
+        collided = False  # a trial starts at rest (the flag of a rest step is ignored anyway)
         if random_mode:
-            rw = cfg.run.reset_window
-            while ctr[TIMESTEP] < max_t:
-                was_active = ctr[RWC] >= rw
-                if step(touch, posture) == BODY_STEP:
-                    touch = fast_step(physics, agent.action)
-                    if was_active:
-                        _random_stats(logs, touch, cfg.goal_generator.touch_threshold)
-                else:
-                    ended = True
+            for _ in range(left):
+                code = step(touch, posture, collided)
+                if code >= TRIAL_END:
                     break
+                touch = fast_step(physics, action)
+                collided = self_collision()
+                if code == ACTIVE_STEP:
+                    _random_stats(logs, touch, threshold)
         else:
-            while ctr[TIMESTEP] < max_t:
-                if step(touch, posture) == BODY_STEP:
-                    touch = fast_step(physics, agent.action)
-                else:
-                    ended = True
+            for _ in range(left):
+                code = step(touch, posture, collided)
+                if code >= TRIAL_END:
                     break
+                touch = fast_step(physics, action)
+                collided = self_collision()
+        if code == BAD_INPUT:
+            raise ValueError("the body's touch or posture does not fit the agent's body spec")
+        ended = code == TRIAL_END
         # ---- trial end (or the end of the run's timesteps)
-        now_t = int(ctr[TIMESTEP])
+        now_t = agent.timestep
         if ended:
-            goal, matched, _, start = agent.last_trial()
-            som_change = float(np.linalg.norm(W - st.som_prev))
-            ro_change = float(np.linalg.norm(W_out - st.readout_prev))
-            st.som_prev[:] = W
-            st.readout_prev[:] = W_out
+            last = agent.last_trial()
+            goal, matched, start = last.goal, last.matched, last.start
+            som_change = change_since(W, st.som_prev)  # and som_prev <- W
+            ro_change = change_since(W_out, st.readout_prev)
             g_psi = psi[goal] if goal >= 0 else np.nan
             g_xi = xi[goal] if goal >= 0 else np.nan
             logs.trials.append(
@@ -345,11 +356,10 @@ def _loop(cfg: Config, st: RunState, env, out: Path, stop: _Stop, bar: Progress)
                 logs.match_touch.append(touch.copy())
                 logs.match_posture.append(posture.copy())
                 logs.match_chain.append(forward_kinematics(posture))
-                logs.match_psi.append(agent.psi_before.copy())
+                logs.match_psi.append(agent.competence_before_last_trial.copy())
             st.trial += 1
-            agent.draw_trial_randoms()
             if rest_between_trials:
-                physics.set_posture(REST_POSTURE)
+                physics.set_posture(rest)
             if not random_mode:
                 if psi.min() >= COMPETENT:
                     if st.conv_since is None:
@@ -377,6 +387,10 @@ def _loop(cfg: Config, st: RunState, env, out: Path, stop: _Stop, bar: Progress)
             last_ckpt = clock
             if stop.requested and not done:
                 raise KeyboardInterrupt
+
+
+def _never() -> bool:
+    return False
 
 
 def _random_stats(logs: Logs, touch: np.ndarray, threshold: float) -> None:

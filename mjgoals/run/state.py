@@ -62,11 +62,11 @@ def take_snapshot(st: RunState, timestep: int) -> None:
         (
             st.trial,
             timestep,
-            a.goal_generator.weights.astype(np.float32),
-            a.motor_controller.target_postures(),
-            a.predictor.psi.copy(),
-            a.predictor.xi.copy(),
-            a.goal_selector.discovered.copy(),
-            a.motor_controller.match_mean.copy(),
+            a.som_weights.astype(np.float32),
+            a.target_postures(),
+            a.competence.copy(),
+            a.improvement.copy(),
+            np.array(a.discovered, dtype=bool),
+            np.array(a.match_mean, dtype=np.float64),
         )
     )
