@@ -148,11 +148,12 @@ def test_physics_mode_holds_generating_postures(targets):
         for _ in range(20):
             touch = task.fast_step(physics, targets.posture[i])
         held += matches(touch, targets.touch[i])
-    # measured: all 100 held; from rest, a direct command ends in 51 (hands blocked by links)
+    # measured: all 100 held; from rest, a direct command for 20 steps ends in 25 with the
+    # rate-limited servo (hands blocked by links on the way; docs/benchmark.md)
     assert held >= 0.95 * len(targets)
     res = evaluate(_own_posture_recall(targets, 20), env=env, targets=targets, max_steps=20)
     print(f"physics: {held} held, {res.success.sum()} reached from rest by direct command")
-    assert 0.3 <= res.success_rate < 1.0
+    assert 0.15 <= res.success_rate < 1.0
 
 
 def test_random_recall_usually_fails(targets, kin_env):
