@@ -26,7 +26,6 @@ from pathlib import Path
 import numpy as np
 
 from mjgoals.agent.agent import TRIAL_END, Agent
-from mjgoals.agent.goal_generator import encode_touch
 from mjgoals.benchmark import (
     CoverageCounter,
     coverage_from_run,
@@ -43,32 +42,15 @@ from mjgoals.run.rundir import RunDir
 
 def retina(agent: Agent, touch: np.ndarray) -> np.ndarray:
     """The (D,) touch-retina image of a (30,) touch, with the agent's encoding parameters."""
-    gg = agent.goal_generator
-    image = np.zeros(gg.weights.shape[1])
-    e = gg.encoding
-    encode_touch(
-        np.ascontiguousarray(touch, dtype=np.float64),
-        gg.sensor_col_x,
-        gg.col_x,
-        gg.row_y,
-        e[0],
-        e[1],
-        e[2],
-        e[3],
-        image,
-    )
-    return image
+    return agent.retina_image(touch)
 
 
 def goal_for_target(agent: Agent, touch: np.ndarray) -> int:
     """The goal whose SOM prototype wins on the target's retina image (paper eq. 4)."""
-    x = retina(agent, touch)
-    n = np.linalg.norm(x)
-    if n == 0.0:
+    g = agent.goal_for_touch(touch)
+    if g < 0:
         raise ValueError("target touch is below the retina's touch threshold everywhere")
-    W = agent.som_weights
-    y = W @ (x / n) - 0.5 * np.einsum("ij,ij->i", W, W)
-    return int(np.argmax(y))
+    return g
 
 
 def make_recall(agent: Agent, env, max_steps: int):

@@ -52,6 +52,12 @@ def test_kill_9_at_random_moments_then_resume_is_identical(tmp_path, mode):
     landed = []  # after each kill: the timestep of the checkpoint left on disk (None: none)
     for _ in range(4 * KILLS_PER_MODE):
         status = run_status(out)
+        if status == "finished":  # the kill landed after the run's last write (during exit)
+            _assert_same(out, ref)
+            if kills >= KILLS_PER_MODE:
+                break
+            out = tmp_path / f"killed{kills}-{rng.randrange(10**6)}"
+            status = run_status(out)
         assert status in ("absent", "new", "interrupted"), status
         proc = subprocess.Popen(
             _cmd(mode, out, status), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE

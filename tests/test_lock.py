@@ -50,6 +50,7 @@ def test_two_resumes_of_one_directory_only_one_works(tmp_path):
     from mjgoals.agent.agent import Agent
     from mjgoals.run.checkpoint import save_checkpoint
     from mjgoals.run.derived import derived_files
+    from mjgoals.run.loader import make_env
     from mjgoals.run.state import Logs, RunState
 
     out = tmp_path / "r"
@@ -57,7 +58,7 @@ def test_two_resumes_of_one_directory_only_one_works(tmp_path):
     # make it an interrupted 40000-timestep run at timestep 0 (a fresh agent)
     cfg = _cfg("run.timesteps=40000")
     (out / "config.toml").write_text(to_toml(cfg))
-    st = RunState(agent=Agent(cfg, cfg.run.seed), logs=Logs())
+    st = RunState(agent=Agent.for_env(cfg, cfg.run.seed, make_env(cfg)), logs=Logs())
     save_checkpoint(out, cfg, st)
     for name, data in derived_files(cfg, st).items():
         (out / name).write_bytes(data)

@@ -12,8 +12,11 @@ from mjgoals.run.runner import run
 @pytest.fixture(scope="module")
 def learnt(tmp_path_factory):
     out = tmp_path_factory.mktemp("recall") / "run"
+    # goal postures as reached (the recall of the default "command" memory, which stores
+    # commands beyond the joint limits, is measured in the README)
+    sets = ["body.mode=kinematic", "run.timesteps=60000", "run.seed=1"]
     run(
-        load_config(sets=["body.mode=kinematic", "run.timesteps=60000", "run.seed=1"]),
+        load_config(sets=[*sets, "motor_controller.posture_memory=reached"]),
         out,
         progress=False,
     )

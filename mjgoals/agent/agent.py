@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mjgoals.agent.goal_generator import init_goal_generator
+from mjgoals.agent.goal_generator import encode_touch, init_goal_generator
 from mjgoals.agent.kernel import change_since, trial_step
 from mjgoals.agent.motor_controller import init_motor_controller
 from mjgoals.agent.recall import RecallResult, recall
@@ -297,6 +297,41 @@ class Agent:
     def som_weights(self) -> np.ndarray:
         """(N, rows*cols) SOM prototypes (a live view)."""
         return self.state[0]["W_som"]
+
+    def retina_image(self, touch: np.ndarray) -> np.ndarray:
+        """The (rows*cols,) touch retina of a (S,) touch vector (paper Fig. 13), as the goal
+        generator encodes it; a one-line ValueError for a touch of the wrong shape."""
+        t = np.ascontiguousarray(touch, dtype=np.float64)
+        if t.shape != (self.body.n_sensors,) or not np.isfinite(t).all():
+            raise ValueError(
+                f"touch must be {self.body.n_sensors} finite numbers, got shape {t.shape}"
+            )
+        p = self.params[0]
+        image = np.zeros(self.som_weights.shape[1])
+        encode_touch(
+            t,
+            p["sensor_col_x"],
+            p["col_x"],
+            p["row_y"],
+            p["retina_sensor_y"],
+            p["retina_sigma_x"],
+            p["retina_sigma_y"],
+            p["touch_threshold"],
+            image,
+            np.zeros(p["col_x"].shape[0]),
+        )
+        return image
+
+    def goal_for_touch(self, touch: np.ndarray) -> int:
+        """The goal whose SOM prototype wins on ``touch``'s retina image (paper eq. 4:
+        argmax w.x - |w|^2/2 on the normalised image); -1 if the touch is below the retina's
+        threshold everywhere."""
+        x = self.retina_image(touch)
+        n = np.linalg.norm(x)
+        if n == 0.0:
+            return -1
+        W = self.som_weights
+        return int(np.argmax(W @ (x / n) - 0.5 * np.einsum("ij,ij->i", W, W)))
 
     @property
     def readout_weights(self) -> np.ndarray:

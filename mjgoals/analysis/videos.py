@@ -402,8 +402,9 @@ def draw_panel(
     cx = (pad + label_w, pad + label_w + col_w + pad // 2)
     draw.text((cx[0], y), "target", fill=MATCH_RGB, font=small)
     draw.text((cx[1], y), "now", fill=_rgb255(SENSOR_MID), font=small)
-    t = np.zeros(N_SENSORS) if target is None else np.nan_to_num(target)
-    t = np.clip(t, 0.0, 1.0)
+    t = np.zeros(N_SENSORS) if target is None else np.clip(np.nan_to_num(target), 0.0, None)
+    if t.max() > 0.0:  # the target's pattern, relative to its peak (a mean of matches is weaker)
+        t = t / t.max()
     now_rgb = _ramp(now)
     names = {0: "0 L hand", N_SENSORS - 1: f"{N_SENSORS - 1} R hand"}
     for i in range(N_SENSORS):

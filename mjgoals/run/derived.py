@@ -78,7 +78,7 @@ def derived_files(cfg: Config, st: RunState) -> dict[str, bytes]:
     series is the same however often a run is checkpointed).
     """
     snapshots = st.logs.snapshots
-    if not snapshots or snapshots[-1][0] != st.trial:
+    if not snapshots or snapshots[-1][1] != st.agent.timestep:  # (trial, timestep, ...)
         extra = RunState(agent=st.agent, logs=type(st.logs)(), trial=st.trial)
         take_snapshot(extra, st.agent.timestep)
         snapshots = [*snapshots, *extra.logs.snapshots]
