@@ -55,8 +55,9 @@ def test_two_resumes_of_one_directory_only_one_works(tmp_path):
 
     out = tmp_path / "r"
     run(_cfg("run.timesteps=100"), out, progress=False)
-    # make it an interrupted 40000-timestep run at timestep 0 (a fresh agent)
-    cfg = _cfg("run.timesteps=40000")
+    # make it an interrupted 300000-timestep run at timestep 0 (a fresh agent), long enough
+    # for the second resume to start while the first is running
+    cfg = _cfg("run.timesteps=300000", "run.stop_when_converged=false")
     (out / "config.toml").write_text(to_toml(cfg))
     st = RunState(agent=Agent.for_env(cfg, cfg.run.seed, make_env(cfg)), logs=Logs())
     save_checkpoint(out, cfg, st)

@@ -186,7 +186,11 @@ def test_goal_videos_and_mosaic(learnt, gl):
     targets = RunDir(learnt).snapshots()["targets"][-1]
     learnt_goals = [k for k in range(25) if not np.isnan(targets[k]).any()]
     assert len(learnt_goals) >= 3
-    ga, gb = learnt_goals[0], learnt_goals[-1]  # two learnt goals (which ones depends on the seed)
+    agent, env = load_agent(learnt), make_env(RunDir(learnt).config())
+    # two learnt goals whose skill is recalled (which ones depends on the seed)
+    recalled = [g for g in learnt_goals if V.recall_goal(agent, g, env).matched]
+    assert len(recalled) >= 2
+    ga, gb = recalled[0], recalled[-1]
     vids = learnt / "videos"
     shutil.rmtree(vids, ignore_errors=True)
     size = ["--size", f"{SMALL[0]}x{SMALL[1]}"]
