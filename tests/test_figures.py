@@ -203,14 +203,14 @@ def test_incomplete_run_dir_names_missing_file(runs, tmp_path, capsys):
 
 
 def test_fig_names_any_uneven_layout():
-    from mjgoals.analysis.figures import _fig_names
+    from mjgoals.analysis.figures import fig_names
 
     assert (
-        _fig_names("uneven_text")
-        == _fig_names("uneven")
+        fig_names("uneven_text")
+        == fig_names("uneven")
         == {"3a": "fig11a", "3b": "fig11b", "10": "fig12"}
     )
-    assert _fig_names("uniform")["3a"] == "fig3a"
+    assert fig_names("uniform")["3a"] == "fig3a"
 
 
 def test_centred_moving_average_like_r_filter():

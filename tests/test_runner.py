@@ -68,7 +68,8 @@ def test_run_directory_contents(tmp_path):
     assert len(m["goal"]) == t["matched"].sum()
     assert m["touch"].shape == (len(m["goal"]), 30) and m["chain"].shape[1:] == (8, 2)
     # most matches follow a touch onset; the code's second difference also fires one step
-    # after a touch ends (ref §1.4), which is why Fig 3A keeps only rows with touch > 0
+    # after a touch ends (docs/model.md, Goal Generator), which is why Fig 3A keeps only rows
+    # with touch > 0
     assert (m["touch"].sum(1) > 0).mean() > 0.5
     snap = rd.snapshots()
     assert snap["som_weights"].shape[1:] == (25, 400)

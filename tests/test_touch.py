@@ -1,4 +1,4 @@
-"""The hand-driven gaussian touch layer (reference section 1.3)."""
+"""The hand-driven gaussian touch layer (docs/model.md)."""
 
 import tracemalloc
 

@@ -55,7 +55,7 @@ def goal_input_weights(n: int, n_goals: int, gain: float, grid_side: int) -> np.
 
     GF is a gaussian (sigma 0.3 map units) over the goal map; G2E lets goal block p inhibit
     k reservoir units of the first half (-1/n_goals) and excite k of the second (+1/n_goals),
-    with k = (n // 2) // n_goals. Goal k drives block k; the reference drives the transposed
+    with k = (n // 2) // n_goals. Goal k drives block k; the authors' code drives the transposed
     block 5(k % 5) + k // 5, a mere relabelling of units in an i.i.d. random reservoir.
     """
     coords = np.array([[j // grid_side, j % grid_side] for j in range(n_goals)], float)

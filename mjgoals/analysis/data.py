@@ -15,7 +15,7 @@ import numpy as np
 from mjgoals.config import Config
 from mjgoals.run.rundir import SUMMARY, RunDir
 
-PSI_DECIMALS = 4  # the reference logs psi with {:6.4f}; the plateau is found at that precision
+PSI_DECIMALS = 4  # the authors' code logs psi with {:6.4f}; the plateau is found at that precision
 
 
 @dataclass

@@ -61,7 +61,9 @@ def _empty(ax, text: str = "no data") -> None:
     ax.text(0.5, 0.5, text, ha="center", va="center", transform=ax.transAxes, color="0.5")
 
 
-def _fig_names(layout: str) -> dict[str, str]:
+def fig_names(layout: str) -> dict[str, str]:
+    """The file names of the layout-dependent figures: an uneven sensor layout draws the
+    paper's Figs 11/12 in place of Figs 3A/3B/10."""
     if layout != "uniform":
         return {"3a": "fig11a", "3b": "fig11b", "10": "fig12"}
     return {"3a": "fig3a", "3b": "fig3b", "10": "fig10"}
@@ -423,7 +425,7 @@ def fig_competence(run: D.RunData, out: Path, t_learnt: int) -> Drawn:
             [0, 0.25, 0.5, 0.75, 1.0, 1.325],
             ["0", "0.25", "0.5", "0.75", "1", f"matches\ngoal 0↑{run.n_goals - 1}"],
         )
-        # reference §5: timesteps on the top axis, trial numbers on the bottom one
+        # as the authors' plots: timesteps on the top axis, trial numbers on the bottom one
         ax.xaxis.tick_top()
         ax.xaxis.set_label_position("top")
         ax.set_xlabel("timestep")
@@ -711,7 +713,7 @@ def draw_figures(
         raise UserError(f"cannot create {out}: {exc.strerror or exc}") from None
     plat = D.plateau(run.matches, run.n_goals, run.last_timestep)
     t_learnt = plat["t_learnt"]
-    names = _fig_names(run.layout)
+    names = fig_names(run.layout)
     window = D.sensors_window(t_learnt)
     means, counts = D.sensors_at_matches(run, *window)
     succ = D.successful_trials(run, t_learnt + 50_000)

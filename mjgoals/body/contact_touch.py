@@ -4,8 +4,9 @@ Where :class:`mjgoals.body.touch.GaussianTouch` decides from geometry alone whet
 close enough to the body line, :class:`ContactTouch` lets the physics decide: a hand touches
 only where MuJoCo reports a contact between the hand's geom and the body (a link, the torso or
 the other hand). Each contact point is projected onto the chain of the sensors that hand can
-feel (all but the ``gap`` sensors nearest to it, as in reference §1.3) and spread over them as
-a gaussian in arc length. It plugs into the task unchanged (``load(touch_model=ContactTouch())``).
+feel (all but the ``gap`` sensors nearest to it, as in the gaussian touch, docs/model.md)
+and spread over them as a gaussian in arc length. It plugs into the task unchanged
+(``load(touch_model=ContactTouch())``).
 In kinematic mode, where no dynamics run, it asks MuJoCo for the collisions of the posture
 (``mj_collision``), so overlapping geoms count as contacts there.
 """
@@ -81,9 +82,9 @@ def gather_hand_contacts(geom, pos, hand_geoms, skip, points, hands):
 class ContactTouch:
     """Touch where MuJoCo's contacts say a hand meets the body (physics mode).
 
-    Parameters: ``sigma`` (link units of arc length; 0.36 is the reference's 0.06 of the
+    Parameters: ``sigma`` (link units of arc length; 0.36 is the authors' 0.06 of the
     partial chain, which is ~6 link units long) and ``gap`` (7). Activations are >= 0 and add
-    up over contacts, like the reference's.
+    up over contacts, like the authors' code's.
     """
 
     def __init__(self, sigma: float = 0.36, gap: int = 7, n_sensors: int = N_SENSORS):

@@ -81,12 +81,12 @@ def touch_sensor_name(i: int) -> str:
 def sensor_arclengths(layout: str = "uniform", n: int = N_SENSORS) -> np.ndarray:
     """Arc lengths of the ``n`` sensors along the body line, in [0, 8], from the left hand tip.
 
-    ``"uniform"``: ``8 * i / (n - 1)`` (the reference model, sensor 0 = left hand tip, sensor
+    ``"uniform"``: ``8 * i / (n - 1)`` (the authors' code, sensor 0 = left hand tip, sensor
     ``n-1`` = right hand tip).
 
     ``"uneven"``: the layout of the paper's Figs. 11/12 as the figure scripts actually plot it
-    (reference-model.md section 5, the R list): half of the sensors evenly over normalised
-    positions [0, 0.75], the other half evenly over (0.75, 1]; for n = 30: 15 sensors at
+    (the authors' R plotting scripts' list): half of the sensors evenly over normalised positions
+    [0, 0.75], the other half evenly over (0.75, 1]; for n = 30: 15 sensors at
     0, 0.0536, ..., 0.75 and 15 at 0.7667, ..., 1.0 (spacing 1/60). We chose the R list because
     it is what drew the published figures; the paper's prose ("one third of the sensors in the
     first two thirds of the body, two thirds in the last third") contradicts it and is available
@@ -131,7 +131,7 @@ def clip_angles(angles) -> np.ndarray:
 
 
 def forward_kinematics(angles) -> np.ndarray:
-    """Closed-form forward kinematics of the reference model (reference section 1.1).
+    """Closed-form forward kinematics of the body (docs/model.md, "The body, as the agent sees it").
 
     angles: (6,) radians in ``JOINT_NAMES`` order; clipped to ``JOINT_RANGES`` first.
     Returns the (8, 2) body-line points [L hand, L elbow2, L elbow1, L shoulder, R shoulder,
@@ -175,7 +175,7 @@ def _apply_contact_policy(spec: mujoco.MjSpec, contacts: str) -> None:
 
     ``"none"``: no collisions at all. ``"hands"``: the hand spheres collide with every link,
     with the torso and with each other; links do not collide with links (arms may cross each
-    other, as in the reference model). ``"all"``: every pair of non-adjacent geoms collides
+    other, as in the authors' code). ``"all"``: every pair of non-adjacent geoms collides
     (shoulder links vs the world-fixed torso are excluded in body.xml).
     """
     if contacts not in CONTACT_POLICIES:

@@ -113,14 +113,14 @@ def gaussian_observe_kernel(
 
 
 class GaussianTouch:
-    """The reference model's hand-driven gaussian touch (reference-model.md section 1.3).
+    """The authors' hand-driven gaussian touch (docs/model.md, "The body, as the agent sees it").
 
     For each hand, the sensors it can feel are all but the ``gap`` sensors nearest to it (left
     hand: sensors gap..29; right hand: 0..29-gap). Along the polyline through those sensors, a
     touch point is registered at normalised arc length ``u`` of the hand's orthogonal projection
     on every chord (a, b) with ``|cross(b - a, hand - a)| < contact_distance`` and projection
-    parameter ``0 <= t <= 1`` (a tolerant test; the reference's exact float equality rejected
-    ~30% of valid projections). Note that, as in the reference, ``contact_distance`` bounds the
+    parameter ``0 <= t <= 1`` (a tolerant test; the authors' exact float equality rejected
+    ~30% of valid projections). Note that, as in the authors' code, ``contact_distance`` bounds the
     *cross product*, i.e. chord length times perpendicular distance: with uniform sensors
     (chords ~0.276) the hand touches within ~0.18 link units of the chord. Exact duplicate
     touch points are merged. Each felt sensor y gets ``sum_u exp(-(u - u_y)^2 / (2 sigma^2))``,
