@@ -218,6 +218,17 @@ class ChainSelfCollision:
     def __call__(self) -> bool:
         return posture_collides(self._qpos, self._lo, self._hi, self._pts, self._eps)
 
+    def kernel_buffers(self) -> dict:
+        """What ``__call__`` passes to :func:`posture_collides` (for compiled loops):
+        ``qpos`` (6,) view, ``lo``, ``hi`` (6,), ``pts`` (8, 2) scratch, ``eps``."""
+        return {
+            "qpos": self._qpos,
+            "lo": self._lo,
+            "hi": self._hi,
+            "pts": self._pts,
+            "eps": self._eps,
+        }
+
 
 def contact_pairs(model: mujoco.MjModel) -> np.ndarray:
     """(P, 2) int32 geom id pairs of non-adjacent body geoms (module docstring), P = 26."""
@@ -255,6 +266,12 @@ class ContactSelfCollision:
         """(P,) signed distances of ``pairs`` (capped at 0: only overlaps are resolved)."""
         m, d = self._m, self._d
         return np.array([mujoco.mj_geomDistance(m, d, a, b, 0.0, None) for a, b in self._list])
+
+    def kernel_buffers(self) -> dict:
+        """What ``__call__`` uses (for compiled loops): ``model``, ``data`` (the MuJoCo
+        objects), ``pairs`` (P, 2) int32, tested in order, and ``limit``: a pair collides when
+        ``mj_geomDistance(model, data, a, b, 0.0, None) < limit``."""
+        return {"model": self._m, "data": self._d, "pairs": self.pairs, "limit": self._limit}
 
     def __call__(self) -> bool:
         m, d, lim = self._m, self._d, self._limit

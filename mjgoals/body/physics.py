@@ -300,6 +300,22 @@ class BodyPhysics(dm_mujoco.Physics):
         for touch models that gather inside their own compiled kernel."""
         return self._position_sources
 
+    def fast_buffers(self) -> dict:
+        """What ``fast_step`` reads and writes, for compiled loops that do the same step
+        (``mjgoals.body.compiled``): ``kinematic`` (bool), ``substeps`` (int), ``prm`` (4, 6)
+        the parameters of :func:`kinematic_command` / :func:`servo_command`, and views of
+        MuJoCo's memory ``qpos6``, ``qvel6``, ``ctrl``, ``prev_target`` (the servo memory).
+        Rebuilt by ``configure``: fetch them again after a mode change."""
+        return {
+            "kinematic": self._kinematic,
+            "substeps": self.substeps,
+            "prm": self._prm,
+            "qpos6": self._qpos6,
+            "qvel6": self._qvel6,
+            "ctrl": self._ctrl,
+            "prev_target": self._prev_target,
+        }
+
     def apply_target(self, target) -> None:
         """Apply a (6,) target posture [rad] for the coming step.
 

@@ -192,6 +192,24 @@ class GaussianTouch:
         )
         return out
 
+    def observe_buffers(self, physics) -> dict:
+        """The arguments :meth:`observe` passes to :func:`gaussian_observe_kernel` for
+        ``physics`` (for compiled loops doing the same call): ``site_xpos``, ``sensor_ids``,
+        ``hand_ids``, ``sensor_buf``, ``hand_buf`` (``physics.fast_position_sources()``),
+        ``prm`` (sigma, contact_distance), ``gap``, ``chain_u``, ``tp`` (scratch)."""
+        site_xpos, sensor_ids, hand_ids, sensor_buf, hand_buf = physics.fast_position_sources()
+        return {
+            "site_xpos": site_xpos,
+            "sensor_ids": sensor_ids,
+            "hand_ids": hand_ids,
+            "sensor_buf": sensor_buf,
+            "hand_buf": hand_buf,
+            "prm": self._prm,
+            "gap": self.gap,
+            "chain_u": self._chain_u,
+            "tp": self._tp,
+        }
+
     def __repr__(self) -> str:
         return (
             f"GaussianTouch(sigma={self.sigma}, contact_distance={self.contact_distance}, "

@@ -29,6 +29,7 @@ from mjgoals.config import Config, to_toml
 from mjgoals.errors import RunInterrupted, UserError
 from mjgoals.run.checkpoint import check_physics_state, load_checkpoint, save_checkpoint
 from mjgoals.run.derived import derived_files, summary
+from mjgoals.run.fastloop import FastLoop
 from mjgoals.run.loader import make_env
 from mjgoals.run.lock import DirLock
 from mjgoals.run.progress import Progress
@@ -118,6 +119,7 @@ def run(
     force: bool = False,
     progress: bool = True,
     command: list[str] | None = None,
+    fast_loop: bool = True,
 ) -> dict:
     """Run (or, with ``resume``, continue) the job described by ``cfg`` into ``out``.
 
@@ -128,6 +130,11 @@ def run(
     whose derived files are missing or damaged it regenerates them (the returned dict then
     has ``"repaired"``: the file names). A second process on the same ``out`` is refused.
     On SIGINT/SIGTERM it checkpoints and raises :class:`RunInterrupted`.
+
+    ``fast_loop`` (default True) runs each trial's timesteps in one compiled call
+    (:mod:`mjgoals.run.fastloop`) where the body and its touch model have a compiled form (the
+    gaussian touch); False, or another touch model, keeps the Python loop. Both give
+    byte-identical run directories (``tests/test_fastloop.py``).
     """
     out = Path(out)
     lock = DirLock(out)
@@ -159,7 +166,7 @@ def run(
                     raise KeyboardInterrupt
             bar = Progress(cfg, state.agent.timestep, state.trial, enabled=progress)
             try:
-                _loop(cfg, state, env, out, stop, bar)
+                _loop(cfg, state, env, out, stop, bar, fast_loop=fast_loop)
             finally:
                 bar.close()
         except KeyboardInterrupt:
@@ -274,7 +281,16 @@ def _checkpoint(cfg: Config, st: RunState, out: Path, stop: _Stop) -> None:
             atomic_write_bytes(out / name, data)
 
 
-def _loop(cfg: Config, st: RunState, env, out: Path, stop: _Stop, bar: Progress) -> None:
+def _loop(
+    cfg: Config,
+    st: RunState,
+    env,
+    out: Path,
+    stop: _Stop,
+    bar: Progress,
+    *,
+    fast_loop: bool = True,
+) -> None:
     agent, logs = st.agent, st.logs
     task, physics = env.task, env.physics
     posture = physics.data.qpos[:6]  # a view: always the last body step's joint angles
@@ -292,11 +308,18 @@ def _loop(cfg: Config, st: RunState, env, out: Path, stop: _Stop, bar: Progress)
     step, fast_step, action = agent.stepper, task.fast_step, agent.action
     # the body's self-collision after each body step: the exploration restart's trigger
     # (docs/self_collision.md); a constant False when the switch is off
-    self_collision = (
-        make_self_collision(physics) if cfg.motor_controller.collision_restart else _never
+    collision_test = (
+        make_self_collision(physics) if cfg.motor_controller.collision_restart else None
     )
+    self_collision = collision_test if collision_test is not None else _never
     touch = st.touch
     agent.check_inputs(touch, posture)  # the kernel itself refuses wrong shapes (BAD_INPUT)
+    # the compiled loop (one call per trial), where the body has a compiled form
+    fast = FastLoop.build(agent, env, collision_test, threshold=threshold) if fast_loop else None
+    if fast is not None:
+        fast.touch[:] = touch
+        touch = fast.touch
+    random_logs = logs if random_mode else None
     t0 = time.perf_counter()
     wall0 = st.wall_seconds
     last_ckpt = t0
@@ -307,7 +330,9 @@ def _loop(cfg: Config, st: RunState, env, out: Path, stop: _Stop, bar: Progress)
         code = -1
         left = max_t - agent.timestep
         collided = False  # a trial starts at rest (the flag of a rest step is ignored anyway)
-        if random_mode:
+        if fast is not None:
+            code = fast.run(left, random_logs)
+        elif random_mode:
             for _ in range(left):
                 code = step(touch, posture, collided)
                 if code >= TRIAL_END:

@@ -1,0 +1,304 @@
+"""The body's step, touch and self-collision test as compiled code, for compiled trial loops.
+
+:func:`body_step` does exactly what ``BodyTask.fast_step`` (``BodyPhysics.fast_step`` then the
+touch model's ``observe``) and the self-collision test of :mod:`mjgoals.body.collision` do,
+in the same order and with the same kernels, but from numba nopython code: MuJoCo's C
+functions (``mj_kinematics``, ``mj_step``, ``mj_geomDistance``) are called through their
+addresses in the very ``libmujoco`` the ``mujoco`` package has loaded, with the raw pointers of
+the model and data (``MjModel._address``, ``MjData._address``). Addresses are passed as
+integer arguments (:class:`CompiledBody` collects them), never embedded in the compiled
+code, so every kernel here is cached on disk like the others (``cache=True``).
+
+Only the gaussian touch model (:class:`mjgoals.body.touch.GaussianTouch`) has a compiled form;
+:meth:`CompiledBody.build` returns None for anything else, and the caller then keeps its
+Python loop.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import glob
+import os
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+from llvmlite import ir
+from numba import njit, types
+from numba.extending import intrinsic
+
+from mjgoals.body.collision import ChainSelfCollision, ContactSelfCollision, posture_collides
+from mjgoals.body.physics import BodyPhysics, kinematic_command, servo_command
+from mjgoals.body.touch import GaussianTouch, gaussian_observe_kernel
+
+__all__ = [
+    "COLLISION_CHAIN",
+    "COLLISION_CONTACTS",
+    "COLLISION_NONE",
+    "NON_FINITE",
+    "CompiledBody",
+    "body_step",
+    "mujoco_functions",
+]
+
+# self-collision method codes (ints[2] of CompiledBody)
+COLLISION_NONE, COLLISION_CHAIN, COLLISION_CONTACTS = 0, 1, 2
+NON_FINITE = -1
+"""body_step's return value when the target holds a NaN or inf (nothing was done)."""
+
+# slots of CompiledBody.ints
+I_MODEL, I_DATA, I_KINEMATICS, I_STEP, I_GEOM_DISTANCE = 0, 1, 2, 3, 4
+I_KINEMATIC, I_SUBSTEPS, I_COLLISION, I_GAP = 5, 6, 7, 8
+N_INTS = 9
+
+
+def _library() -> ctypes.CDLL:
+    """The libmujoco shared library of the ``mujoco`` package (already loaded by it)."""
+    here = os.path.dirname(mujoco.__file__)
+    found = sorted(glob.glob(os.path.join(here, "libmujoco.so*")))
+    found += sorted(glob.glob(os.path.join(here, "libmujoco*.dylib")))
+    found += sorted(glob.glob(os.path.join(here, "mujoco.dll")))
+    if not found:
+        raise RuntimeError(f"no libmujoco shared library next to {mujoco.__file__}")
+    return ctypes.CDLL(found[0])
+
+
+def mujoco_functions() -> tuple[int, int, int]:
+    """Addresses of (mj_kinematics, mj_step, mj_geomDistance) in the package's libmujoco."""
+    lib = _library()
+    return tuple(
+        ctypes.cast(getattr(lib, name), ctypes.c_void_p).value
+        for name in ("mj_kinematics", "mj_step", "mj_geomDistance")
+    )
+
+
+# ----------------------------------------------------------------------------- C calls
+@intrinsic
+def call_model_data(typingctx, fn, m, d):
+    """``fn(m, d)`` for a C function ``void fn(const mjModel*, mjData*)``; all three are
+    int64 addresses (mj_kinematics, mj_step)."""
+    sig = types.void(types.int64, types.int64, types.int64)
+
+    def codegen(context, builder, signature, args):
+        vp = ir.IntType(8).as_pointer()
+        fnty = ir.FunctionType(ir.VoidType(), [vp, vp])
+        f = builder.inttoptr(args[0], fnty.as_pointer())
+        builder.call(f, [builder.inttoptr(args[1], vp), builder.inttoptr(args[2], vp)])
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+@intrinsic
+def call_geom_distance(typingctx, fn, m, d, g1, g2, distmax):
+    """``mj_geomDistance(m, d, g1, g2, distmax, NULL)`` through its int64 address ``fn``."""
+    sig = types.float64(
+        types.int64, types.int64, types.int64, types.int64, types.int64, types.float64
+    )
+
+    def codegen(context, builder, signature, args):
+        vp = ir.IntType(8).as_pointer()
+        i32, f64 = ir.IntType(32), ir.DoubleType()
+        fnty = ir.FunctionType(f64, [vp, vp, i32, i32, f64, f64.as_pointer()])
+        f = builder.inttoptr(args[0], fnty.as_pointer())
+        return builder.call(
+            f,
+            [
+                builder.inttoptr(args[1], vp),
+                builder.inttoptr(args[2], vp),
+                builder.trunc(args[3], i32),
+                builder.trunc(args[4], i32),
+                args[5],
+                ir.Constant(f64.as_pointer(), None),
+            ],
+        )
+
+    return sig, codegen
+
+
+# ----------------------------------------------------------------------------- the step
+@dataclass
+class CompiledBody:
+    """Everything :func:`body_step` reads and writes, as plain arrays and ints.
+
+    ints (N_INTS,) int64: model and data addresses, the three function addresses, kinematic
+    flag, substeps, collision method code, touch gap. Arrays are views of MuJoCo's memory or
+    the touch model's / collision test's own buffers (no copies of state), so a step through
+    them is a step of the physics itself."""
+
+    ints: np.ndarray
+    prm: np.ndarray  # (4, 6) servo / clip parameters (BodyPhysics)
+    qpos6: np.ndarray
+    qvel6: np.ndarray
+    prev_target: np.ndarray
+    ctrl: np.ndarray
+    site_xpos: np.ndarray
+    sensor_ids: np.ndarray
+    hand_ids: np.ndarray
+    sensor_buf: np.ndarray
+    hand_buf: np.ndarray
+    touch_prm: np.ndarray  # (sigma, contact_distance)
+    chain_u: np.ndarray
+    tp: np.ndarray
+    sensordata: np.ndarray  # the touch_NN user sensors
+    lo: np.ndarray  # (6,) joint limits of the chain test
+    hi: np.ndarray
+    pts: np.ndarray  # (8, 2) scratch of the chain test
+    eps: float
+    pairs: np.ndarray  # (P, 2) int32 geom pairs of the contact test
+    limit: float
+
+    @classmethod
+    def build(cls, physics, touch_model, self_collision) -> CompiledBody | None:
+        """The compiled form of one body step of ``physics`` with ``touch_model``, then
+        ``self_collision`` (a :func:`mjgoals.body.collision.make_self_collision` test, or None
+        for none); None if one of them has no compiled form (then use the Python path)."""
+        if not isinstance(physics, BodyPhysics) or type(touch_model) is not GaussianTouch:
+            return None
+        pb = physics.fast_buffers()
+        tb = touch_model.observe_buffers(physics)
+        if tb is None:
+            return None
+        fk, fs, fg = mujoco_functions()
+        ints = np.zeros(N_INTS, dtype=np.int64)
+        ints[I_MODEL] = physics.model.ptr._address
+        ints[I_DATA] = physics.data.ptr._address
+        ints[I_KINEMATICS], ints[I_STEP], ints[I_GEOM_DISTANCE] = fk, fs, fg
+        ints[I_KINEMATIC] = 1 if pb["kinematic"] else 0
+        ints[I_SUBSTEPS] = pb["substeps"]
+        ints[I_GAP] = tb["gap"]
+        lo = hi = np.zeros(6)
+        pts = np.zeros((8, 2))
+        eps, limit = 0.0, 0.0
+        pairs = np.zeros((0, 2), dtype=np.int32)
+        if self_collision is None:
+            ints[I_COLLISION] = COLLISION_NONE
+        elif type(self_collision) is ChainSelfCollision:
+            c = self_collision.kernel_buffers()
+            if c["qpos"].ctypes.data != pb["qpos6"].ctypes.data:
+                return None
+            ints[I_COLLISION] = COLLISION_CHAIN
+            lo, hi, pts, eps = c["lo"], c["hi"], c["pts"], c["eps"]
+        elif type(self_collision) is ContactSelfCollision:
+            c = self_collision.kernel_buffers()
+            if c["model"] is not physics.model.ptr or c["data"] is not physics.data.ptr:
+                return None
+            ints[I_COLLISION] = COLLISION_CONTACTS
+            pairs, limit = np.ascontiguousarray(c["pairs"], dtype=np.int32), c["limit"]
+        else:
+            return None
+        return cls(
+            ints,
+            pb["prm"],
+            pb["qpos6"],
+            pb["qvel6"],
+            pb["prev_target"],
+            pb["ctrl"],
+            tb["site_xpos"],
+            tb["sensor_ids"],
+            tb["hand_ids"],
+            tb["sensor_buf"],
+            tb["hand_buf"],
+            tb["prm"],
+            tb["chain_u"],
+            tb["tp"],
+            physics.touch_sensordata(),
+            lo,
+            hi,
+            pts,
+            float(eps),
+            pairs,
+            float(limit),
+        )
+
+    def args(self) -> tuple:
+        """The arguments of :func:`body_step` after ``target`` and ``touch``, in order."""
+        return (
+            self.ints,
+            self.prm,
+            self.qpos6,
+            self.qvel6,
+            self.prev_target,
+            self.ctrl,
+            self.site_xpos,
+            self.sensor_ids,
+            self.hand_ids,
+            self.sensor_buf,
+            self.hand_buf,
+            self.touch_prm,
+            self.chain_u,
+            self.tp,
+            self.sensordata,
+            self.lo,
+            self.hi,
+            self.pts,
+            self.eps,
+            self.pairs,
+            self.limit,
+        )
+
+
+@njit(cache=True)
+def body_step(
+    target,
+    touch,
+    ints,
+    prm,
+    qpos6,
+    qvel6,
+    prev_target,
+    ctrl,
+    site_xpos,
+    sensor_ids,
+    hand_ids,
+    sensor_buf,
+    hand_buf,
+    touch_prm,
+    chain_u,
+    tp,
+    sensordata,
+    lo,
+    hi,
+    pts,
+    eps,
+    pairs,
+    limit,
+):
+    """One body step to ``target`` (6,) rad, its touch into ``touch`` (S,) (and the touch_NN
+    user sensors), then the self-collision test. Returns 1 if the body self-collides, 0 if not,
+    NON_FINITE (nothing done) if ``target`` holds a NaN or inf. The arguments after ``touch``
+    are :meth:`CompiledBody.args`."""
+    m, d = ints[I_MODEL], ints[I_DATA]
+    if ints[I_KINEMATIC] == 1:
+        if not kinematic_command(target, prm, qpos6, qvel6):
+            return NON_FINITE
+        call_model_data(ints[I_KINEMATICS], m, d)
+    else:
+        if not servo_command(target, prm, prev_target, qpos6, ctrl):
+            return NON_FINITE
+        for _ in range(ints[I_SUBSTEPS]):
+            call_model_data(ints[I_STEP], m, d)
+        call_model_data(ints[I_KINEMATICS], m, d)
+    gaussian_observe_kernel(
+        site_xpos,
+        sensor_ids,
+        hand_ids,
+        sensor_buf,
+        hand_buf,
+        touch_prm,
+        ints[I_GAP],
+        touch,
+        chain_u,
+        tp,
+    )
+    for k in range(touch.shape[0]):
+        sensordata[k] = touch[k]
+    method = ints[I_COLLISION]
+    if method == COLLISION_CHAIN:
+        return 1 if posture_collides(qpos6, lo, hi, pts, eps) else 0
+    if method == COLLISION_CONTACTS:
+        fg = ints[I_GEOM_DISTANCE]
+        for k in range(pairs.shape[0]):
+            if call_geom_distance(fg, m, d, pairs[k, 0], pairs[k, 1], 0.0) < limit:
+                return 1
+    return 0

@@ -1,0 +1,198 @@
+"""The runner's hot loop compiled: the timesteps of one trial in one numba call.
+
+:func:`trial_loop` runs the agent's ``trial_step`` and, after every REST_STEP/ACTIVE_STEP, one
+body step with its touch and self-collision test (:func:`mjgoals.body.compiled.body_step`),
+until the trial ends or ``left`` timesteps are done, exactly as the runner's Python loop does
+(same calls, same order, same arithmetic), so both give byte-identical runs; Python then runs
+only once per trial, for the logs. Random-behaviour statistics (``run.random``) are
+accumulated in the same loop.
+
+:class:`FastLoop` builds it for an environment, or returns None from :meth:`FastLoop.build`
+when the body or its touch model has no compiled form (then the runner keeps its Python loop).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from mjgoals.agent.agent import ACTIVE_STEP, TRIAL_END
+from mjgoals.agent.kernel import trial_step
+from mjgoals.body.compiled import NON_FINITE, CompiledBody, body_step
+from mjgoals.body.physics import BodyPhysics
+from mjgoals.task import BodyTask
+
+__all__ = ["BODY_NON_FINITE", "FastLoop", "trial_loop"]
+
+BODY_NON_FINITE = -2
+"""trial_loop's code when the agent's action held a NaN or inf (the body did not step)."""
+
+
+@njit(cache=True)
+def trial_loop(
+    params,
+    state,
+    touch,
+    posture,
+    left,
+    random_stats,
+    threshold,
+    stat_counts,
+    touch_sum,
+    touch_sum_touched,
+    touched_count,
+    ints,
+    prm,
+    qpos6,
+    qvel6,
+    prev_target,
+    ctrl,
+    site_xpos,
+    sensor_ids,
+    hand_ids,
+    sensor_buf,
+    hand_buf,
+    touch_prm,
+    chain_u,
+    tp,
+    sensordata,
+    lo,
+    hi,
+    pts,
+    eps,
+    pairs,
+    limit,
+):
+    """At most ``left`` timesteps of the trial loop, stopping after a TRIAL_END (or BAD_INPUT).
+
+    touch (S,): the last body step's touch on entry, overwritten by every body step;
+    posture (6,): a view of MuJoCo's qpos. Returns the last ``trial_step`` code (-1 if
+    ``left`` is 0) or BODY_NON_FINITE. With ``random_stats``, every ACTIVE_STEP's body step
+    adds to stat_counts (steps, touched steps), touch_sum, touch_sum_touched and touched_count
+    (touch > threshold), as the runner's random-behaviour statistics do. The arguments from
+    ``ints`` on are :meth:`mjgoals.body.compiled.CompiledBody.args`."""
+    code = -1
+    collided = False  # a trial starts at rest (the flag of a rest step is ignored anyway)
+    action = state[0].action
+    for _ in range(left):
+        code = trial_step(params, state, touch, posture, collided)
+        if code >= TRIAL_END:
+            break
+        hit = body_step(
+            action,
+            touch,
+            ints,
+            prm,
+            qpos6,
+            qvel6,
+            prev_target,
+            ctrl,
+            site_xpos,
+            sensor_ids,
+            hand_ids,
+            sensor_buf,
+            hand_buf,
+            touch_prm,
+            chain_u,
+            tp,
+            sensordata,
+            lo,
+            hi,
+            pts,
+            eps,
+            pairs,
+            limit,
+        )
+        if hit == NON_FINITE:
+            return BODY_NON_FINITE
+        collided = hit == 1
+        if random_stats and code == ACTIVE_STEP:
+            stat_counts[0] += 1
+            total = 0.0
+            for k in range(touch.shape[0]):
+                touch_sum[k] += touch[k]
+                total += touch[k]
+            if total > 0.0:
+                stat_counts[1] += 1
+                for k in range(touch.shape[0]):
+                    touch_sum_touched[k] += touch[k]
+                    if touch[k] > threshold:
+                        touched_count[k] += 1
+    return code
+
+
+@dataclass
+class FastLoop:
+    """The compiled loop bound to one agent and one environment; see :meth:`run`."""
+
+    params: np.ndarray
+    state: np.ndarray
+    touch: np.ndarray  # (S,) the loop's touch buffer
+    posture: np.ndarray  # (6,) view of qpos
+    body: CompiledBody
+    threshold: float
+    stat_counts: np.ndarray  # (2,) int64: steps, touched steps (since the last run call)
+
+    @classmethod
+    def build(cls, agent, env, self_collision, *, threshold: float) -> FastLoop | None:
+        """For ``agent`` on ``env`` (a body environment of :func:`mjgoals.task.load`) with
+        ``self_collision`` (the test after each body step, None for none); None if the
+        environment's task, physics or touch model has no compiled form or its layout does
+        not fit the agent."""
+        task, physics = env.task, env.physics
+        if type(task) is not BodyTask or not isinstance(physics, BodyPhysics):
+            return None
+        if type(physics).fast_step is not BodyPhysics.fast_step:
+            return None
+        body = CompiledBody.build(physics, task.touch_model, self_collision)
+        if body is None or agent.dims.n_joints != 6:
+            return None
+        if agent.dims.n_sensors != physics.n_sensors:
+            return None
+        return cls(
+            agent.params,
+            agent.state,
+            np.zeros(physics.n_sensors),
+            physics.data.qpos[:6],
+            body,
+            float(threshold),
+            np.zeros(2, dtype=np.int64),
+        )
+
+    def run(self, left: int, logs=None) -> int:
+        """At most ``left`` timesteps (see :func:`trial_loop`), touch in ``self.touch``; with
+        ``logs`` (a :class:`mjgoals.run.state.Logs`), the random-behaviour statistics are
+        added to it. Returns the last code; ValueError if the agent's action was not finite."""
+        stats = logs is not None
+        ts, tst, tc = (
+            (logs.touch_sum, logs.touch_sum_touched, logs.touched_count)
+            if stats
+            else (self.touch, self.touch, self.stat_counts)
+        )
+        code = trial_loop(
+            self.params,
+            self.state,
+            self.touch,
+            self.posture,
+            left,
+            stats,
+            self.threshold,
+            self.stat_counts,
+            ts,
+            tst,
+            tc,
+            *self.body.args(),
+        )
+        if stats:
+            logs.steps += int(self.stat_counts[0])
+            logs.touched_steps += int(self.stat_counts[1])
+            self.stat_counts[:] = 0
+        if code == BODY_NON_FINITE:
+            a = self.state[0]["action"]
+            raise ValueError(
+                "action must be 6 finite numbers (target joint angles, rad, shape (6,)); "
+                f"got non-finite values {a.tolist()}"
+            )
+        return int(code)

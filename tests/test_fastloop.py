@@ -1,0 +1,180 @@
+"""The compiled trial loop (mjgoals.run.fastloop) against the runner's Python loop.
+
+The Python loop (``run(..., fast_loop=False)``) is the reference: the same config and seed must
+give byte-identical run-directory files through both, in both body modes, with the collision
+restart on and off, in random mode and with either trial reset; wall-clock fields aside.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+
+import numpy as np
+import pytest
+
+from mjgoals.agent.agent import Agent
+from mjgoals.body.collision import make_self_collision
+from mjgoals.body.compiled import CompiledBody, body_step
+from mjgoals.config import load_config
+from mjgoals.run.fastloop import FastLoop
+from mjgoals.run.loader import make_env
+from mjgoals.run.runner import run
+
+WALL_CLOCK = {"wall_seconds", "timesteps_per_second", "created", "when", "versions", "command"}
+
+
+def _strip(obj):
+    if isinstance(obj, dict):
+        return {k: _strip(v) for k, v in obj.items() if k not in WALL_CLOCK}
+    if isinstance(obj, list):
+        return [_strip(v) for v in obj]
+    return obj
+
+
+def _npz(data: bytes) -> dict:
+    with np.load(io.BytesIO(data), allow_pickle=False) as z:
+        return {k: z[k] for k in z.files}
+
+
+def _files(out) -> dict:
+    """{name: comparable content} of a run directory: raw bytes, except JSON (wall-clock
+    fields dropped) and npz archives whose arrays hold a wall-clock entry."""
+    got = {}
+    for path in sorted(out.iterdir()):
+        if not path.is_file() or path.name.endswith(".lock") or path.name == "meta.json":
+            continue
+        data = path.read_bytes()
+        name = "checkpoint.npz" if path.name.startswith("checkpoint-") else path.name
+        if path.suffix == ".json":
+            got[name] = _strip(json.loads(data))
+        elif path.suffix == ".npz" and name == "checkpoint.npz":
+            arrays = _npz(data)
+            got[name] = {k: v for k, v in arrays.items() if k not in WALL_CLOCK}
+        else:
+            got[name] = data
+    return got
+
+
+def _assert_same(a: dict, b: dict) -> None:
+    assert sorted(a) == sorted(b)
+    for name in a:
+        x, y = a[name], b[name]
+        if isinstance(x, dict) and name.endswith(".npz"):
+            assert sorted(x) == sorted(y), name
+            for k in x:
+                assert x[k].dtype == y[k].dtype and x[k].shape == y[k].shape, (name, k)
+                assert x[k].tobytes() == y[k].tobytes(), (name, k)
+        else:
+            assert x == y, name
+
+
+def _both(tmp_path, sets: list[str], monkeypatch, *, compiled: bool = True) -> dict:
+    cfg = load_config(sets=sets)
+    calls = []
+    original = FastLoop.run
+
+    def counted(self, left, logs=None):
+        calls.append(left)
+        return original(self, left, logs)
+
+    monkeypatch.setattr(FastLoop, "run", counted)
+    ref = run(cfg, tmp_path / "python", progress=False, fast_loop=False)
+    assert not calls
+    new = run(cfg, tmp_path / "compiled", progress=False, fast_loop=True)
+    # one compiled call per trial (plus the call that ends at the run's last timestep)
+    if compiled:
+        assert new["trials"] <= len(calls) <= new["trials"] + 1
+    else:
+        assert not calls  # no compiled form: the Python loop
+    assert _strip(ref) == _strip(new)
+    _assert_same(_files(tmp_path / "python"), _files(tmp_path / "compiled"))
+    return new
+
+
+CASES = {
+    "kinematic": ["body.mode=kinematic", "run.timesteps=30000"],
+    "kinematic-no-restart": [
+        "body.mode=kinematic",
+        "run.timesteps=30000",
+        "motor_controller.collision_restart=false",
+    ],
+    "kinematic-random": ["body.mode=kinematic", "run.timesteps=30000", "run.random=true"],
+    "physics": ["body.mode=physics", "run.timesteps=30000"],
+    "physics-no-restart": [
+        "body.mode=physics",
+        "run.timesteps=20000",
+        "motor_controller.collision_restart=false",
+    ],
+    "physics-random": ["body.mode=physics", "run.timesteps=15000", "run.random=true"],
+    "physics-move": ["body.mode=physics", "run.timesteps=15000", "body.trial_reset=move"],
+    "physics-contact-touch": ["body.mode=physics", "run.timesteps=8000", "touch.model=contact"],
+}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_compiled_loop_gives_the_python_loops_run(tmp_path, monkeypatch, case):
+    sets = [*CASES[case], "run.seed=3", "run.stop_when_converged=false"]
+    s = _both(tmp_path, sets, monkeypatch, compiled="contact" not in case)
+    assert s["trials"] > 100
+
+
+def test_short_runs_agree_with_checkpoints_and_snapshots_on_the_way(tmp_path, monkeypatch):
+    # checkpoints every trial end, snapshots every 5 trials: the per-trial Python part runs
+    # with the compiled loop in between, and the restart flag is exercised in kinematic mode
+    sets = [
+        "body.mode=kinematic",
+        "run.timesteps=4000",
+        "run.seed=1",
+        "run.checkpoint_seconds=0",
+        "run.snapshot_every=5",
+    ]
+    s = _both(tmp_path, sets, monkeypatch)
+    assert s["trials"] > 20
+
+
+def test_trials_limit_paths_agree(tmp_path, monkeypatch):
+    sets = ["body.mode=kinematic", "run.trials=57", "run.seed=2", "run.timesteps=0"]
+    assert _both(tmp_path, sets, monkeypatch)["trials"] == 57
+
+
+def test_compiled_form_exists_for_gaussian_touch_only():
+    cfg = load_config(sets=["body.mode=physics"])
+    env = make_env(cfg)
+    agent = Agent.for_env(cfg, 0, env)
+    test = make_self_collision(env.physics)
+    assert FastLoop.build(agent, env, test, threshold=0.1) is not None
+    assert FastLoop.build(agent, env, None, threshold=0.1) is not None
+    cfg = load_config(sets=["body.mode=physics", "touch.model=contact"])
+    env = make_env(cfg)
+    assert FastLoop.build(agent, env, make_self_collision(env.physics), threshold=0.1) is None
+
+
+@pytest.mark.parametrize("mode", ["kinematic", "physics"])
+def test_body_step_equals_task_fast_step_and_collision_test(mode):
+    """One compiled body step against task.fast_step + the self-collision test, from the same
+    state, over random targets (many collide, some outside the joint limits)."""
+    cfg = load_config(sets=[f"body.mode={mode}"])
+    env_a, env_b = make_env(cfg), make_env(cfg)
+    env_a.reset()
+    env_b.reset()
+    test_a = make_self_collision(env_a.physics)
+    body = CompiledBody.build(
+        env_b.physics, env_b.task.touch_model, make_self_collision(env_b.physics)
+    )
+    touch_b = np.zeros(env_b.physics.n_sensors)
+    rng = np.random.default_rng(0)
+    hits = 0
+    for _ in range(300):
+        target = rng.uniform(-0.3, 3.5, 6)
+        touch_a = env_a.task.fast_step(env_a.physics, target)
+        hit_a = test_a()
+        hit_b = body_step(target, touch_b, *body.args())
+        assert touch_a.tobytes() == touch_b.tobytes()
+        assert env_a.physics.get_state().tobytes() == env_b.physics.get_state().tobytes()
+        assert env_a.physics.data.site_xpos.tobytes() == env_b.physics.data.site_xpos.tobytes()
+        assert bool(hit_b) == hit_a
+        hits += hit_a
+    assert 10 < hits < 290
+    assert body_step(np.full(6, np.nan), touch_b, *body.args()) < 0  # refused, nothing done
