@@ -11,7 +11,9 @@ Sections (default: all):
   overshoot under the three probes (``mjgoals.body.probes``), in physics mode.
 * ``render``: off-screen render frames per second.
 * ``agent``: end to end, agent + body timesteps per second of ``mjgoals run`` (the runner's
-  hot loop with logging, no progress bar), both modes, one process; then a profile of one
+  hot loop with logging, no progress bar), both modes, one process, the compiled loop and the
+  Python reference loop in alternating runs, and in physics mode the ratio to the bare
+  ``mj_step`` floor; then a profile of one
   kinematic timestep: the agent kernel alone (replaying recorded real inputs), the body's fast
   step alone, the rest (the runner's loop), and the kernel's parts.
 """
@@ -271,35 +273,89 @@ def bench_render(n: int = 200, width: int = 320, height: int = 240) -> None:
         print(f"{n / (time.perf_counter() - t0):.0f} frames/s ({why})")
 
 
-def bench_agent(timesteps: int = 200_000) -> None:
-    """End-to-end timesteps/s of the learning run (compilation excluded by a warm-up run)."""
+def _floor_rate(n: int = 20000, repeats: int = 3) -> float:
+    """Bare ``mujoco.mj_step(model, data, nstep=substeps)`` per second on the shipped model
+    (ctrl set from numpy each step, nothing else): the physics floor. Best of ``repeats``."""
+    import mujoco
+
+    m = mujoco.MjModel.from_xml_path(str(SCENE_XML))
+    d = mujoco.MjData(m)
+    substeps = load("physics").physics.substeps
+    traj = smooth_trajectory(n)
+
+    def bare(k):
+        d.ctrl[:] = traj[k]
+        mujoco.mj_step(m, d, substeps)
+
+    for k in range(200):
+        bare(k)
+    return max(_rate(bare, n) for _ in range(repeats))
+
+
+def bench_agent(timesteps: int = 200_000, repeats: int = 3) -> None:
+    """End-to-end timesteps/s of the learning run (compilation excluded by a warm-up run).
+
+    Both loops of the runner: the compiled one (the default, ``run(fast_loop=True)``) and the
+    Python reference loop (``fast_loop=False``), in alternating runs (median of ``repeats``
+    each), so that a change of machine load hits both alike; in physics mode also the bare
+    ``mj_step`` floor, measured between the runs, and the ratio."""
     import tempfile
 
     from mjgoals.config import load_config
     from mjgoals.run.runner import run
 
-    print(f"agent + body, end to end ({timesteps:,} timesteps, seed 0, early stop off):")
+    print(
+        f"agent + body, end to end ({timesteps:,} timesteps, seed 0, early stop off; "
+        f"median of {repeats} alternating runs):"
+    )
     rates = {}
     with tempfile.TemporaryDirectory() as tmp:
         for mode in ("kinematic", "physics"):
             sets = [f"body.mode={mode}", "run.stop_when_converged=false", "run.seed=0"]
-            run(
-                load_config(sets=[*sets, "run.timesteps=2000"]),
-                f"{tmp}/warm-{mode}",
-                progress=False,
-            )
-            t0 = time.perf_counter()
-            s = run(
-                load_config(sets=[*sets, f"run.timesteps={timesteps}"]),
-                f"{tmp}/{mode}",
-                progress=False,
-            )
-            dt = time.perf_counter() - t0
-            rates[mode] = timesteps / dt
+            n = timesteps if mode == "kinematic" else timesteps // 2
+            for fast in (True, False):
+                t0 = time.perf_counter()
+                run(
+                    load_config(sets=[*sets, "run.timesteps=2000"]),
+                    f"{tmp}/warm-{mode}-{fast}",
+                    progress=False,
+                    fast_loop=fast,
+                )
+                if fast:
+                    print(
+                        f"  {mode}: first run in this process (compile / cache load) "
+                        f"{time.perf_counter() - t0:.2f} s"
+                    )
+            got = {True: [], False: []}
+            floors = []
+            summ = None
+            for r in range(repeats):
+                for fast in (True, False):
+                    t0 = time.perf_counter()
+                    summ = run(
+                        load_config(sets=[*sets, f"run.timesteps={n}"]),
+                        f"{tmp}/{mode}-{fast}-{r}",
+                        progress=False,
+                        fast_loop=fast,
+                    )
+                    got[fast].append(n / (time.perf_counter() - t0))
+                if mode == "physics":
+                    floors.append(_floor_rate(n // 10, 1))
+            fast_rate = float(np.median(got[True]))
+            slow_rate = float(np.median(got[False]))
+            rates[mode] = fast_rate
             print(
-                f"  {mode:9s}: {timesteps / dt:10,.0f} timesteps/s  ({dt:.1f} s, "
-                f"{s['trials']} trials, {s['goals_competent']} goals competent)"
+                f"  {mode:9s}: compiled loop {fast_rate:10,.0f} timesteps/s   Python loop "
+                f"{slow_rate:10,.0f} timesteps/s   (x{fast_rate / slow_rate:.2f}; "
+                f"{summ['trials']} trials, {summ['goals_competent']} goals competent)"
             )
+            if mode == "physics":
+                floor = float(np.median(floors))
+                print(
+                    f"  physics floor: bare mj_step(nstep=substeps) {floor:10,.0f} steps/s; "
+                    f"compiled loop / floor = {fast_rate / floor:.2f}, "
+                    f"Python loop / floor = {slow_rate / floor:.2f}"
+                )
     profile_agent(timesteps // 2, rates["kinematic"])
 
 

@@ -12,8 +12,10 @@ import json
 
 import numpy as np
 import pytest
+from numba import njit
 
 from mjgoals.agent.agent import Agent
+from mjgoals.agent.motor_controller import recurrent_drive, reservoir_step, reservoir_weights
 from mjgoals.body.collision import make_self_collision
 from mjgoals.body.compiled import CompiledBody, body_step
 from mjgoals.config import load_config
@@ -178,3 +180,53 @@ def test_body_step_equals_task_fast_step_and_collision_test(mode):
         hits += hit_a
     assert 10 < hits < 290
     assert body_step(np.full(6, np.nan), touch_b, *body.args()) < 0  # refused, nothing done
+
+
+@njit(cache=True, fastmath={"reassoc", "contract"})
+def _reservoir_step_before_blocking(W_T, W_gr, goal, pot, a, h, drive):
+    # verbatim the reservoir step before recurrent_drive (the reference for bit equality)
+    n = pot.shape[0]
+    drive[:] = 0.0
+    for k in range(n):
+        ak = a[k]
+        if ak != 0.0:
+            row = W_T[k]
+            for i in range(n):
+                drive[i] += ak * row[i]
+    if goal >= 0:
+        gin = W_gr[goal]
+        for i in range(n):
+            pot[i] += h * (-pot[i] + drive[i] + gin[i])
+    else:
+        for i in range(n):
+            pot[i] += h * (-pot[i] + drive[i])
+    for i in range(n):
+        v = pot[i]
+        a[i] = np.tanh(v) if v > 0.0 else 0.0
+
+
+@pytest.mark.parametrize("n", [8, 9, 15, 16, 17, 150, 200, 203, 1000])
+def test_blocked_reservoir_step_is_bit_identical_to_the_plain_loop(n):
+    rng = np.random.default_rng(n)
+    W_T = reservoir_weights(n, 0.5, 0.1, 0.01, rng).T.copy()
+    W_gr = rng.standard_normal((4, n))
+    pot = rng.standard_normal(n)
+    a = np.where(pot > 0, np.tanh(pot), 0.0)
+    pot_ref, a_ref = pot.copy(), a.copy()
+    drive, drive_ref = np.zeros(n), np.zeros(n)
+    for t in range(200):  # a trajectory of the reservoir, goals switching on and off
+        goal = (t // 50) - 1
+        reservoir_step(W_T, W_gr, goal, pot, a, 0.1, drive)
+        _reservoir_step_before_blocking(W_T, W_gr, goal, pot_ref, a_ref, 0.1, drive_ref)
+        assert drive.tobytes() == drive_ref.tobytes()
+        assert pot.tobytes() == pot_ref.tobytes() and a.tobytes() == a_ref.tobytes()
+    assert 0 < np.count_nonzero(a) < n  # both branches of the active-unit test ran
+    # all units active, and none
+    ones, out = np.ones(n), np.zeros(n)
+    recurrent_drive(W_T, ones, out)
+    ref = np.zeros(n)
+    for k in range(n):
+        ref += W_T[k]
+    np.testing.assert_allclose(out, ref, rtol=1e-12, atol=1e-12)
+    recurrent_drive(W_T, np.zeros(n), out)
+    assert not out.any()

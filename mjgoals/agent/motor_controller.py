@@ -21,6 +21,7 @@ __all__ = [
     "noise_step",
     "readout",
     "readout_learn",
+    "recurrent_drive",
     "reservoir_step",
     "reservoir_weights",
     "restart_noise",
@@ -70,6 +71,73 @@ def goal_input_weights(n: int, n_goals: int, gain: float, grid_side: int) -> np.
     return gain * g2e @ gf
 
 
+@njit(cache=True, fastmath={"contract"})
+def recurrent_drive(W_T, a, drive):
+    """drive (n,) = W a = sum over active units k (a_k != 0), in increasing k, of a_k W_T[k].
+
+    Each drive_i is accumulated in exactly that order, one fused multiply-add per unit, as
+    the plain loop ``for k: drive += a_k W_T[k]`` would; the work is only blocked eight
+    active units at a time, so that drive_i stays in a register across eight rows instead of
+    being loaded and stored for each (same bits, about half the memory traffic)."""
+    n = drive.shape[0]
+    drive[:] = 0.0
+    k = 0
+    while True:
+        start = k
+        c = 0
+        k0 = k1 = k2 = k3 = k4 = k5 = k6 = k7 = 0
+        while k < n and c < 8:  # the next eight active units
+            if a[k] != 0.0:
+                if c == 0:
+                    k0 = k
+                elif c == 1:
+                    k1 = k
+                elif c == 2:
+                    k2 = k
+                elif c == 3:
+                    k3 = k
+                elif c == 4:
+                    k4 = k
+                elif c == 5:
+                    k5 = k
+                elif c == 6:
+                    k6 = k
+                else:
+                    k7 = k
+                c += 1
+            k += 1
+        if c < 8:  # fewer than eight left: one unit at a time
+            for kk in range(start, n):
+                ak = a[kk]
+                if ak != 0.0:
+                    row = W_T[kk]
+                    for i in range(n):
+                        drive[i] += ak * row[i]
+            return
+        a0, a1, a2, a3, a4, a5, a6, a7 = a[k0], a[k1], a[k2], a[k3], a[k4], a[k5], a[k6], a[k7]
+        r0, r1, r2, r3, r4, r5, r6, r7 = (
+            W_T[k0],
+            W_T[k1],
+            W_T[k2],
+            W_T[k3],
+            W_T[k4],
+            W_T[k5],
+            W_T[k6],
+            W_T[k7],
+        )
+        for i in range(n):
+            d = drive[i]
+            d += a0 * r0[i]
+            d += a1 * r1[i]
+            d += a2 * r2[i]
+            d += a3 * r3[i]
+            d += a4 * r4[i]
+            d += a5 * r5[i]
+            d += a6 * r6[i]
+            d += a7 * r7[i]
+            drive[i] = d
+
+
 @njit(cache=True, fastmath={"reassoc", "contract"})
 def reservoir_step(W_T, W_gr, goal, pot, a, h, drive):
     """Leaky ESN step (paper eqs. 8-9): pot += h(-pot + W a + W_gr g); a = [tanh(pot)]^+.
@@ -81,13 +149,7 @@ def reservoir_step(W_T, W_gr, goal, pot, a, h, drive):
     differs from numpy's by ~1e-16).
     """
     n = pot.shape[0]
-    drive[:] = 0.0
-    for k in range(n):
-        ak = a[k]
-        if ak != 0.0:
-            row = W_T[k]
-            for i in range(n):
-                drive[i] += ak * row[i]
+    recurrent_drive(W_T, a, drive)
     if goal >= 0:
         gin = W_gr[goal]
         for i in range(n):
