@@ -18,8 +18,9 @@ from mjgoals.agent.agent import Agent
 from mjgoals.agent.motor_controller import recurrent_drive, reservoir_step, reservoir_weights
 from mjgoals.body.collision import make_self_collision
 from mjgoals.body.compiled import CompiledBody, body_step
+from mjgoals.body.model import JOINT_RANGES, forward_kinematics
 from mjgoals.config import load_config
-from mjgoals.run.fastloop import FastLoop
+from mjgoals.run.fastloop import FastLoop, body_line
 from mjgoals.run.loader import make_env
 from mjgoals.run.runner import run
 
@@ -230,3 +231,13 @@ def test_blocked_reservoir_step_is_bit_identical_to_the_plain_loop(n):
     np.testing.assert_allclose(out, ref, rtol=1e-12, atol=1e-12)
     recurrent_drive(W_T, np.zeros(n), out)
     assert not out.any()
+
+
+def test_body_line_is_forward_kinematics_bit_for_bit():
+    rng = np.random.default_rng(0)
+    angles = rng.uniform(-1.0, 5.5, (20000, 6))  # many outside the joint limits
+    angles[::7] = np.where(rng.random((len(angles[::7]), 6)) < 0.5, -0.0, 0.0)
+    angles[1::7] = JOINT_RANGES[:, 1]
+    angles[2::7] = rng.uniform(0.0, 1e-300, (len(angles[2::7]), 6))
+    for a in angles:
+        assert body_line(a, JOINT_RANGES).tobytes() == forward_kinematics(a).tobytes()

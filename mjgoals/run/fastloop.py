@@ -21,10 +21,11 @@ from numba import njit
 from mjgoals.agent.agent import ACTIVE_STEP, TRIAL_END
 from mjgoals.agent.kernel import trial_step
 from mjgoals.body.compiled import NON_FINITE, CompiledBody, body_step
+from mjgoals.body.model import JOINT_RANGES
 from mjgoals.body.physics import BodyPhysics
 from mjgoals.task import BodyTask
 
-__all__ = ["BODY_NON_FINITE", "FastLoop", "trial_loop"]
+__all__ = ["BODY_NON_FINITE", "FastLoop", "body_line", "trial_loop"]
 
 BODY_NON_FINITE = -2
 """trial_loop's code when the agent's action held a NaN or inf (the body did not step)."""
@@ -123,6 +124,39 @@ def trial_loop(
     return code
 
 
+@njit(cache=True)
+def body_line(angles, ranges):
+    """(8, 2) body line of (6,) angles [rad]: ``mjgoals.body.model.forward_kinematics``
+    operation for operation (clip to ``ranges`` (6, 2), running sums of the angles, then
+    running sums of their cosines and sines added to the shoulder), so the same bits, at a
+    small fraction of the cost of its numpy calls."""
+    th = np.empty(6)
+    for j in range(6):
+        v = angles[j]
+        lo, hi = ranges[j, 0], ranges[j, 1]
+        v = v if v >= lo else lo  # np.maximum, then np.minimum
+        v = v if v <= hi else hi
+        th[j] = v
+    pts = np.empty((8, 2))
+    pts[4, 0], pts[4, 1] = 1.0, 0.0  # right arm: phi = theta from (1, 0)
+    cum, cx, cy = 0.0, 0.0, 0.0
+    for k in range(3):
+        cum = th[3] if k == 0 else cum + th[3 + k]
+        cx = np.cos(cum) if k == 0 else cx + np.cos(cum)
+        cy = np.sin(cum) if k == 0 else cy + np.sin(cum)
+        pts[5 + k, 0] = 1.0 + cx
+        pts[5 + k, 1] = 0.0 + cy
+    pts[3, 0], pts[3, 1] = -1.0, 0.0  # left arm: phi = -theta, phi_0 += pi, from (-1, 0)
+    for k in range(3):
+        phi = -th[k] + np.pi if k == 0 else -th[k]
+        cum = phi if k == 0 else cum + phi
+        cx = np.cos(cum) if k == 0 else cx + np.cos(cum)
+        cy = np.sin(cum) if k == 0 else cy + np.sin(cum)
+        pts[2 - k, 0] = -1.0 + cx
+        pts[2 - k, 1] = 0.0 + cy
+    return pts
+
+
 @dataclass
 class FastLoop:
     """The compiled loop bound to one agent and one environment; see :meth:`run`."""
@@ -160,6 +194,10 @@ class FastLoop:
             float(threshold),
             np.zeros(2, dtype=np.int64),
         )
+
+    def body_line(self) -> np.ndarray:
+        """(8, 2) body line of the current posture, equal to ``forward_kinematics``'s."""
+        return body_line(self.posture, JOINT_RANGES)
 
     def run(self, left: int, logs=None) -> int:
         """At most ``left`` timesteps (see :func:`trial_loop`), touch in ``self.touch``; with

@@ -380,7 +380,9 @@ def _loop(
                 logs.match_goal.append(goal)
                 logs.match_touch.append(touch.copy())
                 logs.match_posture.append(posture.copy())
-                logs.match_chain.append(forward_kinematics(posture))
+                logs.match_chain.append(
+                    forward_kinematics(posture) if fast is None else fast.body_line()
+                )
                 logs.match_psi.append(agent.competence_before_last_trial.copy())
             st.trial += 1
             if rest_between_trials:
