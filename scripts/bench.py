@@ -21,15 +21,21 @@ Sections (default: all):
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 
-import numpy as np
+# One core, as the targets are stated: BLAS threads (the agent's construction calls LAPACK
+# once) only contend with the loop on a busy machine; set before numpy loads BLAS.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
 
-import mjgoals.body  # noqa: F401  (selects the GL backend first)
-from mjgoals.body import probes
-from mjgoals.body.model import JOINT_RANGES, SCENE_XML
-from mjgoals.task import load
+import numpy as np  # noqa: E402
+
+import mjgoals.body  # noqa: E402, F401  (selects the GL backend first)
+from mjgoals.body import probes  # noqa: E402
+from mjgoals.body.model import JOINT_RANGES, SCENE_XML  # noqa: E402
+from mjgoals.task import load  # noqa: E402
 
 LO, HI = JOINT_RANGES[:, 0], JOINT_RANGES[:, 1]
 smooth_trajectory = probes.smooth_trajectory
@@ -298,7 +304,9 @@ def bench_agent(timesteps: int = 200_000, repeats: int = 3) -> None:
     Both loops of the runner: the compiled one (the default, ``run(fast_loop=True)``) and the
     Python reference loop (``fast_loop=False``), in alternating runs (median of ``repeats``
     each), so that a change of machine load hits both alike; in physics mode also the bare
-    ``mj_step`` floor, measured between the runs, and the ratio."""
+    ``mj_step`` floor, measured between the runs, and the ratio. "loop" is the run's own
+    rate (``timesteps_per_second`` of its summary: the trial loop and its logs, without the
+    run's setup)."""
     import tempfile
 
     from mjgoals.config import load_config
@@ -327,6 +335,7 @@ def bench_agent(timesteps: int = 200_000, repeats: int = 3) -> None:
                         f"{time.perf_counter() - t0:.2f} s"
                     )
             got = {True: [], False: []}
+            loop = {True: [], False: []}
             floors = []
             summ = None
             for r in range(repeats):
@@ -339,6 +348,7 @@ def bench_agent(timesteps: int = 200_000, repeats: int = 3) -> None:
                         fast_loop=fast,
                     )
                     got[fast].append(n / (time.perf_counter() - t0))
+                    loop[fast].append(summ["timesteps_per_second"])
                 if mode == "physics":
                     floors.append(_floor_rate(n // 10, 1))
             fast_rate = float(np.median(got[True]))
@@ -348,6 +358,10 @@ def bench_agent(timesteps: int = 200_000, repeats: int = 3) -> None:
                 f"  {mode:9s}: compiled loop {fast_rate:10,.0f} timesteps/s   Python loop "
                 f"{slow_rate:10,.0f} timesteps/s   (x{fast_rate / slow_rate:.2f}; "
                 f"{summ['trials']} trials, {summ['goals_competent']} goals competent)"
+            )
+            print(
+                f"  {'':9s}  loop only: {np.median(loop[True]):10,.0f}"
+                f"{'':17s}{np.median(loop[False]):10,.0f}"
             )
             if mode == "physics":
                 floor = float(np.median(floors))
@@ -394,24 +408,64 @@ def profile_agent(n: int = 100_000, e2e_rate: float | None = None) -> None:
     start = Agent.for_env(cfg, 0, env).state_dict()
     replay = Agent.for_env(cfg, 0, env)
 
+    from mjgoals.agent.kernel import trial_step
+    from mjgoals.body.collision import make_self_collision
+    from mjgoals.body.compiled import CompiledBody, body_step
+
+    T = np.array([t for t, _ in inputs])
+    Q = np.array([p for _, p in inputs])
+    A = np.array(actions)
+    compiled_body = CompiledBody.build(physics, task.touch_model, make_self_collision(physics))
+    touch_buf = np.zeros(T.shape[1])
+
+    @njit
+    def kernel_loop(params, state, T, Q):
+        for i in range(T.shape[0]):
+            trial_step(params, state, T[i], Q[i], False)
+
+    @njit
+    def body_loop(A, touch, *args):
+        for i in range(A.shape[0]):
+            body_step(A[i], touch, *args)
+
     def kernel():
         replay.load_state_dict(start)
         step = replay.stepper
         for t, p in inputs:
             step(t, p, False)
 
+    def kernel_compiled():
+        replay.load_state_dict(start)
+        kernel_loop(replay.params, replay.state, T, Q)
+
     def body():
         for a in actions:
             task.fast_step(physics, a)
 
+    def body_compiled():
+        body_loop(A, touch_buf, *compiled_body.args())
+
+    kernel_compiled()
+    body_compiled()
     k_us = _best_of(kernel) / n * 1e6
     b_us = _best_of(body) / len(actions) * 1e6 * len(actions) / n
+    kc_us = _best_of(kernel_compiled) / n * 1e6
+    bc_us = _best_of(body_compiled) / n * 1e6
     print(f"profile, kinematic, {n:,} recorded timesteps of a learning run (best of 5):")
-    print(f"  agent kernel        {k_us:6.2f} us/timestep (dispatch of its 5 arguments included)")
-    print(f"  body fast_step      {b_us:6.2f} us/timestep (MuJoCo kinematics + touch)")
+    print("  Python loop (one call per timestep):")
+    print(f"    agent kernel        {k_us:6.2f} us/timestep (dispatch of its 5 arguments included)")
+    print(f"    body fast_step      {b_us:6.2f} us/timestep (MuJoCo kinematics + touch)")
+    print("  compiled loop (calls inside one numba function):")
+    print(f"    agent trial_step    {kc_us:6.2f} us/timestep")
+    print(
+        f"    body_step           {bc_us:6.2f} us/timestep (kinematics, touch, self-collision test)"
+    )
     if e2e_rate:
-        rest = 1e6 / e2e_rate - k_us - b_us
-        print(f"  runner loop + logs  {rest:6.2f} us/timestep (end to end minus the two above)")
+        rest = 1e6 / e2e_rate - kc_us - bc_us
+        print(
+            f"    the rest            {rest:6.2f} us/timestep (end to end minus the two above: "
+            "per-trial logs in Python, run setup, checkpoints)"
+        )
 
     P, S = agent.params, agent.state
 

@@ -18,7 +18,8 @@ from mjgoals.agent.agent import Agent
 from mjgoals.agent.motor_controller import recurrent_drive, reservoir_step, reservoir_weights
 from mjgoals.body.collision import make_self_collision
 from mjgoals.body.compiled import CompiledBody, body_step
-from mjgoals.body.model import JOINT_RANGES, forward_kinematics
+from mjgoals.body.model import JOINT_RANGES, clip_angles, forward_kinematics
+from mjgoals.body.physics import check_action
 from mjgoals.config import load_config
 from mjgoals.run.fastloop import FastLoop, body_line
 from mjgoals.run.loader import make_env
@@ -241,3 +242,23 @@ def test_body_line_is_forward_kinematics_bit_for_bit():
     angles[2::7] = rng.uniform(0.0, 1e-300, (len(angles[2::7]), 6))
     for a in angles:
         assert body_line(a, JOINT_RANGES).tobytes() == forward_kinematics(a).tobytes()
+
+
+@pytest.mark.parametrize("mode", ["kinematic", "physics"])
+def test_compiled_set_posture_equals_physics_set_posture(mode):
+    cfg = load_config(sets=[f"body.mode={mode}"])
+    env_a, env_b = make_env(cfg), make_env(cfg)
+    body = CompiledBody.build(env_b.physics, env_b.task.touch_model, None)
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        for _ in range(5):  # move somewhere (velocities, warm start, servo memory non-zero)
+            target = rng.uniform(0.0, 3.5, 6)
+            env_a.task.fast_step(env_a.physics, target)
+            env_b.task.fast_step(env_b.physics, target)
+        rest = rng.uniform(-0.5, 4.5, 6)
+        env_a.physics.set_posture(rest)
+        body.set_posture(clip_angles(check_action(rest)))
+        for name in ("qpos", "qvel", "qacc_warmstart", "ctrl", "userdata", "site_xpos", "qacc"):
+            a, b = getattr(env_a.physics.data, name), getattr(env_b.physics.data, name)
+            assert a.tobytes() == b.tobytes(), name
+        assert env_a.physics.get_state().tobytes() == env_b.physics.get_state().tobytes()

@@ -39,6 +39,7 @@ __all__ = [
     "CompiledBody",
     "body_step",
     "mujoco_functions",
+    "set_posture",
 ]
 
 # self-collision method codes (ints[2] of CompiledBody)
@@ -48,8 +49,8 @@ NON_FINITE = -1
 
 # slots of CompiledBody.ints
 I_MODEL, I_DATA, I_KINEMATICS, I_STEP, I_GEOM_DISTANCE = 0, 1, 2, 3, 4
-I_KINEMATIC, I_SUBSTEPS, I_COLLISION, I_GAP = 5, 6, 7, 8
-N_INTS = 9
+I_KINEMATIC, I_SUBSTEPS, I_COLLISION, I_GAP, I_FORWARD = 5, 6, 7, 8, 9
+N_INTS = 10
 
 
 def _library() -> ctypes.CDLL:
@@ -63,12 +64,13 @@ def _library() -> ctypes.CDLL:
     return ctypes.CDLL(found[0])
 
 
-def mujoco_functions() -> tuple[int, int, int]:
-    """Addresses of (mj_kinematics, mj_step, mj_geomDistance) in the package's libmujoco."""
+def mujoco_functions() -> tuple[int, int, int, int]:
+    """Addresses of (mj_kinematics, mj_step, mj_geomDistance, mj_forward) in the package's
+    libmujoco."""
     lib = _library()
     return tuple(
         ctypes.cast(getattr(lib, name), ctypes.c_void_p).value
-        for name in ("mj_kinematics", "mj_step", "mj_geomDistance")
+        for name in ("mj_kinematics", "mj_step", "mj_geomDistance", "mj_forward")
     )
 
 
@@ -127,6 +129,8 @@ class CompiledBody:
     them is a step of the physics itself."""
 
     ints: np.ndarray
+    qvel: np.ndarray  # (nv,) for set_posture
+    qacc_warmstart: np.ndarray  # (nv,) for set_posture
     prm: np.ndarray  # (4, 6) servo / clip parameters (BodyPhysics)
     qpos6: np.ndarray
     qvel6: np.ndarray
@@ -159,11 +163,12 @@ class CompiledBody:
         tb = touch_model.observe_buffers(physics)
         if tb is None:
             return None
-        fk, fs, fg = mujoco_functions()
+        fk, fs, fg, ff = mujoco_functions()
         ints = np.zeros(N_INTS, dtype=np.int64)
         ints[I_MODEL] = physics.model.ptr._address
         ints[I_DATA] = physics.data.ptr._address
         ints[I_KINEMATICS], ints[I_STEP], ints[I_GEOM_DISTANCE] = fk, fs, fg
+        ints[I_FORWARD] = ff
         ints[I_KINEMATIC] = 1 if pb["kinematic"] else 0
         ints[I_SUBSTEPS] = pb["substeps"]
         ints[I_GAP] = tb["gap"]
@@ -178,7 +183,9 @@ class CompiledBody:
             if c["qpos"].ctypes.data != pb["qpos6"].ctypes.data:
                 return None
             ints[I_COLLISION] = COLLISION_CHAIN
-            lo, hi, pts, eps = c["lo"], c["hi"], c["pts"], c["eps"]
+            # lo, hi: writable copies, so that every build has the same argument types
+            # (one compiled specialisation for all modes)
+            lo, hi, pts, eps = np.array(c["lo"]), np.array(c["hi"]), c["pts"], c["eps"]
         elif type(self_collision) is ContactSelfCollision:
             c = self_collision.kernel_buffers()
             if c["model"] is not physics.model.ptr or c["data"] is not physics.data.ptr:
@@ -189,6 +196,8 @@ class CompiledBody:
             return None
         return cls(
             ints,
+            pb["qvel"],
+            pb["qacc_warmstart"],
             pb["prm"],
             pb["qpos6"],
             pb["qvel6"],
@@ -209,6 +218,18 @@ class CompiledBody:
             float(eps),
             pairs,
             float(limit),
+        )
+
+    def set_posture(self, clipped: np.ndarray) -> None:
+        """``BodyPhysics.set_posture`` for angles already checked and clipped (6,) [rad]."""
+        set_posture(
+            clipped,
+            self.ints,
+            self.qpos6,
+            self.qvel,
+            self.qacc_warmstart,
+            self.ctrl,
+            self.prev_target,
         )
 
     def args(self) -> tuple:
@@ -302,3 +323,18 @@ def body_step(
             if call_geom_distance(fg, m, d, pairs[k, 0], pairs[k, 1], 0.0) < limit:
                 return 1
     return 0
+
+
+@njit(cache=True)
+def set_posture(clipped, ints, qpos6, qvel, qacc_warmstart, ctrl, prev_target):
+    """What ``BodyPhysics.set_posture`` does after checking and clipping its angles: qpos =
+    ``clipped`` (6,) [rad], qvel = 0, warm start = 0, ctrl = servo memory = ``clipped``, then
+    ``mj_forward``."""
+    for j in range(6):
+        qpos6[j] = clipped[j]
+    qvel[:] = 0.0
+    qacc_warmstart[:] = 0.0
+    for j in range(6):
+        ctrl[j] = clipped[j]
+        prev_target[j] = clipped[j]
+    call_model_data(ints[I_FORWARD], ints[I_MODEL], ints[I_DATA])

@@ -304,7 +304,8 @@ class BodyPhysics(dm_mujoco.Physics):
         """What ``fast_step`` reads and writes, for compiled loops that do the same step
         (``mjgoals.body.compiled``): ``kinematic`` (bool), ``substeps`` (int), ``prm`` (4, 6)
         the parameters of :func:`kinematic_command` / :func:`servo_command`, and views of
-        MuJoCo's memory ``qpos6``, ``qvel6``, ``ctrl``, ``prev_target`` (the servo memory).
+        MuJoCo's memory ``qpos6``, ``qvel6``, ``ctrl``, ``prev_target`` (the servo memory) and,
+        for ``set_posture``, ``qvel`` and ``qacc_warmstart`` (nv,).
         Rebuilt by ``configure``: fetch them again after a mode change."""
         return {
             "kinematic": self._kinematic,
@@ -314,6 +315,8 @@ class BodyPhysics(dm_mujoco.Physics):
             "qvel6": self._qvel6,
             "ctrl": self._ctrl,
             "prev_target": self._prev_target,
+            "qvel": self._qvel,
+            "qacc_warmstart": self.data.ptr.qacc_warmstart,
         }
 
     def apply_target(self, target) -> None:

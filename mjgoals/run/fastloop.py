@@ -178,7 +178,10 @@ class FastLoop:
         task, physics = env.task, env.physics
         if type(task) is not BodyTask or not isinstance(physics, BodyPhysics):
             return None
-        if type(physics).fast_step is not BodyPhysics.fast_step:
+        if (
+            type(physics).fast_step is not BodyPhysics.fast_step
+            or type(physics).set_posture is not BodyPhysics.set_posture
+        ):
             return None
         body = CompiledBody.build(physics, task.touch_model, self_collision)
         if body is None or agent.dims.n_joints != 6:
@@ -194,6 +197,11 @@ class FastLoop:
             float(threshold),
             np.zeros(2, dtype=np.int64),
         )
+
+    def set_clipped_posture(self, clipped: np.ndarray) -> None:
+        """``physics.set_posture(angles)``, compiled, for ``clipped`` =
+        ``clip_angles(check_action(angles))`` (6,) [rad] computed once by the caller."""
+        self.body.set_posture(clipped)
 
     def body_line(self) -> np.ndarray:
         """(8, 2) body line of the current posture, equal to ``forward_kinematics``'s."""

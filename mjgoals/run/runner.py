@@ -24,7 +24,8 @@ import numpy as np
 
 from mjgoals.agent.agent import ACTIVE_STEP, BAD_INPUT, TRIAL_END, Agent, change_since
 from mjgoals.body.collision import make_self_collision
-from mjgoals.body.model import N_SENSORS, REST_POSTURE, forward_kinematics
+from mjgoals.body.model import N_SENSORS, REST_POSTURE, clip_angles, forward_kinematics
+from mjgoals.body.physics import check_action
 from mjgoals.config import Config, to_toml
 from mjgoals.errors import RunInterrupted, UserError
 from mjgoals.run.checkpoint import check_physics_state, load_checkpoint, save_checkpoint
@@ -319,6 +320,7 @@ def _loop(
     if fast is not None:
         fast.touch[:] = touch
         touch = fast.touch
+        rest_clipped = clip_angles(check_action(rest))
     random_logs = logs if random_mode else None
     t0 = time.perf_counter()
     wall0 = st.wall_seconds
@@ -386,7 +388,10 @@ def _loop(
                 logs.match_psi.append(agent.competence_before_last_trial.copy())
             st.trial += 1
             if rest_between_trials:
-                physics.set_posture(rest)
+                if fast is None:
+                    physics.set_posture(rest)
+                else:
+                    fast.set_clipped_posture(rest_clipped)
             if not random_mode:
                 if psi.min() >= COMPETENT:
                     if st.conv_since is None:
