@@ -18,7 +18,7 @@ from mjgoals.run.rundir import checkpoint_info, read_summary, run_status
 from mjgoals.run.runner import run
 
 KILLS_PER_MODE = 6
-LENGTH = {"kinematic": 24000, "physics": 5000}
+LENGTH = {"kinematic": 60000, "physics": 7000}  # ~0.5 s of stepping each
 DERIVED = ("trials.csv", "matches.npz", "snapshots.npz")
 VOLATILE = ("wall_seconds", "timesteps_per_second")
 
@@ -52,6 +52,10 @@ def test_kill_9_at_random_moments_then_resume_is_identical(tmp_path, mode):
     landed = []  # after each kill: the timestep of the checkpoint left on disk (None: none)
     for _ in range(4 * KILLS_PER_MODE):
         status = run_status(out)
+        if status == "finished":  # the last kill came after the run's final write
+            _assert_same(out, ref)
+            out = tmp_path / f"killed{kills}-{rng.randrange(10**6)}"
+            status = run_status(out)
         assert status in ("absent", "new", "interrupted"), status
         proc = subprocess.Popen(
             _cmd(mode, out, status), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
