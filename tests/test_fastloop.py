@@ -24,6 +24,7 @@ from mjgoals.config import load_config
 from mjgoals.run.fastloop import FastLoop, body_line
 from mjgoals.run.loader import make_env
 from mjgoals.run.runner import run
+from mjgoals.run.state import Logs
 
 WALL_CLOCK = {"wall_seconds", "timesteps_per_second", "created", "when", "versions", "command"}
 
@@ -262,3 +263,39 @@ def test_compiled_set_posture_equals_physics_set_posture(mode):
             a, b = getattr(env_a.physics.data, name), getattr(env_b.physics.data, name)
             assert a.tobytes() == b.tobytes(), name
         assert env_a.physics.get_state().tobytes() == env_b.physics.get_state().tobytes()
+
+
+def _loop_for(mode: str):
+    cfg = load_config(sets=[f"body.mode={mode}"])
+    env = make_env(cfg)
+    agent = Agent.for_env(cfg, 0, env)
+    return agent, env, FastLoop.build(agent, env, make_self_collision(env.physics), threshold=0.1)
+
+
+@pytest.mark.parametrize("mode", ["kinematic", "physics"])
+def test_a_non_finite_command_is_refused_like_the_python_path(mode):
+    agent, env, fast = _loop_for(mode)
+    agent.params[0]["rest"][2] = np.nan  # the reset window commands a NaN
+    before = env.physics.get_state().copy()
+    with pytest.raises(ValueError, match="action must be 6 finite numbers") as got:
+        fast.run(10)
+    assert env.physics.get_state().tobytes() == before.tobytes()  # the body did not step
+    agent2, env2, _ = _loop_for(mode)
+    agent2.params[0]["rest"][2] = np.nan
+    assert agent2.step(np.zeros(30), env2.physics.data.qpos[:6]) == 0
+    with pytest.raises(ValueError) as want:
+        env2.task.fast_step(env2.physics, agent2.action)
+    assert str(got.value) == str(want.value)
+
+
+def test_random_statistics_buffers_are_checked():
+    agent, env, fast = _loop_for("kinematic")
+    logs = Logs()
+    logs.touched_count = np.zeros(30)  # float, not int64
+    with pytest.raises(ValueError, match="touched_count"):
+        fast.run(10, logs)
+    logs = Logs()
+    logs.touch_sum = np.zeros(29)
+    with pytest.raises(ValueError, match="touch_sum"):
+        fast.run(10, logs)
+    assert agent.timestep == 0  # refused before any timestep

@@ -212,11 +212,23 @@ class FastLoop:
         ``logs`` (a :class:`mjgoals.run.state.Logs`), the random-behaviour statistics are
         added to it. Returns the last code; ValueError if the agent's action was not finite."""
         stats = logs is not None
-        ts, tst, tc = (
-            (logs.touch_sum, logs.touch_sum_touched, logs.touched_count)
-            if stats
-            else (self.touch, self.touch, self.stat_counts)
-        )
+        if stats:
+            ts, tst, tc = logs.touch_sum, logs.touch_sum_touched, logs.touched_count
+            n = self.touch.shape
+            for name, arr, dtype in (
+                ("touch_sum", ts, np.float64),
+                ("touch_sum_touched", tst, np.float64),
+                ("touched_count", tc, np.int64),
+            ):
+                if not (
+                    isinstance(arr, np.ndarray)
+                    and arr.shape == n
+                    and arr.dtype == dtype
+                    and arr.flags.c_contiguous
+                ):
+                    raise ValueError(f"logs.{name} must be a {np.dtype(dtype)} array of shape {n}")
+        else:
+            ts, tst, tc = self.touch, self.touch, self.stat_counts
         code = trial_loop(
             self.params,
             self.state,
