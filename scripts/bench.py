@@ -279,23 +279,51 @@ def bench_render(n: int = 200, width: int = 320, height: int = 240) -> None:
         print(f"{n / (time.perf_counter() - t0):.0f} frames/s ({why})")
 
 
-def _floor_rate(n: int = 20000, repeats: int = 3) -> float:
-    """Bare ``mujoco.mj_step(model, data, nstep=substeps)`` per second on the shipped model
-    (ctrl set from numpy each step, nothing else): the physics floor. Best of ``repeats``."""
+def _run_ctrls(n: int) -> np.ndarray:
+    """(n, nu) the servo's ctrl after each body step of the first n body steps of a physics
+    learning run (seed 0): the run's own workload for the floor."""
+    from mjgoals.agent.agent import TRIAL_END, Agent
+    from mjgoals.config import load_config
+    from mjgoals.run.loader import make_env
+
+    cfg = load_config(sets=["body.mode=physics", "run.seed=0"])
+    env = make_env(cfg)
+    agent = Agent.for_env(cfg, 0, env)
+    physics = env.physics
+    physics.set_posture(agent.body.rest)
+    touch, posture = np.zeros(physics.n_sensors), physics.data.qpos[:6]
+    out = []
+    while len(out) < n:
+        if agent.step(touch, posture) == TRIAL_END:
+            physics.set_posture(agent.body.rest)
+            continue
+        touch = env.task.fast_step(physics, agent.action)
+        out.append(physics.data.ctrl.copy())
+    return np.array(out)
+
+
+def _floor_rate(ctrls: np.ndarray, repeats: int = 3) -> float:
+    """Bare ``mujoco.mj_step(model, data, nstep=substeps)`` per second on the run's model,
+    replaying ``ctrls`` (n, nu) from rest (ctrl set from numpy each step, nothing else): the
+    physics floor. Best of ``repeats``."""
     import mujoco
 
-    m = mujoco.MjModel.from_xml_path(str(SCENE_XML))
-    d = mujoco.MjData(m)
-    substeps = load("physics").physics.substeps
-    traj = smooth_trajectory(n)
+    physics = load("physics").physics  # the run's own model (as built, flags included)
+    m = physics.model.ptr
+    substeps = physics.substeps
+    best = 0.0
+    for _ in range(repeats):
+        d = mujoco.MjData(m)
+        mujoco.mj_forward(m, d)
+        best = max(best, _rate(lambda k, d=d: _bare_step(m, d, ctrls[k], substeps), len(ctrls)))
+    return best
 
-    def bare(k):
-        d.ctrl[:] = traj[k]
-        mujoco.mj_step(m, d, substeps)
 
-    for k in range(200):
-        bare(k)
-    return max(_rate(bare, n) for _ in range(repeats))
+def _bare_step(m, d, ctrl, substeps: int) -> None:
+    import mujoco
+
+    d.ctrl[:] = ctrl
+    mujoco.mj_step(m, d, substeps)
 
 
 def bench_agent(timesteps: int = 200_000, repeats: int = 3) -> None:
@@ -334,6 +362,7 @@ def bench_agent(timesteps: int = 200_000, repeats: int = 3) -> None:
                         f"  {mode}: first run in this process (compile / cache load) "
                         f"{time.perf_counter() - t0:.2f} s"
                     )
+            ctrls = _run_ctrls(n // 10) if mode == "physics" else None
             got = {True: [], False: []}
             loop = {True: [], False: []}
             floors = []
@@ -350,7 +379,7 @@ def bench_agent(timesteps: int = 200_000, repeats: int = 3) -> None:
                     got[fast].append(n / (time.perf_counter() - t0))
                     loop[fast].append(summ["timesteps_per_second"])
                 if mode == "physics":
-                    floors.append(_floor_rate(n // 10, 1))
+                    floors.append(_floor_rate(ctrls, 1))
             fast_rate = float(np.median(got[True]))
             slow_rate = float(np.median(got[False]))
             rates[mode] = fast_rate
@@ -366,7 +395,8 @@ def bench_agent(timesteps: int = 200_000, repeats: int = 3) -> None:
             if mode == "physics":
                 floor = float(np.median(floors))
                 print(
-                    f"  physics floor: bare mj_step(nstep=substeps) {floor:10,.0f} steps/s; "
+                    f"  physics floor: bare mj_step(nstep=substeps), the run's own ctrl replayed "
+                    f"{floor:10,.0f} steps/s;\n  "
                     f"compiled loop / floor = {fast_rate / floor:.2f}, "
                     f"Python loop / floor = {slow_rate / floor:.2f}"
                 )
