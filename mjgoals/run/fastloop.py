@@ -9,6 +9,11 @@ accumulated in the same loop.
 
 :class:`FastLoop` builds it for an environment, or returns None from :meth:`FastLoop.build`
 when the body or its touch model has no compiled form (then the runner keeps its Python loop).
+
+Compilation: ~4 s once (numba's disk cache keeps it, ~0.1 s to load). numba keys a cached
+function on its own source file only: after editing a kernel in another module (the agent's or
+the body's), delete the ``__pycache__/*.nbi`` files, or this loop keeps the old code (the Python
+loop would not, and ``tests/test_fastloop.py`` then fails). A fresh install has no stale cache.
 """
 
 from __future__ import annotations

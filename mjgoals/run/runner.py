@@ -1,8 +1,11 @@
 """The main job: run the agent on the body, log every trial, checkpoint, and summarise.
 
-The hot loop talks to the body through the task's documented fast path
-(``task.fast_step(physics, action) -> touch``) instead of ``dm_env`` time steps: one timestep is
-one ``Agent.step`` plus, unless the trial ended, one body step.
+One timestep is one agent step plus, unless the trial ended, one body step (its touch and
+self-collision test). Where the body has a compiled form (the gaussian touch) a trial's
+timesteps run in one compiled call (:mod:`mjgoals.run.fastloop`) and Python logs once per trial;
+otherwise the hot loop talks to the body through the task's documented fast path
+(``task.fast_step(physics, action) -> touch``) instead of ``dm_env`` time steps. Both loops give
+byte-identical run directories.
 
 A run holds its directory's lock (:mod:`mjgoals.run.lock`) from start to end, writes its first
 checkpoint at timestep 0 and then one every ``run.checkpoint_seconds``; a SIGINT/SIGTERM
