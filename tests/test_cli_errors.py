@@ -103,7 +103,9 @@ def test_repeated_signals_never_claim_a_checkpoint_that_is_not_there(tmp_path):
     """SIGTERM twice, at several moments: what is printed is what is on disk."""
     for delay in (0.0, 0.5, 2.0, 4.0):
         out = tmp_path / f"r{delay}"
-        cmd = [sys.executable, "-m", "mjgoals", *RUN, "--timesteps", "400000", "--out", str(out)]
+        # long enough to outlast the last signal (the compiled loop does ~100k timesteps/s)
+        cmd = [sys.executable, "-m", "mjgoals", *RUN, "--timesteps", "2000000", "--out", str(out)]
+        cmd += ["--set", "run.stop_when_converged=false"]
         proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         time.sleep(delay)
         proc.send_signal(signal.SIGTERM)
