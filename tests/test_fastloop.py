@@ -16,8 +16,8 @@ from numba import njit
 
 from mjgoals.agent.agent import Agent
 from mjgoals.agent.motor_controller import recurrent_drive, reservoir_step, reservoir_weights
-from mjgoals.body.collision import make_self_collision
-from mjgoals.body.compiled import CompiledBody, body_step
+from mjgoals.body.collision import ContactSelfCollision, make_self_collision
+from mjgoals.body.compiled import CompiledBody, body_step, contacts_collide
 from mjgoals.body.model import JOINT_RANGES, clip_angles, forward_kinematics
 from mjgoals.body.physics import check_action
 from mjgoals.config import load_config
@@ -171,7 +171,8 @@ def test_body_step_equals_task_fast_step_and_collision_test(mode):
     touch_b = np.zeros(env_b.physics.n_sensors)
     rng = np.random.default_rng(0)
     hits = 0
-    for _ in range(300):
+    steps = 1000
+    for _ in range(steps):
         target = rng.uniform(-0.3, 3.5, 6)
         touch_a = env_a.task.fast_step(env_a.physics, target)
         hit_a = test_a()
@@ -181,7 +182,7 @@ def test_body_step_equals_task_fast_step_and_collision_test(mode):
         assert env_a.physics.data.site_xpos.tobytes() == env_b.physics.data.site_xpos.tobytes()
         assert bool(hit_b) == hit_a
         hits += hit_a
-    assert 10 < hits < 290
+    assert 10 < hits < steps - 10
     assert body_step(np.full(6, np.nan), touch_b, *body.args()) < 0  # refused, nothing done
 
 
@@ -299,3 +300,24 @@ def test_random_statistics_buffers_are_checked():
     with pytest.raises(ValueError, match="touch_sum"):
         fast.run(10, logs)
     assert agent.timestep == 0  # refused before any timestep
+
+
+@pytest.mark.parametrize("tolerance", [0.0, 0.02])
+def test_compiled_contact_test_answers_like_contact_self_collision(tolerance):
+    """Teleported random postures (touching, crossing, apart): the compiled "contacts" test
+    with its bounding-sphere pre-check gives the answer of ContactSelfCollision."""
+    env = make_env(load_config(sets=["body.mode=physics"]))
+    physics = env.physics
+    test = ContactSelfCollision(physics, tolerance=tolerance)
+    body = CompiledBody.build(physics, env.task.touch_model, test)
+    rng = np.random.default_rng(2)
+    hits = 0
+    near = 0
+    for _ in range(3000):
+        physics.set_posture(rng.uniform(0.0, 4.4, 6))
+        want = test()
+        got = contacts_collide(body.ints, body.pairs, body.limit, body.geom_xpos, body.geom_rbound)
+        assert got == want
+        hits += want
+        near += min(test.distances()) < 0.05
+    assert 100 < hits < 2900 and near > hits

@@ -38,6 +38,7 @@ __all__ = [
     "NON_FINITE",
     "CompiledBody",
     "body_step",
+    "contacts_collide",
     "mujoco_functions",
     "set_posture",
 ]
@@ -151,6 +152,8 @@ class CompiledBody:
     eps: float
     pairs: np.ndarray  # (P, 2) int32 geom pairs of the contact test
     limit: float
+    geom_xpos: np.ndarray  # (ngeom, 3) view: geom centres (the contact test's pre-check)
+    geom_rbound: np.ndarray  # (ngeom,) bounding-sphere radii
 
     @classmethod
     def build(cls, physics, touch_model, self_collision) -> CompiledBody | None:
@@ -218,6 +221,8 @@ class CompiledBody:
             float(eps),
             pairs,
             float(limit),
+            physics.data.ptr.geom_xpos,
+            np.ascontiguousarray(physics.model.ptr.geom_rbound, dtype=np.float64),
         )
 
     def set_posture(self, clipped: np.ndarray) -> None:
@@ -256,7 +261,29 @@ class CompiledBody:
             self.eps,
             self.pairs,
             self.limit,
+            self.geom_xpos,
+            self.geom_rbound,
         )
+
+
+@njit(cache=True)
+def contacts_collide(ints, pairs, limit, geom_xpos, geom_rbound):
+    """The ``"contacts"`` self-collision test (``ContactSelfCollision``) on the current geom
+    poses: True at the first pair (in order) with ``mj_geomDistance(m, d, a, b, 0, NULL) <
+    limit``. A pair whose bounding spheres are clearly apart has a distance > 0, for which
+    mj_geomDistance returns distmax = 0, never < limit (<= 0): it is skipped uncalled."""
+    m, d, fg = ints[I_MODEL], ints[I_DATA], ints[I_GEOM_DISTANCE]
+    for k in range(pairs.shape[0]):
+        a, b = pairs[k, 0], pairs[k, 1]
+        dx = geom_xpos[a, 0] - geom_xpos[b, 0]
+        dy = geom_xpos[a, 1] - geom_xpos[b, 1]
+        dz = geom_xpos[a, 2] - geom_xpos[b, 2]
+        reach = (geom_rbound[a] + geom_rbound[b]) * (1.0 + 1e-9) + 1e-9
+        if dx * dx + dy * dy + dz * dz > reach * reach:
+            continue
+        if call_geom_distance(fg, m, d, a, b, 0.0) < limit:
+            return True
+    return False
 
 
 @njit(cache=True)
@@ -284,6 +311,8 @@ def body_step(
     eps,
     pairs,
     limit,
+    geom_xpos,
+    geom_rbound,
 ):
     """One body step to ``target`` (6,) rad, its touch into ``touch`` (S,) (and the touch_NN
     user sensors), then the self-collision test. Returns 1 if the body self-collides, 0 if not,
@@ -318,10 +347,7 @@ def body_step(
     if method == COLLISION_CHAIN:
         return 1 if posture_collides(qpos6, lo, hi, pts, eps) else 0
     if method == COLLISION_CONTACTS:
-        fg = ints[I_GEOM_DISTANCE]
-        for k in range(pairs.shape[0]):
-            if call_geom_distance(fg, m, d, pairs[k, 0], pairs[k, 1], 0.0) < limit:
-                return 1
+        return 1 if contacts_collide(ints, pairs, limit, geom_xpos, geom_rbound) else 0
     return 0
 
 

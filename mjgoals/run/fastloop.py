@@ -70,6 +70,8 @@ def trial_loop(
     eps,
     pairs,
     limit,
+    geom_xpos,
+    geom_rbound,
 ):
     """At most ``left`` timesteps of the trial loop, stopping after a TRIAL_END (or BAD_INPUT).
 
@@ -110,6 +112,8 @@ def trial_loop(
             eps,
             pairs,
             limit,
+            geom_xpos,
+            geom_rbound,
         )
         if hit == NON_FINITE:
             return BODY_NON_FINITE
