@@ -11,7 +11,9 @@ Sections (default: all):
   overshoot under the three probes (``mjgoals.body.probes``), in physics mode.
 * ``render``: off-screen render frames per second.
 * ``agent``: end to end, agent + body timesteps per second of ``mjgoals run`` (the runner's
-  hot loop with logging, no progress bar), both modes, one process; then a profile of one
+  hot loop with logging, no progress bar), both modes, one process, the compiled loop and the
+  Python reference loop in alternating runs, and in physics mode the ratio to the bare
+  ``mj_step`` floor; then a profile of one
   kinematic timestep: the agent kernel alone (replaying recorded real inputs), the body's fast
   step alone, the rest (the runner's loop), and the kernel's parts.
 """
@@ -19,15 +21,21 @@ Sections (default: all):
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 
-import numpy as np
+# One core, as the targets are stated: BLAS threads (the agent's construction calls LAPACK
+# once) only contend with the loop on a busy machine; set before numpy loads BLAS.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
 
-import mjgoals.body  # noqa: F401  (selects the GL backend first)
-from mjgoals.body import probes
-from mjgoals.body.model import JOINT_RANGES, SCENE_XML
-from mjgoals.task import load
+import numpy as np  # noqa: E402
+
+import mjgoals.body  # noqa: E402, F401  (selects the GL backend first)
+from mjgoals.body import probes  # noqa: E402
+from mjgoals.body.model import JOINT_RANGES, SCENE_XML  # noqa: E402
+from mjgoals.task import load  # noqa: E402
 
 LO, HI = JOINT_RANGES[:, 0], JOINT_RANGES[:, 1]
 smooth_trajectory = probes.smooth_trajectory
@@ -271,35 +279,127 @@ def bench_render(n: int = 200, width: int = 320, height: int = 240) -> None:
         print(f"{n / (time.perf_counter() - t0):.0f} frames/s ({why})")
 
 
-def bench_agent(timesteps: int = 200_000) -> None:
-    """End-to-end timesteps/s of the learning run (compilation excluded by a warm-up run)."""
+def _run_ctrls(n: int) -> np.ndarray:
+    """(n, nu) the servo's ctrl after each body step of the first n body steps of a physics
+    learning run (seed 0): the run's own workload for the floor."""
+    from mjgoals.agent.agent import TRIAL_END, Agent
+    from mjgoals.config import load_config
+    from mjgoals.run.loader import make_env
+
+    cfg = load_config(sets=["body.mode=physics", "run.seed=0"])
+    env = make_env(cfg)
+    agent = Agent.for_env(cfg, 0, env)
+    physics = env.physics
+    physics.set_posture(agent.body.rest)
+    touch, posture = np.zeros(physics.n_sensors), physics.data.qpos[:6]
+    out = []
+    while len(out) < n:
+        if agent.step(touch, posture) == TRIAL_END:
+            physics.set_posture(agent.body.rest)
+            continue
+        touch = env.task.fast_step(physics, agent.action)
+        out.append(physics.data.ctrl.copy())
+    return np.array(out)
+
+
+def _floor_rate(ctrls: np.ndarray, repeats: int = 3) -> float:
+    """Bare ``mujoco.mj_step(model, data, nstep=substeps)`` per second on the run's model,
+    replaying ``ctrls`` (n, nu) from rest (ctrl set from numpy each step, nothing else): the
+    physics floor. Best of ``repeats``."""
+    import mujoco
+
+    physics = load("physics").physics  # the run's own model (as built, flags included)
+    m = physics.model.ptr
+    substeps = physics.substeps
+    best = 0.0
+    for _ in range(repeats):
+        d = mujoco.MjData(m)
+        mujoco.mj_forward(m, d)
+        best = max(best, _rate(lambda k, d=d: _bare_step(m, d, ctrls[k], substeps), len(ctrls)))
+    return best
+
+
+def _bare_step(m, d, ctrl, substeps: int) -> None:
+    import mujoco
+
+    d.ctrl[:] = ctrl
+    mujoco.mj_step(m, d, substeps)
+
+
+def bench_agent(timesteps: int = 200_000, repeats: int = 3) -> None:
+    """End-to-end timesteps/s of the learning run (compilation excluded by a warm-up run).
+
+    Both loops of the runner: the compiled one (the default, ``run(fast_loop=True)``) and the
+    Python reference loop (``fast_loop=False``), in alternating runs (median of ``repeats``
+    each), so that a change of machine load hits both alike; in physics mode also the bare
+    ``mj_step`` floor, measured between the runs, and the ratio. "loop" is the run's own
+    rate (``timesteps_per_second`` of its summary: the trial loop and its logs, without the
+    run's setup)."""
     import tempfile
 
     from mjgoals.config import load_config
     from mjgoals.run.runner import run
 
-    print(f"agent + body, end to end ({timesteps:,} timesteps, seed 0, early stop off):")
+    print(
+        f"agent + body, end to end ({timesteps:,} timesteps, seed 0, early stop off; "
+        f"median of {repeats} alternating runs):"
+    )
     rates = {}
     with tempfile.TemporaryDirectory() as tmp:
         for mode in ("kinematic", "physics"):
             sets = [f"body.mode={mode}", "run.stop_when_converged=false", "run.seed=0"]
-            run(
-                load_config(sets=[*sets, "run.timesteps=2000"]),
-                f"{tmp}/warm-{mode}",
-                progress=False,
-            )
-            t0 = time.perf_counter()
-            s = run(
-                load_config(sets=[*sets, f"run.timesteps={timesteps}"]),
-                f"{tmp}/{mode}",
-                progress=False,
-            )
-            dt = time.perf_counter() - t0
-            rates[mode] = timesteps / dt
+            n = timesteps if mode == "kinematic" else timesteps // 2
+            for fast in (True, False):
+                t0 = time.perf_counter()
+                run(
+                    load_config(sets=[*sets, "run.timesteps=2000"]),
+                    f"{tmp}/warm-{mode}-{fast}",
+                    progress=False,
+                    fast_loop=fast,
+                )
+                if fast:
+                    print(
+                        f"  {mode}: first run in this process (compile / cache load) "
+                        f"{time.perf_counter() - t0:.2f} s"
+                    )
+            ctrls = _run_ctrls(n // 10) if mode == "physics" else None
+            got = {True: [], False: []}
+            loop = {True: [], False: []}
+            floors = []
+            summ = None
+            for r in range(repeats):
+                for fast in (True, False):
+                    t0 = time.perf_counter()
+                    summ = run(
+                        load_config(sets=[*sets, f"run.timesteps={n}"]),
+                        f"{tmp}/{mode}-{fast}-{r}",
+                        progress=False,
+                        fast_loop=fast,
+                    )
+                    got[fast].append(n / (time.perf_counter() - t0))
+                    loop[fast].append(summ["timesteps_per_second"])
+                if mode == "physics":
+                    floors.append(_floor_rate(ctrls, 1))
+            fast_rate = float(np.median(got[True]))
+            slow_rate = float(np.median(got[False]))
+            rates[mode] = fast_rate
             print(
-                f"  {mode:9s}: {timesteps / dt:10,.0f} timesteps/s  ({dt:.1f} s, "
-                f"{s['trials']} trials, {s['goals_competent']} goals competent)"
+                f"  {mode:9s}: compiled loop {fast_rate:10,.0f} timesteps/s   Python loop "
+                f"{slow_rate:10,.0f} timesteps/s   (x{fast_rate / slow_rate:.2f}; "
+                f"{summ['trials']} trials, {summ['goals_competent']} goals competent)"
             )
+            print(
+                f"  {'':9s}  loop only: {np.median(loop[True]):10,.0f}"
+                f"{'':17s}{np.median(loop[False]):10,.0f}"
+            )
+            if mode == "physics":
+                floor = float(np.median(floors))
+                print(
+                    f"  physics floor: bare mj_step(nstep=substeps), the run's own ctrl replayed "
+                    f"{floor:10,.0f} steps/s;\n  "
+                    f"compiled loop / floor = {fast_rate / floor:.2f}, "
+                    f"Python loop / floor = {slow_rate / floor:.2f}"
+                )
     profile_agent(timesteps // 2, rates["kinematic"])
 
 
@@ -338,24 +438,64 @@ def profile_agent(n: int = 100_000, e2e_rate: float | None = None) -> None:
     start = Agent.for_env(cfg, 0, env).state_dict()
     replay = Agent.for_env(cfg, 0, env)
 
+    from mjgoals.agent.kernel import trial_step
+    from mjgoals.body.collision import make_self_collision
+    from mjgoals.body.compiled import CompiledBody, body_step
+
+    T = np.array([t for t, _ in inputs])
+    Q = np.array([p for _, p in inputs])
+    A = np.array(actions)
+    compiled_body = CompiledBody.build(physics, task.touch_model, make_self_collision(physics))
+    touch_buf = np.zeros(T.shape[1])
+
+    @njit
+    def kernel_loop(params, state, T, Q):
+        for i in range(T.shape[0]):
+            trial_step(params, state, T[i], Q[i], False)
+
+    @njit
+    def body_loop(A, touch, *args):
+        for i in range(A.shape[0]):
+            body_step(A[i], touch, *args)
+
     def kernel():
         replay.load_state_dict(start)
         step = replay.stepper
         for t, p in inputs:
             step(t, p, False)
 
+    def kernel_compiled():
+        replay.load_state_dict(start)
+        kernel_loop(replay.params, replay.state, T, Q)
+
     def body():
         for a in actions:
             task.fast_step(physics, a)
 
+    def body_compiled():
+        body_loop(A, touch_buf, *compiled_body.args())
+
+    kernel_compiled()
+    body_compiled()
     k_us = _best_of(kernel) / n * 1e6
     b_us = _best_of(body) / len(actions) * 1e6 * len(actions) / n
+    kc_us = _best_of(kernel_compiled) / n * 1e6
+    bc_us = _best_of(body_compiled) / n * 1e6
     print(f"profile, kinematic, {n:,} recorded timesteps of a learning run (best of 5):")
-    print(f"  agent kernel        {k_us:6.2f} us/timestep (dispatch of its 5 arguments included)")
-    print(f"  body fast_step      {b_us:6.2f} us/timestep (MuJoCo kinematics + touch)")
+    print("  Python loop (one call per timestep):")
+    print(f"    agent kernel        {k_us:6.2f} us/timestep (dispatch of its 5 arguments included)")
+    print(f"    body fast_step      {b_us:6.2f} us/timestep (MuJoCo kinematics + touch)")
+    print("  compiled loop (calls inside one numba function):")
+    print(f"    agent trial_step    {kc_us:6.2f} us/timestep")
+    print(
+        f"    body_step           {bc_us:6.2f} us/timestep (kinematics, touch, self-collision test)"
+    )
     if e2e_rate:
-        rest = 1e6 / e2e_rate - k_us - b_us
-        print(f"  runner loop + logs  {rest:6.2f} us/timestep (end to end minus the two above)")
+        rest = 1e6 / e2e_rate - kc_us - bc_us
+        print(
+            f"    the rest            {rest:6.2f} us/timestep (end to end minus the two above: "
+            "per-trial logs in Python, run setup, checkpoints)"
+        )
 
     P, S = agent.params, agent.state
 

@@ -18,7 +18,7 @@ from mjgoals.run.rundir import checkpoint_info, read_summary, run_status
 from mjgoals.run.runner import run
 
 KILLS_PER_MODE = 6
-LENGTH = {"kinematic": 24000, "physics": 5000}
+LENGTH = {"kinematic": 60000, "physics": 7000}  # ~0.5 s of stepping each
 DERIVED = ("trials.csv", "matches.npz", "snapshots.npz")
 VOLATILE = ("wall_seconds", "timesteps_per_second")
 
