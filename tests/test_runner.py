@@ -87,8 +87,15 @@ def test_same_seed_same_results_and_seeds_differ(tmp_path):
 
 @pytest.mark.parametrize("mode", ["kinematic", "physics"])
 def test_resume_after_sigterm_equals_uninterrupted(tmp_path, mode):
-    steps = 60000 if mode == "kinematic" else 12000
-    sets = [f"body.mode={mode}", f"run.timesteps={steps}", "run.seed=2", "run.snapshot_every=20"]
+    # long enough (several checkpoint intervals of 0.5 s) that the SIGTERM lands mid-run
+    steps = 300000 if mode == "kinematic" else 40000
+    sets = [
+        f"body.mode={mode}",
+        f"run.timesteps={steps}",
+        "run.seed=2",
+        "run.snapshot_every=20",
+        "run.stop_when_converged=false",
+    ]
     # results must not depend on when checkpoints happen
     run(load_config(sets=sets), tmp_path / "whole", progress=False)
     cfg = load_config(sets=[*sets, "run.checkpoint_seconds=0.5"])

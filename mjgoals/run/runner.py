@@ -54,8 +54,7 @@ from mjgoals.run.rundir import (
     write_json,
     write_marker,
 )
-from mjgoals.run.state import Logs, RunState
-from mjgoals.run.state import take_snapshot as _snapshot
+from mjgoals.run.state import Logs, RunState, take_snapshot
 
 __all__ = ["make_env", "package_versions", "repair", "run"]
 
@@ -337,22 +336,15 @@ def _loop(
         collided = False  # a trial starts at rest (the flag of a rest step is ignored anyway)
         if fast is not None:
             code = fast.run(left, random_logs)
-        elif random_mode:
+        else:  # the reference loop over the task's fast path (any touch model)
             for _ in range(left):
                 code = step(touch, posture, collided)
                 if code >= TRIAL_END:
                     break
                 touch = fast_step(physics, action)
                 collided = self_collision()
-                if code == ACTIVE_STEP:
+                if random_mode and code == ACTIVE_STEP:
                     _random_stats(logs, touch, threshold)
-        else:
-            for _ in range(left):
-                code = step(touch, posture, collided)
-                if code >= TRIAL_END:
-                    break
-                touch = fast_step(physics, action)
-                collided = self_collision()
         if code == BAD_INPUT:
             raise ValueError("the body's touch or posture does not fit the agent's body spec")
         ended = code == TRIAL_END
@@ -407,7 +399,7 @@ def _loop(
                 else:
                     st.conv_since = st.conv_since_trial = None
             if st.trial % cfg.run.snapshot_every == 0:
-                _snapshot(st, now_t)
+                take_snapshot(st, now_t)
             bar.update(now_t, st.trial, psi)
         if now_t >= max_t or st.trial >= max_trials:
             done = True
