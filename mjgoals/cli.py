@@ -55,10 +55,29 @@ def main(argv: list[str] | None = None) -> int:
     except (ConfigError, UserError) as exc:
         print(f"{command}: error: {_one_line(exc)}", file=sys.stderr)
         return 2
+    except ImportError as exc:
+        # Ctrl-C inside a compiled extension's initialisation surfaces as an ImportError
+        # whose cause is the KeyboardInterrupt.
+        if not interrupted_import(exc):
+            raise
+        print(f"{command}: interrupted", file=sys.stderr)
+        return 130
     except OSError as exc:  # disk full, read-only, permission, file too large
         where = f"{exc.filename}: " if exc.filename else ""
         print(f"{command}: error: {where}{exc.strerror or exc}", file=sys.stderr)
         return 1
+
+
+def interrupted_import(exc: BaseException) -> bool:
+    """True when ``exc`` was caused, directly or through its chain, by a KeyboardInterrupt."""
+    seen: set[int] = set()
+    cur: BaseException | None = exc
+    while cur is not None and id(cur) not in seen:
+        if isinstance(cur, KeyboardInterrupt):
+            return True
+        seen.add(id(cur))
+        cur = cur.__cause__ or cur.__context__
+    return False
 
 
 def _one_line(exc: BaseException) -> str:

@@ -248,3 +248,18 @@ def test_kill_before_the_first_checkpoint_then_the_advice_works(tmp_path):
         r = _mjgoals(*RUN, "--timesteps", "3000", "--out", str(out), "--force")
     assert r.returncode == 0, r.stderr
     assert np.isfinite(json.loads((out / "summary.json").read_text())["mean_competence"])
+
+
+def test_an_import_broken_by_ctrl_c_counts_as_interrupted():
+    """A KeyboardInterrupt inside a compiled extension's initialisation reaches Python as an
+    ImportError chained to it (seen in CI with ``mujoco._specs``); it is still Ctrl-C."""
+    from mjgoals.cli import interrupted_import
+
+    try:
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt as kbd:
+            raise ImportError("initialization failed") from kbd
+    except ImportError as exc:
+        assert interrupted_import(exc)
+    assert not interrupted_import(ImportError("no module named x"))
