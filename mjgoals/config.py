@@ -66,6 +66,9 @@ class GoalGeneratorConfig:
 class GoalSelectorConfig:
     temperature: float = 0.01  # softmax temperature gamma (paper eq. 7)
     discovered_only: bool = True  # code: select among discovered goals only (paper: all)
+    # "softmax" (paper eq. 7, on competence improvement) | "uniform" (every eligible goal
+    # equally likely: the uniform-goals ablation, docs/agents.md)
+    rule: str = "softmax"
 
 
 @dataclass(frozen=True)
@@ -118,6 +121,22 @@ class RunConfig:
 
 
 @dataclass(frozen=True)
+class AgentConfig:
+    # which agent learns on the body (docs/agents.md): "intrinsic-goals" (the paper's model)
+    # | "random" | "babbling" | "uniform-goals" | "knowledge" | "rl"
+    name: str = "intrinsic-goals"
+
+
+@dataclass(frozen=True)
+class BenchmarkConfig:
+    # the self-touch benchmark (docs/benchmark.md) evaluated along learning: at every
+    # run.timesteps / evaluations timesteps and at the end (0: only at the end)
+    evaluations: int = 10
+    max_steps: int = 100  # K: commands a recall may return
+    rule: str = "final"  # "final" | "any" (docs/benchmark.md)
+
+
+@dataclass(frozen=True)
 class Config:
     body: BodyConfig = field(default_factory=BodyConfig)
     touch: TouchConfig = field(default_factory=TouchConfig)
@@ -126,6 +145,8 @@ class Config:
     motor_controller: MotorControllerConfig = field(default_factory=MotorControllerConfig)
     predictor: PredictorConfig = field(default_factory=PredictorConfig)
     run: RunConfig = field(default_factory=RunConfig)
+    agent: AgentConfig = field(default_factory=AgentConfig)
+    benchmark: BenchmarkConfig = field(default_factory=BenchmarkConfig)
 
     @property
     def n_goals(self) -> int:
@@ -167,6 +188,16 @@ CHOICES: dict[tuple[str, str], tuple[str, ...]] = {
     ("motor_controller", "command_scale"): ("joint_range", "pi"),
     ("motor_controller", "target_rate"): ("match_mean", "competence"),
     ("motor_controller", "posture_memory"): ("command", "reached"),
+    ("goal_selector", "rule"): ("softmax", "uniform"),
+    ("agent", "name"): (
+        "intrinsic-goals",
+        "random",
+        "babbling",
+        "uniform-goals",
+        "knowledge",
+        "rl",
+    ),
+    ("benchmark", "rule"): ("final", "any"),
 }
 
 
@@ -225,6 +256,8 @@ RANGES: dict[tuple[str, str], tuple[float | None, float | None]] = {
     ("run", "converged_hold"): (0, None),
     ("run", "snapshot_every"): (1, None),
     ("run", "checkpoint_seconds"): (0.0, None),
+    ("benchmark", "evaluations"): (0, 1000),
+    ("benchmark", "max_steps"): (1, 10_000),
 }
 
 

@@ -1,0 +1,43 @@
+"""Agents that learn on the body, behind one interface (docs/agents.md).
+
+``AGENTS`` maps each ``agent.name`` of the config to the module that implements it; each module
+defines one class satisfying :class:`mjgoals.agents.base.BodyAgent` and names it ``AGENT``.
+:func:`agent_class` imports the module on demand, so an optional agent (``rl``, which needs
+stable-baselines3) costs nothing unless it is used.
+"""
+
+from __future__ import annotations
+
+import importlib
+
+from mjgoals.errors import UserError
+
+AGENTS: dict[str, str] = {
+    "intrinsic-goals": "mjgoals.agents.intrinsic_goals",
+    "uniform-goals": "mjgoals.agents.intrinsic_goals",
+    "random": "mjgoals.agents.intrinsic_goals",
+    "babbling": "mjgoals.agents.babbling",
+    "knowledge": "mjgoals.agents.knowledge",
+    "rl": "mjgoals.agents.rl",
+}
+"""agent.name -> module. The paper's agent and its two variants share the paper's runner."""
+
+PAPER_AGENTS = ("intrinsic-goals", "uniform-goals", "random")
+"""Agents run by the paper's compiled trial loop (mjgoals.run.runner); the others by the
+generic loop over :class:`mjgoals.agents.base.TrainingBody` (mjgoals.run.agent_runner)."""
+
+
+def agent_class(name: str):
+    """The class implementing agent ``name`` (a UserError naming the choices if unknown, or
+    naming the missing extra if its dependencies are not installed)."""
+    if name not in AGENTS:
+        raise UserError(f"unknown agent {name!r}; expected one of {', '.join(AGENTS)}")
+    try:
+        module = importlib.import_module(AGENTS[name])
+    except ModuleNotFoundError as exc:
+        if exc.name and not exc.name.startswith("mjgoals"):
+            raise UserError(
+                f"agent {name!r} needs the package {exc.name!r}: pip install 'mjgoals[{name}]'"
+            ) from None
+        raise
+    return module.AGENT
