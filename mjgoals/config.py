@@ -201,6 +201,31 @@ CHOICES: dict[tuple[str, str], tuple[str, ...]] = {
 }
 
 
+#: settings an agent implies (docs/agents.md): applied by :func:`load_config` and
+#: :func:`from_dict` so that config.toml records what runs; contradicting them is a ConfigError.
+AGENT_SETTINGS: dict[str, dict[tuple[str, str], Any]] = {
+    "uniform-goals": {("goal_selector", "rule"): "uniform"},
+    "random": {("run", "random"): True},
+}
+
+
+def apply_agent_settings(cfg: Config) -> Config:
+    """``cfg`` with the settings its agent implies (``AGENT_SETTINGS``); a value the user set
+    to something else is a ConfigError naming both."""
+    implied = AGENT_SETTINGS.get(cfg.agent.name, {})
+    defaults = Config()
+    changes: dict[str, dict[str, Any]] = {}
+    for (section, key), value in implied.items():
+        current = getattr(getattr(cfg, section), key)
+        if current != value and current != getattr(getattr(defaults, section), key):
+            raise ConfigError(
+                f"agent {cfg.agent.name} implies {section}.{key} = {_toml_value(value)}, "
+                f"got {_toml_value(current)}"
+            )
+        changes.setdefault(section, {})[key] = value
+    return _apply(cfg, changes, f"agent {cfg.agent.name}") if changes else cfg
+
+
 def choice_code(section: str, key: str, value: str) -> int:
     """The integer code of a switch's value: its position in ``CHOICES[(section, key)]``.
 
@@ -361,6 +386,11 @@ def validate(cfg: Config) -> Config:
         )
     if cfg.run.timesteps == 0 and cfg.run.trials == 0:
         raise ConfigError("run.timesteps and run.trials are both 0: nothing to run")
+    for (section, key), value in AGENT_SETTINGS.get(cfg.agent.name, {}).items():
+        if getattr(getattr(cfg, section), key) != value:
+            raise ConfigError(
+                f"agent {cfg.agent.name} implies {section}.{key} = {_toml_value(value)}"
+            )
     return cfg
 
 
@@ -394,7 +424,7 @@ def load_config(
         cfg = _apply(cfg, read_toml(path), str(path))
     if sets:
         cfg = _apply(cfg, parse_set(sets), "--set")
-    return validate(cfg)
+    return validate(apply_agent_settings(cfg))
 
 
 def read_toml(path: str | Path) -> dict[str, Any]:
@@ -411,7 +441,7 @@ def read_toml(path: str | Path) -> dict[str, Any]:
 
 def from_dict(data: dict[str, Any]) -> Config:
     """Rebuild a config from :func:`to_dict` output (e.g. a run directory's config.toml)."""
-    return validate(_apply(Config(), data, "config"))
+    return validate(apply_agent_settings(_apply(Config(), data, "config")))
 
 
 def to_dict(cfg: Config) -> dict[str, dict[str, Any]]:
