@@ -54,6 +54,8 @@ SWITCHES = [
     ["goal_generator.input_change=first_difference"],
     ["goal_generator.learning_rule=paper"],
     ["goal_selector.discovered_only=false"],
+    ["goal_selector.rule=uniform"],
+    ["goal_selector.rule=uniform", "goal_selector.discovered_only=false"],
     ["motor_controller.readout_rectify=true"],
     ["motor_controller.noise=cosine"],
     ["motor_controller.mix_weight=competence"],

@@ -157,6 +157,7 @@ class Agent:
         p["posture_memory"] = choice_code("motor_controller", "posture_memory", mc.posture_memory)
         p["discovered_only"] = int(cfg.goal_selector.discovered_only)
         p["temperature"] = cfg.goal_selector.temperature
+        p["selector_rule"] = choice_code("goal_selector", "rule", cfg.goal_selector.rule)
         p["goal_window"] = cfg.run.goal_window
         p["reset_window"] = cfg.run.reset_window
         p["predictor_rate"] = cfg.predictor.learning_rate

@@ -64,7 +64,9 @@ def choose_goal(p, s):
     trajectory (new frequencies, t = 0, n = 0, not advanced on this step)."""
     if s.forced == CHOOSE:
         coin = uniform(s, STREAM_SELECTION)
-        s.goal = select_goal(s.xi, s.discovered, p.discovered_only == 1, p.temperature, coin)
+        s.goal = select_goal(
+            s.xi, s.discovered, p.discovered_only == 1, p.temperature, coin, p.selector_rule
+        )
     elif s.forced == NO_GOAL:
         s.goal = -1
     else:

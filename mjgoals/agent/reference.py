@@ -25,6 +25,7 @@ from mjgoals.agent.state import (
     NOISE_LEAKY_TANH,
     REST_STEP,
     RULE_CODE,
+    SELECT_UNIFORM,
     STREAM_EXPLORATION,
     STREAM_RESTART,
     STREAM_SELECTION,
@@ -106,6 +107,9 @@ def reference_step(p: dict, s: dict, touch: np.ndarray, posture: np.ndarray, col
             mask = s["discovered"] > 0 if p["discovered_only"] == 1 else np.ones_like(s["xi"], bool)
             if not mask.any():
                 s["goal"] = -1
+            elif p["selector_rule"] == SELECT_UNIFORM:  # every eligible goal 1 / count
+                eligible = np.flatnonzero(mask)
+                s["goal"] = int(eligible[min(int(coin * eligible.size), eligible.size - 1)])
             else:
                 q = np.where(mask, np.exp((s["xi"] - s["xi"][mask].max()) / p["temperature"]), 0)
                 cum = np.cumsum(np.where(mask, q / q.sum(), 0.0))  # eq. 7

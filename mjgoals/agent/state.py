@@ -38,6 +38,8 @@ TRATE_MATCH_MEAN = choice_code("motor_controller", "target_rate", "match_mean")
 TRATE_COMPETENCE = choice_code("motor_controller", "target_rate", "competence")
 MEMORY_COMMAND = choice_code("motor_controller", "posture_memory", "command")
 MEMORY_REACHED = choice_code("motor_controller", "posture_memory", "reached")
+SELECT_SOFTMAX = choice_code("goal_selector", "rule", "softmax")
+SELECT_UNIFORM = choice_code("goal_selector", "rule", "uniform")
 
 # ------------------------------------------------------------------ trial-loop codes
 REST_STEP = 0  # a reset-window timestep: the body must step to ``action`` (the rest posture)
@@ -135,6 +137,7 @@ def param_dtype(d: Dims) -> np.dtype:
             ("posture_memory", "i8"),
             ("readout_rectify", "i8"),
             ("discovered_only", "i8"),
+            ("selector_rule", "i8"),  # goal_selector.rule: 0 softmax (eq. 7), 1 uniform
             ("collision_restart", "i8"),
             ("restart_phases", "i8"),
             ("goal_window", "i8"),
