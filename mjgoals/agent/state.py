@@ -54,7 +54,8 @@ NO_GOAL = -2  # no goal at all: random motor behaviour
 # ------------------------------------------------------------------ random streams
 #: The run's SeedSequence gets one child per consumer, at a fixed spawn index, so adding a
 #: consumer (at the end) shifts no other stream. The first three draw numpy Generators once,
-#: when the agent is built; the last three are counter-based streams drawn inside the kernel.
+#: when the agent is built; the next three are counter-based streams drawn inside the kernel;
+#: the last seeds the random agent's benchmark recall (never a learning stream).
 CONSUMERS = (
     "som_init",
     "reservoir_init",
@@ -62,6 +63,7 @@ CONSUMERS = (
     "goal_selection",
     "exploration",
     "collision_restart",
+    "random_recall",  # the random agent's benchmark recall (mjgoals.agents.intrinsic_goals)
 )
 STREAM_SELECTION, STREAM_EXPLORATION, STREAM_RESTART = 0, 1, 2
 N_STREAMS = 3

@@ -1,0 +1,303 @@
+"""The paper's agent and its two variants behind the agent interface (docs/agents.md).
+
+* ``intrinsic-goals`` (:class:`IntrinsicGoals`): the model of the paper (docs/model.md): SOM
+  goal generator, softmax goal selector over competence improvement (paper eq. 7), echo-state
+  motor controller, linear competence predictor.
+* ``uniform-goals`` (:class:`UniformGoals`): the same agent with the goal selector drawing
+  every discovered goal with equal probability (``goal_selector.rule = "uniform"``): no
+  competence-improvement signal, an ablation of the selector.
+* ``random`` (:class:`RandomAgent`): the agent's random exploration (``run.random``): no goal,
+  no learning. The floor of the benchmark.
+
+Each wraps one :class:`mjgoals.agent.agent.Agent`; ``mjgoals run`` runs them with its own
+compiled trial loop (mjgoals.run.runner), and :meth:`PaperAgent.learn` runs the same loop
+order on a :class:`mjgoals.agents.base.TrainingBody`, so that the interface is honest for
+these agents too (``tests/test_agents_paper.py`` checks that both learn the same weights).
+
+Recall (the benchmark's ``recall(target_touch) -> (T, J)`` joint-angle commands):
+
+* intrinsic-goals / uniform-goals: the target touch is drawn on the agent's touch retina (paper
+  Fig. 13) and the goal whose SOM prototype wins on it (paper eq. 4) is recalled from rest
+  (``Agent.recall``: readout only, no exploration noise, no learning) on a private environment
+  of the run's mode; the commands are the joint angles the recalled skill went through (its
+  rest row left out). A target below the retina's threshold everywhere gets the rest posture as
+  its one command. Recalls are cached per goal until the agent learns again.
+* random: the first ``max_steps`` commands of one trial of its random exploration from rest,
+  on a private environment (self-collision restarts included), whatever the target. The
+  exploration's random streams come from their own child SeedSequence (consumer
+  ``random_recall`` of mjgoals.agent.state.CONSUMERS, one grandchild per timestep of the
+  agent), never from the learning streams: the floor is measured, not assumed.
+
+Neither recall changes the agent (it runs on a copy).
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+from typing import ClassVar
+
+import numpy as np
+
+from mjgoals.agent.agent import BAD_INPUT, TRIAL_END, Agent, BodySpec
+from mjgoals.agent.state import (
+    ACTIVE_STEP,
+    NO_GOAL,
+    STREAM_EXPLORATION,
+    STREAM_RESTART,
+    consumer_seed,
+)
+from mjgoals.agents.base import TrainingBody
+from mjgoals.body.collision import make_self_collision
+from mjgoals.config import AgentConfig, Config, ConfigError, apply_agent_settings
+from mjgoals.run.loader import make_env
+
+__all__ = [
+    "AGENT",
+    "AGENTS_HERE",
+    "IntrinsicGoals",
+    "PaperAgent",
+    "RandomAgent",
+    "UniformGoals",
+    "behaviour_name",
+    "paper_agent",
+]
+
+_LEARN_KEYS = ("learn/touch", "learn/collided", "learn/body_steps")
+
+
+def behaviour_name(cfg: Config) -> str:
+    """Which of the three agents ``cfg`` runs, from the settings that make them differ:
+    ``"random"`` (run.random), ``"uniform-goals"`` (goal_selector.rule uniform) or
+    ``"intrinsic-goals"``."""
+    if cfg.run.random:
+        return "random"
+    return "uniform-goals" if cfg.goal_selector.rule == "uniform" else "intrinsic-goals"
+
+
+class PaperAgent:
+    """One of the paper's agents behind :class:`mjgoals.agents.base.BodyAgent`.
+
+    ``agent`` is the wrapped :class:`Agent` (its state is the learning state); ``cfg`` the
+    run's config; ``seed`` the run's root SeedSequence (the random agent's recall streams
+    are spawned from it). Build with :meth:`create`, or :meth:`around` for an existing Agent.
+    """
+
+    name: ClassVar[str] = "intrinsic-goals"
+
+    def __init__(self, cfg: Config, agent: Agent, seed: np.random.SeedSequence) -> None:
+        if behaviour_name(cfg) != self.name:
+            raise ConfigError(
+                f"the {self.name} agent cannot run a config of the {behaviour_name(cfg)} agent "
+                "(run.random / goal_selector.rule)"
+            )
+        self.cfg = cfg
+        self.agent = agent
+        self.seed = seed
+        self.spec = agent.body
+        self._touch = np.zeros(agent.body.n_sensors)
+        self._collided = False
+        self._body_steps = 0
+        self._env = None  # private environment of the recalls (made on first use)
+        self._collision = None
+        self._cache: dict[int, np.ndarray] = {}
+        self._cache_key: tuple | None = None
+        self._loads = 0  # bumped by load_state_dict (invalidates the recall cache)
+
+    # -- construction --------------------------------------------------------------------
+    @classmethod
+    def create(cls, cfg: Config, spec: BodySpec, seed: np.random.SeedSequence) -> PaperAgent:
+        """A new agent for ``spec``. ``cfg`` gets the settings this agent implies
+        (mjgoals.config.AGENT_SETTINGS; a contradicting setting is a ConfigError)."""
+        if cfg.agent.name != cls.name:
+            cfg = apply_agent_settings(dataclasses.replace(cfg, agent=AgentConfig(name=cls.name)))
+        return cls(cfg, Agent(cfg, seed, spec), seed)
+
+    @classmethod
+    def around(cls, cfg: Config, agent: Agent, seed: np.random.SeedSequence) -> PaperAgent:
+        """The interface around an existing ``agent`` (the paper runner's), not copied."""
+        return cls(cfg, agent, seed)
+
+    # -- learning ------------------------------------------------------------------------
+    @property
+    def timestep(self) -> int:
+        """Body steps learnt from through :meth:`learn`."""
+        return self._body_steps
+
+    def learn(self, body: TrainingBody, timesteps: int) -> None:
+        """Exactly ``timesteps`` calls of ``body.step``, in the paper runner's loop order: one
+        agent timestep (docs/model.md, trial loop), then, unless the trial ended, one body step
+        and its self-collision test; at a trial end the body goes back to rest
+        (``body.trial_reset = "rest"``; the reset is not a timestep)."""
+        n = int(timesteps)
+        if n < 0:
+            raise ValueError(f"timesteps must be >= 0, got {timesteps}")
+        agent = self.agent
+        step = agent.stepper
+        rest = self.cfg.body.trial_reset == "rest"
+        touch, collided = self._touch, self._collided
+        posture = body.posture
+        agent.check_inputs(touch, posture)
+        done = 0
+        try:
+            while done < n:
+                code = step(touch, posture, collided)
+                if code == BAD_INPUT:
+                    raise ValueError("the body's touch or posture does not fit the agent")
+                if code == TRIAL_END:
+                    collided = False  # a trial starts at rest
+                    if rest:
+                        body.reset()  # the touch there is not observed (no body step)
+                        posture = body.posture
+                    continue
+                touch = np.ascontiguousarray(body.step(agent.action), dtype=np.float64)
+                posture = body.posture
+                collided = body.self_collision()
+                done += 1
+        finally:
+            self._touch, self._collided = touch, bool(collided)
+            self._body_steps += done
+
+    # -- recall --------------------------------------------------------------------------
+    def _check_recall(self, target_touch, max_steps) -> tuple[np.ndarray, int]:
+        t = np.asarray(target_touch, dtype=np.float64)
+        n = self.spec.n_sensors
+        if t.shape != (n,) or not np.isfinite(t).all():
+            raise ValueError(f"target_touch must be {n} finite numbers, got shape {t.shape}")
+        k = int(max_steps)
+        if k < 1:
+            raise ValueError(f"max_steps must be >= 1, got {max_steps}")
+        return t, k
+
+    def _private_env(self):
+        if self._env is None:
+            self._env = make_env(self.cfg)
+            if self.cfg.motor_controller.collision_restart:
+                self._collision = make_self_collision(self._env.physics)
+        return self._env
+
+    def _cached(self, max_steps: int) -> dict[int, np.ndarray]:
+        key = (self.agent.timestep, self._loads, max_steps)
+        if key != self._cache_key:
+            self._cache, self._cache_key = {}, key
+        return self._cache
+
+    def recall(self, target_touch: np.ndarray, *, max_steps: int) -> np.ndarray:
+        """(T, J) joint angles [rad], 1 <= T <= max_steps, for ``target_touch`` (n_sensors,):
+        the recalled skill of the goal that wins on the target (module docstring)."""
+        target, k = self._check_recall(target_touch, max_steps)
+        goal = self.agent.goal_for_touch(target)
+        if goal < 0:
+            return self.spec.rest[None, :].copy()
+        cache = self._cached(k)
+        if goal not in cache:
+            r = self.agent.recall(goal, self._private_env(), max_steps=k)
+            angles = r.joint_angles[1:]  # row 0: the rest posture before the skill
+            cache[goal] = angles if len(angles) else r.joint_angles[:1]
+        return cache[goal].copy()
+
+    # -- checkpoints ---------------------------------------------------------------------
+    def state_dict(self) -> dict:
+        """The wrapped agent's :meth:`Agent.state_dict` plus the learning loop's carry-over
+        (``learn/touch`` (n_sensors,), ``learn/collided``, ``learn/body_steps``)."""
+        d: dict = dict(self.agent.state_dict())
+        d["learn/touch"] = self._touch.copy()
+        d["learn/collided"] = bool(self._collided)
+        d["learn/body_steps"] = int(self._body_steps)
+        return d
+
+    def load_state_dict(self, state: dict) -> None:
+        """Restore :meth:`state_dict` output (ValueError naming a bad or missing key)."""
+        missing = [k for k in _LEARN_KEYS if k not in state]
+        if missing:
+            raise ValueError(f"agent state: missing key {missing[0]!r}")
+        touch = np.asarray(state["learn/touch"], dtype=np.float64)
+        if touch.shape != (self.spec.n_sensors,) or not np.isfinite(touch).all():
+            raise ValueError(f"agent state: 'learn/touch' has shape {touch.shape}")
+        steps = state["learn/body_steps"]
+        steps = int(np.asarray(steps)) if np.ndim(steps) == 0 else -1
+        if steps < 0:
+            raise ValueError("agent state: 'learn/body_steps' must be an integer >= 0")
+        self.agent.load_state_dict({k: v for k, v in state.items() if k not in _LEARN_KEYS})
+        self._touch = np.ascontiguousarray(touch.copy())
+        self._collided = bool(np.asarray(state["learn/collided"]))
+        self._body_steps = steps
+        self._loads += 1
+
+
+class IntrinsicGoals(PaperAgent):
+    """The paper's agent (softmax goal selection over competence improvement, eq. 7)."""
+
+    name: ClassVar[str] = "intrinsic-goals"
+
+
+class UniformGoals(PaperAgent):
+    """The paper's agent with goals drawn uniformly among the discovered ones."""
+
+    name: ClassVar[str] = "uniform-goals"
+
+
+class RandomAgent(PaperAgent):
+    """Random exploration, no learning; its recall is one trial of that exploration."""
+
+    name: ClassVar[str] = "random"
+
+    def recall(self, target_touch: np.ndarray, *, max_steps: int) -> np.ndarray:
+        """(max_steps, J) joint angles [rad]: the first ``max_steps`` commands (clipped to the
+        joint limits, as the body clips them) of a trial of random exploration from rest;
+        the same for every target at one timestep (module docstring)."""
+        _, k = self._check_recall(target_touch, max_steps)
+        cache = self._cached(k)
+        if 0 not in cache:
+            cache[0] = self._explore(k)
+        return cache[0].copy()
+
+    def _explore(self, k: int) -> np.ndarray:
+        env = self._private_env()
+        probe = copy.deepcopy(self.agent)
+        p, s = probe.params[0], probe.state[0]
+        p["goal_window"] = k + 1  # goal_window - 1 commands, then the trial ends
+        s["forced"], s["learning"], s["exploration"] = NO_GOAL, 0, 1
+        s["reset_count"] = s["active_count"] = s["goal_chosen"] = s["body_stepped"] = 0
+        for name in ("pot", "a", "z", "noise", "image_prev", "delta", "delta_prev", "o"):
+            s[name] = 0.0
+        root = consumer_seed(self.seed, "random_recall")
+        grand = np.random.SeedSequence(
+            root.entropy, spawn_key=(*root.spawn_key, self.agent.timestep)
+        )
+        keys = grand.generate_state(2, np.uint64)
+        s["rng_key"][STREAM_EXPLORATION], s["rng_key"][STREAM_RESTART] = keys[0], keys[1]
+        s["rng_counter"][STREAM_EXPLORATION] = s["rng_counter"][STREAM_RESTART] = 0
+        obs = env.reset().observation
+        touch = np.ascontiguousarray(obs["touch"], dtype=np.float64)
+        posture = np.ascontiguousarray(obs["joint_angles"], dtype=np.float64)
+        collided = False
+        commands = []
+        while True:
+            code = probe.step(touch, posture, collided)
+            if code == TRIAL_END:
+                break
+            action = np.clip(probe.action, self.spec.lower, self.spec.upper)
+            if code == ACTIVE_STEP:
+                commands.append(action)
+            obs = env.step(action).observation
+            touch = np.ascontiguousarray(obs["touch"], dtype=np.float64)
+            posture = np.ascontiguousarray(obs["joint_angles"], dtype=np.float64)
+            collided = self._collision() if self._collision is not None else False
+        return np.array(commands[:k]).reshape(-1, self.spec.n_joints)
+
+
+AGENTS_HERE: dict[str, type[PaperAgent]] = {
+    "intrinsic-goals": IntrinsicGoals,
+    "uniform-goals": UniformGoals,
+    "random": RandomAgent,
+}
+"""agent.name -> class, for the three agents of this module (mjgoals.agents.agent_class)."""
+
+
+def paper_agent(cfg: Config, agent: Agent, seed: np.random.SeedSequence) -> PaperAgent:
+    """The interface of the agent ``cfg`` runs (:func:`behaviour_name`) around ``agent``."""
+    return AGENTS_HERE[behaviour_name(cfg)].around(cfg, agent, seed)
+
+
+AGENT = IntrinsicGoals
