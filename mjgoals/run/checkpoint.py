@@ -56,6 +56,7 @@ _SCALARS = (
     "first_converged",
     "stopped_early",
     "finished",
+    "bench_next",
 )
 
 
@@ -104,6 +105,8 @@ def state_arrays(cfg: Config, st: RunState) -> tuple[dict[str, np.ndarray], dict
     arrays["logs/touch_sum"] = np.asarray(logs.touch_sum, dtype=np.float64)
     arrays["logs/touch_sum_touched"] = np.asarray(logs.touch_sum_touched, dtype=np.float64)
     arrays["logs/touched_count"] = np.asarray(logs.touched_count, dtype=np.int64)
+    arrays["logs/benchmark"] = np.array(logs.benchmark, dtype=np.float64).reshape(-1, 6)
+    arrays["logs/coverage"] = np.asarray(logs.coverage, dtype=np.int64)
     for name in ("som_prev", "readout_prev", "touch"):
         v = getattr(st, name)
         if v is not None:
@@ -172,7 +175,13 @@ def load_checkpoint(path: Path | str) -> tuple[RunState, Config]:
         info = json.loads(where.read_text(encoding="utf-8"))
         if not isinstance(info, dict) or info.get("format") != FORMAT:
             raise ValueError("not an mjgoals checkpoint")
-        if info.get("format_version") != FORMAT_VERSION:
+        version = info.get("format_version")
+        if isinstance(version, int) and not isinstance(version, bool) and version < 4:
+            raise UserError(
+                f"{path}: the checkpoint is format {version}, from an older mjgoals (no "
+                f"benchmark rows or coverage); run it again into a new directory"
+            )
+        if version != FORMAT_VERSION:
             raise ValueError(f"format version {info.get('format_version')!r}")
         name = info["arrays"]
         if checkpoint_arrays_name(path) != name:
@@ -256,6 +265,13 @@ def _state_from(cfg: Config, info: dict, arrays: dict) -> RunState:
     logs.touch_sum_touched = _arr(arrays, "logs/touch_sum_touched", np.float64, (N_SENSORS,))
     logs.touch_sum_touched = logs.touch_sum_touched.copy()
     logs.touched_count = _arr(arrays, "logs/touched_count", np.int64, (N_SENSORS,)).copy()
+    bench = _arr(arrays, "logs/benchmark", np.float64, (None, 6))
+    if not np.isfinite(bench).all():
+        raise ValueError("non-finite benchmark rows")
+    logs.benchmark = [
+        (int(r[0]), float(r[1]), float(r[2]), int(r[3]), float(r[4]), float(r[5])) for r in bench
+    ]
+    logs.coverage = _arr(arrays, "logs/coverage", np.int64, (2, N_SENSORS)).copy()
     logs.steps = _int_or_none(info["logs"]["steps"])
     logs.touched_steps = _int_or_none(info["logs"]["touched_steps"])
     st = RunState(agent=agent, logs=logs)
@@ -269,6 +285,10 @@ def _state_from(cfg: Config, info: dict, arrays: dict) -> RunState:
     st.first_converged = _int_or_none(info["first_converged"])
     st.stopped_early = bool(info["stopped_early"])
     st.finished = bool(info["finished"])
+    bench_next = _int_or_none(info["bench_next"])
+    if bench_next is None or bench_next < 1:
+        raise ValueError("bench_next")
+    st.bench_next = bench_next
     if "som_prev" in arrays:
         st.som_prev = _arr(arrays, "som_prev", np.float64, agent.som_weights.shape)
         st.readout_prev = _arr(arrays, "readout_prev", np.float64, agent.readout_weights.shape)

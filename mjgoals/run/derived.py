@@ -1,7 +1,7 @@
 """The derived files of a run directory, as bytes, from the run state alone.
 
-``trials.csv``, ``matches.npz``, ``snapshots.npz``, ``random_touch.npz`` and ``summary.json``
-are a pure function of the state a checkpoint holds, so a repair (``mjgoals run --resume`` on a
+``trials.csv``, ``matches.npz``, ``snapshots.npz``, ``random_touch.npz``, ``benchmark.csv``,
+``coverage.npz`` and ``summary.json`` are a pure function of the state a checkpoint holds, so a repair (``mjgoals run --resume`` on a
 finished run) rewrites them byte for byte. Schema: ``docs/rundir.md``.
 """
 
@@ -12,13 +12,16 @@ import numpy as np
 from mjgoals.body.model import N_SENSORS
 from mjgoals.config import Config
 from mjgoals.run.rundir import (
+    BENCHMARK,
     COMPETENT,
+    COVERAGE,
     MATCHES,
     RANDOM_TOUCH,
     SNAPSHOTS,
     SUMMARY,
     TRIAL_COLUMNS,
     TRIALS,
+    benchmark_csv_bytes,
     csv_bytes,
     json_bytes,
     npz_bytes,
@@ -70,6 +73,27 @@ def random_touch_arrays(st: RunState) -> dict[str, np.ndarray]:
     }
 
 
+def benchmark_row(timestep: int, result) -> tuple:
+    """One row of benchmark.csv (BENCHMARK_COLUMNS) from a
+    :class:`mjgoals.benchmark.BenchmarkResult` evaluated at ``timestep``."""
+    hands = result.by_hand()
+    reached = float((result.steps > 0).mean()) if result.steps.size else 0.0
+    return (
+        int(timestep),
+        float(result.success_rate),
+        reached,
+        int(result.success.size),
+        float(hands["left"]),
+        float(hands["right"]),
+    )
+
+
+def coverage_summary(counts: np.ndarray) -> dict[str, int]:
+    """{"left": sensors touched at least once by the left hand, "right": ...} of (2, S)
+    coverage counts."""
+    return {"left": int((counts[0] > 0).sum()), "right": int((counts[1] > 0).sum())}
+
+
 def derived_files(cfg: Config, st: RunState) -> dict[str, bytes]:
     """{file name: bytes} of every derived file, in the order they are written (summary last).
 
@@ -89,6 +113,8 @@ def derived_files(cfg: Config, st: RunState) -> dict[str, bytes]:
     }
     if cfg.run.random:
         files[RANDOM_TOUCH] = npz_bytes(random_touch_arrays(st))
+    files[BENCHMARK] = benchmark_csv_bytes(st.logs.benchmark)
+    files[COVERAGE] = npz_bytes({"counts": np.asarray(st.logs.coverage, dtype=np.int64)})
     files[SUMMARY] = json_bytes(summary(cfg, st))
     return files
 
@@ -98,7 +124,9 @@ def summary(cfg: Config, st: RunState) -> dict:
     psi = st.agent.competence
     t = st.agent.timestep
     converged = bool(psi.min() >= COMPETENT) and not cfg.run.random
+    rows = st.logs.benchmark
     return {
+        "agent": cfg.agent.name,
         "seed": cfg.run.seed,
         "mode": cfg.body.mode,
         "random": cfg.run.random,
@@ -116,4 +144,6 @@ def summary(cfg: Config, st: RunState) -> dict:
         "converged_timestep": st.conv_since if converged else None,
         "first_converged_timestep": st.first_converged,
         "stopped_early": st.stopped_early,
+        "benchmark_success": float(rows[-1][1]) if rows else None,
+        "coverage": coverage_summary(st.logs.coverage),
     }

@@ -25,15 +25,40 @@ from numba import njit
 
 from mjgoals.agent.agent import ACTIVE_STEP, TRIAL_END
 from mjgoals.agent.kernel import trial_step
-from mjgoals.body.compiled import NON_FINITE, CompiledBody, body_step
+from mjgoals.benchmark.coverage import COVERAGE_THRESHOLD
+from mjgoals.benchmark.geometry import FAR
+from mjgoals.body.compiled import I_GAP, NON_FINITE, CompiledBody, body_step
 from mjgoals.body.model import JOINT_RANGES
 from mjgoals.body.physics import BodyPhysics
+from mjgoals.body.touch import gaussian_touch_kernel
 from mjgoals.task import BodyTask
 
-__all__ = ["BODY_NON_FINITE", "FastLoop", "body_line", "trial_loop"]
+__all__ = ["BODY_NON_FINITE", "FastLoop", "body_line", "hand_coverage", "trial_loop"]
 
 BODY_NON_FINITE = -2
 """trial_loop's code when the agent's action held a NaN or inf (the body did not step)."""
+
+
+@njit(cache=True)
+def hand_coverage(sensor_xy, hand_xy, touch_prm, gap, chain_u, tp, one, per_hand, counts, level):
+    """Self-touch coverage of one body step (docs/benchmark.md): for each hand h [left,
+    right], its own gaussian touch term (the touch with the other hand moved to ``FAR``, as
+    ``mjgoals.benchmark.geometry.hand_touch`` computes it, into ``per_hand[h]``), and
+    ``counts[h, k] += 1`` where it is >= ``level``. sensor_xy (S, 2), hand_xy (2, 2) link
+    units; touch_prm (sigma, contact_distance), gap: the touch model's; chain_u, tp, one
+    (2, 2), per_hand (2, S): scratch; counts (2, S) int64."""
+    for h in range(2):
+        for i in range(2):
+            one[i, 0] = hand_xy[i, 0]
+            one[i, 1] = hand_xy[i, 1]
+        one[1 - h, 0] = FAR
+        one[1 - h, 1] = FAR
+        gaussian_touch_kernel(
+            sensor_xy, one, touch_prm[0], touch_prm[1], gap, per_hand[h], chain_u, tp
+        )
+        for k in range(counts.shape[1]):
+            if per_hand[h, k] >= level:
+                counts[h, k] += 1
 
 
 @njit(cache=True)
@@ -49,6 +74,9 @@ def trial_loop(
     touch_sum,
     touch_sum_touched,
     touched_count,
+    coverage,
+    cov_one,
+    cov_hand,
     ints,
     prm,
     qpos6,
@@ -79,8 +107,10 @@ def trial_loop(
     posture (6,): a view of MuJoCo's qpos. Returns the last ``trial_step`` code (-1 if
     ``left`` is 0) or BODY_NON_FINITE. With ``random_stats``, every ACTIVE_STEP's body step
     adds to stat_counts (steps, touched steps), touch_sum, touch_sum_touched and touched_count
-    (touch > threshold), as the runner's random-behaviour statistics do. The arguments from
-    ``ints`` on are :meth:`mjgoals.body.compiled.CompiledBody.args`."""
+    (touch > threshold), as the runner's random-behaviour statistics do. Every body step with
+    a nonzero touch adds to ``coverage`` (2, S) int64 (:func:`hand_coverage`; cov_one (2, 2)
+    and cov_hand (2, S) are its scratch). The arguments from ``ints`` on are
+    :meth:`mjgoals.body.compiled.CompiledBody.args`."""
     code = -1
     collided = False  # a trial starts at rest (the flag of a rest step is ignored anyway)
     action = state[0].action
@@ -118,6 +148,21 @@ def trial_loop(
         if hit == NON_FINITE:
             return BODY_NON_FINITE
         collided = hit == 1
+        for k in range(touch.shape[0]):
+            if touch[k] != 0.0:
+                hand_coverage(
+                    sensor_buf,
+                    hand_buf,
+                    touch_prm,
+                    ints[I_GAP],
+                    chain_u,
+                    tp,
+                    cov_one,
+                    cov_hand,
+                    coverage,
+                    COVERAGE_THRESHOLD,
+                )
+                break
         if random_stats and code == ACTIVE_STEP:
             stat_counts[0] += 1
             total = 0.0
@@ -177,6 +222,8 @@ class FastLoop:
     body: CompiledBody
     threshold: float
     stat_counts: np.ndarray  # (2,) int64: steps, touched steps (since the last run call)
+    cov_one: np.ndarray  # (2, 2) scratch of hand_coverage
+    cov_hand: np.ndarray  # (2, S) scratch of hand_coverage
 
     @classmethod
     def build(cls, agent, env, self_collision, *, threshold: float) -> FastLoop | None:
@@ -205,6 +252,8 @@ class FastLoop:
             body,
             float(threshold),
             np.zeros(2, dtype=np.int64),
+            np.zeros((2, 2)),
+            np.zeros((2, physics.n_sensors)),
         )
 
     def set_clipped_posture(self, clipped: np.ndarray) -> None:
@@ -216,10 +265,20 @@ class FastLoop:
         """(8, 2) body line of the current posture, equal to ``forward_kinematics``'s."""
         return body_line(self.posture, JOINT_RANGES)
 
-    def run(self, left: int, logs=None) -> int:
+    def run(self, left: int, logs=None, *, coverage: np.ndarray) -> int:
         """At most ``left`` timesteps (see :func:`trial_loop`), touch in ``self.touch``; with
         ``logs`` (a :class:`mjgoals.run.state.Logs`), the random-behaviour statistics are
-        added to it. Returns the last code; ValueError if the agent's action was not finite."""
+        added to it; every body step's self-touch coverage is added to ``coverage`` (2, S)
+        int64. Returns the last code; ValueError if the agent's action was not finite."""
+        s_n = self.touch.shape[0]
+        if not (
+            isinstance(coverage, np.ndarray)
+            and coverage.shape == (2, s_n)
+            and coverage.dtype == np.int64
+            and coverage.flags.c_contiguous
+            and coverage.flags.writeable
+        ):
+            raise ValueError(f"coverage must be a writable int64 array of shape (2, {s_n})")
         stats = logs is not None
         if stats:
             ts, tst, tc = logs.touch_sum, logs.touch_sum_touched, logs.touched_count
@@ -250,6 +309,9 @@ class FastLoop:
             ts,
             tst,
             tc,
+            coverage,
+            self.cov_one,
+            self.cov_hand,
             *self.body.args(),
         )
         if stats:

@@ -47,7 +47,7 @@ from mjgoals.config import Config, ConfigError, from_dict, read_toml
 from mjgoals.errors import UserError
 
 #: version of the run-directory layout and of every file in it (docs/rundir.md)
-FORMAT_VERSION = 3
+FORMAT_VERSION = 4
 
 # ---- every file name of a run directory
 MARKER = "mjgoals.json"
@@ -68,9 +68,29 @@ FIGURES = "figures"  # mjgoals figures DIR writes here
 RANDOM_RUN = "figures/random_run"  # the random-behaviour reference made by mjgoals figures
 VIDEOS = "videos"
 #: the files regenerated from the checkpoint (``random_touch.npz`` only in random runs)
-DERIVED = (TRIALS, MATCHES, SNAPSHOTS, RANDOM_TOUCH, SUMMARY)
+DERIVED = (TRIALS, MATCHES, SNAPSHOTS, RANDOM_TOUCH, BENCHMARK, COVERAGE, SUMMARY)
 _CHECKPOINT_ARRAYS_RE = re.compile(r"^checkpoint-(\d+)\.npz$")
 _TEMP_RE = re.compile(r"^\..+\.tmp(\.[A-Za-z0-9]+)?$")  # atomic_output's temp files
+
+BENCHMARK_COLUMNS = (
+    "timestep",  # the agent's timestep at the evaluation
+    "success_rate",  # fraction of the benchmark's targets reached (0-1)
+    "reached_any_rate",  # fraction matched at any step of the recall
+    "n_targets",
+    "success_left",  # success rate over the targets of each hand (BenchmarkResult.by_hand)
+    "success_right",
+)
+
+
+def benchmark_csv_bytes(rows) -> bytes:
+    """benchmark.csv of ``rows`` (tuples of BENCHMARK_COLUMNS): integers as integers, the
+    rates repr-exact (``repr(float)``: reading them back gives the same floats)."""
+    lines = [",".join(BENCHMARK_COLUMNS)]
+    for t, rate, any_rate, n, left, right in rows:
+        rates = [repr(float(v)) for v in (rate, any_rate, left, right)]
+        lines.append(",".join([str(int(t)), rates[0], rates[1], str(int(n)), *rates[2:]]))
+    return ("\n".join(lines) + "\n").encode()
+
 
 TRIAL_COLUMNS = (
     "trial",  # 0-based trial index

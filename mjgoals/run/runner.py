@@ -26,13 +26,16 @@ from pathlib import Path
 import numpy as np
 
 from mjgoals.agent.agent import ACTIVE_STEP, BAD_INPUT, TRIAL_END, Agent, change_since
+from mjgoals.agents.intrinsic_goals import paper_agent
+from mjgoals.benchmark import COVERAGE_THRESHOLD, evaluate, hand_touch, load_targets
 from mjgoals.body.collision import make_self_collision
 from mjgoals.body.model import N_SENSORS, REST_POSTURE, clip_angles, forward_kinematics
 from mjgoals.body.physics import check_action
+from mjgoals.body.touch import GaussianTouch
 from mjgoals.config import Config, to_toml
 from mjgoals.errors import RunInterrupted, UserError
 from mjgoals.run.checkpoint import check_physics_state, load_checkpoint, save_checkpoint
-from mjgoals.run.derived import derived_files, summary
+from mjgoals.run.derived import benchmark_row, derived_files, summary
 from mjgoals.run.fastloop import FastLoop
 from mjgoals.run.loader import make_env
 from mjgoals.run.lock import DirLock
@@ -324,6 +327,9 @@ def _loop(
         touch = fast.touch
         rest_clipped = clip_angles(check_action(rest))
     random_logs = logs if random_mode else None
+    coverage = logs.coverage
+    cover = _coverage_model(cfg, task)  # the reference loop's per-hand touch (coverage)
+    bench = _Benchmark(cfg, st)
     t0 = time.perf_counter()
     wall0 = st.wall_seconds
     last_ckpt = t0
@@ -335,7 +341,7 @@ def _loop(
         left = max_t - agent.timestep
         collided = False  # a trial starts at rest (the flag of a rest step is ignored anyway)
         if fast is not None:
-            code = fast.run(left, random_logs)
+            code = fast.run(left, random_logs, coverage=coverage)
         else:  # the reference loop over the task's fast path (any touch model)
             for _ in range(left):
                 code = step(touch, posture, collided)
@@ -343,6 +349,9 @@ def _loop(
                     break
                 touch = fast_step(physics, action)
                 collided = self_collision()
+                if touch.any():
+                    sens, hands = physics.fast_positions()
+                    coverage += hand_touch(sens, hands, cover) >= COVERAGE_THRESHOLD
                 if random_mode and code == ACTIVE_STEP:
                     _random_stats(logs, touch, threshold)
         if code == BAD_INPUT:
@@ -400,9 +409,13 @@ def _loop(
                     st.conv_since = st.conv_since_trial = None
             if st.trial % cfg.run.snapshot_every == 0:
                 take_snapshot(st, now_t)
+            if bench.due(now_t):
+                bench.evaluate(now_t)
             bar.update(now_t, st.trial, psi)
         if now_t >= max_t or st.trial >= max_trials:
             done = True
+        if done and bench.last_timestep() != now_t:  # always a row at the end of the run
+            bench.evaluate(now_t)
         clock = time.perf_counter()
         if done:
             st.finished = True
@@ -414,6 +427,64 @@ def _loop(
             last_ckpt = clock
             if stop.requested and not done:
                 raise KeyboardInterrupt
+
+
+class _Benchmark:
+    """The self-touch benchmark along learning (docs/rundir.md, benchmark.csv): due at the
+    first trial end at or after each k * T / evaluations (T = run.timesteps, or run.trials
+    counted in trials), and at the end of the run. The recall runs on copies of the agent and
+    on environments of its own, so an evaluation does not change learning."""
+
+    def __init__(self, cfg: Config, st: RunState) -> None:
+        self.cfg, self.st = cfg, st
+        self.evaluations = cfg.benchmark.evaluations
+        self.by_trials = cfg.run.trials > 0
+        self.total = cfg.run.trials if self.by_trials else cfg.run.timesteps
+        self._recall = None
+        self._env = None
+        self._targets = None
+
+    def due(self, now_t: int) -> bool:
+        """Whether a trial end at ``now_t`` is an evaluation point (advances past it)."""
+        st = self.st
+        measure = st.trial if self.by_trials else now_t
+        due = False
+        while st.bench_next <= self.evaluations and (
+            measure * self.evaluations >= st.bench_next * self.total
+        ):
+            st.bench_next += 1
+            due = True
+        return due
+
+    def last_timestep(self) -> int | None:
+        rows = self.st.logs.benchmark
+        return int(rows[-1][0]) if rows else None
+
+    def evaluate(self, now_t: int) -> None:
+        cfg, st = self.cfg, self.st
+        if self._recall is None:
+            self._recall = paper_agent(cfg, st.agent, np.random.SeedSequence(cfg.run.seed))
+            self._env = make_env(cfg)
+            self._targets = load_targets()
+        k = cfg.benchmark.max_steps
+        recall = self._recall
+        res = evaluate(
+            lambda target: recall.recall(target, max_steps=k),
+            env=self._env,
+            targets=self._targets,
+            max_steps=k,
+            rule=cfg.benchmark.rule,
+        )
+        st.logs.benchmark.append(benchmark_row(now_t, res))
+
+
+def _coverage_model(cfg: Config, task) -> GaussianTouch:
+    """The gaussian touch whose per-hand terms define coverage (docs/benchmark.md): the run's
+    own, or, with the contact touch model, the gaussian one of the run's touch settings."""
+    if type(task.touch_model) is GaussianTouch:
+        return task.touch_model
+    t = cfg.touch
+    return GaussianTouch(sigma=t.sigma, contact_distance=t.contact_distance, gap=t.gap)
 
 
 def _never() -> bool:

@@ -16,7 +16,8 @@ from mjgoals.body.model import N_SENSORS
 
 @dataclasses.dataclass
 class Logs:
-    """Per-trial rows, per-match records, periodic snapshots and random-behaviour statistics."""
+    """Per-trial rows, per-match records, periodic snapshots, random-behaviour statistics, the
+    benchmark rows and the self-touch coverage."""
 
     trials: list = dataclasses.field(default_factory=list)  # rows of TRIAL_COLUMNS
     match_timestep: list = dataclasses.field(default_factory=list)
@@ -35,6 +36,12 @@ class Logs:
     touched_count: np.ndarray = dataclasses.field(
         default_factory=lambda: np.zeros(N_SENSORS, dtype=np.int64)
     )
+    # the self-touch benchmark along learning: rows of BENCHMARK_COLUMNS (docs/rundir.md)
+    benchmark: list = dataclasses.field(default_factory=list)
+    # self-touch coverage of every body step: (2, S) int64 [left, right hand] x sensor
+    coverage: np.ndarray = dataclasses.field(
+        default_factory=lambda: np.zeros((2, N_SENSORS), dtype=np.int64)
+    )
 
 
 @dataclasses.dataclass
@@ -52,6 +59,7 @@ class RunState:
     readout_prev: np.ndarray | None = None  # (6, R) readout weights at the last trial end
     touch: np.ndarray | None = None  # (30,) touch of the last body step
     physics: dict | None = None  # physics.get_full_state() at the checkpoint
+    bench_next: int = 1  # k of the next benchmark evaluation point k * T / evaluations
 
 
 def take_snapshot(st: RunState, timestep: int) -> None:
