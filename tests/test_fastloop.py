@@ -79,9 +79,9 @@ def _both(tmp_path, sets: list[str], monkeypatch, *, compiled: bool = True) -> d
     calls = []
     original = FastLoop.run
 
-    def counted(self, left, logs=None):
+    def counted(self, left, logs=None, **kw):
         calls.append(left)
-        return original(self, left, logs)
+        return original(self, left, logs, **kw)
 
     monkeypatch.setattr(FastLoop, "run", counted)
     ref = run(cfg, tmp_path / "python", progress=False, fast_loop=False)
@@ -300,6 +300,38 @@ def test_random_statistics_buffers_are_checked():
     with pytest.raises(ValueError, match="touch_sum"):
         fast.run(10, logs)
     assert agent.timestep == 0  # refused before any timestep
+
+
+def test_coverage_buffer_is_checked():
+    agent, env, fast = _loop_for("kinematic")
+    for bad in (np.zeros((2, 30)), np.zeros((2, 29), dtype=np.int64), np.zeros(60, np.int64)):
+        with pytest.raises(ValueError, match="coverage"):
+            fast.run(10, coverage=bad)
+    assert agent.timestep == 0
+
+
+@pytest.mark.parametrize("mode", ["kinematic", "physics"])
+def test_compiled_coverage_equals_hand_touch_at_every_body_step(mode):
+    """The compiled loop's coverage, one timestep per call, against hand_touch of the
+    body's positions after each body step (the reference loop's computation)."""
+    from mjgoals.benchmark import COVERAGE_THRESHOLD, hand_touch
+
+    agent, env, fast = _loop_for(mode)
+    physics, tm = env.physics, env.task.touch_model
+    mine = np.zeros((2, 30), dtype=np.int64)
+    want = np.zeros((2, 30), dtype=np.int64)
+    touched = 0
+    for _ in range(3000):
+        code = fast.run(1, coverage=mine)
+        if code >= 2:  # TRIAL_END: no body step
+            fast.set_clipped_posture(clip_angles(check_action(agent.body.rest)))
+            continue
+        if fast.touch.any():
+            touched += 1
+            sens, hands = physics.fast_positions()
+            want += hand_touch(sens, hands, tm) >= COVERAGE_THRESHOLD
+        assert np.array_equal(mine, want)
+    assert touched > 50 and (want > 0).sum() > 10
 
 
 @pytest.mark.parametrize("tolerance", [0.0, 0.02])

@@ -224,6 +224,7 @@ class FastLoop:
     stat_counts: np.ndarray  # (2,) int64: steps, touched steps (since the last run call)
     cov_one: np.ndarray  # (2, 2) scratch of hand_coverage
     cov_hand: np.ndarray  # (2, S) scratch of hand_coverage
+    cov_sink: np.ndarray  # (2, S) int64: coverage counted when the caller passes none
 
     @classmethod
     def build(cls, agent, env, self_collision, *, threshold: float) -> FastLoop | None:
@@ -254,6 +255,7 @@ class FastLoop:
             np.zeros(2, dtype=np.int64),
             np.zeros((2, 2)),
             np.zeros((2, physics.n_sensors)),
+            np.zeros((2, physics.n_sensors), dtype=np.int64),
         )
 
     def set_clipped_posture(self, clipped: np.ndarray) -> None:
@@ -265,12 +267,14 @@ class FastLoop:
         """(8, 2) body line of the current posture, equal to ``forward_kinematics``'s."""
         return body_line(self.posture, JOINT_RANGES)
 
-    def run(self, left: int, logs=None, *, coverage: np.ndarray) -> int:
+    def run(self, left: int, logs=None, *, coverage: np.ndarray | None = None) -> int:
         """At most ``left`` timesteps (see :func:`trial_loop`), touch in ``self.touch``; with
         ``logs`` (a :class:`mjgoals.run.state.Logs`), the random-behaviour statistics are
         added to it; every body step's self-touch coverage is added to ``coverage`` (2, S)
-        int64. Returns the last code; ValueError if the agent's action was not finite."""
+        int64 (None: counted into a scratch buffer and dropped). Returns the last code; ValueError if the agent's action was not finite."""
         s_n = self.touch.shape[0]
+        if coverage is None:
+            coverage = self.cov_sink
         if not (
             isinstance(coverage, np.ndarray)
             and coverage.shape == (2, s_n)
