@@ -3,11 +3,11 @@
     python scripts/benchmark_agent.py RUN_DIR [--mode kinematic|physics] [--max-steps K]
         [--rule final|any] [--replay] [--json OUT.json]
 
-The adapter from the agent to the benchmark's ``recall(target_touch) -> (T, 6)`` (kept here,
-outside the agent package): draw the target touch on the agent's touch retina (paper Fig. 13),
-take the goal whose SOM prototype wins on it (paper eq. 4: the largest w.x^ - |w|^2/2), recall
-that goal from rest (``Agent.recall``: readout only, no noise, no learning) and return the
-joint angles of the recalled trajectory as the commands.
+The recall is the agent interface's (``mjgoals.agents.intrinsic_goals``, docs/agents.md): draw
+the target touch on the agent's touch retina (paper Fig. 13), take the goal whose SOM prototype
+wins on it (paper eq. 4: the largest w.x^ - |w|^2/2), recall that goal from rest
+(``Agent.recall``: readout only, no noise, no learning) and return the joint angles of the
+recalled trajectory as the commands; a random run's recall is its random exploration.
 
 Coverage: from ``matches.npz`` (the postures of goal matches: a lower bound), and with
 ``--replay`` over every body step of learning, by re-running the run's agent from its config
@@ -19,6 +19,7 @@ run directories you made yourself.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import time
 from pathlib import Path
@@ -26,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from mjgoals.agent.agent import TRIAL_END, Agent
+from mjgoals.agents.intrinsic_goals import paper_agent
 from mjgoals.benchmark import (
     CoverageCounter,
     coverage_from_run,
@@ -40,33 +42,18 @@ from mjgoals.run.loader import load_agent, make_env
 from mjgoals.run.rundir import RunDir
 
 
-def retina(agent: Agent, touch: np.ndarray) -> np.ndarray:
-    """The (D,) touch-retina image of a (30,) touch, with the agent's encoding parameters."""
-    return agent.retina_image(touch)
-
-
-def goal_for_target(agent: Agent, touch: np.ndarray) -> int:
-    """The goal whose SOM prototype wins on the target's retina image (paper eq. 4)."""
-    g = agent.goal_for_touch(touch)
-    if g < 0:
-        raise ValueError("target touch is below the retina's touch threshold everywhere")
-    return g
-
-
-def make_recall(agent: Agent, env, max_steps: int):
-    """``recall(target_touch) -> (T, 6)`` for the benchmark; recalls run on ``env`` (a separate
-    environment from the benchmark's) and are cached per goal (recall is deterministic)."""
-    cache: dict[int, np.ndarray] = {}
+def make_recall(cfg, agent: Agent, max_steps: int, mode: str | None = None):
+    """``recall(target_touch) -> (T, 6)`` for the benchmark: the agent interface's recall
+    (``mjgoals.agents.intrinsic_goals``: the winning goal's skill, recalled from rest on a
+    private environment of ``mode``, cached per goal); records the goal used per target."""
+    if mode is not None and mode != cfg.body.mode:
+        cfg = dataclasses.replace(cfg, body=dataclasses.replace(cfg.body, mode=mode))
+    wrapped = paper_agent(cfg, agent, np.random.SeedSequence(cfg.run.seed))
     goals: list[int] = []
 
     def recall(target: np.ndarray) -> np.ndarray:
-        g = goal_for_target(agent, target)
-        goals.append(g)
-        if g not in cache:
-            r = agent.recall(g, env, max_steps=max_steps)
-            angles = r.joint_angles[1:]  # row 0 is the rest posture before the skill
-            cache[g] = angles if len(angles) else r.joint_angles[:1]
-        return cache[g]
+        goals.append(agent.goal_for_touch(target))
+        return wrapped.recall(target, max_steps=max_steps)
 
     recall.goals = goals  # type: ignore[attr-defined]
     return recall
@@ -128,7 +115,7 @@ def main(argv: list[str] | None = None) -> int:
     agent = load_agent(args.run_dir)
     targets = load_targets()
     t0 = time.perf_counter()
-    recall = make_recall(agent, make_env(cfg, args.mode), args.max_steps)
+    recall = make_recall(cfg, agent, args.max_steps, args.mode)
     res = evaluate(
         recall,
         env=make_env(cfg, args.mode),

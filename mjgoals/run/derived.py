@@ -1,8 +1,9 @@
 """The derived files of a run directory, as bytes, from the run state alone.
 
 ``trials.csv``, ``matches.npz``, ``snapshots.npz``, ``random_touch.npz``, ``benchmark.csv``,
-``coverage.npz`` and ``summary.json`` are a pure function of the state a checkpoint holds, so a repair (``mjgoals run --resume`` on a
-finished run) rewrites them byte for byte. Schema: ``docs/rundir.md``.
+``coverage.npz`` and ``summary.json`` are a pure function of the state a checkpoint holds, so
+a repair (``mjgoals run --resume`` on a finished run) rewrites them byte for byte.
+Schema: ``docs/rundir.md``.
 """
 
 from __future__ import annotations

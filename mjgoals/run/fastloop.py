@@ -271,7 +271,8 @@ class FastLoop:
         """At most ``left`` timesteps (see :func:`trial_loop`), touch in ``self.touch``; with
         ``logs`` (a :class:`mjgoals.run.state.Logs`), the random-behaviour statistics are
         added to it; every body step's self-touch coverage is added to ``coverage`` (2, S)
-        int64 (None: counted into a scratch buffer and dropped). Returns the last code; ValueError if the agent's action was not finite."""
+        int64 (None: counted into a scratch buffer and dropped). Returns the last code;
+        ValueError if the agent's action was not finite."""
         s_n = self.touch.shape[0]
         if coverage is None:
             coverage = self.cov_sink
