@@ -101,10 +101,9 @@ def coverage_from_stream(
 def coverage_from_run(run_dir: str | Path, *, source: str = "auto") -> dict[str, np.ndarray]:
     """Coverage of a run directory: {"left": (30,) bool, "right": (30,) bool}.
 
-    source ``"coverage"``: the run's ``coverage.npz`` (every body step of learning; runs do not
-    log it yet, see docs/benchmark.md). ``"matches"``: the postures of ``matches.npz``, i.e.
-    only the touches that matched the selected goal, a lower bound on coverage during
-    learning. ``"auto"``: the first if present, else the second. The run's touch parameters and
+    source ``"coverage"``: the run's ``coverage.npz`` (every body step of learning,
+    docs/rundir.md). ``"matches"``: the postures of ``matches.npz``, i.e. only the touches
+    that matched the selected goal, a lower bound on coverage during learning. ``"auto"``: the first if present, else the second. The run's touch parameters and
     sensor layout (``config.toml``) are used.
     """
     from mjgoals.errors import UserError
