@@ -103,8 +103,9 @@ def coverage_from_run(run_dir: str | Path, *, source: str = "auto") -> dict[str,
 
     source ``"coverage"``: the run's ``coverage.npz`` (every body step of learning,
     docs/rundir.md). ``"matches"``: the postures of ``matches.npz``, i.e. only the touches
-    that matched the selected goal, a lower bound on coverage during learning. ``"auto"``: the first if present, else the second. The run's touch parameters and
-    sensor layout (``config.toml``) are used.
+    that matched the selected goal, a lower bound on coverage during learning. ``"auto"``:
+    the first if present, else the second. The run's touch parameters and sensor layout
+    (``config.toml``) are used.
     """
     from mjgoals.errors import UserError
     from mjgoals.run.rundir import RunDir
