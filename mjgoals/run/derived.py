@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from mjgoals.agents.intrinsic_goals import behaviour_name
 from mjgoals.body.model import N_SENSORS
 from mjgoals.config import Config
 from mjgoals.run.rundir import (
@@ -127,7 +128,7 @@ def summary(cfg: Config, st: RunState) -> dict:
     converged = bool(psi.min() >= COMPETENT) and not cfg.run.random
     rows = st.logs.benchmark
     return {
-        "agent": cfg.agent.name,
+        "agent": behaviour_name(cfg),  # what ran: `mjgoals run --random` is the random agent
         "seed": cfg.run.seed,
         "mode": cfg.body.mode,
         "random": cfg.run.random,
