@@ -293,3 +293,9 @@ def test_random_learns_nothing(tmp_path):
     assert np.array_equal(st.agent.readout_weights, fresh.agent.readout_weights)
     assert not st.agent.discovered.any() and not st.agent.has_target.any()
     assert summary["agent"] == "random" and summary["coverage"]["left"] > 0
+
+
+def test_summary_names_the_agent_that_ran(tmp_path):
+    cfg = load_config(sets=["body.mode=kinematic", "run.random=true", "run.timesteps=1500"])
+    assert cfg.agent.name == "intrinsic-goals"  # as `mjgoals run --random` makes it
+    assert run(cfg, tmp_path / "r", progress=False)["agent"] == "random"
