@@ -5,7 +5,10 @@ self-collision test). Where the body has a compiled form (the gaussian touch) a 
 timesteps run in one compiled call (:mod:`mjgoals.run.fastloop`) and Python logs once per trial;
 otherwise the hot loop talks to the body through the task's documented fast path
 (``task.fast_step(physics, action) -> touch``) instead of ``dm_env`` time steps. Both loops give
-byte-identical run directories.
+byte-identical run directories. Every body step also counts the self-touch coverage
+(``coverage.npz``), and the self-touch benchmark is evaluated along learning and at the end
+(``benchmark.csv``) through the agent interface's recall (:mod:`mjgoals.agents.intrinsic_goals`),
+on copies of the agent and environments of its own, so evaluating does not change learning.
 
 A run holds its directory's lock (:mod:`mjgoals.run.lock`) from start to end, writes its first
 checkpoint at timestep 0 and then one every ``run.checkpoint_seconds``; a SIGINT/SIGTERM
