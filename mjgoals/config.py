@@ -120,6 +120,22 @@ class RunConfig:
     random: bool = False  # exploration only, no learning (the random baseline of Figs 3B, 10)
 
 
+# ---- agent "babbling" (mjgoals/agents/babbling.py, docs/agents.md#babbling) ---------------
+@dataclass(frozen=True)
+class BabblingConfig:
+    # Random motor babbling: a new uniformly random target posture every `hold` timesteps,
+    # approached at `speed` rad per timestep per joint (the physics servo's top pace is
+    # 0.24 rad/step: MAX_TARGET_SPEED 12 rad/s x 20 ms), storing (touch, posture) at every
+    # touched step. Recall returns the stored posture of the touch nearest the target, held for
+    # ceil(distance from rest / recall_pace) + recall_settle commands (<= benchmark.max_steps).
+    # hold and speed were chosen on benchmark success at 1M kinematic timesteps (seeds 0-2,
+    # the grid and its numbers are in docs/agents.md#babbling).
+    hold: int = 10
+    speed: float = 0.24
+    recall_pace: float = 0.24
+    recall_settle: int = 10
+
+
 @dataclass(frozen=True)
 class AgentConfig:
     # which agent learns on the body (docs/agents.md): "intrinsic-goals" (the paper's model)
@@ -147,6 +163,7 @@ class Config:
     run: RunConfig = field(default_factory=RunConfig)
     agent: AgentConfig = field(default_factory=AgentConfig)
     benchmark: BenchmarkConfig = field(default_factory=BenchmarkConfig)
+    babbling: BabblingConfig = field(default_factory=BabblingConfig)
 
     @property
     def n_goals(self) -> int:
@@ -283,6 +300,10 @@ RANGES: dict[tuple[str, str], tuple[float | None, float | None]] = {
     ("run", "checkpoint_seconds"): (0.0, None),
     ("benchmark", "evaluations"): (0, 1000),
     ("benchmark", "max_steps"): (1, 10_000),
+    ("babbling", "hold"): (1, 1_000_000),
+    ("babbling", "speed"): (1e-6, None),
+    ("babbling", "recall_pace"): (1e-6, None),
+    ("babbling", "recall_settle"): (0, 10_000),
 }
 
 

@@ -1,7 +1,8 @@
 """Agents that learn on the body, behind one interface (docs/agents.md).
 
 ``AGENTS`` maps each ``agent.name`` of the config to the module that implements it; each module
-defines one class satisfying :class:`mjgoals.agents.base.BodyAgent` and names it ``AGENT``.
+defines one class satisfying :class:`mjgoals.agents.base.BodyAgent` and names it ``AGENT``, or,
+when one module implements several agents, a dict ``AGENTS_HERE = {agent.name: class}``.
 :func:`agent_class` imports the module on demand, so an optional agent (``rl``, which needs
 stable-baselines3) costs nothing unless it is used.
 """
@@ -40,4 +41,9 @@ def agent_class(name: str):
                 f"agent {name!r} needs the package {exc.name!r}: pip install 'mjgoals[{name}]'"
             ) from None
         raise
+    here = getattr(module, "AGENTS_HERE", None)
+    if here is not None:
+        if name not in here:
+            raise UserError(f"agent {name!r} is not implemented by {AGENTS[name]}")
+        return here[name]
     return module.AGENT
