@@ -43,6 +43,7 @@ from typing import Any
 
 import numpy as np
 
+from mjgoals.agents import PAPER_AGENTS
 from mjgoals.config import Config, ConfigError, from_dict, read_toml
 from mjgoals.errors import UserError
 
@@ -425,6 +426,21 @@ def quick_check(path: Path, summary: dict) -> str | None:
     """A cheap consistency check of a finished run's derived files against its summary; the
     name of the first missing or inconsistent file, or None."""
     path = Path(path)
+    agent = summary.get("agent")
+    if isinstance(agent, str) and agent not in PAPER_AGENTS:  # mjgoals.run.agent_runner's files
+        for name in (BENCHMARK, COVERAGE, SUMMARY):
+            if not (path / name).is_file():
+                return name
+        rows = _count_csv_rows(path / BENCHMARK)
+        if rows is None or rows < 1:
+            return BENCHMARK
+        try:
+            with zipfile.ZipFile(path / COVERAGE) as zf:
+                if "counts.npy" not in zf.namelist():
+                    return COVERAGE
+        except (OSError, zipfile.BadZipFile):
+            return COVERAGE
+        return None
     for name in derived_names(bool(summary.get("random"))):
         if not (path / name).is_file():
             return name

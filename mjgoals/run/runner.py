@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from mjgoals.agent.agent import ACTIVE_STEP, BAD_INPUT, TRIAL_END, Agent, change_since
+from mjgoals.agents import PAPER_AGENTS
 from mjgoals.body.collision import make_self_collision
 from mjgoals.body.model import N_SENSORS, REST_POSTURE, clip_angles, forward_kinematics
 from mjgoals.body.physics import check_action
@@ -140,6 +141,11 @@ def run(
     byte-identical run directories (``tests/test_fastloop.py``).
     """
     out = Path(out)
+    name = RunDir(out).config().agent.name if resume else cfg.agent.name if cfg else None
+    if name is not None and name not in PAPER_AGENTS:  # the generic loop (docs/agents.md)
+        from mjgoals.run.agent_runner import run_agent
+
+        return run_agent(cfg, out, resume=resume, force=force, progress=progress, command=command)
     lock = DirLock(out)
     state: RunState | None = None
     with _Stop() as stop:
@@ -185,6 +191,10 @@ def repair(out: str | Path) -> list[str]:
     """Regenerate a finished run's missing or damaged derived files from its checkpoint,
     byte-identical to the originals; returns the names rewritten (empty: all intact)."""
     out = Path(out)
+    if RunDir(out).config().agent.name not in PAPER_AGENTS:
+        from mjgoals.run.agent_runner import repair_agent
+
+        return repair_agent(out)
     with DirLock(out):
         clean_stale(out)
         state, cfg = load_checkpoint(out)
