@@ -134,6 +134,9 @@ class BabblingConfig:
     speed: float = 0.24
     recall_pace: float = 0.24
     recall_settle: int = 10
+    # recall: among the remembered touches whose cosine to the target is within recall_margin
+    # of the best, take the posture nearest the rest posture (max-norm); 0: the best touch
+    recall_margin: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -304,6 +307,7 @@ RANGES: dict[tuple[str, str], tuple[float | None, float | None]] = {
     ("babbling", "speed"): (1e-6, None),
     ("babbling", "recall_pace"): (1e-6, None),
     ("babbling", "recall_settle"): (0, 10_000),
+    ("babbling", "recall_margin"): (0.0, 1.0),
 }
 
 

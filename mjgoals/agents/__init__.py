@@ -36,6 +36,8 @@ def agent_class(name: str):
     try:
         module = importlib.import_module(AGENTS[name])
     except ModuleNotFoundError as exc:
+        if exc.name == AGENTS[name]:
+            raise UserError(f"agent {name!r} is not part of this mjgoals ({exc.name})") from None
         if exc.name and not exc.name.startswith("mjgoals"):
             raise UserError(
                 f"agent {name!r} needs the package {exc.name!r}: pip install 'mjgoals[{name}]'"

@@ -44,6 +44,7 @@ class Babbling:
         self.speed = float(b.speed)
         self.recall_pace = float(b.recall_pace)
         self.recall_settle = int(b.recall_settle)
+        self.recall_margin = float(b.recall_margin)
         (child,) = seed.spawn(1)  # one consumer: the target postures
         self._rng = np.random.Generator(np.random.PCG64(child))
         self._timestep = 0
@@ -120,7 +121,12 @@ class Babbling:
         if self._n == 0 or norm == 0.0:
             return self.spec.rest[None, :].copy()
         cos = self._touch[: self._n] @ (target / norm).astype(np.float32)
-        posture = self._posture[int(np.argmax(cos))]
+        best = int(np.argmax(cos))
+        if self.recall_margin > 0.0:  # among the near-best touches, the posture nearest rest
+            near = np.flatnonzero(cos >= cos[best] - self.recall_margin)
+            dist = np.abs(self._posture[near] - self.spec.rest).max(axis=1)
+            best = int(near[np.argmin(dist)])
+        posture = self._posture[best]
         far = float(np.max(np.abs(posture - self.spec.rest)))
         steps = math.ceil(far / self.recall_pace) + self.recall_settle
         return np.repeat(posture[None, :], max(1, min(int(max_steps), steps)), axis=0)

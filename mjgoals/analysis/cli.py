@@ -93,11 +93,13 @@ def _figures(args: argparse.Namespace) -> int:
         paths = draw_sweep_figures(d)
     else:
         from mjgoals.analysis.figures import draw_figures
+        from mjgoals.run.loader import require_paper_agent
         from mjgoals.run.rundir import RunDir
 
         if args.random_timesteps is not None and args.random_timesteps <= 0:
             raise UserError("--random-timesteps must be positive")
         rd = RunDir(d)  # one-line errors for a missing or non-run directory before any work
+        require_paper_agent(d, command="figures")
         if rd.config().run.random or rd.has(RANDOM_TOUCH):
             raise UserError(
                 f"{rd.path}: a random-behaviour run has no goals to plot; pass it as --random-run"
@@ -179,7 +181,9 @@ def _parse_size(text: str | None) -> tuple[int, int] | None:
 
 def _video(args: argparse.Namespace) -> int:
     from mjgoals.analysis.videos import render_videos
+    from mjgoals.run.loader import require_paper_agent
 
+    require_paper_agent(Path(args.dir), command="video")
     paths = render_videos(
         Path(args.dir),
         goals=args.goal,

@@ -31,6 +31,7 @@ from scipy import stats
 
 from mjgoals.analysis import data
 from mjgoals.errors import UserError
+from mjgoals.run.loader import require_paper_agent
 from mjgoals.run.rundir import COMPETENT, RunDir, atomic_write, write_json
 
 FORMAT = 1
@@ -856,6 +857,7 @@ def write_report(path: Path, *, random_run: Path | None = None) -> dict[str, Any
     if (path / "sweep_spec.json").is_file():
         doc = report_sweep(path, random_run=random_run)
     elif (path / "config.toml").is_file():
+        require_paper_agent(path, command="report")
         doc = report_run(path, random_run=random_run)
     else:
         raise UserError(

@@ -527,7 +527,7 @@ def _scalar(kind: str, text: str):
 
 
 def _number(v, kind) -> Any:
-    if isinstance(v, bool) or not isinstance(v, kind):
+    if (isinstance(v, bool) and kind is not bool) or not isinstance(v, kind):
         raise TypeError(f"expected {kind}, got {v!r}")
     return v
 

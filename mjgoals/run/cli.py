@@ -9,6 +9,7 @@ import sys
 from datetime import datetime
 from pathlib import Path
 
+from mjgoals.agents import AGENTS, PAPER_AGENTS, agent_class
 from mjgoals.config import PRESETS, Config, ConfigError, load_config, parse_set, to_toml
 from mjgoals.errors import UserError
 
@@ -31,6 +32,12 @@ def add_config_options(p: argparse.ArgumentParser, *, per_run: bool = True) -> N
         help="'paper': every code-vs-paper switch set to the paper's equations",
     )
     if per_run:
+        p.add_argument(
+            "--agent",
+            metavar="NAME",
+            help="the agent that learns (agent.name; default intrinsic-goals, the paper's): "
+            + ", ".join(AGENTS),
+        )
         p.add_argument("--seed", type=int, help="run seed (run.seed)")
     p.add_argument("--mode", choices=["physics", "kinematic"], help="body mode (body.mode)")
     g = p.add_mutually_exclusive_group()
@@ -48,6 +55,11 @@ def config_from_args(args: argparse.Namespace) -> Config:
     """Defaults <- preset <- --config <- --set <- the dedicated options."""
     sets = list(args.sets)
     parse_set(sets)  # a malformed --set is reported before anything else
+    agent = getattr(args, "agent", None)
+    if agent is not None:
+        if agent not in AGENTS:
+            raise UserError(f"unknown agent {agent!r}; expected one of {', '.join(AGENTS)}")
+        sets.append(f"agent.name={agent}")
     if getattr(args, "seed", None) is not None:
         sets.append(f"run.seed={args.seed}")
     if args.mode is not None:
@@ -69,8 +81,9 @@ def config_from_args(args: argparse.Namespace) -> Config:
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "run",
-        help="run the intrinsic-goal agent on the body (the main job)",
-        description="Run the agent headless; writes a run directory.",
+        help="run an agent on the body (the main job; default the paper's intrinsic-goal agent)",
+        description="Run the agent (--agent, default intrinsic-goals) headless; writes a run "
+        "directory (docs/rundir.md, docs/agents.md).",
     )
     add_config_options(p)
     p.add_argument(
@@ -135,6 +148,7 @@ def _run(args: argparse.Namespace) -> int:
             args.sets,
             args.preset,
             args.force,
+            args.agent,
             args.seed,
             args.mode,
             args.timesteps,
@@ -154,6 +168,8 @@ def _run(args: argparse.Namespace) -> int:
         if args.out is not None and not args.out.strip():
             raise UserError("--out needs a directory (got an empty string)")
         cfg = config_from_args(args)
+        if cfg.agent.name not in PAPER_AGENTS:
+            agent_class(cfg.agent.name)  # a missing optional extra: one line, before any file
         if args.out is not None:
             out = Path(args.out)
         else:
@@ -178,6 +194,18 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _print_summary(out: Path, s: dict) -> None:
+    if s.get("agent") not in (None, *PAPER_AGENTS):
+        cov = s["coverage"]
+        success = s["benchmark_success"]
+        print(
+            f"{out}: agent {s['agent']}, {s['timesteps']} timesteps in {s['wall_seconds']:.1f} s "
+            f"({s['timesteps_per_second']} timesteps/s)"
+        )
+        print(
+            f"  benchmark success {'-' if success is None else f'{success:.2f}'}, coverage "
+            f"left {cov['left']} right {cov['right']} sensors"
+        )
+        return
     conv = (
         f"converged at timestep {s['converged_timestep']} (trial {s['converged_trial']})"
         if s["converged"]
@@ -196,7 +224,9 @@ def _print_summary(out: Path, s: dict) -> None:
 
 def _evaluate(args: argparse.Namespace) -> int:
     from mjgoals.run.evaluate import evaluate
+    from mjgoals.run.loader import require_paper_agent
 
+    require_paper_agent(Path(args.dir), command="evaluate")
     if not math.isfinite(args.start_noise):
         raise UserError(f"--start-noise must be a finite number, got {args.start_noise}")
     table = evaluate(

@@ -63,10 +63,27 @@ class LoadedRun:
         return make_env(self.cfg, mode)
 
 
+def require_paper_agent(path: Path | str, *, command: str | None = None) -> None:
+    """A one-line UserError naming the agent unless the run directory ``path`` holds a run of
+    one of the paper's agents (mjgoals.agents.PAPER_AGENTS): ``command`` (figures, video,
+    report, evaluate) reads files only those runs have (trials, goals, the SOM)."""
+    from mjgoals.agents import PAPER_AGENTS
+
+    name = RunDir(Path(path)).config().agent.name
+    if name not in PAPER_AGENTS:
+        what = f"mjgoals {command}" if command else "load_run"
+        raise UserError(
+            f"{path} is a run of agent {name!r}: {what} reads runs of the paper's agents only "
+            f"({', '.join(PAPER_AGENTS)}); see its benchmark.csv, coverage.npz and "
+            "summary.json, or mjgoals compare"
+        )
+
+
 def load_run(path: Path | str) -> LoadedRun:
-    """Read ``path``'s config and checkpoint; a one-line UserError if either is unusable."""
+    """Read ``path``'s config and checkpoint; a one-line UserError if either is unusable (or
+    the run is not of one of the paper's agents)."""
     path = Path(path)
-    RunDir(path)  # the directory exists and holds a config
+    require_paper_agent(path)
     if not (path / CHECKPOINT).is_file():
         raise UserError(
             f"{path}: missing {CHECKPOINT} (the learnt agent) - incomplete run directory?"
