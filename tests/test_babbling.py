@@ -38,8 +38,11 @@ def test_trajectory_is_smooth_inside_the_limits_and_remembers_every_touch():
     postures, touched = [], 0
     for _ in range(3000):
         agent.learn(body, 1)
-        postures.append(body.posture)
-        touched += bool(body.task.observe_touch(body.physics).any())
+        p = body.posture
+        new = not postures or not np.array_equal(p, postures[-1]) or not was_touched
+        was_touched = bool(body.task.observe_touch(body.physics).any())
+        touched += was_touched and new
+        postures.append(p)
     p = np.array(postures)
     assert agent.timestep == body.timestep == 3000
     assert (np.abs(np.diff(p, axis=0)) <= 0.1 + 1e-12).all()  # at most `speed` per joint

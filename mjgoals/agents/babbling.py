@@ -5,7 +5,8 @@ timesteps a new target posture is drawn uniformly inside the joint limits, and t
 moves toward it by at most ``babbling.speed`` rad per timestep on each joint (the pace of the
 physics body's servo, 0.24 rad per timestep, by default), then stays there until the next
 target. Every body step whose touch is not zero is remembered: its touch direction and the
-posture the body reached. Nothing else is learnt.
+posture the body reached (a step that repeats the last remembered posture exactly, the body
+holding still, adds nothing and is skipped). Nothing else is learnt.
 
 Recall of a target touch: the remembered touch with the highest cosine similarity to the target
 (the benchmark's own measure, docs/benchmark.md), then the command to go to its posture and
@@ -192,6 +193,9 @@ class Babbling:
         return self._start + np.sign(d) * np.minimum(np.abs(d), reach)
 
     def _remember(self, touch: np.ndarray, posture: np.ndarray) -> None:
+        n = self._n
+        if n and np.array_equal(posture, self._posture[n - 1]):
+            return  # the body held still (kinematic): the same touch again adds nothing
         if self._n == self._touch.shape[0]:
             self._touch = np.concatenate([self._touch, np.zeros_like(self._touch)])
             self._posture = np.concatenate([self._posture, np.zeros_like(self._posture)])
