@@ -35,11 +35,11 @@ def test_registered_and_satisfies_the_interface():
 
 def test_trajectory_is_smooth_inside_the_limits_and_remembers_every_touch():
     cfg, body, agent = _setup("babbling.hold=10", "babbling.speed=0.1")
-    postures, touched = [], 0
+    postures, touched, was_touched = [], 0, False
     for _ in range(3000):
         agent.learn(body, 1)
         p = body.posture
-        new = not postures or not np.array_equal(p, postures[-1]) or not was_touched
+        new = not (was_touched and np.array_equal(p, postures[-1]))
         was_touched = bool(body.task.observe_touch(body.physics).any())
         touched += was_touched and new
         postures.append(p)
