@@ -130,13 +130,13 @@ class BabblingConfig:
     # ceil(distance from rest / recall_pace) + recall_settle commands (<= benchmark.max_steps).
     # hold and speed were chosen on benchmark success at 1M kinematic timesteps (seeds 0-2,
     # the grid and its numbers are in docs/agents.md#babbling).
-    hold: int = 10
+    hold: int = 3
     speed: float = 0.24
     recall_pace: float = 0.24
     recall_settle: int = 10
     # recall: among the remembered touches whose cosine to the target is within recall_margin
     # of the best, take the posture nearest the rest posture (max-norm); 0: the best touch
-    recall_margin: float = 0.0
+    recall_margin: float = 0.05
 
 
 @dataclass(frozen=True)

@@ -118,17 +118,23 @@ def test_recall_returns_valid_commands_and_changes_nothing():
         agent.recall(np.ones(7), max_steps=10)
 
 
-def test_recall_takes_the_nearest_stored_touch_and_holds_long_enough():
-    cfg, body, agent = _setup("babbling.recall_pace=0.24", "babbling.recall_settle=10")
+@pytest.mark.parametrize("margin", [0.0, 0.05])
+def test_recall_takes_the_nearest_stored_touch_and_holds_long_enough(margin):
+    cfg, body, agent = _setup(
+        "babbling.recall_pace=0.24", "babbling.recall_settle=10", f"babbling.recall_margin={margin}"
+    )
     agent.learn(body, 4000)
     touch, posture = agent.memory
     i = len(touch) // 2
     target = touch[i].astype(np.float64) * 3.0  # amplitude does not matter
     c = agent.recall(target, max_steps=100)
-    best = cosine_similarity(touch.astype(np.float64), target).max()
-    # the posture of a remembered touch at least as close as any other
+    cos = cosine_similarity(touch.astype(np.float64), target)
+    far = np.abs(posture - body.spec.rest).max(axis=1)
+    near = cos >= cos.max() - margin - 1e-6
+    # the posture nearest rest among the remembered touches within the margin of the best
     j = np.flatnonzero((posture == c[0]).all(axis=1))[0]
-    assert cosine_similarity(touch[j].astype(np.float64), target)[0] >= best - 1e-6
-    far = np.abs(c[0] - body.spec.rest).max()
-    assert c.shape[0] == min(100, int(np.ceil(far / 0.24)) + 10)
+    assert near[j] and far[j] <= far[near].min() + 1e-12
+    if margin == 0.0:
+        assert cos[j] >= cos.max() - 1e-6
+    assert c.shape[0] == min(100, int(np.ceil(far[j] / 0.24)) + 10)
     assert agent.recall(target, max_steps=3).shape[0] <= 3

@@ -57,6 +57,7 @@ class Babbling:
         self._n = 0
         self._touch = np.zeros((_INITIAL_CAPACITY, spec.n_sensors), dtype=np.float32)
         self._posture = np.zeros((_INITIAL_CAPACITY, nj), dtype=np.float64)
+        self._far = np.zeros(_INITIAL_CAPACITY)  # max |posture - rest| of each entry [rad]
 
     # ------------------------------------------------------------------ the interface
     @classmethod
@@ -124,11 +125,10 @@ class Babbling:
         cos = self._touch[: self._n] @ (target / norm).astype(np.float32)
         best = int(np.argmax(cos))
         if self.recall_margin > 0.0:  # among the near-best touches, the posture nearest rest
-            near = np.flatnonzero(cos >= cos[best] - self.recall_margin)
-            dist = np.abs(self._posture[near] - self.spec.rest).max(axis=1)
-            best = int(near[np.argmin(dist)])
+            near = cos >= cos[best] - np.float32(self.recall_margin)
+            best = int(np.argmin(np.where(near, self._far[: self._n], np.inf)))
         posture = self._posture[best]
-        far = float(np.max(np.abs(posture - self.spec.rest)))
+        far = float(self._far[best])
         steps = math.ceil(far / self.recall_pace) + self.recall_settle
         return np.repeat(posture[None, :], max(1, min(int(max_steps), steps)), axis=0)
 
@@ -178,6 +178,8 @@ class Babbling:
         self._touch = np.zeros((cap, ns), dtype=np.float32)
         self._posture = np.zeros((cap, nj), dtype=np.float64)
         self._touch[:n], self._posture[:n] = touch, posture
+        self._far = np.zeros(cap)
+        self._far[:n] = np.abs(posture - self.spec.rest).max(axis=1) if n else 0.0
         self._n = n
         self._rng.bit_generator.state = rng
         self._timestep, self._elapsed = timestep, elapsed
@@ -196,12 +198,14 @@ class Babbling:
         n = self._n
         if n and np.array_equal(posture, self._posture[n - 1]):
             return  # the body held still (kinematic): the same touch again adds nothing
-        if self._n == self._touch.shape[0]:
+        if n == self._touch.shape[0]:
             self._touch = np.concatenate([self._touch, np.zeros_like(self._touch)])
             self._posture = np.concatenate([self._posture, np.zeros_like(self._posture)])
-        self._touch[self._n] = touch / np.linalg.norm(touch)
-        self._posture[self._n] = posture
-        self._n += 1
+            self._far = np.concatenate([self._far, np.zeros_like(self._far)])
+        self._touch[n] = touch / np.linalg.norm(touch)
+        self._posture[n] = posture
+        self._far[n] = np.abs(posture - self.spec.rest).max()
+        self._n = n + 1
 
 
 def _int(v) -> int:
