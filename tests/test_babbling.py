@@ -128,7 +128,7 @@ def test_recall_takes_the_nearest_stored_touch_and_holds_long_enough(margin):
     i = len(touch) // 2
     target = touch[i].astype(np.float64) * 3.0  # amplitude does not matter
     c = agent.recall(target, max_steps=100)
-    cos = cosine_similarity(touch.astype(np.float64), target)
+    cos = cosine_similarity(touch.astype(np.float64), target).ravel()
     far = np.abs(posture - body.spec.rest).max(axis=1)
     near = cos >= cos.max() - margin - 1e-6
     # the posture nearest rest among the remembered touches within the margin of the best
