@@ -128,8 +128,11 @@ class BabblingConfig:
     # 0.24 rad/step: MAX_TARGET_SPEED 12 rad/s x 20 ms), storing (touch, posture) at every
     # touched step. Recall returns the stored posture of the touch nearest the target, held for
     # ceil(distance from rest / recall_pace) + recall_settle commands (<= benchmark.max_steps).
-    # hold and speed were chosen on benchmark success at 1M kinematic timesteps (seeds 0-2,
-    # the grid and its numbers are in docs/agents.md#babbling).
+    # Chosen (docs/agents.md#tuning, the grids and numbers): at 1M kinematic timesteps the
+    # benchmark is saturated (1.00, seeds 0-2; every grid setting is at 0.81-1.00 after 2k
+    # steps), so hold and speed were ranked on the early kinematic learning curve (hold 3, speed 0.24: 0.76 after 100 steps, >= 0.9 from
+    # 300) and recall_margin on physics success at 30k steps (0 -> 0.20, 0.05 -> 0.37) while
+    # keeping kinematic success (0.1 loses 8 points early on).
     hold: int = 3
     speed: float = 0.24
     recall_pace: float = 0.24
