@@ -130,9 +130,10 @@ class BabblingConfig:
     # ceil(distance from rest / recall_pace) + recall_settle commands (<= benchmark.max_steps).
     # Chosen (docs/agents.md#tuning, the grids and numbers): at 1M kinematic timesteps the
     # benchmark is saturated (1.00, seeds 0-2; every grid setting is at 0.81-1.00 after 2k
-    # steps), so hold and speed were ranked on the early kinematic learning curve (hold 3, speed 0.24: 0.76 after 100 steps, >= 0.9 from
-    # 300) and recall_margin on physics success at 30k steps (0 -> 0.20, 0.05 -> 0.37) while
-    # keeping kinematic success (0.1 loses 8 points early on).
+    # steps), so hold and speed were ranked on the early kinematic learning curve (hold 3,
+    # speed 0.24: 0.76 after 100 steps, >= 0.9 from 300) and recall_margin on physics
+    # success at 30k steps (0 -> 0.20, 0.05 -> 0.37), keeping kinematic success (0.1 loses
+    # 8 points early on).
     hold: int = 3
     speed: float = 0.24
     recall_pace: float = 0.24
