@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from mjgoals.agent.agent import ACTIVE_STEP, BAD_INPUT, TRIAL_END, Agent, change_since
+from mjgoals.agents import PAPER_AGENTS
 from mjgoals.agents.intrinsic_goals import paper_agent
 from mjgoals.benchmark import COVERAGE_THRESHOLD, evaluate, hand_touch, load_targets
 from mjgoals.body.collision import make_self_collision
@@ -146,6 +147,11 @@ def run(
     byte-identical run directories (``tests/test_fastloop.py``).
     """
     out = Path(out)
+    name = RunDir(out).config().agent.name if resume else cfg.agent.name if cfg else None
+    if name is not None and name not in PAPER_AGENTS:  # the generic loop (docs/agents.md)
+        from mjgoals.run.agent_runner import run_agent
+
+        return run_agent(cfg, out, resume=resume, force=force, progress=progress, command=command)
     lock = DirLock(out)
     state: RunState | None = None
     with _Stop() as stop:
@@ -191,6 +197,10 @@ def repair(out: str | Path) -> list[str]:
     """Regenerate a finished run's missing or damaged derived files from its checkpoint,
     byte-identical to the originals; returns the names rewritten (empty: all intact)."""
     out = Path(out)
+    if RunDir(out).config().agent.name not in PAPER_AGENTS:
+        from mjgoals.run.agent_runner import repair_agent
+
+        return repair_agent(out)
     with DirLock(out):
         clean_stale(out)
         state, cfg = load_checkpoint(out)
