@@ -295,7 +295,7 @@ def test_agent_adapter_on_a_short_run(targets, kin_env, tmp_path):
     adapter = _script("benchmark_agent")
     agent = load_agent(tmp_path / "r")
     sub = type(targets)(**{k: v[::10] for k, v in targets.arrays().items()}, meta={})
-    recall = adapter.make_recall(agent, make_env(cfg), 50)
+    recall = adapter.make_recall(cfg, agent, 50)
     for t in sub.touch:
         c = recall(t)
         assert c.ndim == 2 and c.shape[1] == 6 and 1 <= len(c) <= 50
@@ -303,8 +303,8 @@ def test_agent_adapter_on_a_short_run(targets, kin_env, tmp_path):
     res = evaluate(recall, env=kin_env, targets=sub, max_steps=50)
     assert 0.0 <= res.success_rate <= 1.0 and len(recall.goals) == 2 * len(sub)
     # the goal chosen for a target is the SOM winner on the target's retina image
-    g = adapter.goal_for_target(agent, sub.touch[0])
-    x = adapter.retina(agent, sub.touch[0])
+    g = agent.goal_for_touch(sub.touch[0])
+    x = agent.retina_image(sub.touch[0])
     W = agent.som_weights
     y = W @ (x / np.linalg.norm(x)) - 0.5 * (W**2).sum(axis=1)
     assert g == int(np.argmax(y))

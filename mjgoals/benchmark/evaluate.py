@@ -136,21 +136,29 @@ def evaluate(
     best = np.zeros(n)
     final = np.zeros(n)
     n_cmd = np.zeros(n, dtype=np.int64)
+    # The body is deterministic from env.reset(), so a command sequence that several targets
+    # share (a goal's recall, a target-independent floor) is executed once and its touches kept.
+    replayed: dict[bytes, np.ndarray] = {}
     for i in range(n):
         target = ts.touch[i]
         cmds = _commands(recall(target.copy()), i, max_steps)
         n_cmd[i] = cmds.shape[0]
-        env.reset()
-        for k in range(cmds.shape[0]):
-            touch = env.step(cmds[k]).observation["touch"]
-            c = float(cosine_similarity(touch, target)[0])
-            best[i] = max(best[i], c)
-            if c >= threshold and steps[i] < 0:
-                steps[i] = k + 1
-                if rule == "any":
-                    break
-        final[i] = c
-        success[i] = steps[i] > 0 if rule == "any" else c >= threshold
+        key = cmds.tobytes()
+        touches = replayed.get(key)
+        if touches is None:
+            env.reset()
+            touches = np.array([env.step(c).observation["touch"] for c in cmds], dtype=float)
+            replayed[key] = touches
+        cos = cosine_similarity(touches, target)[:, 0]  # (T,) after each command
+        hits = np.flatnonzero(cos >= threshold)
+        last = len(cos) - 1
+        if hits.size:
+            steps[i] = hits[0] + 1
+            if rule == "any":
+                last = hits[0]  # the replay stops at the first match
+        best[i] = max(0.0, float(cos[: last + 1].max()))
+        final[i] = float(cos[last])
+        success[i] = steps[i] > 0 if rule == "any" else final[i] >= threshold
     return BenchmarkResult(
         success=success,
         steps=steps,
