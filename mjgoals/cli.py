@@ -21,6 +21,7 @@ COMMANDS = (
     "mjgoals.analysis.cli",
     "mjgoals.sweep.cli",
     "mjgoals.analysis.report",
+    "mjgoals.compare.cli",
 )
 
 

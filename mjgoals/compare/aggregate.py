@@ -1,0 +1,255 @@
+"""Aggregating a comparison from its run directories alone (docs/compare.md).
+
+Per agent: the benchmark success at the nominal evaluation points ``k * T // E`` (mean, sd, min,
+max and every seed's values), the timesteps to 50 % and 90 % success, and each hand's coverage
+at the end of learning (sensors covered per seed, and per sensor the fraction of seeds whose
+hand covered it).
+
+Alignment: ``benchmark.csv`` holds one row per evaluation at the agent's own timestep. The
+generic runner evaluates exactly at ``k * T // E``; the paper's runner evaluates at the first
+trial end at or after ``k * T / E``, so its timesteps differ slightly from seed to seed. Each
+nominal point ``t_k`` takes, in order, the first row at or after it not already taken by
+``t_(k-1)``; the timesteps actually used are kept (``evaluated_at``). A run without a row at
+or after some ``t_k`` is reported as failed, never padded.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mjgoals.compare.rundata import RunData, read_run
+from mjgoals.errors import UserError
+from mjgoals.run.rundir import run_status
+
+COMPARE_FORMAT = "mjgoals-compare/1"
+COMPARE_JSON = "compare.json"
+COMPARE_CSV = "compare.csv"
+COMPARE_MD = "compare.md"
+FIG_SUCCESS = "success_vs_timesteps.png"
+FIG_COVERAGE = "coverage.png"
+THRESHOLDS = (0.5, 0.9)  # success levels of the "timesteps to" columns
+HANDS = ("left", "right")
+ALIGNMENT = (
+    "nominal points t_k = k*T//E (k = 1..E; E = 0: only T); each takes the first "
+    "evaluation at or after it not taken by t_(k-1) (the paper's agent evaluates at the "
+    "first trial end at or after k*T/E); 'evaluated_at' has the timesteps used"
+)
+
+TABLE_COLUMNS = (
+    "agent",
+    "seeds",
+    "final_success_mean",
+    "final_success_sd",
+    "timesteps_to_50",
+    "timesteps_to_90",
+    "coverage_left_mean",
+    "coverage_right_mean",
+)
+
+
+@dataclass(frozen=True)
+class RunRef:
+    """A run the comparison planned: its directory and what it must be."""
+
+    name: str
+    path: Path
+    agent: str
+    seed_index: int
+    seed: int
+
+
+def nominal_points(timesteps: int, evaluations: int) -> list[int]:
+    """The evaluation points of a run of ``timesteps`` with ``evaluations`` along learning:
+    ``[k * timesteps // evaluations for k = 1..evaluations]``, or ``[timesteps]`` if 0."""
+    if timesteps < 1:
+        raise UserError(f"timesteps must be >= 1, got {timesteps}")
+    if evaluations < 0:
+        raise UserError(f"evaluations must be >= 0, got {evaluations}")
+    if evaluations == 0:
+        return [timesteps]
+    if timesteps < evaluations:
+        raise UserError(
+            f"--timesteps {timesteps} is fewer than --evaluations {evaluations}: "
+            "two evaluations would share a timestep"
+        )
+    return [k * timesteps // evaluations for k in range(1, evaluations + 1)]
+
+
+def align(evaluated: np.ndarray, points: list[int]) -> np.ndarray:
+    """Row index of ``evaluated`` (R,) increasing timesteps used for each nominal point:
+    (len(points),) int64. A UserError if some point has no row at or after it."""
+    ts = np.asarray(evaluated, dtype=np.int64)
+    out = np.empty(len(points), dtype=np.int64)
+    start = 0
+    for k, t in enumerate(points):
+        j = start + int(np.searchsorted(ts[start:], t, side="left"))
+        if j >= len(ts):
+            raise UserError(f"no benchmark evaluation at or after timestep {t}")
+        out[k] = j
+        start = j + 1
+    return out
+
+
+def _stats(rows: np.ndarray) -> dict[str, Any]:
+    """Mean / sd (ddof 1; None with one seed) / min / max over seeds of (n_seeds, P)."""
+    n = rows.shape[0]
+    if n == 0:
+        return {"mean": None, "sd": None, "min": None, "max": None}
+    return {
+        "mean": rows.mean(axis=0).tolist(),
+        "sd": rows.std(axis=0, ddof=1).tolist() if n > 1 else None,
+        "min": rows.min(axis=0).tolist(),
+        "max": rows.max(axis=0).tolist(),
+    }
+
+
+def first_reaching(points: list[int], mean: list[float] | None, level: float) -> int | None:
+    """The first nominal point at which the seed-mean success reaches ``level``; None: never."""
+    if mean is None:
+        return None
+    for t, m in zip(points, mean, strict=True):
+        if m >= level:
+            return t
+    return None
+
+
+def _check(run: RunData, ref: RunRef, timesteps: int, evaluations: int) -> None:
+    cfg = run.cfg
+    if run.agent != ref.agent:
+        raise UserError(f"config.toml has agent.name {run.agent!r}, expected {ref.agent!r}")
+    if run.seed != ref.seed:
+        raise UserError(f"config.toml has run.seed {run.seed}, expected {ref.seed}")
+    if cfg.run.timesteps != timesteps or cfg.run.trials != 0 or run.timesteps != timesteps:
+        raise UserError(
+            f"the run learnt for {run.timesteps} timesteps (run.timesteps "
+            f"{cfg.run.timesteps}, run.trials {cfg.run.trials}), expected {timesteps}"
+        )
+    if cfg.benchmark.evaluations != evaluations:
+        raise UserError(
+            f"config.toml has benchmark.evaluations {cfg.benchmark.evaluations}, "
+            f"expected {evaluations}"
+        )
+
+
+def aggregate_runs(
+    refs: list[RunRef],
+    *,
+    agents: list[str],
+    timesteps: int,
+    evaluations: int,
+    errors: dict[str, str] | None = None,
+) -> dict[str, dict[str, Any]]:
+    """Per agent (in ``agents`` order) the comparison's numbers, from the run directories of
+    ``refs`` (read through :func:`mjgoals.compare.rundata.read_run`). ``errors``: a known
+    error per run name (e.g. from the sweep) reported for runs that are not usable."""
+    errors = errors or {}
+    points = nominal_points(timesteps, evaluations)
+    out: dict[str, dict[str, Any]] = {}
+    for agent in agents:
+        used: list[tuple[RunRef, RunData, np.ndarray]] = []
+        failed: list[dict[str, Any]] = []
+        for ref in sorted((r for r in refs if r.agent == agent), key=lambda r: r.seed_index):
+            try:
+                run = read_run(ref.path)
+                _check(run, ref, timesteps, evaluations)
+                idx = align(run.benchmark["timestep"], points)
+            except UserError as exc:
+                status = run_status(ref.path)
+                error = errors.get(ref.name) if status != "finished" else None
+                failed.append(
+                    {
+                        "name": ref.name,
+                        "seed_index": ref.seed_index,
+                        "seed": ref.seed,
+                        "status": status,
+                        "error": error or " ".join(str(exc).split()),
+                    }
+                )
+                continue
+            used.append((ref, run, idx))
+        out[agent] = _agent_numbers(used, failed, points)
+    return out
+
+
+def _agent_numbers(used, failed, points: list[int]) -> dict[str, Any]:
+    seeds = [str(ref.seed) for ref, _, _ in used]
+    success = np.array(
+        [run.benchmark["success_rate"][idx] for _, run, idx in used], dtype=np.float64
+    ).reshape(len(used), len(points))
+    stats = _stats(success)
+    by_hand: dict[str, Any] = {}
+    for hand in HANDS:
+        finals = [float(run.benchmark[f"success_{hand}"][idx[-1]]) for _, run, idx in used]
+        known = [v for v in finals if not math.isnan(v)]
+        by_hand[hand] = {
+            "mean": float(np.mean(known)) if known and len(known) == len(finals) else None,
+            "per_seed": dict(zip(seeds, finals, strict=True)),
+        }
+    coverage: dict[str, Any] = {}
+    for h, hand in enumerate(HANDS):
+        covered = np.array([run.covered()[h] for _, run, _ in used], dtype=bool)
+        counts = covered.sum(axis=1) if used else np.zeros(0, np.int64)
+        coverage[hand] = {
+            "mean": float(counts.mean()) if used else None,
+            "sd": float(counts.std(ddof=1)) if len(used) > 1 else None,
+            "per_seed": dict(zip(seeds, (int(c) for c in counts), strict=True)),
+            "fraction": covered.mean(axis=0).tolist() if used else None,
+            "n_sensors": int(covered.shape[1]) if used else None,
+        }
+    mean = stats["mean"]
+    return {
+        "timesteps": list(points),
+        "seeds": [int(s) for s in seeds],
+        "runs": [ref.name for ref, _, _ in used],
+        "failed": failed,
+        "benchmark_success": {
+            **stats,
+            "per_seed": {s: success[i].tolist() for i, s in enumerate(seeds)},
+            "evaluated_at": {
+                s: run.benchmark["timestep"][idx].tolist()
+                for s, (_, run, idx) in zip(seeds, used, strict=True)
+            },
+        },
+        "final_success_by_hand": by_hand,
+        "coverage": coverage,
+        "summary": {
+            "seeds": len(used),
+            "final_success_mean": mean[-1] if mean else None,
+            "final_success_sd": stats["sd"][-1] if stats["sd"] else None,
+            **{
+                f"timesteps_to_{round(level * 100)}": first_reaching(points, mean, level)
+                for level in THRESHOLDS
+            },
+            "coverage_left_mean": coverage["left"]["mean"],
+            "coverage_right_mean": coverage["right"]["mean"],
+        },
+    }
+
+
+def table_rows(per_agent: dict[str, dict[str, Any]], *, planned: dict[str, int]) -> list[list]:
+    """The comparison table, one row per agent (TABLE_COLUMNS): numbers, ``"never"`` for a
+    success level the seed-mean never reached, None where there is no finished run."""
+    rows = []
+    for agent, a in per_agent.items():
+        s = a["summary"]
+        have = s["seeds"] > 0
+        rows.append(
+            [
+                agent,
+                f"{s['seeds']}/{planned.get(agent, s['seeds'])}",
+                s["final_success_mean"],
+                s["final_success_sd"],
+                *(
+                    (s[f"timesteps_to_{round(lv * 100)}"] or "never") if have else None
+                    for lv in THRESHOLDS
+                ),
+                s["coverage_left_mean"],
+                s["coverage_right_mean"],
+            ]
+        )
+    return rows

@@ -1,0 +1,98 @@
+"""``mjgoals compare``: the command line of :mod:`mjgoals.compare`."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from mjgoals.compare.plan import DEFAULT_EVALUATIONS, CompareOptions, parse_agents, run_compare
+from mjgoals.errors import UserError
+from mjgoals.sweep import BACKENDS
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "compare",
+        help="run several agents x seeds on the self-touch benchmark and compare them",
+        description=(
+            "Run every agent x seed as an ordinary run (a sweep over agent.name, seeds paired "
+            "across agents) into DIR/runs/<name>/, then write DIR/compare.json, compare.csv, "
+            "compare.md and the figures. Re-running the same command skips finished runs and "
+            "resumes interrupted ones (docs/compare.md)."
+        ),
+    )
+    p.add_argument(
+        "--agents",
+        required=True,
+        metavar="A,B,...",
+        help="comma-separated agent names (docs/agents.md)",
+    )
+    p.add_argument("--seeds", required=True, type=int, metavar="N", help="seeds per agent")
+    p.add_argument(
+        "--base-seed",
+        type=int,
+        default=0,
+        metavar="S",
+        help="root of numpy SeedSequence(S).spawn(N) (default 0)",
+    )
+    p.add_argument("--mode", required=True, choices=["physics", "kinematic"], help="body mode")
+    p.add_argument("--timesteps", required=True, type=int, metavar="T", help="timesteps per run")
+    p.add_argument(
+        "--evaluations",
+        type=int,
+        default=DEFAULT_EVALUATIONS,
+        metavar="E",
+        help=f"benchmark evaluations along learning, at k*T/E (default {DEFAULT_EVALUATIONS})",
+    )
+    p.add_argument("--out", required=True, metavar="DIR", help="comparison directory")
+    p.add_argument(
+        "--set",
+        metavar="SECTION.KEY=VALUE",
+        action="append",
+        default=[],
+        dest="sets",
+        help="override one config value of every run (repeatable)",
+    )
+    p.add_argument("--backend", choices=BACKENDS, default="local", help="local processes or Ray")
+    p.add_argument(
+        "--workers",
+        type=int,
+        metavar="K",
+        help="parallel runs (default: CPU count); for ray, num_cpus of a local cluster",
+    )
+    p.add_argument(
+        "--address",
+        metavar="ADDR",
+        help="ray: address of a running cluster (DIR must be on a shared filesystem)",
+    )
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_compare)
+
+
+def _cmd_compare(args: argparse.Namespace) -> int:
+    if args.address and args.backend != "ray":
+        raise UserError("--address needs --backend ray")
+    if args.seeds < 1:
+        raise UserError(f"--seeds must be >= 1, got {args.seeds}")
+    if args.workers is not None and args.workers < 1:
+        raise UserError(f"--workers must be >= 1, got {args.workers}")
+    opts = CompareOptions(
+        agents=parse_agents(args.agents),
+        seeds=args.seeds,
+        base_seed=args.base_seed,
+        mode=args.mode,
+        timesteps=args.timesteps,
+        evaluations=args.evaluations,
+        sets=tuple(args.sets),
+    )
+    result = run_compare(
+        Path(args.out),
+        opts,
+        backend=args.backend,
+        workers=args.workers,
+        address=args.address,
+        progress=not args.no_progress,
+        command=["mjgoals", *sys.argv[1:]],
+    )
+    return 0 if result["compare"]["complete"] else 1

@@ -1,0 +1,122 @@
+"""The comparison's figures, drawn from ``compare.json``'s content alone (docs/compare.md).
+
+* ``success_vs_timesteps.png``: benchmark success against timesteps per agent, the mean over
+  seeds as a line and the range over seeds (min to max) as a band.
+* ``coverage.png``: one panel per agent, the body line at the rest posture (both arms straight
+  out, so every sensor is visible) with each of the 30 sensors drawn twice, above the line for
+  the left hand and below it for the right hand, coloured by the fraction of seeds whose hand
+  touched that sensor at least once during learning.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import numpy as np  # noqa: E402
+from matplotlib import colormaps  # noqa: E402
+from matplotlib.colors import Normalize  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
+
+from mjgoals.analysis.figures import STYLE, save_figure  # noqa: E402
+from mjgoals.body.model import REST_POSTURE, forward_kinematics, sensor_positions_fk  # noqa: E402
+
+HAND_OFFSET = 0.35  # link lengths above (left hand) / below (right hand) the body line
+COVERAGE_CMAP = "viridis"
+
+
+def _empty(ax, text: str = "no finished run") -> None:
+    ax.text(0.5, 0.5, text, ha="center", va="center", transform=ax.transAxes, color="0.5")
+
+
+def fig_success(data: dict[str, Any], path: Path) -> None:
+    """Benchmark success (0-1) against timesteps, one line + band per agent."""
+    with matplotlib.rc_context(STYLE):
+        fig = Figure(figsize=(6.4, 4.0), layout="constrained")
+        ax = fig.subplots()
+        colors = matplotlib.rcParams["axes.prop_cycle"].by_key()["color"]
+        drawn = 0
+        for i, agent in enumerate(data["agents"]):
+            a = data["per_agent"][agent]
+            s = a["benchmark_success"]
+            if s["mean"] is None:
+                continue
+            t = np.asarray(a["timesteps"], dtype=float)
+            c = colors[i % len(colors)]
+            n = a["summary"]["seeds"]
+            ax.plot(t, s["mean"], "-o", color=c, ms=3, lw=1.5, label=f"{agent} (n={n})")
+            ax.fill_between(t, s["min"], s["max"], color=c, alpha=0.2, lw=0)
+            drawn += 1
+        for level in (0.5, 0.9):
+            ax.axhline(level, color="0.6", lw=0.6, ls="--", zorder=0)
+        ax.set_ylim(-0.02, 1.02)
+        ax.set_xlim(0, data["timesteps"])
+        ax.set_xlabel("timesteps of learning")
+        ax.set_ylabel("benchmark success (fraction of targets)")
+        ax.set_title(
+            f"Self-touch benchmark along learning ({data['mode']}; line: mean over seeds, "
+            "band: min-max)"
+        )
+        if drawn:
+            ax.legend(loc="best", frameon=False)
+        else:
+            _empty(ax)
+        save_figure(fig, path)
+
+
+def fig_coverage(data: dict[str, Any], path: Path) -> None:
+    """Per agent, the body at rest with each sensor's per-hand coverage fraction."""
+    agents = data["agents"]
+    layout = data.get("sensor_layout") or "uniform"
+    chain = forward_kinematics(REST_POSTURE)
+    norm = Normalize(0.0, 1.0)
+    cmap = colormaps[COVERAGE_CMAP]
+    with matplotlib.rc_context(STYLE):
+        fig = Figure(figsize=(7.0, 0.3 + 1.25 * len(agents)), layout="constrained")
+        axes = fig.subplots(len(agents), 1, squeeze=False)[:, 0]
+        for ax, agent in zip(axes, agents, strict=True):
+            cov = data["per_agent"][agent]["coverage"]
+            ax.set_xlim(-4.6, 4.6)
+            ax.set_ylim(-0.8, 0.8)
+            ax.set_aspect("equal")
+            ax.set_xticks([])
+            ax.set_yticks([])
+            for side in ("top", "right", "bottom", "left"):
+                ax.spines[side].set_visible(False)
+            ax.plot(chain[3:5, 0], chain[3:5, 1], color="0.3", lw=4, solid_capstyle="butt")
+            ax.plot(chain[:4, 0], chain[:4, 1], "-", color="0.55", lw=2)
+            ax.plot(chain[4:, 0], chain[4:, 1], "-", color="0.55", lw=2)
+            if cov["left"]["fraction"] is None:
+                ax.set_title(f"{agent}: no finished run", loc="left")
+                continue
+            n = cov["left"]["n_sensors"]
+            pos = sensor_positions_fk(REST_POSTURE, layout, n)
+            for hand, dy, marker in (("left", HAND_OFFSET, "^"), ("right", -HAND_OFFSET, "v")):
+                frac = np.asarray(cov[hand]["fraction"], dtype=float)
+                ax.scatter(
+                    pos[:, 0],
+                    pos[:, 1] + dy,
+                    c=cmap(norm(frac)),
+                    marker=marker,
+                    s=28,
+                    edgecolors="0.2",
+                    linewidths=0.4,
+                )
+            ax.text(-4.55, HAND_OFFSET, "L", ha="left", va="center", fontsize=7)
+            ax.text(-4.55, -HAND_OFFSET, "R", ha="left", va="center", fontsize=7)
+            ax.set_title(
+                f"{agent}: sensors covered (mean over seeds) left hand "
+                f"{cov['left']['mean']:.1f}/{n}, right hand {cov['right']['mean']:.1f}/{n}",
+                loc="left",
+            )
+        sm = matplotlib.cm.ScalarMappable(norm=norm, cmap=cmap)
+        fig.colorbar(sm, ax=list(axes), shrink=0.8, label="fraction of seeds")
+        fig.suptitle(
+            "Coverage at the end of learning, on the body at rest (left hand's touches "
+            "above the body, right hand's below; left hand tip at the left)"
+        )
+        save_figure(fig, path)

@@ -1,0 +1,217 @@
+"""The comparison's Markdown summary and text table, generated from ``compare.json``'s content:
+every sentence is computed from the numbers, none is written in advance."""
+
+from __future__ import annotations
+
+import shlex
+from typing import Any
+
+from mjgoals.compare.aggregate import FIG_COVERAGE, FIG_SUCCESS, THRESHOLDS
+
+
+def _pct(v: float | None) -> str:
+    return "-" if v is None else f"{100 * v:.1f}%"
+
+
+def _steps(v: Any) -> str:
+    if v is None:
+        return "never"
+    return f"{int(v):,}"
+
+
+def _cov(v: float | None, n: int | None) -> str:
+    return "-" if v is None else f"{v:.1f}/{n}"
+
+
+def table(data: dict[str, Any]) -> tuple[list[str], list[list[str]]]:
+    """Header and rows of the comparison table, as text."""
+    header = [
+        "agent",
+        "seeds",
+        "success at end (mean ± sd)",
+        *(f"timesteps to {round(lv * 100)}%" for lv in THRESHOLDS),
+        "coverage left",
+        "coverage right",
+    ]
+    planned = len(data.get("seeds") or [])
+    rows = []
+    for agent in data["agents"]:
+        a = data["per_agent"][agent]
+        s = a["summary"]
+        n_s = a["coverage"]["left"]["n_sensors"]
+        if s["seeds"] == 0:
+            rows.append([agent, f"0/{planned}", "-", "-", "-", "-", "-"])
+            continue
+        sd = s["final_success_sd"]
+        success = _pct(s["final_success_mean"]) + ("" if sd is None else f" ± {_pct(sd)}")
+        rows.append(
+            [
+                agent,
+                f"{s['seeds']}/{planned}",
+                success,
+                *(_steps(s[f"timesteps_to_{round(lv * 100)}"]) for lv in THRESHOLDS),
+                _cov(s["coverage_left_mean"], n_s),
+                _cov(s["coverage_right_mean"], n_s),
+            ]
+        )
+    return header, rows
+
+
+def text_table(data: dict[str, Any]) -> str:
+    """The table aligned for a terminal."""
+    header, rows = table(data)
+    widths = [max(len(r[i]) for r in [header, *rows]) for i in range(len(header))]
+    lines = [
+        "  ".join(
+            c.ljust(w) if i == 0 else c.rjust(w)
+            for i, (c, w) in enumerate(zip(r, widths, strict=True))
+        )
+        for r in [header, *rows]
+    ]
+    lines.insert(1, "  ".join("-" * w for w in widths))
+    return "\n".join(lines)
+
+
+def _paired(a: dict[str, Any], b: dict[str, Any]) -> tuple[int, int, int]:
+    """(seeds where a's final success > b's, ==, <) over the seeds both finished."""
+    pa = a["benchmark_success"]["per_seed"]
+    pb = b["benchmark_success"]["per_seed"]
+    common = [s for s in pa if s in pb]
+    wins = sum(pa[s][-1] > pb[s][-1] for s in common)
+    ties = sum(pa[s][-1] == pb[s][-1] for s in common)
+    return wins, ties, len(common) - wins - ties
+
+
+def _above_every_seed(a: dict[str, Any], b: dict[str, Any]) -> bool:
+    wins, ties, losses = _paired(a, b)
+    return wins > 0 and ties == 0 and losses == 0
+
+
+def findings(data: dict[str, Any]) -> str:
+    """One paragraph of what the numbers say, computed from them."""
+    per = data["per_agent"]
+    done = [a for a in data["agents"] if per[a]["summary"]["seeds"] > 0]
+    T = data["timesteps"]
+    if not done:
+        return f"No run finished, so there is nothing to compare yet (T = {T:,} timesteps)."
+    final = {a: per[a]["summary"]["final_success_mean"] for a in done}
+    order = sorted(done, key=lambda a: -final[a])
+    best, worst = order[0], order[-1]
+    n_seeds = {a: per[a]["summary"]["seeds"] for a in done}
+    parts = []
+
+    def sd_text(a: str) -> str:
+        sd = per[a]["summary"]["final_success_sd"]
+        return "" if sd is None else f" ± {_pct(sd)}"
+
+    if len(done) == 1:
+        parts.append(
+            f"After {T:,} timesteps ({data['mode']} mode), {best} reaches "
+            f"{_pct(final[best])}{sd_text(best)} of the benchmark targets "
+            f"over {n_seeds[best]} seed(s)."
+        )
+    else:
+        parts.append(
+            f"After {T:,} timesteps ({data['mode']} mode), the highest benchmark success is "
+            f"{best}'s, {_pct(final[best])}{sd_text(best)} of the targets (mean ± sd over "
+            f"{n_seeds[best]} seeds), and the lowest is {worst}'s, "
+            f"{_pct(final[worst])}{sd_text(worst)}."
+        )
+        comparisons = []
+        for other in order[1:]:
+            w, t, lose = _paired(per[best], per[other])
+            if w + t + lose:
+                comparisons.append(
+                    f"{best} is above {other} on {w} of {w + t + lose} paired seeds"
+                    + (f" (equal on {t})" if t else "")
+                )
+        if comparisons:
+            parts.append("Seed by seed, " + "; ".join(comparisons) + ".")
+        if "random" in done and best != "random":
+            floor = per["random"]
+            above = [a for a in order if a != "random" and _above_every_seed(per[a], floor)]
+            parts.append(
+                f"Against the random floor ({_pct(final['random'])}), "
+                + (
+                    f"{', '.join(above)} {'is' if len(above) == 1 else 'are'} above it on "
+                    "every paired seed."
+                    if above
+                    else "no agent is above it on every paired seed."
+                )
+            )
+    for level in THRESHOLDS:
+        key = f"timesteps_to_{round(level * 100)}"
+        reached = [a for a in order if per[a]["summary"][key] is not None]
+        if reached:
+            first = min(reached, key=lambda a: per[a]["summary"][key])
+            parts.append(
+                f"The seed-mean success reaches {round(level * 100)}% for "
+                f"{', '.join(reached)}; first {first}, at {_steps(per[first]['summary'][key])} "
+                "timesteps."
+            )
+        else:
+            parts.append(f"No agent's seed-mean success reaches {round(level * 100)}%.")
+    cov = {
+        a: (per[a]["summary"]["coverage_left_mean"] + per[a]["summary"]["coverage_right_mean"])
+        for a in done
+    }
+    n_s = per[best]["coverage"]["left"]["n_sensors"]
+    most, fewest = max(done, key=lambda a: cov[a]), min(done, key=lambda a: cov[a])
+    s_most = per[most]["summary"]
+    if len(done) > 1 and cov[most] != cov[fewest]:
+        s_few = per[fewest]["summary"]
+        parts.append(
+            f"Coverage is widest for {most} (left hand {s_most['coverage_left_mean']:.1f}, "
+            f"right hand {s_most['coverage_right_mean']:.1f} of {n_s} sensors) and narrowest "
+            f"for {fewest} ({s_few['coverage_left_mean']:.1f}, "
+            f"{s_few['coverage_right_mean']:.1f})."
+        )
+    else:
+        parts.append(
+            f"Coverage: left hand {s_most['coverage_left_mean']:.1f}, right hand "
+            f"{s_most['coverage_right_mean']:.1f} of {n_s} sensors"
+            + (" for every agent." if len(done) > 1 else ".")
+        )
+    n_failed = sum(len(per[a]["failed"]) for a in data["agents"])
+    if n_failed:
+        parts.append(
+            f"{n_failed} planned run(s) are not in these numbers (not finished or unusable; "
+            "see `failed` in compare.json)."
+        )
+    return " ".join(parts)
+
+
+def markdown(data: dict[str, Any]) -> str:
+    """The whole ``compare.md``."""
+    header, rows = table(data)
+    cmd = data.get("command")
+    lines = [
+        f"# Comparison: {', '.join(data['agents'])}",
+        "",
+        "Command:",
+        "",
+        "```",
+        shlex.join(cmd) if cmd else "(not recorded)",
+        "```",
+        "",
+        f"{len(data.get('seeds') or [])} paired seeds (base seed {data.get('base_seed')}), "
+        f"{data['mode']} mode, {data['timesteps']:,} timesteps per run, benchmark evaluated "
+        f"{data['evaluations']} times along learning. Success is the fraction of the benchmark's "
+        "targets reached (docs/benchmark.md); coverage is the number of sensors each hand "
+        "touched at least once during learning. Evaluation points are aligned onto "
+        f"k·T/E: {data['alignment']}.",
+        "",
+        "| " + " | ".join(header) + " |",
+        "|" + "|".join("---" if i == 0 else "---:" for i in range(len(header))) + "|",
+        *("| " + " | ".join(r) + " |" for r in rows),
+        "",
+        findings(data),
+        "",
+        f"![benchmark success against timesteps]({FIG_SUCCESS})",
+        "",
+        f"![coverage per hand on the body]({FIG_COVERAGE})",
+        "",
+        "Numbers: `compare.json` (per seed), `compare.csv` (this table).",
+        "",
+    ]
+    return "\n".join(lines)

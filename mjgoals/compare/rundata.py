@@ -1,0 +1,171 @@
+"""Reading one run directory through the run-directory contract (docs/rundir.md) and nothing
+else: ``config.toml``, ``summary.json``, ``benchmark.csv`` and ``coverage.npz``.
+
+Every agent's runner writes these four files, so a comparison never needs to know how a run
+was produced. Every problem is a one-line :class:`~mjgoals.errors.UserError` naming the file;
+nothing is unpickled (``np.load(..., allow_pickle=False)``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from mjgoals.body.model import N_SENSORS
+from mjgoals.config import Config
+from mjgoals.errors import UserError
+from mjgoals.run.rundir import BENCHMARK, COVERAGE, RunDir
+
+#: the header of ``benchmark.csv`` (docs/rundir.md)
+BENCHMARK_COLUMNS = (
+    "timestep",
+    "success_rate",
+    "reached_any_rate",
+    "n_targets",
+    "success_left",
+    "success_right",
+)
+_INT_COLUMNS = ("timestep", "n_targets")
+#: may be empty / NaN (no target of that hand); every other column must be a number
+_OPTIONAL_COLUMNS = ("success_left", "success_right")
+
+
+@dataclass(frozen=True)
+class RunData:
+    """What a comparison uses of one finished run.
+
+    ``benchmark``: the columns of benchmark.csv, each (R,) (int64 for timestep / n_targets,
+    float64 otherwise), R evaluations in increasing timestep order. ``coverage``: (2, n_sensors)
+    int64 counts [left, right] of body steps at which each hand touched each sensor.
+    """
+
+    path: Path
+    cfg: Config
+    agent: str
+    seed: int
+    timesteps: int  # summary.json: the timesteps the run learnt for
+    benchmark: dict[str, np.ndarray]
+    coverage: np.ndarray
+
+    def covered(self) -> np.ndarray:
+        """(2, n_sensors) bool: sensors each hand touched at least once."""
+        return self.coverage > 0
+
+
+def read_benchmark(path: Path) -> dict[str, np.ndarray]:
+    """The columns of a ``benchmark.csv`` file, checked (header, types, ranges, increasing
+    timesteps, at least one row); a one-line UserError if anything is off."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise UserError(f"{path.parent}: missing {path.name}") from None
+    except UnicodeDecodeError:
+        raise UserError(f"{path} is corrupt (not UTF-8)") from None
+    except OSError as exc:
+        raise UserError(f"cannot read {path}: {exc.strerror or exc}") from None
+    lines = text.split("\n")
+    if tuple(c.strip() for c in lines[0].split(",")) != BENCHMARK_COLUMNS:
+        raise UserError(f"{path} is corrupt (header is not {','.join(BENCHMARK_COLUMNS)})")
+    if lines[-1] != "":
+        raise UserError(f"{path} is corrupt (truncated last line)")
+    body = lines[1:-1]
+    if not body:
+        raise UserError(f"{path} has no evaluation rows")
+    n = len(BENCHMARK_COLUMNS)
+    table = np.empty((len(body), n))
+    for i, line in enumerate(body):
+        cells = line.split(",")
+        try:
+            if len(cells) != n:
+                raise ValueError
+            table[i] = [float(c) if c.strip() else math.nan for c in cells]
+        except ValueError:
+            raise UserError(f"{path} is corrupt (line {i + 2})") from None
+    cols: dict[str, np.ndarray] = {}
+    for j, name in enumerate(BENCHMARK_COLUMNS):
+        col = table[:, j]
+        if name in _INT_COLUMNS:
+            if not (np.isfinite(col).all() and (col == np.round(col)).all() and (col > 0).all()):
+                raise UserError(f"{path} is corrupt ({name} must be positive integers)")
+            cols[name] = col.astype(np.int64)
+        else:
+            ok = np.isnan(col) | ((col >= 0.0) & (col <= 1.0))
+            if name not in _OPTIONAL_COLUMNS:
+                ok &= ~np.isnan(col)
+            if not ok.all():
+                raise UserError(f"{path} is corrupt ({name} must be in [0, 1])")
+            cols[name] = col
+    if (np.diff(cols["timestep"]) <= 0).any():
+        raise UserError(f"{path} is corrupt (timesteps do not increase)")
+    return cols
+
+
+def read_coverage(path: Path, *, n_sensors: int) -> np.ndarray:
+    """``counts`` of a ``coverage.npz`` file: (2, n_sensors) int64, non-negative."""
+    path = Path(path)
+    if not path.is_file():
+        raise UserError(f"{path.parent}: missing {path.name}")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            if "counts" not in z.files:
+                raise UserError(f"{path} lacks the array 'counts'")
+            counts = np.asarray(z["counts"])
+    except UserError:
+        raise
+    except Exception as exc:  # zip / value / pickle-refused errors all mean corrupt
+        raise UserError(f"{path} is corrupt ({type(exc).__name__})") from None
+    if counts.shape != (2, n_sensors):
+        raise UserError(f"{path}: counts must be (2, {n_sensors}), got {counts.shape}")
+    if counts.dtype.kind not in "iu" or (counts < 0).any():
+        raise UserError(f"{path}: counts must be non-negative integers")
+    return counts.astype(np.int64)
+
+
+def read_run(path: Path) -> RunData:
+    """Read and cross-check one finished run directory (a UserError naming the problem if it
+    is not finished or its contract files are missing, corrupt or disagree)."""
+    rd = RunDir(Path(path))
+    cfg = rd.config()
+    summary = rd.summary()
+    if summary.get("finished") is not True:
+        raise UserError(f"{rd.path} has not finished (resume it by re-running the command)")
+    t_end = summary.get("timesteps")
+    if not isinstance(t_end, int) or isinstance(t_end, bool) or t_end < 1:
+        raise UserError(f"{rd.path}/summary.json: 'timesteps' must be a positive integer")
+    bench = read_benchmark(rd.path / BENCHMARK)
+    coverage = read_coverage(rd.path / COVERAGE, n_sensors=N_SENSORS)
+    if int(bench["timestep"][-1]) != t_end:
+        raise UserError(
+            f"{rd.path}/{BENCHMARK} ends at timestep {int(bench['timestep'][-1])}, the run at "
+            f"{t_end} (summary.json)"
+        )
+    # summary.json repeats the last success rate and the covered counts: they must agree
+    last = summary.get("benchmark_success")
+    if last is not None and not (
+        isinstance(last, int | float)
+        and math.isclose(float(last), float(bench["success_rate"][-1]), abs_tol=1e-12)
+    ):
+        raise UserError(
+            f"{rd.path}: summary.json benchmark_success {last!r} disagrees with the last row "
+            f"of {BENCHMARK} ({float(bench['success_rate'][-1])!r})"
+        )
+    cov = summary.get("coverage")
+    if isinstance(cov, dict):
+        for i, hand in enumerate(("left", "right")):
+            n = int((coverage[i] > 0).sum())
+            if hand in cov and cov[hand] != n:
+                raise UserError(
+                    f"{rd.path}: summary.json coverage.{hand} = {cov[hand]!r} disagrees with "
+                    f"{COVERAGE} ({n} sensors covered)"
+                )
+    agent = summary.get("agent", cfg.agent.name)
+    if agent != cfg.agent.name:
+        raise UserError(
+            f"{rd.path}: summary.json agent {agent!r} disagrees with config.toml "
+            f"agent.name {cfg.agent.name!r}"
+        )
+    return RunData(rd.path, cfg, cfg.agent.name, int(cfg.run.seed), t_end, bench, coverage)
