@@ -207,7 +207,7 @@ def test_aggregation_matches_independent_recomputation(tmp_path):
     assert "mjgoals compare --fake" in md
     assert "success_vs_timesteps.png" in md and "coverage.png" in md
     best = max(ref, key=lambda a: ref[a]["mean"][-1])
-    assert f"the highest benchmark success is {best}'s" in md
+    assert f"{best} has the highest benchmark success" in md
 
 
 def test_thresholds_and_never(tmp_path):

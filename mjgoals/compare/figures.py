@@ -80,7 +80,7 @@ def fig_coverage(data: dict[str, Any], path: Path) -> None:
         axes = fig.subplots(len(agents), 1, squeeze=False)[:, 0]
         for ax, agent in zip(axes, agents, strict=True):
             cov = data["per_agent"][agent]["coverage"]
-            ax.set_xlim(-4.6, 4.6)
+            ax.set_xlim(-5.0, 4.6)
             ax.set_ylim(-0.8, 0.8)
             ax.set_aspect("equal")
             ax.set_xticks([])
@@ -106,17 +106,23 @@ def fig_coverage(data: dict[str, Any], path: Path) -> None:
                     edgecolors="0.2",
                     linewidths=0.4,
                 )
-            ax.text(-4.55, HAND_OFFSET, "L", ha="left", va="center", fontsize=7)
-            ax.text(-4.55, -HAND_OFFSET, "R", ha="left", va="center", fontsize=7)
+            ax.text(-4.3, HAND_OFFSET, "left", ha="right", va="center", fontsize=7)
+            ax.text(-4.3, -HAND_OFFSET, "right", ha="right", va="center", fontsize=7)
             ax.set_title(
-                f"{agent}: sensors covered (mean over seeds) left hand "
-                f"{cov['left']['mean']:.1f}/{n}, right hand {cov['right']['mean']:.1f}/{n}",
+                f"{agent}: sensors covered (mean over seeds) {cov['left']['mean']:.1f}/{n} "
+                f"by the left hand, {cov['right']['mean']:.1f}/{n} by the right",
                 loc="left",
             )
+        bottom = axes[-1]
+        bottom.set_xticks([-4.0, -1.0, 1.0, 4.0])
+        bottom.set_xticklabels(
+            ["left hand tip", "left shoulder", "right shoulder", "right hand tip"]
+        )
+        bottom.tick_params(axis="x", length=0, labelsize=7)
         sm = matplotlib.cm.ScalarMappable(norm=norm, cmap=cmap)
         fig.colorbar(sm, ax=list(axes), shrink=0.8, label="fraction of seeds")
         fig.suptitle(
-            "Coverage at the end of learning, on the body at rest (left hand's touches "
-            "above the body, right hand's below; left hand tip at the left)"
+            "Sensors each hand touched during learning, on the body at rest\n"
+            "(fraction of seeds; left hand's touches above the body, right hand's below)"
         )
         save_figure(fig, path)

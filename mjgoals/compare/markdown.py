@@ -93,7 +93,10 @@ def findings(data: dict[str, Any]) -> str:
     done = [a for a in data["agents"] if per[a]["summary"]["seeds"] > 0]
     T = data["timesteps"]
     if not done:
-        return f"No run finished, so there is nothing to compare yet (T = {T:,} timesteps)."
+        return (
+            "No planned run is usable yet (finished, with its benchmark.csv and coverage.npz), "
+            f"so there is nothing to compare (T = {T:,} timesteps)."
+        )
     final = {a: per[a]["summary"]["final_success_mean"] for a in done}
     order = sorted(done, key=lambda a: -final[a])
     best, worst = order[0], order[-1]
@@ -112,9 +115,9 @@ def findings(data: dict[str, Any]) -> str:
         )
     else:
         parts.append(
-            f"After {T:,} timesteps ({data['mode']} mode), the highest benchmark success is "
-            f"{best}'s, {_pct(final[best])}{sd_text(best)} of the targets (mean ± sd over "
-            f"{n_seeds[best]} seeds), and the lowest is {worst}'s, "
+            f"After {T:,} timesteps ({data['mode']} mode), {best} has the highest benchmark "
+            f"success, {_pct(final[best])}{sd_text(best)} of the targets (mean ± sd over "
+            f"{n_seeds[best]} seeds), and {worst} the lowest, "
             f"{_pct(final[worst])}{sd_text(worst)}."
         )
         comparisons = []
@@ -181,6 +184,19 @@ def findings(data: dict[str, Any]) -> str:
     return " ".join(parts)
 
 
+def _seeds_text(n: int) -> str:
+    return "1 seed" if n == 1 else f"{n} paired seeds"
+
+
+def _failed_lines(data: dict[str, Any]) -> list[str]:
+    failed = [(a, f) for a in data["agents"] for f in data["per_agent"][a]["failed"]]
+    if not failed:
+        return []
+    lines = ["Runs not in these numbers:", ""]
+    lines += [f"- `{f['name']}` ({a}, seed {f['seed']}): {f['error']}" for a, f in failed]
+    return [*lines, ""]
+
+
 def markdown(data: dict[str, Any]) -> str:
     """The whole ``compare.md``."""
     header, rows = table(data)
@@ -194,12 +210,12 @@ def markdown(data: dict[str, Any]) -> str:
         shlex.join(cmd) if cmd else "(not recorded)",
         "```",
         "",
-        f"{len(data.get('seeds') or [])} paired seeds (base seed {data.get('base_seed')}), "
+        f"{_seeds_text(len(data.get('seeds') or []))} (base seed {data.get('base_seed')}), "
         f"{data['mode']} mode, {data['timesteps']:,} timesteps per run, benchmark evaluated "
         f"{data['evaluations']} times along learning. Success is the fraction of the benchmark's "
         "targets reached (docs/benchmark.md); coverage is the number of sensors each hand "
-        "touched at least once during learning. Evaluation points are aligned onto "
-        f"k·T/E: {data['alignment']}.",
+        "touched at least once during learning. Evaluation points: "
+        f"{data['alignment']}.",
         "",
         "| " + " | ".join(header) + " |",
         "|" + "|".join("---" if i == 0 else "---:" for i in range(len(header))) + "|",
@@ -207,6 +223,7 @@ def markdown(data: dict[str, Any]) -> str:
         "",
         findings(data),
         "",
+        *_failed_lines(data),
         f"![benchmark success against timesteps]({FIG_SUCCESS})",
         "",
         f"![coverage per hand on the body]({FIG_COVERAGE})",

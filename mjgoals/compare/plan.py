@@ -247,6 +247,12 @@ def run_compare(
     if echo:
         from mjgoals.compare.markdown import text_table
 
+        inv = agg["invocation"]
+        print(
+            f"compare: {inv['runs_executed']} run(s) executed, "
+            f"{len(sweep.runs) - inv['runs_executed']} of {len(sweep.runs)} not run "
+            f"(already finished or not reached) in {inv['wall_seconds']:.1f} s"
+        )
         print(text_table(data))
         for agent, a in data["per_agent"].items():
             for f in a["failed"]:
