@@ -5,7 +5,9 @@ end-to-end comparison on a tiny grid equals the recomputation and resumes as a n
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -274,8 +276,6 @@ def test_run_of_another_length_is_not_used(tmp_path):
     sweep = fake_compare(tmp_path / "cmp")
     run = sweep.runs[0]
     cfg = run.cfg
-    import dataclasses
-
     short = dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, timesteps=500))
     write_run(
         sweep.run_dir(run),
@@ -346,6 +346,18 @@ def test_parse_agents():
     ]:
         with pytest.raises(UserError, match=match):
             parse_agents(text)
+
+
+def test_unavailable_agent_is_refused_before_anything_runs(monkeypatch, tmp_path):
+    import mjgoals.agents
+
+    monkeypatch.setitem(mjgoals.agents.AGENTS, "babbling", "mjgoals.agents.no_such_module")
+    with pytest.raises(UserError, match="agent 'babbling' is not available"):
+        parse_agents("random,babbling")
+    opts = CompareOptions(**{**OPTS.__dict__, "agents": ("random", "babbling")})
+    with pytest.raises(UserError, match="not available"):
+        plan_compare(tmp_path / "cmp", opts)
+    assert not (tmp_path / "cmp").exists()
 
 
 CLI = ["compare", "--mode", "kinematic", "--timesteps", "2000", "--evaluations", "2"]
@@ -426,4 +438,11 @@ def test_end_to_end_tiny_grid_and_resume(tmp_path, capsys):
     assert sweep_json["invocation"]["runs_executed"] == 0
     after = {p: (p.stat().st_mtime_ns, p.read_bytes()) for r in runs for p in sorted(r.iterdir())}
     assert after == before
+    assert (out / "compare.json").read_bytes() == compare_json
+
+    # a run lost entirely is run again, alone, and gives the same numbers (seeded runs)
+    shutil.rmtree(runs[1])
+    assert main(argv) == 0
+    sweep_json = json.loads((out / "sweep.json").read_text())
+    assert sweep_json["invocation"]["runs_executed"] == 1
     assert (out / "compare.json").read_bytes() == compare_json

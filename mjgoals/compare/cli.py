@@ -11,7 +11,7 @@ from mjgoals.errors import UserError
 from mjgoals.sweep import BACKENDS
 
 
-def register(subparsers) -> None:
+def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "compare",
         help="run several agents x seeds on the self-touch benchmark and compare them",

@@ -129,8 +129,7 @@ def base_config(opts: CompareOptions) -> Config:
 
 def plan_compare(out: Path, opts: CompareOptions) -> Sweep:
     """The comparison's sweep: grid ``agent.name = agents``, paired seeds."""
-    if not opts.agents:
-        raise UserError("--agents: no agent given")
+    parse_agents(",".join(opts.agents))  # unknown, repeated or unavailable: refused here
     base = base_config(opts)
     return plan_sweep(
         Path(out),
