@@ -76,7 +76,7 @@ def fig_coverage(data: dict[str, Any], path: Path) -> None:
     norm = Normalize(0.0, 1.0)
     cmap = colormaps[COVERAGE_CMAP]
     with matplotlib.rc_context(STYLE):
-        fig = Figure(figsize=(7.0, 0.3 + 1.25 * len(agents)), layout="constrained")
+        fig = Figure(figsize=(7.6, 0.4 + 1.25 * len(agents)), layout="constrained")
         axes = fig.subplots(len(agents), 1, squeeze=False)[:, 0]
         for ax, agent in zip(axes, agents, strict=True):
             cov = data["per_agent"][agent]["coverage"]
@@ -109,8 +109,8 @@ def fig_coverage(data: dict[str, Any], path: Path) -> None:
             ax.text(-4.3, HAND_OFFSET, "left", ha="right", va="center", fontsize=7)
             ax.text(-4.3, -HAND_OFFSET, "right", ha="right", va="center", fontsize=7)
             ax.set_title(
-                f"{agent}: sensors covered (mean over seeds) {cov['left']['mean']:.1f}/{n} "
-                f"by the left hand, {cov['right']['mean']:.1f}/{n} by the right",
+                f"{agent}: covered {cov['left']['mean']:.1f}/{n} (left hand), "
+                f"{cov['right']['mean']:.1f}/{n} (right hand)",
                 loc="left",
             )
         bottom = axes[-1]
@@ -123,6 +123,7 @@ def fig_coverage(data: dict[str, Any], path: Path) -> None:
         fig.colorbar(sm, ax=list(axes), shrink=0.8, label="fraction of seeds")
         fig.suptitle(
             "Sensors each hand touched during learning, on the body at rest\n"
-            "(fraction of seeds; left hand's touches above the body, right hand's below)"
+            "(colour: fraction of seeds; left hand above the body, right hand below; "
+            "covered: mean over seeds)"
         )
         save_figure(fig, path)

@@ -145,6 +145,8 @@ def findings(data: dict[str, Any]) -> str:
     for level in THRESHOLDS:
         key = f"timesteps_to_{round(level * 100)}"
         reached = [a for a in order if per[a]["summary"][key] is not None]
+        if not reached and level != THRESHOLDS[0] and parts[-1].startswith("No agent's"):
+            continue  # the lower level was not reached either: said already
         if reached:
             first = min(reached, key=lambda a: per[a]["summary"][key])
             parts.append(
@@ -153,7 +155,9 @@ def findings(data: dict[str, Any]) -> str:
                 "timesteps."
             )
         else:
-            parts.append(f"No agent's seed-mean success reaches {round(level * 100)}%.")
+            parts.append(
+                f"No agent's seed-mean success reaches {round(level * 100)}% by {T:,} timesteps."
+            )
     cov = {
         a: (per[a]["summary"]["coverage_left_mean"] + per[a]["summary"]["coverage_right_mean"])
         for a in done

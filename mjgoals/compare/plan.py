@@ -248,9 +248,8 @@ def run_compare(
 
         inv = agg["invocation"]
         print(
-            f"compare: {inv['runs_executed']} run(s) executed, "
-            f"{len(sweep.runs) - inv['runs_executed']} of {len(sweep.runs)} not run "
-            f"(already finished or not reached) in {inv['wall_seconds']:.1f} s"
+            f"compare: {inv['runs_executed']} of {len(sweep.runs)} run(s) executed now, "
+            f"the others already finished ({inv['wall_seconds']:.1f} s)"
         )
         print(text_table(data))
         for agent, a in data["per_agent"].items():
