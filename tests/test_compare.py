@@ -62,6 +62,8 @@ def write_run(
         "timesteps": timesteps[-1],
         "agent": cfg.agent.name,
         "benchmark_success": success[-1],
+        "wall_seconds": 2.0,
+        "timesteps_per_second": timesteps[-1] / 2.0,
         "coverage": {"left": int((counts[0] > 0).sum()), "right": int((counts[1] > 0).sum())},
     }
     summary.update(summary_extra or {})
@@ -233,6 +235,12 @@ def test_thresholds_and_never(tmp_path):
     assert s["final_success_sd"] == 0.0
     r = data["per_agent"]["random"]["summary"]
     assert (r["timesteps_to_50"], r["timesteps_to_90"]) == (None, None)
+    timing = data["per_agent"]["random"]["timing"]
+    assert timing["timesteps_per_second"]["mean"] == 500.0
+    assert timing["benchmark_seconds"] == {
+        "mean": None,
+        "per_seed": dict.fromkeys([str(x) for x in sweep.seeds]),
+    }
     assert r["coverage_left_mean"] == 5.0 and r["coverage_right_mean"] == 0.0
     cov = data["per_agent"]["random"]["coverage"]["left"]["fraction"]
     assert cov[:5] == [1.0] * 5 and cov[5:] == [0.0] * 25
@@ -445,4 +453,10 @@ def test_end_to_end_tiny_grid_and_resume(tmp_path, capsys):
     assert main(argv) == 0
     sweep_json = json.loads((out / "sweep.json").read_text())
     assert sweep_json["invocation"]["runs_executed"] == 1
-    assert (out / "compare.json").read_bytes() == compare_json
+    again = json.loads((out / "compare.json").read_text())
+    first = json.loads(compare_json)
+    for d in (again, first):  # the runs' own wall-clock measures differ, nothing else
+        for a in d["per_agent"].values():
+            assert a["timing"]["timesteps_per_second"]["mean"] > 0
+            del a["timing"]
+    assert again == first

@@ -202,6 +202,14 @@ def _agent_numbers(used, failed, points: list[int]) -> dict[str, Any]:
             "n_sensors": int(covered.shape[1]) if used else None,
         }
     mean = stats["mean"]
+    timing: dict[str, Any] = {}
+    for key in ("wall_seconds", "benchmark_seconds", "timesteps_per_second"):
+        values = [_number(run.summary.get(key)) for _, run, _ in used]
+        known = [v for v in values if v is not None]
+        timing[key] = {
+            "mean": float(np.mean(known)) if known and len(known) == len(values) else None,
+            "per_seed": dict(zip(seeds, values, strict=True)),
+        }
     return {
         "timesteps": list(points),
         "seeds": [int(s) for s in seeds],
@@ -217,6 +225,7 @@ def _agent_numbers(used, failed, points: list[int]) -> dict[str, Any]:
         },
         "final_success_by_hand": by_hand,
         "coverage": coverage,
+        "timing": timing,
         "summary": {
             "seeds": len(used),
             "final_success_mean": mean[-1] if mean else None,
@@ -229,6 +238,12 @@ def _agent_numbers(used, failed, points: list[int]) -> dict[str, Any]:
             "coverage_right_mean": coverage["right"]["mean"],
         },
     }
+
+
+def _number(v: Any) -> float | None:
+    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+        return None
+    return float(v)
 
 
 def table_rows(per_agent: dict[str, dict[str, Any]], *, planned: dict[str, int]) -> list[list]:

@@ -201,6 +201,23 @@ def _failed_lines(data: dict[str, Any]) -> list[str]:
     return [*lines, ""]
 
 
+def _speed_lines(data: dict[str, Any]) -> list[str]:
+    parts = []
+    for agent in data["agents"]:
+        tps = data["per_agent"][agent]["timing"]["timesteps_per_second"]["mean"]
+        if tps is not None:
+            parts.append(f"{agent} {tps:,.0f}")
+    if not parts:
+        return []
+    return [
+        "Speed, timesteps/s per run as the runs measured it (mean over seeds; learning and "
+        "the benchmark evaluations together, on whatever else the machine was doing): "
+        + ", ".join(parts)
+        + ".",
+        "",
+    ]
+
+
 def markdown(data: dict[str, Any]) -> str:
     """The whole ``compare.md``."""
     header, rows = table(data)
@@ -228,6 +245,7 @@ def markdown(data: dict[str, Any]) -> str:
         findings(data),
         "",
         *_failed_lines(data),
+        *_speed_lines(data),
         f"![benchmark success against timesteps]({FIG_SUCCESS})",
         "",
         f"![coverage per hand on the body]({FIG_COVERAGE})",

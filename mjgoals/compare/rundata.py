@@ -49,6 +49,7 @@ class RunData:
     timesteps: int  # summary.json: the timesteps the run learnt for
     benchmark: dict[str, np.ndarray]
     coverage: np.ndarray
+    summary: dict  # summary.json as written by the run (timing fields included)
 
     def covered(self) -> np.ndarray:
         """(2, n_sensors) bool: sensors each hand touched at least once."""
@@ -168,4 +169,4 @@ def read_run(path: Path) -> RunData:
             f"{rd.path}: summary.json agent {agent!r} disagrees with config.toml "
             f"agent.name {cfg.agent.name!r}"
         )
-    return RunData(rd.path, cfg, cfg.agent.name, int(cfg.run.seed), t_end, bench, coverage)
+    return RunData(rd.path, cfg, cfg.agent.name, int(cfg.run.seed), t_end, bench, coverage, summary)
