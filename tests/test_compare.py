@@ -265,6 +265,9 @@ def test_unusable_runs_are_reported_not_used(tmp_path):
     summary = json.loads(s2.read_text())
     summary["finished"] = False
     s2.write_text(json.dumps(summary))
+    # a run whose config.toml is another agent's, and one whose seed is another seed's
+    (sweep.run_dir(paper[0]) / "config.toml").write_text(to_toml(runs[0].cfg))
+    (sweep.run_dir(paper[1]) / "config.toml").write_text(to_toml(paper[0].cfg))
     data = aggregate_compare(sweep.out, errors={paper[2].name: "RuntimeError: boom"})
     assert not data["complete"]
     rnd = data["per_agent"]["random"]
@@ -274,10 +277,15 @@ def test_unusable_runs_are_reported_not_used(tmp_path):
     assert "coverage.left" in errors[runs[1].name]
     assert rnd["benchmark_success"]["sd"] is None  # one seed left
     ig = data["per_agent"]["intrinsic-goals"]
-    assert [f["name"] for f in ig["failed"]] == [paper[2].name]
-    assert ig["failed"][0]["error"] == "RuntimeError: boom"
+    assert ig["runs"] == [] and ig["summary"]["final_success_mean"] is None
+    errors = {f["name"]: f["error"] for f in ig["failed"]}
+    assert "disagrees with config.toml agent.name 'random'" in errors[paper[0].name]
+    assert f"run.seed {paper[0].seed}, expected {paper[1].seed}" in errors[paper[1].name]
+    assert errors[paper[2].name] == "RuntimeError: boom"
     paths = write_compare(sweep.out, data)  # figures and summary still drawn
-    assert "3 planned run(s) are not in these numbers" in paths["md"].read_text()
+    md = paths["md"].read_text()
+    assert "5 planned run(s) are not in these numbers" in md
+    assert "| intrinsic-goals | 0/3 | - |" in md
 
 
 def test_run_of_another_length_is_not_used(tmp_path):

@@ -19,6 +19,7 @@ matplotlib.use("Agg")
 
 import numpy as np  # noqa: E402
 from matplotlib import colormaps  # noqa: E402
+from matplotlib.cm import ScalarMappable  # noqa: E402
 from matplotlib.colors import Normalize  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
@@ -119,7 +120,7 @@ def fig_coverage(data: dict[str, Any], path: Path) -> None:
             ["left hand tip", "left shoulder", "right shoulder", "right hand tip"]
         )
         bottom.tick_params(axis="x", length=0, labelsize=7)
-        sm = matplotlib.cm.ScalarMappable(norm=norm, cmap=cmap)
+        sm = ScalarMappable(norm=norm, cmap=cmap)
         fig.colorbar(sm, ax=list(axes), shrink=0.8, label="fraction of seeds")
         fig.suptitle(
             "Sensors each hand touched during learning, on the body at rest\n"
