@@ -287,7 +287,7 @@ def test_coverage_from_run(targets, tmp_path):
 
 # ----------------------------------------------------------------------------- a learnt agent
 def test_agent_adapter_on_a_short_run(targets, kin_env, tmp_path):
-    from mjgoals.run.loader import load_agent, make_env
+    from mjgoals.run.loader import load_agent
     from mjgoals.run.runner import run
 
     cfg = load_config(sets=["body.mode=kinematic", "run.timesteps=20000", "run.seed=1"])

@@ -17,17 +17,9 @@ import numpy as np
 from mjgoals.body.model import N_SENSORS
 from mjgoals.config import Config
 from mjgoals.errors import UserError
-from mjgoals.run.rundir import BENCHMARK, COVERAGE, RunDir
+from mjgoals.run.rundir import BENCHMARK, BENCHMARK_COLUMNS, COVERAGE, RunDir
 
 #: the header of ``benchmark.csv`` (docs/rundir.md)
-BENCHMARK_COLUMNS = (
-    "timestep",
-    "success_rate",
-    "reached_any_rate",
-    "n_targets",
-    "success_left",
-    "success_right",
-)
 _INT_COLUMNS = ("timestep", "n_targets")
 #: may be empty / NaN (no target of that hand); every other column must be a number
 _OPTIONAL_COLUMNS = ("success_left", "success_right")
