@@ -120,6 +120,31 @@ class RunConfig:
     random: bool = False  # exploration only, no learning (the random baseline of Figs 3B, 10)
 
 
+# ---------------------------------------------------------------- rl agent (docs/agents.md#rl)
+@dataclass(frozen=True)
+class RlConfig:
+    # Model-free intrinsically motivated RL: stable-baselines3 PPO on a count-based touch
+    # novelty reward 1/sqrt(N(cell)) (mjgoals/agents/rl.py). Recall asks its touch -> posture
+    # memory (the posture of the nearest remembered touch by cosine, held
+    # ceil(distance from rest / recall_pace) + recall_settle commands, like babbling's).
+    episode_steps: int = 100  # body steps per episode, each from rest (the paper's trial window)
+    novelty: str = "pattern"  # cell: "pattern" (sensors >= half the peak) | "peak" (peak sensor)
+    n_steps: int = 2048  # PPO rollout length (transitions per update)
+    batch_size: int = 256  # PPO minibatch
+    n_epochs: int = 10  # PPO epochs per update
+    learning_rate: float = 3e-4  # Adam
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    clip_range: float = 0.2
+    ent_coef: float = 0.0
+    log_std_init: float = 0.0  # initial log std of the gaussian policy (normalised actions)
+    net_width: int = 64  # hidden units per layer, policy and value networks
+    net_depth: int = 2  # hidden layers
+    memory_resolution: float = 0.99  # keep a touch event unless a stored one has cosine >= this
+    recall_pace: float = 0.24  # rad per command (the physics servo's top pace)
+    recall_settle: int = 10
+
+
 @dataclass(frozen=True)
 class AgentConfig:
     # which agent learns on the body (docs/agents.md): "intrinsic-goals" (the paper's model)
@@ -147,6 +172,7 @@ class Config:
     run: RunConfig = field(default_factory=RunConfig)
     agent: AgentConfig = field(default_factory=AgentConfig)
     benchmark: BenchmarkConfig = field(default_factory=BenchmarkConfig)
+    rl: RlConfig = field(default_factory=RlConfig)
 
     @property
     def n_goals(self) -> int:
@@ -198,6 +224,7 @@ CHOICES: dict[tuple[str, str], tuple[str, ...]] = {
         "rl",
     ),
     ("benchmark", "rule"): ("final", "any"),
+    ("rl", "novelty"): ("pattern", "peak"),
 }
 
 
@@ -283,6 +310,21 @@ RANGES: dict[tuple[str, str], tuple[float | None, float | None]] = {
     ("run", "checkpoint_seconds"): (0.0, None),
     ("benchmark", "evaluations"): (0, 1000),
     ("benchmark", "max_steps"): (1, 10_000),
+    ("rl", "episode_steps"): (2, 100_000),
+    ("rl", "n_steps"): (2, 1_000_000),
+    ("rl", "batch_size"): (2, 1_000_000),
+    ("rl", "n_epochs"): (1, 1000),
+    ("rl", "learning_rate"): (1e-9, 1.0),
+    ("rl", "gamma"): (0.0, 1.0),
+    ("rl", "gae_lambda"): (0.0, 1.0),
+    ("rl", "clip_range"): (1e-6, 10.0),
+    ("rl", "ent_coef"): (0.0, 10.0),
+    ("rl", "log_std_init"): (-10.0, 2.0),
+    ("rl", "net_width"): (1, 4096),
+    ("rl", "net_depth"): (1, 16),
+    ("rl", "memory_resolution"): (0.0, 1.0),
+    ("rl", "recall_pace"): (1e-6, None),
+    ("rl", "recall_settle"): (0, 10_000),
 }
 
 
@@ -383,6 +425,10 @@ def validate(cfg: Config) -> Config:
         raise ConfigError(
             f"motor_controller.reservoir_size = {mc.reservoir_size} is too small for "
             f"{cfg.n_goals} goals (needs >= {2 * cfg.n_goals})"
+        )
+    if cfg.rl.n_steps % cfg.rl.batch_size:
+        raise ConfigError(
+            f"rl.batch_size = {cfg.rl.batch_size} must divide rl.n_steps = {cfg.rl.n_steps}"
         )
     if cfg.run.timesteps == 0 and cfg.run.trials == 0:
         raise ConfigError("run.timesteps and run.trials are both 0: nothing to run")
