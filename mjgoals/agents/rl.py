@@ -125,15 +125,16 @@ class TouchMemory:
         self._unit = np.zeros((64, n_sensors))
         self._posture = np.zeros((64, n_joints))
         self._peak = np.zeros(64, dtype=np.int64)
-        self._by_peak: list[list[int]] = [[] for _ in range(n_sensors)]
-        self._peak_unit: list[np.ndarray] = [np.zeros((0, n_sensors)) for _ in range(n_sensors)]
+        # per peak sensor, the unit touches of its rows (for the duplicate test of add)
+        self._peak_unit: list[np.ndarray] = [np.zeros((8, n_sensors)) for _ in range(n_sensors)]
+        self._peak_n = np.zeros(n_sensors, dtype=np.int64)
 
     def add(self, touch: np.ndarray, posture: np.ndarray) -> bool:
         """Remember one touch event (touch > 0 somewhere) unless already represented."""
         unit = touch / float(np.linalg.norm(touch))
         p = int(np.argmax(touch))
-        rows = self._peak_unit[p]
-        if rows.shape[0] and float((rows @ unit).max()) >= self.resolution:
+        m = self._peak_n[p]
+        if m and float((self._peak_unit[p][:m] @ unit).max()) >= self.resolution:
             return False
         self._append(touch, unit, posture, p)
         return True
@@ -148,8 +149,11 @@ class TouchMemory:
         i = self.n
         self._touch[i], self._unit[i], self._posture[i], self._peak[i] = touch, unit, posture, p
         self.n += 1
-        self._by_peak[p].append(i)
-        self._peak_unit[p] = self._unit[self._by_peak[p]]
+        rows, m = self._peak_unit[p], self._peak_n[p]
+        if m == rows.shape[0]:
+            rows = self._peak_unit[p] = np.concatenate([rows, np.zeros_like(rows)])
+        rows[m] = unit
+        self._peak_n[p] = m + 1
 
     def nearest(self, target: np.ndarray) -> int:
         """Index of the remembered touch nearest ``target`` (n_sensors,) by cosine; -1 if
