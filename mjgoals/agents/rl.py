@@ -55,7 +55,14 @@ from stable_baselines3.common.logger import Logger
 from mjgoals.agents.base import BodySpec, TrainingBody
 from mjgoals.config import Config
 
-__all__ = ["RlAgent", "TouchNoveltyEnv", "TouchNovelty", "TouchMemory", "AGENT"]
+__all__ = [
+    "AGENT",
+    "RlAgent",
+    "TouchMemory",
+    "TouchNovelty",
+    "TouchNoveltyEnv",
+    "make_touch_novelty_env",
+]
 
 NOVELTY_CELLS = ("pattern", "peak")
 PATTERN_FRACTION = 0.5
@@ -214,7 +221,15 @@ class TouchNoveltyEnv(gymnasium.Env):
         self.action_space = spaces.Box(-1.0, 1.0, shape=(nj,), dtype=np.float32)
         self.observation_space = spaces.Box(-1.0, 1.0, shape=(nj + ns,), dtype=np.float32)
         self.spec = EnvSpec(
-            "mjgoals/TouchNovelty-v0", nondeterministic=True, max_episode_steps=episode_steps
+            "mjgoals/TouchNovelty-v0",
+            entry_point=make_touch_novelty_env,
+            nondeterministic=True,
+            max_episode_steps=episode_steps,
+            kwargs={
+                "body_spec": spec,
+                "novelty_cell": novelty.cell,
+                "episode_steps": int(episode_steps),
+            },
         )
         self._t = 0
 
@@ -258,6 +273,15 @@ class TouchNoveltyEnv(gymnasium.Env):
         truncated = self._t >= self.episode_steps
         info = {"touch": touch, "posture": posture}
         return self.observation(posture, touch), reward, False, truncated, info
+
+
+def make_touch_novelty_env(
+    *, body_spec: BodySpec, novelty_cell: str = "pattern", episode_steps: int = 100
+) -> TouchNoveltyEnv:
+    """A :class:`TouchNoveltyEnv` with fresh visit counts and no body attached yet (the
+    ``entry_point`` of its ``spec``)."""
+    novelty = TouchNovelty(body_spec.n_sensors, cell=novelty_cell)
+    return TouchNoveltyEnv(body_spec, novelty, episode_steps=episode_steps)
 
 
 def _sequential_layers(seq: torch.nn.Sequential) -> list[tuple[np.ndarray, np.ndarray]]:
