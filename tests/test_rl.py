@@ -168,6 +168,23 @@ def test_state_round_trip_continues_bit_identically_at_an_episode_boundary():
     assert _same_state(ref.state_dict(), resumed.state_dict())
 
 
+@pytest.mark.parametrize("mode", ["kinematic", "physics"])
+def test_resume_mid_episode_with_the_body_restored_is_bit_identical(mode):
+    # what the generic runner does: it checkpoints the body's full physics state too
+    cfg = _cfg(mode=mode)
+    ref_body = _body(cfg)
+    ref = _agent(cfg, ref_body)
+    ref.learn(ref_body, 170)  # mid-episode, mid-rollout
+    state, phys = ref.state_dict(), ref_body.physics.get_full_state()
+    body = _body(cfg)
+    body.physics.set_full_state(phys)
+    resumed = _agent(cfg, body, seed=99)
+    resumed.load_state_dict(state)
+    ref.learn(ref_body, 100)
+    resumed.learn(body, 100)
+    assert _same_state(ref.state_dict(), resumed.state_dict())
+
+
 def test_resume_mid_episode_continues_learning_without_reset():
     cfg = _cfg()
     ref_body = _body(cfg)

@@ -356,6 +356,11 @@ class RlAgent:
     def create(cls, cfg: Config, spec: BodySpec, seed: np.random.SeedSequence) -> RlAgent:
         return cls(cfg, spec, seed)
 
+    @property
+    def memory_size(self) -> int:
+        """Touch events in the recall memory."""
+        return int(self.memory.n)
+
     # ------------------------------------------------------------------ the policy in numpy
     def _sync_weights(self) -> None:
         p = self.model.policy
