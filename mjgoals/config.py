@@ -127,11 +127,15 @@ class RlConfig:
     # novelty reward 1/sqrt(N(cell)) (mjgoals/agents/rl.py). Recall asks its touch -> posture
     # memory (the posture of the nearest remembered touch by cosine, held
     # ceil(distance from rest / recall_pace) + recall_settle commands, like babbling's).
+    # Chosen on benchmark success and coverage at 100k physics timesteps, seed 0 (kinematic
+    # saturates: success 1.00 and full coverage within 5k steps whatever the settings); the
+    # grid and its numbers are in docs/agents.md#rl. n_epochs 5 x batch 512 instead of SB3's
+    # 10 x 64 (or 10 x 256) is for speed: ~1.4x the timesteps/s, no loss measured.
     episode_steps: int = 100  # body steps per episode, each from rest (the paper's trial window)
     novelty: str = "pattern"  # cell: "pattern" (sensors >= half the peak) | "peak" (peak sensor)
     n_steps: int = 2048  # PPO rollout length (transitions per update)
-    batch_size: int = 256  # PPO minibatch
-    n_epochs: int = 10  # PPO epochs per update
+    batch_size: int = 512  # PPO minibatch
+    n_epochs: int = 5  # PPO epochs per update
     learning_rate: float = 3e-4  # Adam
     gamma: float = 0.99
     gae_lambda: float = 0.95
