@@ -231,3 +231,23 @@ def test_agent_class_names_the_extra_when_a_dependency_is_missing(monkeypatch, m
     with pytest.raises(UserError, match=r"mjgoals\[rl\]") as exc:
         agent_class("rl")
     assert "\n" not in str(exc.value) and missing in str(exc.value)
+
+
+def test_numpy_policy_is_the_sb3_policy():
+    import torch
+
+    cfg = _cfg()
+    body = _body(cfg)
+    agent = _agent(cfg, body)
+    agent.learn(body, 140)  # after two updates
+    obs = np.random.default_rng(1).uniform(-1, 1, (5, 36)).astype(np.float32)
+    acts = [agent.act(o) for o in obs]
+    with torch.no_grad():
+        dist = agent.model.policy.get_distribution(torch.as_tensor(obs))
+        mean = dist.distribution.mean.numpy()
+        logp = dist.log_prob(torch.as_tensor(np.array([a for a, _, _ in acts]))).numpy()
+        value = agent.model.policy.predict_values(torch.as_tensor(obs)).numpy().ravel()
+    det = np.array([agent.act(o, deterministic=True)[0] for o in obs])
+    np.testing.assert_allclose(det, mean, atol=1e-5)
+    np.testing.assert_allclose([v for _, v, _ in acts], value, atol=1e-5)
+    np.testing.assert_allclose([lp for _, _, lp in acts], logp, atol=1e-4)

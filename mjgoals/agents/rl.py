@@ -248,12 +248,15 @@ class TouchNoveltyEnv(gymnasium.Env):
         a = np.asarray(action, dtype=np.float64).ravel()
         if a.shape != self._lo.shape or not np.isfinite(a).all():
             raise ValueError(f"action must be {self._lo.size} finite numbers, got {a.tolist()}")
-        return self._lo + (np.clip(a, -1.0, 1.0) + 1.0) * self._half
+        return self._lo + (np.minimum(np.maximum(a, -1.0), 1.0) + 1.0) * self._half
 
     def observation(self, posture: np.ndarray, touch: np.ndarray) -> np.ndarray:
         """(n_joints + n_sensors,) float32 of a posture [rad] and a touch."""
-        q = np.clip((posture - self._lo) / self._half - 1.0, -1.0, 1.0)
-        return np.concatenate([q, np.tanh(touch)]).astype(np.float32)
+        nj = self._lo.shape[0]
+        out = np.empty(nj + touch.shape[0], dtype=np.float32)
+        out[:nj] = np.minimum(np.maximum((posture - self._lo) / self._half - 1.0, -1.0), 1.0)
+        out[nj:] = np.tanh(touch)
+        return out
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
@@ -295,10 +298,11 @@ def _sequential_layers(seq: torch.nn.Sequential) -> list[tuple[np.ndarray, np.nd
     return out
 
 
-def _mlp(layers, x: np.ndarray) -> np.ndarray:
-    for w, b in layers:
-        x = np.tanh(x @ w + b)
-    return x
+def _block_diag(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    out = np.zeros((a.shape[0] + b.shape[0], a.shape[1] + b.shape[1]), dtype=a.dtype)
+    out[: a.shape[0], : a.shape[1]] = a
+    out[a.shape[0] :, a.shape[1] :] = b
+    return out
 
 
 class RlAgent:
@@ -364,12 +368,20 @@ class RlAgent:
     # ------------------------------------------------------------------ the policy in numpy
     def _sync_weights(self) -> None:
         p = self.model.policy
-        self._pi = _sequential_layers(p.mlp_extractor.policy_net)
-        self._vf = _sequential_layers(p.mlp_extractor.value_net)
-        self._act_w = p.action_net.weight.detach().numpy().T.copy()
-        self._act_b = p.action_net.bias.detach().numpy().copy()
-        self._val_w = p.value_net.weight.detach().numpy().T.copy()
-        self._val_b = p.value_net.bias.detach().numpy().copy()
+        pi = _sequential_layers(p.mlp_extractor.policy_net)
+        vf = _sequential_layers(p.mlp_extractor.value_net)
+        if len(pi) != len(vf) or not pi:
+            raise ValueError("the policy and value networks need the same number of layers")
+        # both networks side by side, one matmul per layer: [policy | value] hidden units;
+        # the heads give (n_joints action means, 1 value)
+        layers = [(np.concatenate([pi[0][0], vf[0][0]], axis=1), np.r_[pi[0][1], vf[0][1]])]
+        for (wp, bp), (wv, bv) in zip(pi[1:], vf[1:], strict=True):
+            layers.append((_block_diag(wp, wv), np.r_[bp, bv]))
+        head_w = _block_diag(
+            p.action_net.weight.detach().numpy().T, p.value_net.weight.detach().numpy().T
+        )
+        head_b = np.r_[p.action_net.bias.detach().numpy(), p.value_net.bias.detach().numpy()]
+        self._layers, self._head = layers, (head_w, head_b)
         self._log_std = p.log_std.detach().numpy().copy()
         self._std = np.exp(self._log_std)
         # log N(a; mu, std) = -|noise|^2/2 - sum(log std) - n/2 log(2 pi), noise = (a-mu)/std
@@ -377,19 +389,27 @@ class RlAgent:
             -self._log_std.sum() - 0.5 * self._log_std.size * np.log(2 * np.pi)
         )
 
+    def _forward(self, obs: np.ndarray) -> tuple[np.ndarray, float]:
+        """(action mean (n_joints,), value) of a (n_obs,) float32 observation."""
+        x = obs
+        for w, b in self._layers:
+            x = np.tanh(x @ w + b)
+        out = x @ self._head[0] + self._head[1]
+        return out[:-1], float(out[-1])
+
     def _value(self, obs: np.ndarray) -> float:
-        return float((_mlp(self._vf, obs) @ self._val_w + self._val_b)[0])
+        return self._forward(obs)[1]
 
     def act(self, obs: np.ndarray, *, deterministic: bool = False):
         """(action (n_joints,) float32 unclipped, value, log-prob) of the current policy at a
         (n_obs,) observation; ``deterministic`` gives the mean action (no draw)."""
-        mu = _mlp(self._pi, obs) @ self._act_w + self._act_b
+        mu, value = self._forward(obs)
         if deterministic:
-            return mu.astype(np.float32), self._value(obs), 0.0
+            return mu.astype(np.float32), value, 0.0
         noise = self._noise.standard_normal(mu.shape[0])
         action = (mu + self._std * noise).astype(np.float32)
         logp = self._logp_const - 0.5 * float(noise @ noise)
-        return action, self._value(obs), logp
+        return action, value, logp
 
     # ------------------------------------------------------------------ learning
     def learn(self, body: TrainingBody, timesteps: int) -> None:
@@ -409,7 +429,9 @@ class RlAgent:
                 self._need_reset, self._episode_start = False, True
             obs = self._obs
             action, value, logp = self.act(obs)
-            new_obs, reward, _, truncated, info = env.step(np.clip(action, -1.0, 1.0))
+            new_obs, reward, _, truncated, info = env.step(
+                np.minimum(np.maximum(action, -1.0), 1.0)
+            )
             touch = info["touch"]
             if touch.any():
                 self.memory.add(touch, info["posture"])
