@@ -35,14 +35,14 @@ def execute_run(cfg: Config, out: str, command: list[str] | None = None) -> dict
     """Run, resume, repair or skip one run into ``out``; never raises for a failed run.
 
     Returns {"status": "ok" | "failed" | "interrupted", "action", "summary", "seconds",
-    "error"}.
+    "error", "exception"} ("error": one line; "exception": the exception's class name).
     """
     from mjgoals.run.runner import run
 
     out_p = Path(out)
     t0 = time.perf_counter()
-    status = run_status(out_p)
     try:
+        status = run_status(out_p)
         if status == "finished":
             from mjgoals.run.rundir import read_summary
 
@@ -58,7 +58,12 @@ def execute_run(cfg: Config, out: str, command: list[str] | None = None) -> dict
     except KeyboardInterrupt:  # RunInterrupted included
         return {"status": "interrupted", "seconds": time.perf_counter() - t0}
     except Exception as exc:  # noqa: BLE001 - a failed run is reported, the sweep goes on
-        return {"status": "failed", "error": one_line(exc), "seconds": time.perf_counter() - t0}
+        return {
+            "status": "failed",
+            "error": one_line(exc),
+            "exception": type(exc).__name__,
+            "seconds": time.perf_counter() - t0,
+        }
     return {
         "status": "ok",
         "action": action,
@@ -178,7 +183,8 @@ def _run_locked(sweep, backend, workers, address, progress, echo) -> dict[str, A
             if backend == "local":
                 from mjgoals.sweep.backend_local import run_local
 
-                run_local(todo, min(workers, len(todo)), on_result, bar)
+                # the workers warm up with the first run's config: the same compiled kernels
+                run_local(todo, min(workers, len(todo)), on_result, bar, warm=todo[0][0].cfg)
             else:
                 from mjgoals.sweep.backend_ray import run_ray
 
