@@ -399,3 +399,135 @@ def test_a_damaged_finished_run_is_repaired_not_failed(tmp_path):
     for d in (a, b):
         for n, data in want[d].items():
             assert (d / n).read_bytes() == data, (d, n)
+
+
+# ----------------------------------------------------------------------------- the worker pool
+POOL_SETS = ["body.mode=kinematic", "run.timesteps=2000", "run.trials=0"]
+#: a run directory's files that differ between identical runs (wall times, creation time)
+RUN_VOLATILE_FILES = ("meta.json", "summary.json", "checkpoint.json", ".lock")
+
+
+def _jobs(sweep):
+    import shlex
+
+    return [(r, sweep.run_dir(r), shlex.split(sweep.command(r))) for r in sweep.runs]
+
+
+def _pool(jobs, workers: int, target=None, warm=None) -> dict[str, dict]:
+    from mjgoals.sweep.backend_local import run_local
+    from mjgoals.sweep.execute import SweepProgress
+
+    results: dict[str, dict] = {}
+    bar = SweepProgress(len(jobs), 0, enabled=False)
+    run_local(jobs, workers, lambda run, res: results.setdefault(run.name, res), bar, warm=warm)
+    bar.close()
+    return results
+
+
+def _run_files(run_dir: Path) -> dict[str, object]:
+    """A run directory's contents, byte for byte, minus wall times and creation times."""
+    out: dict[str, object] = {}
+    for path in sorted(run_dir.iterdir()):
+        if path.name not in RUN_VOLATILE_FILES:
+            out[path.name] = path.read_bytes()
+    summary = json.loads((run_dir / "summary.json").read_text())
+    checkpoint = json.loads((run_dir / "checkpoint.json").read_text())
+    for key in VOLATILE:
+        summary.pop(key, None)
+    checkpoint.pop("wall_seconds")
+    out["summary.json"], out["checkpoint.json"] = summary, checkpoint
+    return out
+
+
+def test_pool_reuses_one_worker_and_matches_fresh_processes(tmp_path):
+    """4 runs on 1 worker: one process (warmed once) does them all, and each run directory is
+    the one a fresh `mjgoals run --config <the run's config.toml>` process writes."""
+    sweep = _plan(tmp_path / "pool", seeds=2, sets=POOL_SETS)
+    jobs = _jobs(sweep)
+    results = _pool(jobs, 1, warm=sweep.runs[0].cfg)
+    assert [results[r.name]["status"] for r in sweep.runs] == ["ok"] * 4
+    assert [results[r.name]["action"] for r in sweep.runs] == ["started"] * 4
+    pids = {results[r.name]["worker_pid"] for r in sweep.runs}
+    assert len(pids) == 1 and os.getpid() not in pids
+    assert not _alive(pids.pop())  # the pool ended its worker
+    for run in sweep.runs[::3]:  # one run of each grid point, in a fresh process each
+        run_dir = sweep.run_dir(run)
+        fresh = tmp_path / "fresh" / run.name
+        args = ["--config", str(run_dir / "config.toml"), "--out", str(fresh)]
+        done = subprocess.run(
+            [sys.executable, "-m", "mjgoals", "run", "--no-progress", *args],
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
+        assert done.returncode == 0, done.stderr
+        assert _run_files(run_dir) == _run_files(fresh), run.name
+
+
+def crash_some_runs(cfg, out: str, command):
+    """A pool target (imported by the spawned workers) that crashes by the run's seed index:
+    0 segfaults, 1 calls os._exit, 2 raises MemoryError, the others run normally."""
+    from mjgoals.sweep.execute import execute_run
+
+    index = int(out.rsplit("seed", 1)[1])
+    if index == 0:
+        os.kill(os.getpid(), signal.SIGSEGV)
+    elif index == 1:
+        os._exit(7)
+    elif index == 2:
+        raise MemoryError("cannot allocate 80 GiB")
+    return execute_run(cfg, out, command)
+
+
+def test_a_crashing_run_is_isolated_and_its_worker_replaced(tmp_path):
+    from mjgoals.sweep.backend_local import LocalPool
+    from mjgoals.sweep.execute import SweepProgress
+
+    sweep = _plan(tmp_path / "crash", seeds=5, sets=POOL_SETS, grid=[])
+    jobs = _jobs(sweep)  # seed index order: segfault, os._exit, MemoryError, ok, ok
+    results: dict[str, dict] = {}
+    order: list[str] = []
+
+    def on_result(run, res):
+        order.append(run.name)
+        assert run.name not in results, "a run was reported twice"
+        results[run.name] = res
+
+    bar = SweepProgress(len(jobs), 0, enabled=False)
+    with LocalPool(1, target=crash_some_runs) as pool:
+        pool.run(jobs, on_result, bar)
+        warmed = dict(pool.warmed)
+    bar.close()
+    assert order == [r.name for r in sweep.runs]  # one worker: the queue's order
+    res = [results[r.name] for r in sweep.runs]
+    assert [r["status"] for r in res] == ["failed", "failed", "failed", "ok", "ok"]
+    assert res[0]["error"] == "worker process killed by SIGSEGV"
+    assert res[1]["error"] == "worker process exited with code 7"
+    assert res[2]["error"] == "MemoryError: cannot allocate 80 GiB"
+    assert all("\n" not in r["error"] for r in res[:3])
+    # the MemoryError's worker retired: runs 3 and 4 shared a fresh one
+    assert res[2]["worker_pid"] != res[3]["worker_pid"] == res[4]["worker_pid"]
+    assert len(warmed) == 4  # three crashed workers replaced, one each time
+    for r in sweep.runs[3:]:
+        assert read_summary(sweep.run_dir(r))["finished"]
+    for r in sweep.runs[:3]:  # the crashed runs left no lock held
+        from mjgoals.run.lock import lock_holder
+
+        assert lock_holder(sweep.run_dir(r)) is None
+
+
+def test_pool_rerun_after_crash_completes(tmp_path):
+    """A sweep whose worker crashed mid-run: the next invocation restarts that run."""
+    sweep = _plan(tmp_path / "again", seeds=1, sets=POOL_SETS, grid=[])
+    jobs = _jobs(sweep)
+    from mjgoals.sweep.backend_local import LocalPool
+    from mjgoals.sweep.execute import SweepProgress
+
+    got: dict[str, dict] = {}
+    bar = SweepProgress(1, 0, enabled=False)
+    with LocalPool(1, target=crash_some_runs) as pool:
+        pool.run(jobs, lambda run, res: got.setdefault(run.name, res), bar)
+    bar.close()
+    assert got[sweep.runs[0].name]["status"] == "failed"
+    agg = run_sweep(sweep, workers=1, progress=False, echo=False)
+    assert agg["complete"] and agg["invocation"]["runs_executed"] == 1
