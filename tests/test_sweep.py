@@ -531,3 +531,28 @@ def test_pool_rerun_after_crash_completes(tmp_path):
     assert got[sweep.runs[0].name]["status"] == "failed"
     agg = run_sweep(sweep, workers=1, progress=False, echo=False)
     assert agg["complete"] and agg["invocation"]["runs_executed"] == 1
+
+
+def test_kill_9_leaves_no_idle_or_warming_worker(tmp_path):
+    """Workers between runs (waiting on their pipe) or still warming up die with the sweep."""
+    script = (
+        "import sys, time\n"
+        "from mjgoals.config import load_config\n"
+        "from mjgoals.sweep.backend_local import LocalPool\n"
+        "cfg = load_config(sets=['body.mode=kinematic'])\n"
+        "with LocalPool(1) as idle, LocalPool(1, warm=cfg) as warming:\n"
+        "    print(*idle.pids, *warming.pids, flush=True)\n"
+        "    time.sleep(120)\n"
+    )
+    proc = subprocess.Popen(
+        [sys.executable, "-c", script], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
+    pids = [int(p) for p in proc.stdout.readline().split()]
+    assert len(pids) == 2 and all(_alive(p) for p in pids)
+    time.sleep(3.0)  # the first is idle on its pipe by now; the second may still be warming
+    proc.send_signal(signal.SIGKILL)
+    proc.communicate(timeout=30)
+    deadline = time.monotonic() + 15
+    while any(_alive(p) for p in pids) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not any(_alive(p) for p in pids), "a pool worker outlived its parent"
