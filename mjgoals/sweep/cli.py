@@ -60,7 +60,8 @@ def register(subparsers) -> None:
         "--backend",
         choices=BACKENDS,
         default="local",
-        help="local processes, one per run (default), or Ray tasks",
+        help="a pool of persistent local worker processes, one run at a time each "
+        "(default), or Ray tasks",
     )
     p.add_argument(
         "--workers",
