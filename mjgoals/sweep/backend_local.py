@@ -233,7 +233,8 @@ class LocalPool:
                     w.conn.send(("stop",))
                 except (OSError, ValueError):
                     pass
-            if not w.ready and w.proc.is_alive() and w.proc.pid:  # cut a warm-up short
+            # cut a warm-up short; a run still busy here (the caller failed) checkpoints
+            if (w.job is not None or not w.ready) and w.proc.is_alive() and w.proc.pid:
                 try:
                     os.kill(w.proc.pid, signal.SIGTERM)
                 except ProcessLookupError:
