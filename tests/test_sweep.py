@@ -413,7 +413,7 @@ def _jobs(sweep):
     return [(r, sweep.run_dir(r), shlex.split(sweep.command(r))) for r in sweep.runs]
 
 
-def _pool(jobs, workers: int, target=None, warm=None) -> dict[str, dict]:
+def _pool(jobs, workers: int, warm=None) -> dict[str, dict]:
     from mjgoals.sweep.backend_local import run_local
     from mjgoals.sweep.execute import SweepProgress
 
