@@ -368,10 +368,10 @@ def test_unavailable_agent_is_refused_before_anything_runs(monkeypatch, tmp_path
     import mjgoals.agents
 
     monkeypatch.setitem(mjgoals.agents.AGENTS, "babbling", "mjgoals.agents.no_such_module")
-    with pytest.raises(UserError, match="agent 'babbling' is not available"):
+    with pytest.raises(UserError, match="agent 'babbling' is not part of this mjgoals"):
         parse_agents("random,babbling")
     opts = CompareOptions(**{**OPTS.__dict__, "agents": ("random", "babbling")})
-    with pytest.raises(UserError, match="not available"):
+    with pytest.raises(UserError, match="agent 'babbling'"):
         plan_compare(tmp_path / "cmp", opts)
     assert not (tmp_path / "cmp").exists()
 

@@ -96,10 +96,7 @@ def parse_agents(text: str) -> tuple[str, ...]:
     for name in names:
         if name in PAPER_AGENTS:
             continue  # run by the paper's runner, always present
-        try:
-            agent_class(name)
-        except ModuleNotFoundError as exc:
-            raise UserError(f"agent {name!r} is not available ({exc.name} is missing)") from None
+        agent_class(name)  # a UserError naming what is missing
     return names
 
 
