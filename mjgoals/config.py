@@ -120,6 +120,36 @@ class RunConfig:
     random: bool = False  # exploration only, no learning (the random baseline of Figs 3B, 10)
 
 
+# ---- [knowledge]: the knowledge-based agent (mjgoals/agents/knowledge.py, docs/agents.md) ----
+# A k-nearest-neighbour forward model posture -> touch, exploration by its learning progress over
+# regions of posture space (R-IAC style), recall by a search over postures through the model.
+# Values chosen on the benchmark at 1M kinematic timesteps, seeds 0-1 (docs/agents.md, knowledge).
+@dataclass(frozen=True)
+class KnowledgeConfig:
+    # forward model: memory of (posture, touch) samples; a prediction is the gaussian-weighted
+    # mean touch of the `neighbours` nearest stored postures (normalised joint angles, 0-1)
+    neighbours: int = 4
+    bandwidth: float = 0.05  # kernel width, normalised joint-angle units
+    store_error: float = 0.02  # a sample is stored when its prediction error (RMS) exceeds this
+    memory_size: int = 400_000  # stored samples at most (the memory stops growing when full)
+    batch: int = 2000  # body steps between model updates (the model predicts, then learns)
+    # exploration (IAC / R-IAC): regions of posture space, split when they hold split_samples
+    interest: str = "progress"  # "progress" (R-IAC: |change| of the mean error) | "decrease"
+    # (IAC: decrease of the mean error) | "error" (plain prediction error)
+    window: int = 40  # errors per half-window of the learning-progress estimate
+    split_samples: int = 250  # a region splits when it has seen this many samples
+    min_width: float = 0.02  # regions narrower than this (normalised) along a joint do not split
+    epsilon: float = 0.2  # share of targets drawn uniformly over all postures
+    step_size: float = 0.24  # rad per step: the largest joint move towards a target
+    # recall: search over postures for the best predicted cosine with the target
+    recall_seeds: int = 32  # stored samples whose touch is closest to the target start the search
+    recall_candidates: int = 256  # postures evaluated per round
+    recall_rounds: int = 4
+    recall_sigma: float = 0.03  # first round's perturbation, normalised units (halved per round)
+    recall_pace: float = 0.24  # rad per step the body's servo covers (physics mode)
+    recall_hold: int = 20  # steps the target posture is held after the way there
+
+
 @dataclass(frozen=True)
 class AgentConfig:
     # which agent learns on the body (docs/agents.md): "intrinsic-goals" (the paper's model)
@@ -147,6 +177,7 @@ class Config:
     run: RunConfig = field(default_factory=RunConfig)
     agent: AgentConfig = field(default_factory=AgentConfig)
     benchmark: BenchmarkConfig = field(default_factory=BenchmarkConfig)
+    knowledge: KnowledgeConfig = field(default_factory=KnowledgeConfig)
 
     @property
     def n_goals(self) -> int:
@@ -198,6 +229,7 @@ CHOICES: dict[tuple[str, str], tuple[str, ...]] = {
         "rl",
     ),
     ("benchmark", "rule"): ("final", "any"),
+    ("knowledge", "interest"): ("progress", "decrease", "error"),
 }
 
 
@@ -283,6 +315,22 @@ RANGES: dict[tuple[str, str], tuple[float | None, float | None]] = {
     ("run", "checkpoint_seconds"): (0.0, None),
     ("benchmark", "evaluations"): (0, 1000),
     ("benchmark", "max_steps"): (1, 10_000),
+    ("knowledge", "neighbours"): (1, 64),
+    ("knowledge", "bandwidth"): (1e-6, None),
+    ("knowledge", "store_error"): (0.0, None),
+    ("knowledge", "memory_size"): (1, 100_000_000),
+    ("knowledge", "batch"): (1, 1_000_000),
+    ("knowledge", "window"): (1, 100_000),
+    ("knowledge", "split_samples"): (4, None),
+    ("knowledge", "min_width"): (1e-6, 1.0),
+    ("knowledge", "epsilon"): (0.0, 1.0),
+    ("knowledge", "step_size"): (1e-6, None),
+    ("knowledge", "recall_seeds"): (1, 100_000),
+    ("knowledge", "recall_candidates"): (1, 1_000_000),
+    ("knowledge", "recall_rounds"): (0, 1000),
+    ("knowledge", "recall_sigma"): (0.0, None),
+    ("knowledge", "recall_pace"): (1e-6, None),
+    ("knowledge", "recall_hold"): (1, 10_000),
 }
 
 
