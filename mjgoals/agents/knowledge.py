@@ -42,6 +42,8 @@ from mjgoals.config import Config, KnowledgeConfig
 __all__ = ["ForwardModel", "KnowledgeAgent", "Regions"]
 
 INTERESTS = ("progress", "decrease", "error")
+LEAFSIZE = 32  # kd-tree leaf size: measured faster queries than scipy's default 16 in 6-D
+SPLIT_QUANTILES = (0.125, 0.25, 0.375, 0.5, 0.625, 0.75, 0.875)  # candidate cuts per joint
 
 
 def _rng_from_state(state: str) -> np.random.Generator:
@@ -84,7 +86,9 @@ class ForwardModel:
         need = self.size + n
         if need > self.pos.shape[0]:
             cap = min(self.capacity, max(need, 2 * self.pos.shape[0]))
-            self.pos = np.concatenate([self.pos, np.zeros((cap - self.pos.shape[0], self.n_joints))])
+            self.pos = np.concatenate(
+                [self.pos, np.zeros((cap - self.pos.shape[0], self.n_joints))]
+            )
             self.touch = np.concatenate(
                 [self.touch, np.zeros((cap - self.touch.shape[0], self.n_sensors))]
             )
@@ -98,9 +102,11 @@ class ForwardModel:
 
     def _build(self) -> None:
         if self._main is None or self._main.n != self.n_main:
-            self._main = cKDTree(self.pos[: self.n_main]) if self.n_main else None
+            self._main = (
+                cKDTree(self.pos[: self.n_main], leafsize=LEAFSIZE) if self.n_main else None
+            )
         recent = self.pos[self.n_main : self.size]
-        self._recent = cKDTree(recent) if len(recent) else None
+        self._recent = cKDTree(recent, leafsize=LEAFSIZE) if len(recent) else None
 
     # -- prediction --------------------------------------------------------------------------
     def neighbours(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -174,7 +180,7 @@ class Regions:
     """
 
     NODE_KEYS = ("lo", "hi", "dim", "cut", "left", "right", "slot")
-    SLOT_KEYS = ("hist_err", "hist_pos", "hist_n", "seen", "splittable")
+    SLOT_KEYS = ("hist_err", "hist_pos", "hist_n", "head", "seen", "splittable")
 
     def __init__(
         self, n_joints: int, *, window: int, split_samples: int, min_width: float, interest: str
@@ -214,6 +220,7 @@ class Regions:
             "hist_err": np.zeros((cap, self.H)),
             "hist_pos": np.zeros((cap, self.H, self.J)),
             "hist_n": np.zeros(cap, dtype=np.int64),
+            "head": np.zeros(cap, dtype=np.int64),
             "seen": np.zeros(cap, dtype=np.int64),
             "splittable": np.ones(cap, dtype=bool),
         }
@@ -241,38 +248,49 @@ class Regions:
             active = self.left[node[idx]] >= 0
         return node
 
+    def ordered(self, s: int) -> np.ndarray:
+        """Indices into slot ``s``'s ring buffer of its history entries, oldest first."""
+        n = int(self.hist_n[s])
+        return (self.head[s] - n + np.arange(n)) % self.H
+
     def record(self, x: np.ndarray, err: np.ndarray) -> None:
         """Add the samples x (n, n_joints) with their prediction errors err (n,), in order, to
         their leaves' histories; then split the leaves that have seen enough samples."""
-        node = self.leaf_of(x)
-        leaves = np.unique(node)
-        for leaf in leaves:
-            sel = node == leaf
-            s = self.slot[leaf]
-            self._append(s, x[sel], err[sel])
-            self.seen[s] += int(sel.sum())
-        for leaf in leaves:
-            s = self.slot[leaf]
-            if self.seen[s] >= self.split_samples and self.splittable[s]:
-                self._split(int(leaf))
+        s = self.slot[self.leaf_of(x)]
+        order = np.argsort(s, kind="stable")
+        s_sorted = s[order]
+        counts = np.bincount(s, minlength=self.n_slots)
+        first = np.cumsum(counts) - counts
+        rank = np.arange(len(s)) - first[s_sorted]
+        keep = rank >= counts[s_sorted] - self.H  # only the last H of a slot count
+        ks, kr, ko = s_sorted[keep], rank[keep], order[keep]
+        where = (self.head[ks] + kr) % self.H
+        self.hist_err[ks, where] = err[ko]
+        self.hist_pos[ks, where] = x[ko]
+        used = slice(0, self.n_slots)
+        self.head[used] = (self.head[used] + counts) % self.H
+        self.hist_n[used] = np.minimum(self.hist_n[used] + counts, self.H)
+        self.seen[used] += counts
+        ready = (counts > 0) & (self.seen[used] >= self.split_samples) & self.splittable[used]
+        for slot in np.flatnonzero(ready):
+            self._split(int(np.flatnonzero(self.slot[: self.n_nodes] == slot)[0]))
 
-    def _append(self, s: int, x: np.ndarray, err: np.ndarray) -> None:
-        n_old = int(self.hist_n[s])
-        e = np.concatenate([self.hist_err[s, :n_old], err])[-self.H :]
-        p = np.concatenate([self.hist_pos[s, :n_old], x])[-self.H :]
-        self.hist_err[s, : len(e)] = e
-        self.hist_pos[s, : len(p)] = p
-        self.hist_n[s] = len(e)
+    def _fill(self, s: int, x: np.ndarray, err: np.ndarray) -> None:
+        """Make entries (oldest first) the whole history of slot ``s``."""
+        n = min(len(err), self.H)
+        self.hist_err[s, :n], self.hist_pos[s, :n] = err[len(err) - n :], x[len(err) - n :]
+        self.hist_n[s], self.head[s] = n, n % self.H
 
     def _split(self, leaf: int) -> None:
         s = int(self.slot[leaf])
-        n = int(self.hist_n[s])
-        pos, err = self.hist_pos[s, :n].copy(), self.hist_err[s, :n].copy()
+        idx = self.ordered(s)
+        n = len(idx)
+        pos, err = self.hist_pos[s, idx], self.hist_err[s, idx]
         lo, hi = self.lo[leaf].copy(), self.hi[leaf].copy()
         width = hi - lo
         best_score, j_best, c_best = -1.0, -1, 0.0
         for j in np.flatnonzero(width >= 2 * self.min_width):
-            for q in (0.25, 0.5, 0.75):
+            for q in SPLIT_QUANTILES:
                 c = float(np.quantile(pos[:, j], q)) if n else 0.5 * (lo[j] + hi[j])
                 c = min(max(c, lo[j] + self.min_width), hi[j] - self.min_width)
                 side = pos[:, j] >= c
@@ -317,26 +335,35 @@ class Regions:
             self.n_slots += 1
         self.lo[node], self.hi[node] = lo, hi
         self.slot[node] = slot
-        self.hist_n[slot] = 0
         self.seen[slot] = seen
         self.splittable[slot] = True
-        self._append(slot, pos, err)
+        self._fill(slot, pos, err)
         return node
 
     def interest(self) -> tuple[np.ndarray, np.ndarray]:
-        """The leaves (m,) and their interest (m,) >= 0 (module docstring)."""
+        """The leaves (m,) and their interest (m,) >= 0 (module docstring): from the newer
+        and the older half of each leaf's last min(2 window, n) errors."""
         leaves = self.leaves
         s = self.slot[leaves]
         n = self.hist_n[s]
-        out = np.zeros(len(leaves))
-        for k in np.flatnonzero(n >= 2):
-            e = self.hist_err[s[k], : n[k]]
-            if self.interest_rule == "error":
-                out[k] = e[-self.w :].mean()
-                continue
-            half = min(self.w, len(e) // 2)
-            new, old = e[-half:].mean(), e[-2 * half : -half].mean()
-            out[k] = abs(old - new) if self.interest_rule == "progress" else max(old - new, 0.0)
+        half = np.minimum(self.w, n // 2)
+        # errors oldest first, right-aligned: column H-1 is the newest
+        cols = (self.head[s, None] - self.H + np.arange(self.H)[None, :]) % self.H
+        e = np.take_along_axis(self.hist_err[s], cols, axis=1)
+        c = np.concatenate([np.zeros((len(s), 1)), np.cumsum(e[:, ::-1], axis=1)], axis=1)
+        sum_new = np.take_along_axis(c, half[:, None], axis=1)[:, 0]
+        sum_old = np.take_along_axis(c, 2 * half[:, None], axis=1)[:, 0] - sum_new
+        ok = half >= 1
+        h = np.where(ok, half, 1)
+        new, old = sum_new / h, sum_old / h
+        if self.interest_rule == "error":
+            w = np.minimum(self.w, n)
+            tot = np.take_along_axis(c, w[:, None], axis=1)[:, 0]
+            out = np.where(n >= 1, tot / np.maximum(w, 1), 0.0)
+        elif self.interest_rule == "progress":
+            out = np.where(ok, np.abs(old - new), 0.0)
+        else:
+            out = np.where(ok, np.maximum(old - new, 0.0), 0.0)
         return leaves, out
 
     def state(self, prefix: str) -> dict:
@@ -355,7 +382,8 @@ class Regions:
             and all(len(arrays[k]) == nodes for k in ("cut", "left", "right", "slot"))
             and arrays["hist_err"].shape == (slots, self.H)
             and arrays["hist_pos"].shape == (slots, self.H, self.J)
-            and all(len(arrays[k]) == slots for k in ("seen", "splittable"))
+            and all(len(arrays[k]) == slots for k in ("head", "seen", "splittable"))
+            and ((arrays["head"] >= 0) & (arrays["head"] < self.H)).all()
             and ((arrays["slot"] >= -1) & (arrays["slot"] < slots)).all()
             and ((arrays["left"] >= -1) & (arrays["left"] < nodes)).all()
             and ((arrays["right"] >= -1) & (arrays["right"] < nodes)).all()
@@ -579,7 +607,9 @@ class KnowledgeAgent:
         except (TypeError, ValueError) as exc:
             raise ValueError(f"knowledge agent state: {exc}") from None
         if len(buf_pos) != len(buf_touch) or len(buf_pos) >= self.kc.batch:
-            raise ValueError("knowledge agent state: the batch buffer does not fit [knowledge].batch")
+            raise ValueError(
+                "knowledge agent state: the batch buffer does not fit [knowledge].batch"
+            )
         if not 0 <= self.path_pos <= len(self.path) or timestep < 0:
             raise ValueError("knowledge agent state: path position or timestep out of range")
         self.fill = len(buf_pos)
