@@ -43,6 +43,7 @@ __all__ = ["ForwardModel", "KnowledgeAgent", "Regions"]
 
 INTERESTS = ("progress", "decrease", "error")
 LEAFSIZE = 32  # kd-tree leaf size: measured faster queries than scipy's default 16 in 6-D
+PRIOR_WEIGHT = float(np.exp(-0.5))
 SPLIT_QUANTILES = (0.125, 0.25, 0.375, 0.5, 0.625, 0.75, 0.875)  # candidate cuts per joint
 
 
@@ -131,6 +132,13 @@ class ForwardModel:
             i = np.take_along_axis(i, sel, axis=1)
         return d, i
 
+    def weights(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Kernel weights (n, k') summing to 1 and memory indices (n, k') of the neighbours of
+        the normalised postures x (n, n_joints): exp(-(d^2 - d_min^2) / 2h^2), normalised."""
+        d, i = self.neighbours(np.atleast_2d(x))
+        w = np.exp(-0.5 * (d**2 - d[:, :1] ** 2) / self.h**2)
+        return w / w.sum(axis=1, keepdims=True), i
+
     def predict(self, x: np.ndarray) -> np.ndarray:
         """Predicted touch (n, n_sensors) at the normalised postures x (n, n_joints): the mean
         of the nearest stored touches weighted by exp(-(d^2 - d_min^2) / 2h^2); zeros while the
@@ -138,9 +146,7 @@ class ForwardModel:
         x = np.atleast_2d(x)
         if self.size == 0:
             return np.zeros((len(x), self.n_sensors))
-        d, i = self.neighbours(x)
-        w = np.exp(-0.5 * (d**2 - d[:, :1] ** 2) / self.h**2)
-        w /= w.sum(axis=1, keepdims=True)
+        w, i = self.weights(x)
         return np.einsum("nk,nks->ns", w, self.touch[i])
 
     # -- state -------------------------------------------------------------------------------
@@ -536,13 +542,23 @@ class KnowledgeAgent:
         m = self.model
         cand = [rng.random((kc.recall_candidates, self.J))]
         if m.size:
-            stored = m.touch[: m.size]
-            cs = self._cosine(stored, t)
+            cs = self._cosine(m.touch[: m.size], t)  # each stored touch's cosine with t
             k = min(kc.recall_seeds, m.size)
             top = np.argpartition(-cs, k - 1)[:k] if k < m.size else np.arange(m.size)
             cand.append(m.pos[top])
         x = np.concatenate(cand)
-        score = self._cosine(m.predict(x), t)
+        if m.size == 0:
+            return self.lower + self.range * x[0], 0.0
+
+        def score_of(u: np.ndarray) -> np.ndarray:
+            # the expected match under the model's predictive distribution at u: the
+            # kernel-weighted mean of the neighbours' cosines with the target, with a prior
+            # pseudo-neighbour of cosine 0 at distance `bandwidth` (far from data: no match)
+            d, i = m.neighbours(u)
+            w = np.exp(-0.5 * (d / m.h) ** 2)
+            return (w * cs[i]).sum(axis=1) / (w.sum(axis=1) + PRIOR_WEIGHT)
+
+        score = score_of(x)
         sigma = kc.recall_sigma
         n_elite = max(1, min(kc.recall_seeds, len(x)))
         for _ in range(kc.recall_rounds):
@@ -550,7 +566,7 @@ class KnowledgeAgent:
             parents = x[elite[rng.integers(0, n_elite, kc.recall_candidates)]]
             kids = np.clip(parents + sigma * rng.standard_normal(parents.shape), 0.0, 1.0)
             x = np.concatenate([x[elite], kids])
-            score = np.concatenate([score[elite], self._cosine(m.predict(kids), t)])
+            score = np.concatenate([score[elite], score_of(kids)])
             sigma *= 0.5
         best = int(np.argmax(score))
         return self.lower + self.range * x[best], float(score[best])
