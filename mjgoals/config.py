@@ -133,6 +133,7 @@ class KnowledgeConfig:
     store_error: float = 0.02  # a sample is stored when its prediction error (RMS) exceeds this
     memory_size: int = 400_000  # stored samples at most (the memory stops growing when full)
     batch: int = 2000  # body steps between model updates (the model predicts, then learns)
+    sample_every: int = 2  # the model learns from every n-th body step (speed; steps move <= 0.24 rad)
     # exploration (IAC / R-IAC): regions of posture space, split when they hold split_samples
     interest: str = "progress"  # "progress" (R-IAC: |change| of the mean error) | "decrease"
     # (IAC: decrease of the mean error) | "error" (plain prediction error)
@@ -320,6 +321,7 @@ RANGES: dict[tuple[str, str], tuple[float | None, float | None]] = {
     ("knowledge", "store_error"): (0.0, None),
     ("knowledge", "memory_size"): (1, 100_000_000),
     ("knowledge", "batch"): (1, 1_000_000),
+    ("knowledge", "sample_every"): (1, 1000),
     ("knowledge", "window"): (1, 100_000),
     ("knowledge", "split_samples"): (4, None),
     ("knowledge", "min_width"): (1e-6, 1.0),

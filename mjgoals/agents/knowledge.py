@@ -445,8 +445,9 @@ class KnowledgeAgent:
         self.command = spec.rest.copy()  # the last command sent [rad]
         self.path = np.zeros((0, self.J))  # commands still to send towards the current target
         self.path_pos = 0
-        self.buf_pos = np.zeros((kc.batch, self.J))
-        self.buf_touch = np.zeros((kc.batch, self.S))
+        cap = kc.batch // kc.sample_every + 1  # samples of one batch at most
+        self.buf_pos = np.zeros((cap, self.J))
+        self.buf_touch = np.zeros((cap, self.S))
         self.fill = 0
         self.targets = 0  # targets chosen so far
         self.error_trace: list[float] = []  # mean prediction error of each batch (before learning)
@@ -481,27 +482,31 @@ class KnowledgeAgent:
         self.targets += 1
 
     def learn(self, body: TrainingBody, timesteps: int) -> None:
-        """Exactly ``timesteps`` body steps: move towards the current target, record (posture,
-        touch); every ``batch`` steps the model predicts the batch, learns, and the regions and
-        their interests are updated."""
+        """Exactly ``timesteps`` body steps: move towards the current target; every
+        ``sample_every``-th step is a sample (reached posture, touch); every ``batch`` steps the
+        model predicts the batch's samples, learns, and the regions and their interests are
+        updated."""
         timesteps = int(timesteps)
         if timesteps < 0:
             raise ValueError(f"timesteps must be >= 0, got {timesteps}")
-        batch = self.kc.batch
+        batch, every = self.kc.batch, self.kc.sample_every
         for _ in range(timesteps):
             if self.path_pos >= len(self.path):
                 self._new_target()
             self.command = self.path[self.path_pos]
             self.path_pos += 1
             touch = body.step(self.command)
-            self.buf_pos[self.fill] = body.posture
-            self.buf_touch[self.fill] = touch
-            self.fill += 1
             self._timestep += 1
-            if self.fill == batch:
+            if self._timestep % every == 0:
+                self.buf_pos[self.fill] = body.posture
+                self.buf_touch[self.fill] = touch
+                self.fill += 1
+            if self._timestep % batch == 0:
                 self._update()
 
     def _update(self) -> None:
+        if self.fill == 0:
+            return
         x = (self.buf_pos[: self.fill] - self.lower) / self.range
         np.clip(x, 0.0, 1.0, out=x)
         y = self.buf_touch[: self.fill]
@@ -622,7 +627,7 @@ class KnowledgeAgent:
             raise ValueError(f"knowledge agent state: missing {exc.args[0]!r}") from None
         except (TypeError, ValueError) as exc:
             raise ValueError(f"knowledge agent state: {exc}") from None
-        if len(buf_pos) != len(buf_touch) or len(buf_pos) >= self.kc.batch:
+        if len(buf_pos) != len(buf_touch) or len(buf_pos) >= len(self.buf_pos):
             raise ValueError(
                 "knowledge agent state: the batch buffer does not fit [knowledge].batch"
             )
