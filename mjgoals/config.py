@@ -130,10 +130,12 @@ class KnowledgeConfig:
     # mean touch of the `neighbours` nearest stored postures (normalised joint angles, 0-1)
     neighbours: int = 4
     bandwidth: float = 0.05  # kernel width, normalised joint-angle units
-    store_error: float = 0.02  # a sample is stored when its prediction error (RMS) exceeds this
+    store_error: float = 0.1  # a sample is stored when its prediction error (RMS) exceeds this
     memory_size: int = 400_000  # stored samples at most (the memory stops growing when full)
     batch: int = 2000  # body steps between model updates (the model predicts, then learns)
-    sample_every: int = 2  # the model learns from every n-th body step (speed; steps move <= 0.24 rad)
+    sample_every: int = (
+        2  # the model learns from every n-th body step (speed; steps move <= 0.24 rad)
+    )
     # exploration (IAC / R-IAC): regions of posture space, split when they hold split_samples
     interest: str = "progress"  # "progress" (R-IAC: |change| of the mean error) | "decrease"
     # (IAC: decrease of the mean error) | "error" (plain prediction error)
