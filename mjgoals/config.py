@@ -133,9 +133,9 @@ class KnowledgeConfig:
     store_error: float = 0.1  # a sample is stored when its prediction error (RMS) exceeds this
     memory_size: int = 400_000  # stored samples at most (the memory stops growing when full)
     batch: int = 2000  # body steps between model updates (the model predicts, then learns)
-    sample_every: int = (
-        2  # the model learns from every n-th body step (speed; steps move <= 0.24 rad)
-    )
+    # the model learns from every n-th body step (for speed; consecutive steps are <= 0.24 rad
+    # apart, so every 2nd loses little: benchmark 0.99 with 2, 0.97 with 4, seed 0)
+    sample_every: int = 2
     # exploration (IAC / R-IAC): regions of posture space, split when they hold split_samples
     interest: str = "progress"  # "progress" (R-IAC: |change| of the mean error) | "decrease"
     # (IAC: decrease of the mean error) | "error" (plain prediction error)
@@ -144,7 +144,7 @@ class KnowledgeConfig:
     min_width: float = 0.02  # regions narrower than this (normalised) along a joint do not split
     epsilon: float = 0.2  # share of targets drawn uniformly over all postures
     step_size: float = 0.24  # rad per step: the largest joint move towards a target
-    # recall: search over postures for the best predicted cosine with the target
+    # recall: search over postures for the best expected match (cosine) with the target
     recall_seeds: int = 32  # stored samples whose touch is closest to the target start the search
     recall_candidates: int = 256  # postures evaluated per round
     recall_rounds: int = 4

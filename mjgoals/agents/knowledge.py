@@ -7,9 +7,9 @@ Curiosity (IAC) and its robust variant R-IAC:
 
 * **Forward model** posture (n_joints,) -> touch (n_sensors,), learnt online from the agent's own
   experience: a memory of (posture, touch) samples; a prediction is the gaussian-weighted mean
-  touch of the nearest stored postures (:class:`ForwardModel`). Every ``batch`` body steps the
-  model first predicts the block's touches (the prediction errors), then stores the samples it
-  predicted badly (error > ``store_error``).
+  touch of the nearest stored postures (:class:`ForwardModel`). Every ``sample_every``-th body
+  step is a sample; every ``batch`` body steps the model first predicts the batch's touches (the
+  prediction errors), then stores the samples it predicted badly (error > ``store_error``).
 * **Regions** of posture space (:class:`Regions`): a tree of boxes over the normalised joint
   angles. Each leaf keeps its recent prediction errors; a leaf that has seen ``split_samples``
   samples splits in two, at the cut that best separates its high-error from its low-error
@@ -20,11 +20,13 @@ Curiosity (IAC) and its robust variant R-IAC:
   otherwise a leaf drawn with probability proportional to its interest and a target uniform in
   its box. The body moves there in a straight line, at most ``step_size`` rad per joint per step.
 * **Recall** (the benchmark): a search over postures through the forward model for the one
-  whose predicted touch has the best cosine with the target: it starts from the stored samples
-  whose touch is closest to the target plus random postures, then a few rounds of gaussian
-  refinement around the best so far (cross-entropy style). It returns the best posture, held long
-  enough for the physics servo to get there. Its randomness comes from a generator seeded by the
-  agent's recall seed and the target itself, so recall never changes the agent.
+  with the best expected match to the target (the kernel-weighted mean cosine of its
+  neighbours' touches with the target, shrunk towards 0 far from the data): it starts from the
+  stored samples whose touch is closest to the target plus random postures, then a few rounds of
+  gaussian refinement around the best so far (cross-entropy style). It returns the best
+  posture, held long enough for the physics servo to get there. Its randomness comes from a
+  generator seeded by the agent's recall seed and the target itself, so recall never changes
+  the agent.
 """
 
 from __future__ import annotations
@@ -537,9 +539,11 @@ class KnowledgeAgent:
         return np.where(norm > 0, pred @ target / np.where(norm > 0, norm, 1.0), 0.0)
 
     def search(self, target_touch: np.ndarray) -> tuple[np.ndarray, float]:
-        """The posture [rad] (n_joints,) whose predicted touch has the best cosine with
-        ``target_touch`` (n_sensors,), and that cosine (0 if the model predicts no touch
-        anywhere it looked). Deterministic in (agent, target); does not change the agent."""
+        """The posture [rad] (n_joints,) with the best expected match to ``target_touch``
+        (n_sensors,) under the forward model, and that score in [-1, 1] (the kernel-weighted
+        mean cosine of its neighbours' touches with the target, shrunk towards 0 far from the
+        data; 0 with an empty memory). Deterministic in (agent, target); does not change the
+        agent."""
         kc = self.kc
         t = np.asarray(target_touch, dtype=np.float64)
         digest = zlib.crc32(t.tobytes())
