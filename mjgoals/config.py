@@ -147,7 +147,9 @@ class KnowledgeConfig:
     # recall: search over postures for the best expected match (cosine) with the target
     recall_seeds: int = 32  # stored samples whose touch is closest to the target start the search
     recall_candidates: int = 256  # postures evaluated per round
-    recall_rounds: int = 4
+    # refinement rounds around the best candidates; 0 measured best (benchmark 1.0 vs 0.99 with
+    # 4 at 1M steps, seed 0; 1.0 vs 0.98 at 200k): in kinematic mode the stored samples are exact
+    recall_rounds: int = 0
     recall_sigma: float = 0.03  # first round's perturbation, normalised units (halved per round)
     recall_pace: float = 0.24  # rad per step the body's servo covers (physics mode)
     recall_hold: int = 20  # steps the target posture is held after the way there

@@ -128,8 +128,9 @@ def test_short_run_learns_the_body():
     assert res.success_rate >= 0.15
 
 
-def test_recall_valid_deterministic_and_leaves_agent_unchanged():
-    cfg, body, agent = _setup("knowledge.batch=500")
+@pytest.mark.parametrize("rounds", [0, 3])
+def test_recall_valid_deterministic_and_leaves_agent_unchanged(rounds):
+    cfg, body, agent = _setup("knowledge.batch=500", f"knowledge.recall_rounds={rounds}")
     ts = load_targets()
     fresh = agent.recall(ts.touch[0], max_steps=100)  # empty model: still valid commands
     assert fresh.ndim == 2 and fresh.shape[1] == 6 and 1 <= len(fresh) <= 100
