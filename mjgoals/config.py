@@ -123,7 +123,10 @@ class RunConfig:
 # ---- [knowledge]: the knowledge-based agent (mjgoals/agents/knowledge.py, docs/agents.md) ----
 # A k-nearest-neighbour forward model posture -> touch, exploration by its learning progress over
 # regions of posture space (R-IAC style), recall by a search over postures through the model.
-# Values chosen on the benchmark at 1M kinematic timesteps, seeds 0-1 (docs/agents.md, knowledge).
+# Values chosen on the benchmark (kinematic mode, seeds 0-1, 1M timesteps and earlier; the table
+# is in docs/agents.md, knowledge): store_error, sample_every and recall_rounds by measurement;
+# the benchmark saturates (0.95-1.0) for every exploration variant tried at 1M, so interest,
+# epsilon and window are R-IAC's choices, not tuned ones.
 @dataclass(frozen=True)
 class KnowledgeConfig:
     # forward model: memory of (posture, touch) samples; a prediction is the gaussian-weighted
