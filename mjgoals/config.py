@@ -147,6 +147,9 @@ class KnowledgeConfig:
     min_width: float = 0.02  # regions narrower than this (normalised) along a joint do not split
     epsilon: float = 0.2  # share of targets drawn uniformly over all postures
     step_size: float = 0.24  # rad per step: the largest joint move towards a target
+    # rad: a target missed by more than this at the end of its path puts the body back at rest
+    # (physics mode: a hand caught on the body; never in kinematic mode)
+    stuck_tolerance: float = 0.5
     # recall: search over postures for the best expected match (cosine) with the target
     recall_seeds: int = 32  # stored samples whose touch is closest to the target start the search
     recall_candidates: int = 256  # postures evaluated per round
@@ -334,6 +337,7 @@ RANGES: dict[tuple[str, str], tuple[float | None, float | None]] = {
     ("knowledge", "min_width"): (1e-6, 1.0),
     ("knowledge", "epsilon"): (0.0, 1.0),
     ("knowledge", "step_size"): (1e-6, None),
+    ("knowledge", "stuck_tolerance"): (0.0, None),
     ("knowledge", "recall_seeds"): (1, 100_000),
     ("knowledge", "recall_candidates"): (1, 1_000_000),
     ("knowledge", "recall_rounds"): (0, 1000),

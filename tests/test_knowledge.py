@@ -190,3 +190,30 @@ def test_bad_state_and_config_are_clear_errors():
         _cfg("knowledge.epsilon=1.5")
     with pytest.raises(ValueError, match="timesteps"):
         agent.learn(body, -1)
+
+
+class _StuckBody:
+    """A body that never follows its commands (a locked arm) and counts resets."""
+
+    def __init__(self, spec):
+        self.spec, self.resets, self.timestep = spec, 0, 0
+        self.posture = spec.upper.copy()
+
+    def step(self, command):
+        self.timestep += 1
+        return np.zeros(self.spec.n_sensors)
+
+    def reset(self):
+        self.resets += 1
+        self.posture = self.spec.upper.copy()  # still stuck
+        return np.zeros(self.spec.n_sensors)
+
+
+def test_body_that_does_not_follow_is_put_back_at_rest():
+    _, body, agent = _setup("knowledge.batch=500")
+    agent.learn(body, 3_000)
+    assert agent.resets == 0  # kinematic mode: the body always follows
+    stuck = _StuckBody(body.spec)
+    agent.learn(stuck, 3_000)
+    assert stuck.timestep == 3_000
+    assert stuck.resets == agent.resets > 50  # about one per target

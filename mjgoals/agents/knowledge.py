@@ -452,6 +452,7 @@ class KnowledgeAgent:
         self.buf_touch = np.zeros((cap, self.S))
         self.fill = 0
         self.targets = 0  # targets chosen so far
+        self.resets = 0  # times the body was put back at rest because it did not follow
         self.error_trace: list[float] = []  # mean prediction error of each batch (before learning)
         self._leaves, self._interest = self.regions.interest()
 
@@ -494,6 +495,12 @@ class KnowledgeAgent:
         batch, every = self.kc.batch, self.kc.sample_every
         for _ in range(timesteps):
             if self.path_pos >= len(self.path):
+                if np.abs(body.posture - self.command).max() > self.kc.stuck_tolerance:
+                    # the body did not follow (physics mode: a hand caught on the body): back
+                    # to rest, like the paper's agent between trials (docs/model.md)
+                    body.reset()
+                    self.command = self.spec.rest.copy()
+                    self.resets += 1
                 self._new_target()
             self.command = self.path[self.path_pos]
             self.path_pos += 1
@@ -607,6 +614,7 @@ class KnowledgeAgent:
             "buf_pos": self.buf_pos[: self.fill].copy(),
             "buf_touch": self.buf_touch[: self.fill].copy(),
             "targets": int(self.targets),
+            "resets": int(self.resets),
             "error_trace": np.array(self.error_trace, dtype=np.float64),
         }
         d.update(self.model.state("model_"))
@@ -626,6 +634,7 @@ class KnowledgeAgent:
             self.regions.load(state, "regions_")
             timestep = int(state["timestep"])
             targets = int(state["targets"])
+            resets = int(state["resets"])
             trace = np.asarray(state["error_trace"], dtype=np.float64).ravel()
         except KeyError as exc:
             raise ValueError(f"knowledge agent state: missing {exc.args[0]!r}") from None
@@ -639,7 +648,7 @@ class KnowledgeAgent:
             raise ValueError("knowledge agent state: path position or timestep out of range")
         self.fill = len(buf_pos)
         self.buf_pos[: self.fill], self.buf_touch[: self.fill] = buf_pos, buf_touch
-        self._timestep, self.targets = timestep, targets
+        self._timestep, self.targets, self.resets = timestep, targets, resets
         self.error_trace = trace.tolist()
         self._leaves, self._interest = self.regions.interest()
 
