@@ -168,6 +168,45 @@ class RlConfig:
     memory_resolution: float = 0.99  # keep a touch event unless a stored one has cosine >= this
     recall_pace: float = 0.24  # rad per command (the physics servo's top pace)
     recall_settle: int = 10
+# ---- [knowledge]: the knowledge-based agent (mjgoals/agents/knowledge.py, docs/agents.md) ----
+# A k-nearest-neighbour forward model posture -> touch, exploration by its learning progress over
+# regions of posture space (R-IAC style), recall by a search over postures through the model.
+# Values chosen on the benchmark (kinematic mode, seeds 0-1, 1M timesteps and earlier; the table
+# is in docs/agents.md, knowledge): store_error, sample_every and recall_rounds by measurement;
+# the benchmark saturates (0.95-1.0) for every exploration variant tried at 1M, so interest,
+# epsilon and window are R-IAC's choices, not tuned ones.
+@dataclass(frozen=True)
+class KnowledgeConfig:
+    # forward model: memory of (posture, touch) samples; a prediction is the gaussian-weighted
+    # mean touch of the `neighbours` nearest stored postures (normalised joint angles, 0-1)
+    neighbours: int = 4
+    bandwidth: float = 0.05  # kernel width, normalised joint-angle units
+    store_error: float = 0.1  # a sample is stored when its prediction error (RMS) exceeds this
+    memory_size: int = 400_000  # stored samples at most (the memory stops growing when full)
+    batch: int = 2000  # body steps between model updates (the model predicts, then learns)
+    # the model learns from every n-th body step (for speed; consecutive steps are <= 0.24 rad
+    # apart, so every 2nd loses little: benchmark 0.99 with 2, 0.97 with 4, seed 0)
+    sample_every: int = 2
+    # exploration (IAC / R-IAC): regions of posture space, split when they hold split_samples
+    interest: str = "progress"  # "progress" (R-IAC: |change| of the mean error) | "decrease"
+    # (IAC: decrease of the mean error) | "error" (plain prediction error)
+    window: int = 40  # errors per half-window of the learning-progress estimate
+    split_samples: int = 250  # a region splits when it has seen this many samples
+    min_width: float = 0.02  # regions narrower than this (normalised) along a joint do not split
+    epsilon: float = 0.2  # share of targets drawn uniformly over all postures
+    step_size: float = 0.24  # rad per step: the largest joint move towards a target
+    # rad: a target missed by more than this at the end of its path puts the body back at rest
+    # (physics mode: a hand caught on the body; never in kinematic mode)
+    stuck_tolerance: float = 0.5
+    # recall: search over postures for the best expected match (cosine) with the target
+    recall_seeds: int = 32  # stored samples whose touch is closest to the target start the search
+    recall_candidates: int = 256  # postures evaluated per round
+    # refinement rounds around the best candidates; 0 measured best (benchmark 1.0 vs 0.99 with
+    # 4 at 1M steps, seed 0; 1.0 vs 0.98 at 200k): in kinematic mode the stored samples are exact
+    recall_rounds: int = 0
+    recall_sigma: float = 0.03  # first round's perturbation, normalised units (halved per round)
+    recall_pace: float = 0.24  # rad per step the body's servo covers (physics mode)
+    recall_hold: int = 20  # steps the target posture is held after the way there
 
 
 @dataclass(frozen=True)
@@ -199,6 +238,7 @@ class Config:
     benchmark: BenchmarkConfig = field(default_factory=BenchmarkConfig)
     babbling: BabblingConfig = field(default_factory=BabblingConfig)
     rl: RlConfig = field(default_factory=RlConfig)
+    knowledge: KnowledgeConfig = field(default_factory=KnowledgeConfig)
 
     @property
     def n_goals(self) -> int:
@@ -251,6 +291,7 @@ CHOICES: dict[tuple[str, str], tuple[str, ...]] = {
     ),
     ("benchmark", "rule"): ("final", "any"),
     ("rl", "novelty"): ("pattern", "peak"),
+    ("knowledge", "interest"): ("progress", "decrease", "error"),
 }
 
 
@@ -356,6 +397,24 @@ RANGES: dict[tuple[str, str], tuple[float | None, float | None]] = {
     ("rl", "memory_resolution"): (0.0, 1.0),
     ("rl", "recall_pace"): (1e-6, None),
     ("rl", "recall_settle"): (0, 10_000),
+    ("knowledge", "neighbours"): (1, 64),
+    ("knowledge", "bandwidth"): (1e-6, None),
+    ("knowledge", "store_error"): (0.0, None),
+    ("knowledge", "memory_size"): (1, 100_000_000),
+    ("knowledge", "batch"): (1, 1_000_000),
+    ("knowledge", "sample_every"): (1, 1000),
+    ("knowledge", "window"): (1, 100_000),
+    ("knowledge", "split_samples"): (4, None),
+    ("knowledge", "min_width"): (1e-6, 1.0),
+    ("knowledge", "epsilon"): (0.0, 1.0),
+    ("knowledge", "step_size"): (1e-6, None),
+    ("knowledge", "stuck_tolerance"): (0.0, None),
+    ("knowledge", "recall_seeds"): (1, 100_000),
+    ("knowledge", "recall_candidates"): (1, 1_000_000),
+    ("knowledge", "recall_rounds"): (0, 1000),
+    ("knowledge", "recall_sigma"): (0.0, None),
+    ("knowledge", "recall_pace"): (1e-6, None),
+    ("knowledge", "recall_hold"): (1, 10_000),
 }
 
 
