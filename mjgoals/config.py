@@ -141,6 +141,8 @@ class BabblingConfig:
     # recall: among the remembered touches whose cosine to the target is within recall_margin
     # of the best, take the posture nearest the rest posture (max-norm); 0: the best touch
     recall_margin: float = 0.05
+
+
 # ---------------------------------------------------------------- rl agent (docs/agents.md#rl)
 @dataclass(frozen=True)
 class RlConfig:
@@ -168,6 +170,8 @@ class RlConfig:
     memory_resolution: float = 0.99  # keep a touch event unless a stored one has cosine >= this
     recall_pace: float = 0.24  # rad per command (the physics servo's top pace)
     recall_settle: int = 10
+
+
 # ---- [knowledge]: the knowledge-based agent (mjgoals/agents/knowledge.py, docs/agents.md) ----
 # A k-nearest-neighbour forward model posture -> touch, exploration by its learning progress over
 # regions of posture space (R-IAC style), recall by a search over postures through the model.
