@@ -334,7 +334,9 @@ def bench_agent(timesteps: int = 200_000, repeats: int = 3) -> None:
     each), so that a change of machine load hits both alike; in physics mode also the bare
     ``mj_step`` floor, measured between the runs, and the ratio. "loop" is the run's own
     rate (``timesteps_per_second`` of its summary: the trial loop and its logs, without the
-    run's setup)."""
+    run's setup). The benchmark evaluations along learning are off here
+    (``benchmark.evaluations=0``: only the final one, after the clock stops for "loop"): this
+    measures learning; an evaluation's own cost is printed after."""
     import tempfile
 
     from mjgoals.config import load_config
@@ -347,7 +349,12 @@ def bench_agent(timesteps: int = 200_000, repeats: int = 3) -> None:
     rates = {}
     with tempfile.TemporaryDirectory() as tmp:
         for mode in ("kinematic", "physics"):
-            sets = [f"body.mode={mode}", "run.stop_when_converged=false", "run.seed=0"]
+            sets = [
+                f"body.mode={mode}",
+                "run.stop_when_converged=false",
+                "run.seed=0",
+                "benchmark.evaluations=0",
+            ]
             n = timesteps if mode == "kinematic" else timesteps // 2
             for fast in (True, False):
                 t0 = time.perf_counter()
@@ -392,6 +399,9 @@ def bench_agent(timesteps: int = 200_000, repeats: int = 3) -> None:
                 f"  {'':9s}  loop only: {np.median(loop[True]):10,.0f}"
                 f"{'':17s}{np.median(loop[False]):10,.0f}"
             )
+            t0 = time.perf_counter()
+            _evaluate_once(f"{tmp}/{mode}-True-0")
+            print(f"  {'':9s}  one benchmark evaluation: {time.perf_counter() - t0:.2f} s")
             if mode == "physics":
                 floor = float(np.median(floors))
                 print(
@@ -401,6 +411,19 @@ def bench_agent(timesteps: int = 200_000, repeats: int = 3) -> None:
                     f"Python loop / floor = {slow_rate / floor:.2f}"
                 )
     profile_agent(timesteps // 2, rates["kinematic"])
+
+
+def _evaluate_once(run_dir: str) -> None:
+    """One self-touch benchmark evaluation of a finished run's agent (its own mode)."""
+    from mjgoals.agents.intrinsic_goals import paper_agent
+    from mjgoals.benchmark import evaluate
+    from mjgoals.run.loader import load_agent, make_env
+    from mjgoals.run.rundir import RunDir
+
+    cfg = RunDir(run_dir).config()
+    agent = paper_agent(cfg, load_agent(run_dir), np.random.SeedSequence(cfg.run.seed))
+    k = cfg.benchmark.max_steps
+    evaluate(lambda t: agent.recall(t, max_steps=k), env=make_env(cfg), max_steps=k)
 
 
 def _best_of(fn, repeats: int = 5) -> float:
