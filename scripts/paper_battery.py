@@ -112,7 +112,9 @@ def main(argv: list[str] | None = None) -> int:
         args.seeds = QUICK["seeds"] if args.quick else SEEDS
     if args.quick and args.timesteps is None:
         args.timesteps = QUICK["timesteps"]
-    sets = ["body.mode=kinematic", *args.set]
+    # the battery measures convergence; the self-touch benchmark along learning is the
+    # compare's job (mjgoals compare), so only the final evaluation runs here
+    sets = ["body.mode=kinematic", "benchmark.evaluations=0", *args.set]
     if args.timesteps is not None:
         sets += [f"run.timesteps={args.timesteps}", "run.trials=0"]
     try:
