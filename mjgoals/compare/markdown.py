@@ -114,11 +114,19 @@ def findings(data: dict[str, Any]) -> str:
             f"over {n_seeds[best]} seed(s)."
         )
     else:
+        top = [a for a in order if final[a] == final[best]]
+        bottom = [a for a in order if final[a] == final[worst]]
         parts.append(
-            f"After {T:,} timesteps ({data['mode']} mode), {best} has the highest benchmark "
-            f"success, {_pct(final[best])}{sd_text(best)} of the targets (mean ± sd over "
-            f"{n_seeds[best]} seeds), and {worst} the lowest, "
-            f"{_pct(final[worst])}{sd_text(worst)}."
+            f"After {T:,} timesteps ({data['mode']} mode), "
+            + (
+                f"{best} has the highest benchmark success"
+                if len(top) == 1
+                else f"{', '.join(top)} share the highest benchmark success"
+            )
+            + f", {_pct(final[best])}{sd_text(best)} of the targets (mean ± sd over "
+            f"{n_seeds[best]} seeds), and "
+            + (worst if len(bottom) == 1 else ", ".join(bottom))
+            + f" the lowest, {_pct(final[worst])}{sd_text(worst)}."
         )
         comparisons = []
         for other in order[1:]:
