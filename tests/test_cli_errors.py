@@ -124,6 +124,10 @@ def test_repeated_signals_never_claim_a_checkpoint_that_is_not_there(tmp_path):
             assert "checkpoint saved" not in err
 
 
+def _default_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_ctrl_c_during_imports_is_one_line(tmp_path):
     for delay in (0.3, 0.8, 1.5):
         proc = subprocess.Popen(
@@ -140,6 +144,9 @@ def test_ctrl_c_during_imports_is_one_line(tmp_path):
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
             text=True,
+            # a shell's background job inherits SIGINT ignored, and Python then keeps it
+            # ignored: give the child the default, as a terminal's Ctrl-C would find it
+            preexec_fn=_default_sigint,
         )
         time.sleep(delay)
         proc.send_signal(signal.SIGINT)
