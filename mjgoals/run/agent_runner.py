@@ -25,11 +25,8 @@ import contextlib
 import hashlib
 import io
 import json
-import signal
-import sys
 import time
 from dataclasses import dataclass, field
-from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
@@ -42,7 +39,7 @@ from mjgoals.benchmark import CoverageCounter, evaluate, load_targets
 from mjgoals.benchmark.geometry import HANDS
 from mjgoals.body.collision import make_self_collision
 from mjgoals.body.touch import GaussianTouch
-from mjgoals.config import Config, ConfigError, from_dict, to_dict, to_toml
+from mjgoals.config import Config, ConfigError, from_dict, to_dict
 from mjgoals.errors import RunInterrupted, UserError
 from mjgoals.run.checkpoint import check_physics_state
 from mjgoals.run.loader import make_env
@@ -54,23 +51,22 @@ from mjgoals.run.rundir import (
     CONFIG,
     COVERAGE,
     FORMAT_VERSION,
-    META,
     SUMMARY,
     RunDir,
-    atomic_write,
     atomic_write_bytes,
     benchmark_csv_bytes,
-    check_replaceable,
     checkpoint_arrays_name,
     checkpoint_info,
     clean_stale,
-    clear_dir,
-    is_empty_dir,
     json_bytes,
     npz_bytes,
-    run_status,
-    write_json,
-    write_marker,
+)
+from mjgoals.run.session import (
+    StopSignals,
+    open_for_resume,
+    prepare_new_run,
+    record_resume,
+    rewrite_changed,
 )
 
 __all__ = [
@@ -133,7 +129,7 @@ def run_agent(
     """
     out = Path(out)
     lock = DirLock(out)
-    with _Stop() as stop:
+    with StopSignals() as stop:
         try:
             if resume:
                 st, cfg, repaired = _open_resume(out, lock)
@@ -144,7 +140,7 @@ def run_agent(
                     raise ValueError("run_agent() needs a config for a new run")
                 _check_config(cfg)
                 cls = agent_class(cfg.agent.name)  # a missing extra fails before any file
-                _prepare_new(out, cfg, force, lock, command)
+                prepare_new_run(out, cfg, force=force, lock=lock, command=command)
                 st = _new_state(cfg, cls)
                 save_agent_checkpoint(out, cfg, st, writing=stop.writing)
                 if stop.requested:
@@ -288,58 +284,6 @@ def load_agent_checkpoint(path: Path | str) -> tuple[AgentRunState, Config]:
 
 
 # ----------------------------------------------------------------------------- internals
-class _Stop:
-    """SIGINT/SIGTERM set a flag; the loop checkpoints at the next chunk end and stops. A
-    second signal stops at once (KeyboardInterrupt), except during a checkpoint write: then
-    right after it, so that a checkpoint is never half written."""
-
-    def __init__(self) -> None:
-        self.requested = False
-        self._writing = False
-        self._deferred = False
-        self._old: dict = {}
-
-    def __enter__(self):
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            try:
-                self._old[sig] = signal.signal(sig, self._handle)
-            except ValueError:  # not the main thread: leave signals alone
-                pass
-        return self
-
-    def _handle(self, signum, frame) -> None:
-        if self.requested:
-            if self._writing:
-                self._deferred = True
-                return
-            raise KeyboardInterrupt
-        self.requested = True
-
-    @contextlib.contextmanager
-    def writing(self):
-        self._writing = True
-        try:
-            yield
-        finally:
-            self._writing = False
-        if self._deferred:
-            raise KeyboardInterrupt
-
-    def __exit__(self, *exc) -> None:
-        for sig, old in self._old.items():
-            signal.signal(sig, old)
-
-
-_ADVICE = {
-    "interrupted": "holds an interrupted run: continue it with --resume {out} "
-    "(or add --force to replace it)",
-    "finished": "holds a finished run: choose another --out (or add --force to replace it)",
-    "damaged": "holds a finished run: choose another --out (or add --force to replace it)",
-    "new": "holds a run stopped before its first checkpoint: add --force to start it again",
-    "foreign": "exists and is not empty: choose another directory",
-}
-
-
 def _check_config(cfg: Config) -> None:
     name = cfg.agent.name
     if name in PAPER_AGENTS:
@@ -352,81 +296,21 @@ def _check_config(cfg: Config) -> None:
         raise UserError(f"run.random is the paper agent's random mode; agent {name} has none")
 
 
-def _prepare_new(
-    out: Path, cfg: Config, force: bool, lock: DirLock, command: list[str] | None
-) -> None:
-    from mjgoals.run.runner import package_versions
-
-    if out.exists() and not out.is_dir():
-        raise UserError(f"--out {out} exists and is not a directory")
-    status = run_status(out)
-    if force:
-        check_replaceable(out)
-    elif status != "absent":
-        raise UserError(f"--out {out} " + _ADVICE[status].format(out=out))
-    lock.acquire()
-    if force:
-        clear_dir(out)
-    elif not is_empty_dir(out):  # filled since the check above
-        raise UserError(f"--out {out} exists and is not empty")
-    clean_stale(out)
-    write_marker(out, "run")
-    atomic_write(out / CONFIG, lambda fh: fh.write(to_toml(cfg)))
-    write_json(
-        out / META,
-        {
-            "format_version": FORMAT_VERSION,
-            "seed": cfg.run.seed,
-            "mode": cfg.body.mode,
-            "agent": cfg.agent.name,
-            "random": cfg.run.random,
-            "versions": package_versions(),
-            "command": command or sys.argv,
-            "created": datetime.now(UTC).isoformat(timespec="seconds"),
-        },
-    )
-
-
 def _open_resume(out: Path, lock: DirLock):
     """Lock ``out`` and load its checkpoint: (state, cfg, repaired), ``repaired`` None for a
     run to continue, else the derived files rewritten for a finished run."""
-    from mjgoals.run.runner import package_versions
-
-    RunDir(out)
-    lock.acquire()
-    clean_stale(out)
-    st, cfg = load_agent_checkpoint(out)
+    st, cfg = open_for_resume(out, lock, load_agent_checkpoint)
     if st.finished:
         repaired = _rewrite_derived(cfg, st, out)
         if not repaired:
             raise UserError(f"{out}: the run has already finished (its files are intact)")
         return st, cfg, repaired
-    try:
-        meta = RunDir(out).meta()
-    except UserError:  # a damaged meta.json does not stop a resume
-        meta = {"format_version": FORMAT_VERSION, "agent": cfg.agent.name}
-    meta.setdefault("resumed", []).append(
-        {
-            "at_timestep": st.timestep,
-            "versions": package_versions(),
-            "when": datetime.now(UTC).isoformat(timespec="seconds"),
-        }
-    )
-    write_json(out / META, meta)
+    record_resume(out, timestep=st.timestep, agent=cfg.agent.name)
     return st, cfg, None
 
 
 def _rewrite_derived(cfg: Config, st: AgentRunState, out: Path) -> list[str]:
-    fixed = []
-    for name, data in derived_files(cfg, st).items():
-        try:
-            same = (out / name).read_bytes() == data
-        except OSError:
-            same = False
-        if not same:
-            atomic_write_bytes(out / name, data)
-            fixed.append(name)
-    return fixed
+    return rewrite_changed(out, derived_files(cfg, st))
 
 
 def _coverage(cfg: Config) -> CoverageCounter:
@@ -612,7 +496,7 @@ def _evaluate(cfg: Config, st: AgentRunState, env, targets) -> tuple[float, ...]
     )
 
 
-def _loop(cfg: Config, st: AgentRunState, out: Path, stop: _Stop, *, progress: bool) -> None:
+def _loop(cfg: Config, st: AgentRunState, out: Path, stop: StopSignals, *, progress: bool) -> None:
     t_end = cfg.run.timesteps
     points = evaluation_points(cfg)
     eval_env = make_env(cfg)

@@ -17,13 +17,7 @@ checkpoints at the next trial end and stops. Files and their schema: ``docs/rund
 
 from __future__ import annotations
 
-import contextlib
-import platform
-import signal
-import sys
 import time
-from datetime import UTC, datetime
-from importlib import metadata
 from pathlib import Path
 
 import numpy as np
@@ -36,7 +30,7 @@ from mjgoals.body.collision import make_self_collision
 from mjgoals.body.model import N_SENSORS, REST_POSTURE, clip_angles, forward_kinematics
 from mjgoals.body.physics import check_action
 from mjgoals.body.touch import GaussianTouch
-from mjgoals.config import Config, to_toml
+from mjgoals.config import Config
 from mjgoals.errors import RunInterrupted, UserError
 from mjgoals.run.checkpoint import check_physics_state, load_checkpoint, save_checkpoint
 from mjgoals.run.derived import benchmark_row, derived_files, summary
@@ -46,78 +40,22 @@ from mjgoals.run.lock import DirLock
 from mjgoals.run.progress import Progress
 from mjgoals.run.rundir import (
     COMPETENT,
-    CONFIG,
-    FORMAT_VERSION,
-    META,
     RunDir,
-    atomic_write,
     atomic_write_bytes,
-    check_replaceable,
     checkpoint_info,
     clean_stale,
-    clear_dir,
-    is_empty_dir,
-    run_status,
-    write_json,
-    write_marker,
+)
+from mjgoals.run.session import (
+    StopSignals,
+    open_for_resume,
+    package_versions,
+    prepare_new_run,
+    record_resume,
+    rewrite_changed,
 )
 from mjgoals.run.state import Logs, RunState, take_snapshot
 
 __all__ = ["make_env", "package_versions", "repair", "run"]
-
-
-def package_versions() -> dict[str, str]:
-    out = {"python": platform.python_version(), "platform": platform.platform()}
-    for name in ("mjgoals", "numpy", "mujoco", "dm-control", "numba", "dm-env"):
-        try:
-            out[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            out[name] = "not installed"
-    return out
-
-
-class _Stop:
-    """SIGINT/SIGTERM set a flag; the loop checkpoints at the next trial end and stops.
-
-    A second signal stops at once (KeyboardInterrupt), except while a checkpoint is being
-    written: then it takes effect right after the write, so a checkpoint is never half done.
-    """
-
-    def __init__(self) -> None:
-        self.requested = False
-        self._writing = False
-        self._deferred = False
-        self._old: dict = {}
-
-    def __enter__(self):
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            try:
-                self._old[sig] = signal.signal(sig, self._handle)
-            except ValueError:  # not the main thread: leave signals alone
-                pass
-        return self
-
-    def _handle(self, signum, frame) -> None:
-        if self.requested:  # second signal: stop now (after a write in progress)
-            if self._writing:
-                self._deferred = True
-                return
-            raise KeyboardInterrupt
-        self.requested = True
-
-    @contextlib.contextmanager
-    def writing(self):
-        self._writing = True
-        try:
-            yield
-        finally:
-            self._writing = False
-        if self._deferred:
-            raise KeyboardInterrupt
-
-    def __exit__(self, *exc) -> None:
-        for sig, old in self._old.items():
-            signal.signal(sig, old)
 
 
 # ----------------------------------------------------------------------------- public API
@@ -154,7 +92,7 @@ def run(
         return run_agent(cfg, out, resume=resume, force=force, progress=progress, command=command)
     lock = DirLock(out)
     state: RunState | None = None
-    with _Stop() as stop:
+    with StopSignals() as stop:
         try:
             if resume:
                 state, cfg, repaired = _open_resume(out, lock)
@@ -163,7 +101,7 @@ def run(
             else:
                 if cfg is None:
                     raise ValueError("run() needs a config for a new run")
-                _prepare_new(out, cfg, force, lock, command)
+                prepare_new_run(out, cfg, force=force, lock=lock, command=command)
             env = make_env(cfg)
             if state is None:
                 state = RunState(agent=Agent.for_env(cfg, cfg.run.seed, env), logs=Logs())
@@ -210,89 +148,24 @@ def repair(out: str | Path) -> list[str]:
 
 
 # ----------------------------------------------------------------------------- internals
-_ADVICE = {
-    "interrupted": "holds an interrupted run: continue it with --resume {out} "
-    "(or add --force to replace it)",
-    "finished": "holds a finished run: choose another --out (or add --force to replace it)",
-    "damaged": "holds a finished run: choose another --out (or add --force to replace it)",
-    "new": "holds a run stopped before its first checkpoint: add --force to start it again",
-    "foreign": "exists and is not empty: choose another directory",
-}
-
-
-def _prepare_new(
-    out: Path, cfg: Config, force: bool, lock: DirLock, command: list[str] | None
-) -> None:
-    if out.exists() and not out.is_dir():
-        raise UserError(f"--out {out} exists and is not a directory")
-    status = run_status(out)
-    if force:
-        check_replaceable(out)
-    elif status != "absent":
-        raise UserError(f"--out {out} " + _ADVICE[status].format(out=out))
-    lock.acquire()
-    if force:
-        clear_dir(out)
-    elif not is_empty_dir(out):  # filled since the check above
-        raise UserError(f"--out {out} exists and is not empty")
-    clean_stale(out)
-    write_marker(out, "run")
-    atomic_write(out / CONFIG, lambda fh: fh.write(to_toml(cfg)))
-    write_json(
-        out / META,
-        {
-            "format_version": FORMAT_VERSION,
-            "seed": cfg.run.seed,
-            "mode": cfg.body.mode,
-            "random": cfg.run.random,
-            "versions": package_versions(),
-            "command": command or sys.argv,
-            "created": datetime.now(UTC).isoformat(timespec="seconds"),
-        },
-    )
-
-
 def _open_resume(out: Path, lock: DirLock):
     """Lock ``out`` and load its checkpoint. Returns (state, cfg, repaired): ``repaired`` is
     None for a run to continue, else the derived files rewritten for a finished run."""
-    RunDir(out)  # one-line errors for a missing or non-run directory
-    lock.acquire()
-    clean_stale(out)
-    state, cfg = load_checkpoint(out)
+    state, cfg = open_for_resume(out, lock, load_checkpoint)
     if state.finished:
         repaired = _rewrite_derived(cfg, state, out)
         if not repaired:
             raise UserError(f"{out}: the run has already finished (its files are intact)")
         return state, cfg, repaired
-    try:
-        meta = RunDir(out).meta()
-    except UserError:  # a damaged meta.json does not stop a resume; the rest is in the checkpoint
-        meta = {"format_version": FORMAT_VERSION}
-    meta.setdefault("resumed", []).append(
-        {
-            "at_timestep": state.agent.timestep,
-            "versions": package_versions(),
-            "when": datetime.now(UTC).isoformat(timespec="seconds"),
-        }
-    )
-    write_json(out / META, meta)
+    record_resume(out, timestep=state.agent.timestep, agent=cfg.agent.name)
     return state, cfg, None
 
 
 def _rewrite_derived(cfg: Config, st: RunState, out: Path) -> list[str]:
-    fixed = []
-    for name, data in derived_files(cfg, st).items():
-        try:
-            same = (out / name).read_bytes() == data
-        except OSError:
-            same = False
-        if not same:
-            atomic_write_bytes(out / name, data)
-            fixed.append(name)
-    return fixed
+    return rewrite_changed(out, derived_files(cfg, st))
 
 
-def _checkpoint(cfg: Config, st: RunState, out: Path, stop: _Stop) -> None:
+def _checkpoint(cfg: Config, st: RunState, out: Path, stop: StopSignals) -> None:
     """Save the checkpoint, then the derived files (summary last); a second signal waits."""
     with stop.writing():
         save_checkpoint(out, cfg, st)
@@ -305,7 +178,7 @@ def _loop(
     st: RunState,
     env,
     out: Path,
-    stop: _Stop,
+    stop: StopSignals,
     bar: Progress,
     *,
     fast_loop: bool = True,

@@ -1,0 +1,185 @@
+"""What every runner does around its loop (the paper's, mjgoals.run.runner, and the generic
+one, mjgoals.run.agent_runner): signals, a new run directory, a resume's record, and the
+repair of derived files. The file names and statuses are mjgoals.run.rundir's
+(docs/rundir.md)."""
+
+from __future__ import annotations
+
+import contextlib
+import platform
+import signal
+import sys
+from collections.abc import Callable
+from datetime import UTC, datetime
+from importlib import metadata
+from pathlib import Path
+
+from mjgoals.config import Config, to_toml
+from mjgoals.errors import UserError
+from mjgoals.run.lock import DirLock
+from mjgoals.run.rundir import (
+    CONFIG,
+    FORMAT_VERSION,
+    META,
+    RunDir,
+    atomic_write,
+    atomic_write_bytes,
+    check_replaceable,
+    clean_stale,
+    clear_dir,
+    is_empty_dir,
+    run_status,
+    write_json,
+    write_marker,
+)
+
+__all__ = [
+    "ADVICE",
+    "StopSignals",
+    "open_for_resume",
+    "package_versions",
+    "prepare_new_run",
+    "record_resume",
+    "rewrite_changed",
+]
+
+
+def package_versions() -> dict[str, str]:
+    """Python, platform and the versions of the packages a run depends on."""
+    out = {"python": platform.python_version(), "platform": platform.platform()}
+    for name in ("mjgoals", "numpy", "mujoco", "dm-control", "numba", "dm-env"):
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = "not installed"
+    return out
+
+
+class StopSignals:
+    """SIGINT/SIGTERM set ``requested``; the loop checkpoints at its next stopping point and
+    stops. A second signal stops at once (KeyboardInterrupt), except while a checkpoint is
+    being written (inside :meth:`writing`): then right after the write, so that a checkpoint
+    is never half done."""
+
+    def __init__(self) -> None:
+        self.requested = False
+        self._writing = False
+        self._deferred = False
+        self._old: dict = {}
+
+    def __enter__(self) -> StopSignals:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            try:
+                self._old[sig] = signal.signal(sig, self._handle)
+            except ValueError:  # not the main thread: leave signals alone
+                pass
+        return self
+
+    def _handle(self, signum, frame) -> None:
+        if self.requested:  # second signal: stop now (after a write in progress)
+            if self._writing:
+                self._deferred = True
+                return
+            raise KeyboardInterrupt
+        self.requested = True
+
+    @contextlib.contextmanager
+    def writing(self):
+        self._writing = True
+        try:
+            yield
+        finally:
+            self._writing = False
+        if self._deferred:
+            raise KeyboardInterrupt
+
+    def __exit__(self, *exc) -> None:
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
+
+
+ADVICE = {
+    "interrupted": "holds an interrupted run: continue it with --resume {out} "
+    "(or add --force to replace it)",
+    "finished": "holds a finished run: choose another --out (or add --force to replace it)",
+    "damaged": "holds a finished run: choose another --out (or add --force to replace it)",
+    "new": "holds a run stopped before its first checkpoint: add --force to start it again",
+    "foreign": "exists and is not empty: choose another directory",
+}
+"""What a new run tells the user about an ``--out`` that is already in use, by run_status."""
+
+
+def prepare_new_run(
+    out: Path, cfg: Config, *, force: bool, lock: DirLock, command: list[str] | None
+) -> None:
+    """Check ``out`` (refused if in use unless ``force``, and ``force`` replaces only what is
+    provably ours), take its lock, and write the marker, config.toml and meta.json."""
+    if out.exists() and not out.is_dir():
+        raise UserError(f"--out {out} exists and is not a directory")
+    status = run_status(out)
+    if force:
+        check_replaceable(out)
+    elif status != "absent":
+        raise UserError(f"--out {out} " + ADVICE[status].format(out=out))
+    lock.acquire()
+    if force:
+        clear_dir(out)
+    elif not is_empty_dir(out):  # filled since the check above
+        raise UserError(f"--out {out} exists and is not empty")
+    clean_stale(out)
+    write_marker(out, "run")
+    atomic_write(out / CONFIG, lambda fh: fh.write(to_toml(cfg)))
+    write_json(
+        out / META,
+        {
+            "format_version": FORMAT_VERSION,
+            "seed": cfg.run.seed,
+            "mode": cfg.body.mode,
+            "agent": cfg.agent.name,
+            "random": cfg.run.random,
+            "versions": package_versions(),
+            "command": command or sys.argv,
+            "created": datetime.now(UTC).isoformat(timespec="seconds"),
+        },
+    )
+
+
+def record_resume(out: Path, *, timestep: int, agent: str) -> None:
+    """Append this resume (timestep, versions, time) to meta.json; a damaged meta.json does
+    not stop a resume (the rest is in the checkpoint) and is rewritten."""
+    try:
+        meta = RunDir(out).meta()
+    except UserError:
+        meta = {"format_version": FORMAT_VERSION, "agent": agent}
+    meta.setdefault("resumed", []).append(
+        {
+            "at_timestep": int(timestep),
+            "versions": package_versions(),
+            "when": datetime.now(UTC).isoformat(timespec="seconds"),
+        }
+    )
+    write_json(out / META, meta)
+
+
+def rewrite_changed(out: Path, files: dict[str, bytes]) -> list[str]:
+    """Write each of ``files`` ({name: bytes}) whose copy in ``out`` is missing or differs;
+    returns the names written."""
+    fixed = []
+    for name, data in files.items():
+        try:
+            same = (out / name).read_bytes() == data
+        except OSError:
+            same = False
+        if not same:
+            atomic_write_bytes(out / name, data)
+            fixed.append(name)
+    return fixed
+
+
+def open_for_resume(out: Path, lock: DirLock, load: Callable):
+    """The start of a resume: one-line errors for a missing or non-run ``out``, its lock, stale
+    temp files removed, then ``load(out)`` -> (state, cfg)."""
+    RunDir(out)
+    lock.acquire()
+    clean_stale(out)
+    return load(out)
