@@ -23,8 +23,6 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
-import io
-import json
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -39,20 +37,18 @@ from mjgoals.benchmark import CoverageCounter, evaluate, load_targets
 from mjgoals.benchmark.geometry import HANDS
 from mjgoals.body.collision import make_self_collision
 from mjgoals.body.touch import GaussianTouch
-from mjgoals.config import Config, ConfigError, from_dict, to_dict
+from mjgoals.config import Config, to_dict
 from mjgoals.errors import RunInterrupted, UserError
-from mjgoals.run.checkpoint import check_physics_state
+from mjgoals.run.checkpoint import check_physics_state, read_checkpoint
 from mjgoals.run.loader import make_env
 from mjgoals.run.lock import DirLock
 from mjgoals.run.rundir import (
     BENCHMARK,
     CHECKPOINT,
     CHECKPOINT_ARRAYS,
-    CONFIG,
     COVERAGE,
     FORMAT_VERSION,
     SUMMARY,
-    RunDir,
     atomic_write_bytes,
     benchmark_csv_bytes,
     checkpoint_arrays_name,
@@ -242,39 +238,8 @@ def load_agent_checkpoint(path: Path | str) -> tuple[AgentRunState, Config]:
     """(run state, config) from an agent run directory's checkpoint, with the body rebuilt and
     restored; a one-line UserError if it is missing, corrupt, from another format, or does not
     match ``config.toml``."""
-    path = Path(path)
-    cfg = RunDir(path).config()
-    where = path / CHECKPOINT
-    if not where.is_file():
-        raise UserError(
-            f"{path}: no {CHECKPOINT} (the run was stopped before its first checkpoint "
-            "at timestep 0): start it again with --force"
-        )
-    try:
-        info = json.loads(where.read_text(encoding="utf-8"))
-        if not isinstance(info, dict) or info.get("format") != FORMAT:
-            raise ValueError("not an mjgoals agent checkpoint")
-        if info.get("format_version") != FORMAT_VERSION:
-            raise ValueError(f"format version {info.get('format_version')!r}")
-        name = info["arrays"]
-        if checkpoint_arrays_name(path) != name:
-            raise ValueError("bad arrays file name")
-        blob = (path / name).read_bytes()
-        if hashlib.sha256(blob).hexdigest() != info["arrays_sha256"]:
-            raise ValueError(f"{name} does not match its checksum")
-        with np.load(io.BytesIO(blob), allow_pickle=False) as z:
-            arrays = {k: z[k] for k in z.files}
-        saved_cfg = from_dict(info["config"])
-    except (OSError, ValueError, KeyError, TypeError, ConfigError) as exc:
-        raise UserError(
-            f"{where} is corrupt or from another version ({type(exc).__name__}: "
-            f"{str(exc).splitlines()[0] if str(exc) else ''})"
-        ) from None
-    if to_dict(saved_cfg) != to_dict(cfg):
-        raise UserError(
-            f"{path}/{CONFIG} no longer matches the run's checkpoint "
-            "(edited after the run started?)"
-        )
+    cfg, info, arrays = read_checkpoint(path, fmt=FORMAT)
+    where = Path(path) / CHECKPOINT
     cls = agent_class(cfg.agent.name)
     try:
         st = _state_from(cfg, cls, info, arrays)

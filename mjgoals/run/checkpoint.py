@@ -154,12 +154,13 @@ def save_checkpoint(out: Path, cfg: Config, st: RunState) -> None:
 
 
 # ============================================================================ load
-def load_checkpoint(path: Path | str) -> tuple[RunState, Config]:
-    """(run state, config) from a run directory's checkpoint; a one-line UserError if it is
-    missing, corrupt, from another format, or does not match ``config.toml``."""
+def read_checkpoint(path: Path | str, *, fmt: str) -> tuple[Config, dict, dict[str, np.ndarray]]:
+    """(config, checkpoint.json's content, its verified arrays) of a run directory whose
+    checkpoint has format ``fmt``; a one-line UserError if it is missing, corrupt, from another
+    format or version, or does not match ``config.toml``. Arrays are read with
+    ``allow_pickle=False`` after their SHA-256 matched. Shared by both runners' loaders."""
     path = Path(path)
-    rd = RunDir(path)
-    cfg = rd.config()
+    cfg = RunDir(path).config()
     where = path / CHECKPOINT
     if not where.is_file() and (path / LEGACY_PICKLE).is_file():
         raise UserError(
@@ -173,8 +174,8 @@ def load_checkpoint(path: Path | str) -> tuple[RunState, Config]:
         )
     try:
         info = json.loads(where.read_text(encoding="utf-8"))
-        if not isinstance(info, dict) or info.get("format") != FORMAT:
-            raise ValueError("not an mjgoals checkpoint")
+        if not isinstance(info, dict) or info.get("format") != fmt:
+            raise ValueError(f"not a checkpoint of format {fmt}")
         version = info.get("format_version")
         if isinstance(version, int) and not isinstance(version, bool) and version < 4:
             raise UserError(
@@ -202,6 +203,14 @@ def load_checkpoint(path: Path | str) -> tuple[RunState, Config]:
             f"{path}/config.toml no longer matches the run's checkpoint "
             "(edited after the run started?)"
         )
+    return cfg, info, arrays
+
+
+def load_checkpoint(path: Path | str) -> tuple[RunState, Config]:
+    """(run state, config) from a run directory's checkpoint; a one-line UserError if it is
+    missing, corrupt, from another format, or does not match ``config.toml``."""
+    cfg, info, arrays = read_checkpoint(path, fmt=FORMAT)
+    where = Path(path) / CHECKPOINT
     try:
         st = _state_from(cfg, info, arrays)
     except (ValueError, KeyError, TypeError) as exc:
