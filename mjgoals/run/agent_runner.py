@@ -22,7 +22,6 @@ benchmark rows), read back with ``allow_pickle=False`` and checked before use.
 from __future__ import annotations
 
 import contextlib
-import hashlib
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -39,19 +38,16 @@ from mjgoals.body.collision import make_self_collision
 from mjgoals.body.touch import GaussianTouch
 from mjgoals.config import Config, to_dict
 from mjgoals.errors import RunInterrupted, UserError
-from mjgoals.run.checkpoint import check_physics_state, read_checkpoint
+from mjgoals.run.checkpoint import check_physics_state, read_checkpoint, write_checkpoint
 from mjgoals.run.loader import make_env
 from mjgoals.run.lock import DirLock
 from mjgoals.run.rundir import (
     BENCHMARK,
     CHECKPOINT,
-    CHECKPOINT_ARRAYS,
     COVERAGE,
-    FORMAT_VERSION,
     SUMMARY,
     atomic_write_bytes,
     benchmark_csv_bytes,
-    checkpoint_arrays_name,
     checkpoint_info,
     clean_stale,
     json_bytes,
@@ -208,28 +204,13 @@ def save_agent_checkpoint(out: Path, cfg: Config, st: AgentRunState, *, writing=
     manager that holds back a second signal during the write."""
     with writing() if writing is not None else contextlib.nullcontext():
         arrays, rest = _state_arrays(st)
-        blob = npz_bytes(arrays)
-        old = checkpoint_info(out)
-        old_name = checkpoint_arrays_name(out)
-        g = old.get("generation") if old else 0
-        generation = g + 1 if isinstance(g, int) and not isinstance(g, bool) and g >= 0 else 1
-        name = CHECKPOINT_ARRAYS.format(generation=generation)
-        atomic_write_bytes(out / name, blob)
-        info = {
-            "format": FORMAT,
-            "format_version": FORMAT_VERSION,
-            "generation": generation,
-            "arrays": name,
-            "arrays_sha256": hashlib.sha256(blob).hexdigest(),
+        fields = {
             "timestep": st.timestep,
             "agent": cfg.agent.name,
             "config": to_dict(cfg),
             **rest,
         }
-        atomic_write_bytes(out / CHECKPOINT, json_bytes(info))
-        if old_name is not None and old_name != name:
-            with contextlib.suppress(OSError):
-                (out / old_name).unlink()
+        write_checkpoint(out, cfg, fmt=FORMAT, arrays=arrays, fields=fields)
         for fname, data in derived_files(cfg, st).items():
             atomic_write_bytes(out / fname, data)
 

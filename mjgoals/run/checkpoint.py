@@ -124,10 +124,13 @@ def state_arrays(cfg: Config, st: RunState) -> tuple[dict[str, np.ndarray], dict
     return arrays, rest
 
 
-def save_checkpoint(out: Path, cfg: Config, st: RunState) -> None:
-    """Write the run state into ``out`` (arrays file first, then ``checkpoint.json``)."""
-    out = Path(out)
-    arrays, rest = state_arrays(cfg, st)
+def write_checkpoint(
+    out: Path, cfg: Config, *, fmt: str, arrays: dict[str, np.ndarray], fields: dict
+) -> None:
+    """Write a checkpoint of format ``fmt``: the arrays file of the next generation first,
+    then ``checkpoint.json`` naming it with its SHA-256, the config and ``fields``, then the
+    previous generation's arrays file removed. Shared by both runners (read_checkpoint is its
+    reader)."""
     blob = npz_bytes(arrays)
     old = checkpoint_info(out)
     old_name = checkpoint_arrays_name(out)  # validated: a plain checkpoint-G.npz name
@@ -136,14 +139,12 @@ def save_checkpoint(out: Path, cfg: Config, st: RunState) -> None:
     name = CHECKPOINT_ARRAYS.format(generation=generation)
     atomic_write_bytes(out / name, blob)
     info = {
-        "format": FORMAT,
+        "format": fmt,
         "format_version": FORMAT_VERSION,
         "generation": generation,
         "arrays": name,
         "arrays_sha256": hashlib.sha256(blob).hexdigest(),
-        "timestep": st.agent.timestep,
-        "config": to_dict(cfg),
-        **rest,
+        **fields,
     }
     atomic_write_bytes(out / CHECKPOINT, json_bytes(info))
     if old_name is not None and old_name != name:
@@ -151,6 +152,13 @@ def save_checkpoint(out: Path, cfg: Config, st: RunState) -> None:
             (out / old_name).unlink()
         except OSError:
             pass  # cleaned at the next start
+
+
+def save_checkpoint(out: Path, cfg: Config, st: RunState) -> None:
+    """Write the run state into ``out`` (arrays file first, then ``checkpoint.json``)."""
+    arrays, rest = state_arrays(cfg, st)
+    fields = {"timestep": st.agent.timestep, "config": to_dict(cfg), **rest}
+    write_checkpoint(Path(out), cfg, fmt=FORMAT, arrays=arrays, fields=fields)
 
 
 # ============================================================================ load
