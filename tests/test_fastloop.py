@@ -21,7 +21,7 @@ from mjgoals.body.compiled import CompiledBody, body_step, contacts_collide
 from mjgoals.body.model import JOINT_RANGES, clip_angles, forward_kinematics
 from mjgoals.body.physics import check_action
 from mjgoals.config import load_config
-from mjgoals.run.fastloop import FastLoop, body_line
+from mjgoals.run.fastloop import CHUNK_TIMESTEPS, FastLoop, body_line
 from mjgoals.run.loader import make_env
 from mjgoals.run.runner import run
 from mjgoals.run.state import Logs
@@ -77,19 +77,31 @@ def _assert_same(a: dict, b: dict) -> None:
 def _both(tmp_path, sets: list[str], monkeypatch, *, compiled: bool = True) -> dict:
     cfg = load_config(sets=sets)
     calls = []
-    original = FastLoop.run
+    original = FastLoop.run_trials
 
     def counted(self, left, logs=None, **kw):
         calls.append(left)
         return original(self, left, logs, **kw)
 
-    monkeypatch.setattr(FastLoop, "run", counted)
+    monkeypatch.setattr(FastLoop, "run_trials", counted)
     ref = run(cfg, tmp_path / "python", progress=False, fast_loop=False)
     assert not calls
     new = run(cfg, tmp_path / "compiled", progress=False, fast_loop=True)
-    # one compiled call per trial (plus the call that ends at the run's last timestep)
     if compiled:
-        assert new["trials"] <= len(calls) <= new["trials"] + 1
+        # many trials per compiled call: it returns for a snapshot, a benchmark evaluation, a
+        # chunk of CHUNK_TIMESTEPS, or, when a checkpoint is due at every trial end, each trial
+        if cfg.run.checkpoint_seconds <= 0:
+            assert new["trials"] <= len(calls) <= new["trials"] + 1
+        else:
+            most = (
+                new["trials"] // cfg.run.snapshot_every
+                + cfg.benchmark.evaluations
+                + new["timesteps"] // CHUNK_TIMESTEPS
+                + 2
+            )
+            assert 1 <= len(calls) <= most
+            if new["trials"] > 100:
+                assert len(calls) < new["trials"] / 5
     else:
         assert not calls  # no compiled form: the Python loop
     assert _strip(ref) == _strip(new)

@@ -18,25 +18,49 @@ loop would not, and ``tests/test_fastloop.py`` then fails). A fresh install has 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numba import njit
 
 from mjgoals.agent.agent import ACTIVE_STEP, TRIAL_END
-from mjgoals.agent.kernel import trial_step
+from mjgoals.agent.kernel import change_since, trial_step
 from mjgoals.benchmark.coverage import COVERAGE_THRESHOLD
 from mjgoals.benchmark.geometry import FAR
-from mjgoals.body.compiled import I_GAP, NON_FINITE, CompiledBody, body_step
+from mjgoals.body.compiled import I_GAP, NON_FINITE, CompiledBody, body_step, set_posture
 from mjgoals.body.model import JOINT_RANGES
 from mjgoals.body.physics import BodyPhysics
 from mjgoals.body.touch import gaussian_touch_kernel
 from mjgoals.task import BodyTask
 
-__all__ = ["BODY_NON_FINITE", "FastLoop", "body_line", "hand_coverage", "trial_loop"]
+__all__ = [
+    "BODY_NON_FINITE",
+    "CHUNK_TIMESTEPS",
+    "Chunk",
+    "FastLoop",
+    "body_line",
+    "hand_coverage",
+    "trial_loop",
+    "trials_loop",
+]
 
 BODY_NON_FINITE = -2
 """trial_loop's code when the agent's action held a NaN or inf (the body did not step)."""
+
+CHUNK_TIMESTEPS = 4096
+"""A :meth:`FastLoop.run_trials` call returns at the first trial end after this many timesteps
+(~40 ms kinematic, ~0.2 s physics), so that signals, checkpoints and the progress bar are
+served between calls."""
+
+COMPETENT = 0.9  # = mjgoals.run.rundir.COMPETENT (a test holds them equal)
+NONE = -1  # "None" of RunState's optional integers (conv_since, ...) in the int64 arrays
+
+# slots of trials_loop's ``limits`` (int64): what ends a call, and the run's settings
+L_LEFT, L_TRIALS, L_STOP_T, L_CHUNK, L_TRIAL, L_REST, L_CONV, L_STOP_CONV, L_HOLD = range(9)
+N_LIMITS = 9
+# slots of ``conv`` (int64): RunState.conv_since, conv_since_trial, first_converged,
+# stopped_early (0/1)
+C_SINCE, C_SINCE_TRIAL, C_FIRST, C_STOPPED = range(4)
 
 
 @njit(cache=True)
@@ -179,6 +203,187 @@ def trial_loop(
 
 
 @njit(cache=True)
+def trials_loop(
+    params,
+    state,
+    touch,
+    posture,
+    limits,
+    conv,
+    counts,
+    rows,
+    match_ints,
+    match_touch,
+    match_posture,
+    match_chain,
+    match_psi,
+    som_prev,
+    readout_prev,
+    rest,
+    ranges,
+    qvel,
+    qacc_warmstart,
+    random_stats,
+    threshold,
+    stat_counts,
+    touch_sum,
+    touch_sum_touched,
+    touched_count,
+    coverage,
+    cov_one,
+    cov_hand,
+    ints,
+    prm,
+    qpos6,
+    qvel6,
+    prev_target,
+    ctrl,
+    site_xpos,
+    sensor_ids,
+    hand_ids,
+    sensor_buf,
+    hand_buf,
+    touch_prm,
+    chain_u,
+    tp,
+    sensordata,
+    lo,
+    hi,
+    pts,
+    eps,
+    pairs,
+    limit,
+    geom_xpos,
+    geom_rbound,
+):
+    """Whole trials of :func:`trial_loop`, each with the runner's trial-end bookkeeping,
+    exactly as the runner's Python loop does it (``mjgoals.run.runner``), until one of the
+    ``limits`` (int64, slots ``L_*``) ends the call:
+
+    - L_LEFT timesteps are done (the run's end; possibly inside a trial);
+    - L_TRIALS trials have ended (the rows' capacity, the run's trial count, the next snapshot);
+    - a trial ends at timestep >= L_STOP_T (the next benchmark evaluation point);
+    - a trial ends after L_CHUNK timesteps of this call;
+    - the run stops early (convergence held for L_HOLD timesteps, with L_STOP_CONV).
+
+    At each trial end: its row of ``rows`` (B, 10) float64 (trials.csv's columns: trial,
+    start, end, goal, matched, steps, psi and xi of the goal or NaN, the SOM's and readout's
+    weight change since the last trial end, with ``som_prev`` and ``readout_prev`` updated); on
+    a match, ``match_ints`` (B, 3) int64 (timestep, trial, goal), ``match_touch`` (B, S),
+    ``match_posture`` (B, 6) rad, ``match_chain`` (B, 8, 2) (:func:`body_line` with
+    ``ranges``) and ``match_psi`` (B, N) (psi before the trial's update); then the trial
+    counter (L_TRIAL on entry) + 1, the body back to ``rest`` (6,) rad (already checked and
+    clipped) if L_REST, and, if L_CONV, the convergence bookkeeping in ``conv`` (slots ``C_*``,
+    -1 for None). ``counts`` (2,) int64 gets the numbers of trials and matches recorded.
+    Returns the last :func:`trial_loop` code: TRIAL_END if the call ended at a trial end."""
+    s = state[0]
+    t_begin = s.timestep
+    n_trials = 0
+    n_matches = 0
+    trial = limits[L_TRIAL]
+    code = -1
+    counts[0] = 0
+    counts[1] = 0
+    while True:
+        remaining = limits[L_LEFT] - (s.timestep - t_begin)
+        if remaining <= 0:
+            break
+        code = trial_loop(
+            params,
+            state,
+            touch,
+            posture,
+            remaining,
+            random_stats,
+            threshold,
+            stat_counts,
+            touch_sum,
+            touch_sum_touched,
+            touched_count,
+            coverage,
+            cov_one,
+            cov_hand,
+            ints,
+            prm,
+            qpos6,
+            qvel6,
+            prev_target,
+            ctrl,
+            site_xpos,
+            sensor_ids,
+            hand_ids,
+            sensor_buf,
+            hand_buf,
+            touch_prm,
+            chain_u,
+            tp,
+            sensordata,
+            lo,
+            hi,
+            pts,
+            eps,
+            pairs,
+            limit,
+            geom_xpos,
+            geom_rbound,
+        )
+        if code != TRIAL_END:  # the run's timesteps are used up, or an error
+            break
+        # ---- the trial end: the runner's per-trial logs (trials.csv, matches.npz)
+        now_t = s.timestep
+        goal = s.ended_goal
+        start = s.trial_start
+        row = rows[n_trials]
+        row[0] = trial
+        row[1] = start
+        row[2] = now_t
+        row[3] = goal
+        row[4] = s.ended_matched
+        row[5] = now_t - start + 1
+        row[6] = s.psi[goal] if goal >= 0 else np.nan
+        row[7] = s.xi[goal] if goal >= 0 else np.nan
+        row[8] = change_since(s.W_som, som_prev)
+        row[9] = change_since(s.W_out, readout_prev)
+        if s.ended_matched == 1:
+            match_ints[n_matches, 0] = now_t
+            match_ints[n_matches, 1] = trial
+            match_ints[n_matches, 2] = goal
+            match_touch[n_matches, :] = touch
+            match_posture[n_matches, :] = posture
+            match_chain[n_matches, :, :] = body_line(posture, ranges)
+            match_psi[n_matches, :] = s.psi_before
+            n_matches += 1
+        n_trials += 1
+        trial += 1
+        if limits[L_REST] == 1:
+            set_posture(rest, ints, qpos6, qvel, qacc_warmstart, ctrl, prev_target)
+        stop = False
+        if limits[L_CONV] == 1:  # all goals competent: since when, and for how long
+            if s.psi.min() >= COMPETENT:
+                if conv[C_SINCE] == NONE:
+                    conv[C_SINCE] = now_t
+                    conv[C_SINCE_TRIAL] = trial
+                if conv[C_FIRST] == NONE:
+                    conv[C_FIRST] = now_t
+                if limits[L_STOP_CONV] == 1 and now_t - conv[C_SINCE] >= limits[L_HOLD]:
+                    conv[C_STOPPED] = 1
+                    stop = True
+            else:
+                conv[C_SINCE] = NONE
+                conv[C_SINCE_TRIAL] = NONE
+        if (
+            stop
+            or n_trials >= limits[L_TRIALS]
+            or now_t >= limits[L_STOP_T]
+            or now_t - t_begin >= limits[L_CHUNK]
+        ):
+            break
+    counts[0] = n_trials
+    counts[1] = n_matches
+    return code
+
+
+@njit(cache=True)
 def body_line(angles, ranges):
     """(8, 2) body line of (6,) angles [rad]: ``mjgoals.body.model.forward_kinematics``
     operation for operation (clip to ``ranges`` (6, 2), running sums of the angles, then
@@ -212,8 +417,35 @@ def body_line(angles, ranges):
 
 
 @dataclass
+class Chunk:
+    """What one :meth:`FastLoop.run_trials` call did. The arrays are views of the loop's
+    buffers, valid until its next call: ``rows`` (k, 10) trials.csv rows; ``match_*`` one
+    entry per matched trial (m of them); ``conv`` the RunState's convergence fields after the
+    call (None for unset)."""
+
+    code: int
+    rows: np.ndarray
+    match_timestep: np.ndarray
+    match_trial: np.ndarray
+    match_goal: np.ndarray
+    match_touch: np.ndarray
+    match_posture: np.ndarray
+    match_chain: np.ndarray
+    match_psi: np.ndarray
+    conv_since: int | None
+    conv_since_trial: int | None
+    first_converged: int | None
+    stopped_early: bool
+
+    @property
+    def trials(self) -> int:
+        return self.rows.shape[0]
+
+
+@dataclass
 class FastLoop:
-    """The compiled loop bound to one agent and one environment; see :meth:`run`."""
+    """The compiled loop bound to one agent and one environment; see :meth:`run` (one
+    trial) and :meth:`run_trials` (many, with the runner's per-trial logs)."""
 
     params: np.ndarray
     state: np.ndarray
@@ -225,6 +457,8 @@ class FastLoop:
     cov_one: np.ndarray  # (2, 2) scratch of hand_coverage
     cov_hand: np.ndarray  # (2, S) scratch of hand_coverage
     cov_sink: np.ndarray  # (2, S) int64: coverage counted when the caller passes none
+    capacity: int = 1024  # trials per run_trials call at most (the buffers' rows)
+    buffers: dict = field(default_factory=dict, repr=False)  # run_trials' (made on first use)
 
     @classmethod
     def build(cls, agent, env, self_collision, *, threshold: float) -> FastLoop | None:
@@ -273,33 +507,12 @@ class FastLoop:
         added to it; every body step's self-touch coverage is added to ``coverage`` (2, S)
         int64 (None: counted into a scratch buffer and dropped). Returns the last code;
         ValueError if the agent's action was not finite."""
-        s_n = self.touch.shape[0]
         if coverage is None:
             coverage = self.cov_sink
-        if not (
-            isinstance(coverage, np.ndarray)
-            and coverage.shape == (2, s_n)
-            and coverage.dtype == np.int64
-            and coverage.flags.c_contiguous
-            and coverage.flags.writeable
-        ):
-            raise ValueError(f"coverage must be a writable int64 array of shape (2, {s_n})")
+        self._check(coverage, logs)
         stats = logs is not None
         if stats:
             ts, tst, tc = logs.touch_sum, logs.touch_sum_touched, logs.touched_count
-            n = self.touch.shape
-            for name, arr, dtype in (
-                ("touch_sum", ts, np.float64),
-                ("touch_sum_touched", tst, np.float64),
-                ("touched_count", tc, np.int64),
-            ):
-                if not (
-                    isinstance(arr, np.ndarray)
-                    and arr.shape == n
-                    and arr.dtype == dtype
-                    and arr.flags.c_contiguous
-                ):
-                    raise ValueError(f"logs.{name} must be a {np.dtype(dtype)} array of shape {n}")
         else:
             ts, tst, tc = self.touch, self.touch, self.stat_counts
         code = trial_loop(
@@ -324,9 +537,184 @@ class FastLoop:
             logs.touched_steps += int(self.stat_counts[1])
             self.stat_counts[:] = 0
         if code == BODY_NON_FINITE:
-            a = self.state[0]["action"]
-            raise ValueError(
-                "action must be 6 finite numbers (target joint angles, rad, shape (6,)); "
-                f"got non-finite values {a.tolist()}"
-            )
+            self._non_finite()
         return int(code)
+
+    def _check(self, coverage, logs) -> None:
+        """ValueError unless ``coverage`` and ``logs``' statistics fit the compiled loop."""
+        s_n = self.touch.shape[0]
+        if not (
+            isinstance(coverage, np.ndarray)
+            and coverage.shape == (2, s_n)
+            and coverage.dtype == np.int64
+            and coverage.flags.c_contiguous
+            and coverage.flags.writeable
+        ):
+            raise ValueError(f"coverage must be a writable int64 array of shape (2, {s_n})")
+        if logs is None:
+            return
+        n = self.touch.shape
+        for name, dtype in (
+            ("touch_sum", np.float64),
+            ("touch_sum_touched", np.float64),
+            ("touched_count", np.int64),
+        ):
+            arr = getattr(logs, name)
+            if not (
+                isinstance(arr, np.ndarray)
+                and arr.shape == n
+                and arr.dtype == dtype
+                and arr.flags.c_contiguous
+            ):
+                raise ValueError(f"logs.{name} must be a {np.dtype(dtype)} array of shape {n}")
+
+    def _non_finite(self) -> None:
+        a = self.state[0]["action"]
+        raise ValueError(
+            "action must be 6 finite numbers (target joint angles, rad, shape (6,)); "
+            f"got non-finite values {a.tolist()}"
+        )
+
+    def _buffers(self) -> dict:
+        b = self.buffers
+        if not b:
+            k, s_n = self.capacity, self.touch.shape[0]
+            n_goals = self.state[0]["psi"].shape[0]
+            b.update(
+                {
+                    "limits": np.zeros(N_LIMITS, dtype=np.int64),
+                    "conv": np.zeros(4, dtype=np.int64),
+                    "counts": np.zeros(2, dtype=np.int64),
+                    "rows": np.zeros((k, 10)),
+                    "match_ints": np.zeros((k, 3), dtype=np.int64),
+                    "match_touch": np.zeros((k, s_n)),
+                    "match_posture": np.zeros((k, 6)),
+                    "match_chain": np.zeros((k, 8, 2)),
+                    "match_psi": np.zeros((k, n_goals)),
+                    "rest": np.zeros(6),
+                }
+            )
+        return b
+
+    def run_trials(
+        self,
+        left: int,
+        logs=None,
+        *,
+        coverage: np.ndarray,
+        trial: int,
+        max_trials: int,
+        stop_timestep: int,
+        som_prev: np.ndarray,
+        readout_prev: np.ndarray,
+        rest: np.ndarray | None,
+        convergence: tuple[int | None, int | None, int | None] | None,
+        hold: int,
+        stop_when_converged: bool,
+        chunk: int = CHUNK_TIMESTEPS,
+    ) -> Chunk:
+        """Whole trials with the runner's trial-end bookkeeping in one compiled call
+        (:func:`trials_loop`): at most ``left`` timesteps and ``max_trials`` trials (at most
+        :attr:`capacity`), ending at the first trial end at timestep >= ``stop_timestep`` or
+        after ``chunk`` timesteps. ``trial``: the number of the next trial to end; ``som_prev``
+        (N, D) and ``readout_prev`` (6, R): the weights at the last trial end (updated);
+        ``rest``: (6,) rad checked and clipped, the posture the body takes after each trial, or
+        None to leave it; ``convergence``: RunState's (conv_since, conv_since_trial,
+        first_converged) to continue, or None for none (random behaviour). ``logs`` and
+        ``coverage`` are as for :meth:`run`. ValueError if the agent's action was not finite."""
+        b = self._buffers()
+        self._check(coverage, logs)
+        w_som, w_out = self.state[0]["W_som"], self.state[0]["W_out"]
+        for name, arr, like in (
+            ("som_prev", som_prev, w_som),
+            ("readout_prev", readout_prev, w_out),
+        ):
+            if not (
+                isinstance(arr, np.ndarray)
+                and arr.shape == like.shape
+                and arr.dtype == np.float64
+                and arr.flags.c_contiguous
+                and arr.flags.writeable
+            ):
+                raise ValueError(f"{name} must be a writable float64 array of shape {like.shape}")
+        big = np.iinfo(np.int64).max
+        lim = b["limits"]
+        lim[L_LEFT] = max(0, min(int(left), big))
+        lim[L_TRIALS] = max(1, min(int(max_trials), self.capacity))
+        lim[L_STOP_T] = min(int(stop_timestep), big)
+        lim[L_CHUNK] = max(1, int(chunk))
+        lim[L_TRIAL] = int(trial)
+        lim[L_REST] = 0 if rest is None else 1
+        lim[L_CONV] = 0 if convergence is None else 1
+        lim[L_STOP_CONV] = int(bool(stop_when_converged))
+        lim[L_HOLD] = int(hold)
+        if rest is not None:
+            b["rest"][:] = rest
+        conv = b["conv"]
+        for k, v in enumerate(convergence or (None, None, None)):
+            conv[k] = NONE if v is None else int(v)
+        conv[C_STOPPED] = 0
+        stats = logs is not None
+        ts, tst, tc = (
+            (logs.touch_sum, logs.touch_sum_touched, logs.touched_count)
+            if stats
+            else (self.touch, self.touch, self.stat_counts)
+        )
+        code = trials_loop(
+            self.params,
+            self.state,
+            self.touch,
+            self.posture,
+            lim,
+            conv,
+            b["counts"],
+            b["rows"],
+            b["match_ints"],
+            b["match_touch"],
+            b["match_posture"],
+            b["match_chain"],
+            b["match_psi"],
+            som_prev,
+            readout_prev,
+            b["rest"],
+            JOINT_RANGES,
+            self.body.qvel,
+            self.body.qacc_warmstart,
+            stats,
+            self.threshold,
+            self.stat_counts,
+            ts,
+            tst,
+            tc,
+            coverage,
+            self.cov_one,
+            self.cov_hand,
+            *self.body.args(),
+        )
+        if stats:
+            logs.steps += int(self.stat_counts[0])
+            logs.touched_steps += int(self.stat_counts[1])
+            self.stat_counts[:] = 0
+        if code == BODY_NON_FINITE:
+            self._non_finite()
+        n, m = int(b["counts"][0]), int(b["counts"][1])
+        mi = b["match_ints"][:m]
+
+        def opt(v):
+            return None if v == NONE else int(v)
+
+        return Chunk(
+            int(code),
+            b["rows"][:n],
+            mi[:, 0],
+            mi[:, 1],
+            mi[:, 2],
+            b["match_touch"][:m],
+            b["match_posture"][:m],
+            b["match_chain"][:m],
+            b["match_psi"][:m],
+            opt(conv[C_SINCE]),
+            opt(conv[C_SINCE_TRIAL]),
+            opt(conv[C_FIRST]),
+            bool(conv[C_STOPPED]),
+        )

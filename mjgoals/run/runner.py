@@ -221,14 +221,48 @@ def _loop(
     last_ckpt = t0
     done = agent.timestep >= max_t or st.trial >= max_trials
     while not done:
-        # ---- hot loop: body steps until the trial ends or the run's timesteps are used up
         ended = False
         code = -1
         left = max_t - agent.timestep
-        collided = False  # a trial starts at rest (the flag of a rest step is ignored anyway)
         if fast is not None:
-            code = fast.run(left, random_logs, coverage=coverage)
+            # ---- whole trials in one compiled call, with their trial-end bookkeeping (the
+            # same as the reference loop's below), up to the next trial end where Python
+            # has work: a snapshot, a benchmark evaluation, the run's end, or a checkpoint
+            chunk = fast.run_trials(
+                left,
+                random_logs,
+                coverage=coverage,
+                trial=st.trial,
+                max_trials=min(
+                    max_trials - st.trial,
+                    cfg.run.snapshot_every - st.trial % cfg.run.snapshot_every,
+                    bench.trials_to_due(),
+                    1 if cfg.run.checkpoint_seconds <= 0 else max_trials,
+                ),
+                stop_timestep=bench.timestep_due(),
+                som_prev=st.som_prev,
+                readout_prev=st.readout_prev,
+                rest=rest_clipped if rest_between_trials else None,
+                convergence=None
+                if random_mode
+                else (st.conv_since, st.conv_since_trial, st.first_converged),
+                hold=hold,
+                stop_when_converged=cfg.run.stop_when_converged,
+            )
+            code = chunk.code
+            if chunk.trials:
+                _log_chunk(logs, chunk)
+                st.trial += chunk.trials
+                if not random_mode:
+                    st.conv_since, st.conv_since_trial = chunk.conv_since, chunk.conv_since_trial
+                    st.first_converged = chunk.first_converged
+                    if chunk.stopped_early:
+                        st.stopped_early = True
+                        done = True
+                bar.update(agent.timestep, st.trial, psi)
+            ended = code == TRIAL_END
         else:  # the reference loop over the task's fast path (any touch model)
+            collided = False  # a trial starts at rest (a rest step's flag is ignored anyway)
             for _ in range(left):
                 code = step(touch, posture, collided)
                 if code >= TRIAL_END:
@@ -240,12 +274,12 @@ def _loop(
                     coverage += hand_touch(sens, hands, cover) >= COVERAGE_THRESHOLD
                 if random_mode and code == ACTIVE_STEP:
                     _random_stats(logs, touch, threshold)
+            ended = code == TRIAL_END
         if code == BAD_INPUT:
             raise ValueError("the body's touch or posture does not fit the agent's body spec")
-        ended = code == TRIAL_END
-        # ---- trial end (or the end of the run's timesteps)
         now_t = agent.timestep
-        if ended:
+        if ended and fast is None:
+            # ---- the trial end (trials_loop does the same for the compiled loop)
             last = agent.last_trial()
             goal, matched, start = last.goal, last.matched, last.start
             som_change = change_since(W, st.som_prev)  # and som_prev <- W
@@ -272,16 +306,11 @@ def _loop(
                 logs.match_goal.append(goal)
                 logs.match_touch.append(touch.copy())
                 logs.match_posture.append(posture.copy())
-                logs.match_chain.append(
-                    forward_kinematics(posture) if fast is None else fast.body_line()
-                )
+                logs.match_chain.append(forward_kinematics(posture))
                 logs.match_psi.append(agent.competence_before_last_trial.copy())
             st.trial += 1
             if rest_between_trials:
-                if fast is None:
-                    physics.set_posture(rest)
-                else:
-                    fast.set_clipped_posture(rest_clipped)
+                physics.set_posture(rest)
             if not random_mode:
                 if psi.min() >= COMPETENT:
                     if st.conv_since is None:
@@ -293,11 +322,12 @@ def _loop(
                         done = True
                 else:
                     st.conv_since = st.conv_since_trial = None
+            bar.update(now_t, st.trial, psi)
+        if ended:  # the work at a trial end that the compiled loop returns for
             if st.trial % cfg.run.snapshot_every == 0:
                 take_snapshot(st, now_t)
             if bench.due(now_t):
                 bench.evaluate(now_t)
-            bar.update(now_t, st.trial, psi)
         if now_t >= max_t or st.trial >= max_trials:
             done = True
         if done and bench.last_timestep() != now_t:  # always a row at the end of the run
@@ -313,6 +343,19 @@ def _loop(
             last_ckpt = clock
             if stop.requested and not done:
                 raise KeyboardInterrupt
+
+
+def _log_chunk(logs: Logs, chunk) -> None:
+    """Append a compiled chunk's trial rows and matches to ``logs`` (copies of its buffers)."""
+    logs.trials.extend(chunk.rows.copy())
+    if chunk.match_goal.shape[0]:
+        logs.match_timestep.extend(chunk.match_timestep.tolist())
+        logs.match_trial.extend(chunk.match_trial.tolist())
+        logs.match_goal.extend(chunk.match_goal.tolist())
+        logs.match_touch.extend(chunk.match_touch.copy())
+        logs.match_posture.extend(chunk.match_posture.copy())
+        logs.match_chain.extend(chunk.match_chain.copy())
+        logs.match_psi.extend(chunk.match_psi.copy())
 
 
 class _Benchmark:
@@ -341,6 +384,25 @@ class _Benchmark:
             st.bench_next += 1
             due = True
         return due
+
+    def _next_point(self) -> int | None:
+        """The measure (timestep, or trial count) at or after which the next evaluation is due;
+        None when no more are."""
+        if self.st.bench_next > self.evaluations:
+            return None
+        return -(-(self.st.bench_next * self.total) // self.evaluations)  # ceil
+
+    def timestep_due(self) -> int:
+        """The timestep at or after which a trial end is the next evaluation point (a very
+        large number if none is: counted in trials, or no more evaluations)."""
+        point = None if self.by_trials else self._next_point()
+        return np.iinfo(np.int64).max if point is None else point
+
+    def trials_to_due(self) -> int:
+        """Trials until the next evaluation point, when they are counted in trials (>= 1;
+        a very large number otherwise)."""
+        point = self._next_point() if self.by_trials else None
+        return np.iinfo(np.int64).max if point is None else max(1, point - self.st.trial)
 
     def last_timestep(self) -> int | None:
         rows = self.st.logs.benchmark
