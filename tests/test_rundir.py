@@ -173,3 +173,35 @@ def test_child_dir_stays_inside(tmp_path):
     for bad in ("../x", "..", "/etc", "a/b", "", ".", None, 3):
         with pytest.raises(UserError, match="inside"):
             child_dir(tmp_path, bad)
+
+
+def test_csv_bytes_formats_every_value_as_its_own_cell_would():
+    """The column-wise formatter against the cell rule applied value by value (ints,
+    6 significant digits, NaN empty, inf spelled out), columns mixing all kinds."""
+    rng = np.random.default_rng(0)
+    n = 500
+    rows = np.column_stack(
+        [
+            np.arange(n, dtype=float),  # integers
+            -rng.integers(-3, 3, n).astype(float),  # integers and -0.0
+            rng.standard_normal(n),  # floats
+            np.where(rng.random(n) < 0.3, np.nan, rng.integers(0, 9, n)),  # ints with NaN
+            np.where(rng.random(n) < 0.1, np.inf, rng.random(n) * 1e-7),
+            np.where(rng.random(n) < 0.5, 2.0**53, 3.0),  # beyond exact ints
+            np.where(rng.random(n) < 0.5, -np.inf, 1e300),
+        ]
+    )
+    cols = tuple(f"c{j}" for j in range(rows.shape[1]))
+
+    def cell(v: float) -> str:  # docs/rundir.md's rule for one value
+        if np.isnan(v):
+            return ""
+        if np.isinf(v):
+            return "inf" if v > 0 else "-inf"
+        if v.is_integer() and abs(v) < 2**53:
+            return str(int(v))
+        return f"{v:.6g}"
+
+    want = "\n".join([",".join(cols)] + [",".join(cell(float(v)) for v in r) for r in rows])
+    assert rundir.csv_bytes(cols, rows) == (want + "\n").encode()
+    assert rundir.csv_bytes(cols, np.zeros((0, len(cols)))) == (",".join(cols) + "\n").encode()

@@ -31,6 +31,7 @@ from mjgoals.body.compiled import I_GAP, NON_FINITE, CompiledBody, body_step, se
 from mjgoals.body.model import JOINT_RANGES
 from mjgoals.body.physics import BodyPhysics
 from mjgoals.body.touch import gaussian_touch_kernel
+from mjgoals.run.rundir import COMPETENT
 from mjgoals.task import BodyTask
 
 __all__ = [
@@ -52,7 +53,6 @@ CHUNK_TIMESTEPS = 4096
 (~40 ms kinematic, ~0.2 s physics), so that signals, checkpoints and the progress bar are
 served between calls."""
 
-COMPETENT = 0.9  # = mjgoals.run.rundir.COMPETENT (a test holds them equal)
 NONE = -1  # "None" of RunState's optional integers (conv_since, ...) in the int64 arrays
 
 # slots of trials_loop's ``limits`` (int64): what ends a call, and the run's settings

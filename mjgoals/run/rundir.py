@@ -271,8 +271,16 @@ def csv_bytes(columns: tuple[str, ...] | list[str], rows: np.ndarray) -> bytes:
     """``rows`` (n, len(columns)) float array as CSV text: integer-valued numbers as ints,
     others with 6 significant digits, NaN as an empty field (read as a float NaN/null by
     pandas and polars alike), inf as ``inf``/``-inf``."""
+    rows = np.asarray(rows, dtype=np.float64).reshape(-1, len(columns))
+    cells = []
+    for j in range(rows.shape[1]):
+        col = rows[:, j]
+        if bool(np.all(np.isfinite(col) & (col == np.round(col)) & (np.abs(col) < 2**53))):
+            cells.append([str(v) for v in col.astype(np.int64).tolist()])  # _fmt's int case
+        else:
+            cells.append([_fmt(v) for v in col.tolist()])
     lines = [",".join(columns)]
-    lines.extend(",".join(_fmt(float(v)) for v in row) for row in rows)
+    lines.extend(",".join(row) for row in zip(*cells))
     return ("\n".join(lines) + "\n").encode()
 
 
