@@ -110,31 +110,20 @@ def recurrent_drive(W_T, a, drive):
             for kk in range(start, n):
                 ak = a[kk]
                 if ak != 0.0:
-                    row = W_T[kk]
                     for i in range(n):
-                        drive[i] += ak * row[i]
+                        drive[i] += ak * W_T[kk, i]
             return
         a0, a1, a2, a3, a4, a5, a6, a7 = a[k0], a[k1], a[k2], a[k3], a[k4], a[k5], a[k6], a[k7]
-        r0, r1, r2, r3, r4, r5, r6, r7 = (
-            W_T[k0],
-            W_T[k1],
-            W_T[k2],
-            W_T[k3],
-            W_T[k4],
-            W_T[k5],
-            W_T[k6],
-            W_T[k7],
-        )
-        for i in range(n):
+        for i in range(n):  # W_T[k, i], not row views W_T[k]: a view costs a refcount pair
             d = drive[i]
-            d += a0 * r0[i]
-            d += a1 * r1[i]
-            d += a2 * r2[i]
-            d += a3 * r3[i]
-            d += a4 * r4[i]
-            d += a5 * r5[i]
-            d += a6 * r6[i]
-            d += a7 * r7[i]
+            d += a0 * W_T[k0, i]
+            d += a1 * W_T[k1, i]
+            d += a2 * W_T[k2, i]
+            d += a3 * W_T[k3, i]
+            d += a4 * W_T[k4, i]
+            d += a5 * W_T[k5, i]
+            d += a6 * W_T[k6, i]
+            d += a7 * W_T[k7, i]
             drive[i] = d
 
 

@@ -1,13 +1,18 @@
-"""The runner's hot loop compiled: the timesteps of one trial in one numba call.
+"""The runner's hot loop compiled: whole trials, with their logs, in one numba call.
 
 :func:`trial_loop` runs the agent's ``trial_step`` and, after every REST_STEP/ACTIVE_STEP, one
 body step with its touch and self-collision test (:func:`mjgoals.body.compiled.body_step`),
 until the trial ends or ``left`` timesteps are done, exactly as the runner's Python loop does
-(same calls, same order, same arithmetic), so both give byte-identical runs; Python then runs
-only once per trial, for the logs. Random-behaviour statistics (``run.random``) are
-accumulated in the same loop.
+(same calls, same order, same arithmetic), so both give byte-identical runs. Random-behaviour
+statistics (``run.random``) and the self-touch coverage are accumulated in the same loop.
 
-:class:`FastLoop` builds it for an environment, or returns None from :meth:`FastLoop.build`
+:func:`trials_loop` runs trial after trial of it and does the runner's trial-end bookkeeping
+in compiled code too: the trials.csv row, the match record, the body back to rest, the
+convergence test. It returns to Python only where Python has work: a snapshot, a benchmark
+evaluation point, the run's end or early stop, a full buffer, or every
+:data:`CHUNK_TIMESTEPS` timesteps (for signals, checkpoints and the progress bar).
+
+:class:`FastLoop` builds them for an environment, or returns None from :meth:`FastLoop.build`
 when the body or its touch model has no compiled form (then the runner keeps its Python loop).
 
 Compilation: ~4 s once (numba's disk cache keeps it, ~0.1 s to load). numba keys a cached

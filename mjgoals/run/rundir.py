@@ -280,7 +280,7 @@ def csv_bytes(columns: tuple[str, ...] | list[str], rows: np.ndarray) -> bytes:
         else:
             cells.append([_fmt(v) for v in col.tolist()])
     lines = [",".join(columns)]
-    lines.extend(",".join(row) for row in zip(*cells))
+    lines.extend(",".join(row) for row in zip(*cells, strict=True))
     return ("\n".join(lines) + "\n").encode()
 
 

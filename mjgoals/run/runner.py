@@ -1,14 +1,15 @@
 """The main job: run the agent on the body, log every trial, checkpoint, and summarise.
 
 One timestep is one agent step plus, unless the trial ended, one body step (its touch and
-self-collision test). Where the body has a compiled form (the gaussian touch) a trial's
-timesteps run in one compiled call (:mod:`mjgoals.run.fastloop`) and Python logs once per trial;
-otherwise the hot loop talks to the body through the task's documented fast path
-(``task.fast_step(physics, action) -> touch``) instead of ``dm_env`` time steps. Both loops give
-byte-identical run directories. Every body step also counts the self-touch coverage
-(``coverage.npz``), and the self-touch benchmark is evaluated along learning and at the end
-(``benchmark.csv``) through the agent interface's recall (:mod:`mjgoals.agents.intrinsic_goals`),
-on copies of the agent and environments of its own, so evaluating does not change learning.
+self-collision test). Where the body has a compiled form (the gaussian touch) whole trials
+and their logs run in one compiled call (:mod:`mjgoals.run.fastloop`), returning to Python for
+snapshots, benchmark points, checkpoints and signals; otherwise the hot loop talks to the
+body through the task's documented fast path (``task.fast_step(physics, action) -> touch``)
+instead of ``dm_env`` time steps. Both loops give byte-identical run directories. Every body
+step also counts the self-touch coverage (``coverage.npz``), and the self-touch benchmark is
+evaluated along learning and at the end (``benchmark.csv``) through the agent interface's
+recall (:mod:`mjgoals.agents.intrinsic_goals`), on copies of the agent and environments of its
+own, so evaluating does not change learning.
 
 A run holds its directory's lock (:mod:`mjgoals.run.lock`) from start to end, writes its first
 checkpoint at timestep 0 and then one every ``run.checkpoint_seconds``; a SIGINT/SIGTERM
@@ -79,7 +80,7 @@ def run(
     has ``"repaired"``: the file names). A second process on the same ``out`` is refused.
     On SIGINT/SIGTERM it checkpoints and raises :class:`RunInterrupted`.
 
-    ``fast_loop`` (default True) runs each trial's timesteps in one compiled call
+    ``fast_loop`` (default True) runs whole trials with their logs in one compiled call
     (:mod:`mjgoals.run.fastloop`) where the body and its touch model have a compiled form (the
     gaussian touch); False, or another touch model, keeps the Python loop. Both give
     byte-identical run directories (``tests/test_fastloop.py``).
