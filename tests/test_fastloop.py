@@ -365,3 +365,11 @@ def test_compiled_contact_test_answers_like_contact_self_collision(tolerance):
         hits += want
         near += min(test.distances()) < 0.05
     assert 100 < hits < 2900 and near > hits
+
+
+def test_the_per_timestep_loop_is_compiled_without_reference_counting():
+    # docs: mjgoals/run/fastloop.py; the refcount pairs cost ~10% of a timestep
+    from mjgoals.run.fastloop import trial_loop
+
+    assert trial_loop.targetoptions.get("_nrt") is False
+    assert body_step.targetoptions.get("_nrt") is False

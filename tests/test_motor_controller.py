@@ -113,3 +113,37 @@ def test_controller_shapes_and_paper_scale():
     assert np.allclose(p["scale"], np.pi) and np.allclose(p["lower"], lo)
     code = Agent(load_config(), 0, body).params[0]
     assert np.allclose(code["scale"], 3.0)  # joint_range: upper - lower, lower need not be 0
+
+
+def test_readout_is_the_blas_product_bit_for_bit():
+    """readout writes W_out @ a (the same BLAS call, no allocation) and squashes it in place,
+    as the allocating ``np.tanh(W_out @ a)`` of a compiled function does."""
+    from numba import njit
+
+    from mjgoals.agent.motor_controller import matvec_into
+
+    @njit
+    def into(w, a, out):
+        matvec_into(w, a, out)
+
+    @njit
+    def product(w, a):
+        return w @ a
+
+    @njit
+    def allocating(w, a, rectify):
+        z = np.tanh(w @ a)
+        return np.maximum(z, 0.0) if rectify else z
+
+    rng = np.random.default_rng(0)
+    for j, n in ((6, 200), (6, 150), (3, 17), (1, 1), (7, 4001)):
+        w = rng.standard_normal((j, n)) * 0.3
+        a = np.where(rng.random(n) < 0.5, rng.random(n), 0.0)
+        out = np.full(j, np.nan)
+        into(w, a, out)
+        assert out.tobytes() == product(w, a).tobytes()
+        np.testing.assert_allclose(out, w @ a, rtol=1e-12, atol=1e-12)
+        z = np.empty(j)
+        for rectify in (False, True):
+            readout(w, a, z, rectify)
+            assert z.tobytes() == allocating(w, a, rectify).tobytes()

@@ -108,7 +108,8 @@ def end_trial(p, s, matched, posture):
     """Trial end: predictor (eqs. 19-20), goal-posture memory (eqs. 15-16), match average,
     then every per-trial state back to its start value."""
     g = s.goal
-    s.psi_before[:] = s.psi
+    for j in range(s.psi.shape[0]):
+        s.psi_before[j] = s.psi[j]
     s.ended_goal = g
     s.ended_matched = 1 if matched else 0
     s.ended_steps = s.active_count

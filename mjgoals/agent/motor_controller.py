@@ -10,7 +10,10 @@ code) or pi (paper eq. 14). Both come from the environment's action spec. Equati
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.core.typing import signature
+from numba.extending import intrinsic
+from numba.np import linalg as numba_linalg
 
 from mjgoals.agent.state import NOISE_COSINE, NOISE_LEAKY_TANH, uniform
 
@@ -151,12 +154,33 @@ def reservoir_step(W_T, W_gr, goal, pot, a, h, drive):
         a[i] = np.tanh(v) if v > 0.0 else 0.0
 
 
+@intrinsic
+def matvec_into(typingctx, m, v, out):
+    """``out[:] = m @ v`` for C-contiguous float64 m (J, n), v (n,), out (J,): numba's own
+    lowering of ``np.dot(m, v, out)`` (the BLAS gemv call that ``m @ v`` makes, so the same
+    bits), without allocating the result (kernels compiled without NRT can call it)."""
+    ok = all(
+        isinstance(t, types.Array) and t.dtype == types.float64 and t.layout == "C"
+        for t in (m, v, out)
+    )
+    if not ok or (m.ndim, v.ndim, out.ndim) != (2, 1, 1):
+        return None
+    numba_linalg.ensure_blas()
+    sig = signature(out, m, v, out)
+
+    def codegen(context, builder, signature, args):
+        return numba_linalg.dot_3_vm(context, builder, signature, args)
+
+    return sig, codegen
+
+
 @njit(cache=True)
 def readout(W_out, a, z, rectify):
-    """z = tanh(W_out a) (code) or [tanh(W_out a)]^+ (paper eq. 11)."""
-    v = W_out @ a
+    """z = tanh(W_out a) (code) or [tanh(W_out a)]^+ (paper eq. 11). W_out a is BLAS's
+    matrix-vector product (as ``W_out @ a``), written into z and squashed in place."""
+    matvec_into(W_out, a, z)
     for j in range(z.shape[0]):
-        t = np.tanh(v[j])
+        t = np.tanh(z[j])
         z[j] = t if (t > 0.0 or not rectify) else 0.0
 
 
@@ -194,7 +218,8 @@ def noise_step(n, freqs, t, beta, kind):
 def update_target(targets, has_target, goal, posture, rate):
     """Associative memory (eqs. 15-16): first match d = p, later d += rate (p - d)."""
     if not has_target[goal]:
-        targets[goal, :] = posture
+        for j in range(posture.shape[0]):
+            targets[goal, j] = posture[j]
         has_target[goal] = True
     else:
         for j in range(posture.shape[0]):

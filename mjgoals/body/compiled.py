@@ -286,7 +286,7 @@ def contacts_collide(ints, pairs, limit, geom_xpos, geom_rbound):
     return False
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def body_step(
     target,
     touch,

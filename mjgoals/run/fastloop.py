@@ -12,6 +12,13 @@ convergence test. It returns to Python only where Python has work: a snapshot, a
 evaluation point, the run's end or early stop, a full buffer, or every
 :data:`CHUNK_TIMESTEPS` timesteps (for signals, checkpoints and the progress bar).
 
+:func:`trial_loop`, and every kernel it calls (the agent's timestep, the body step), is compiled
+without numba's runtime (``_nrt=False``): nothing under it allocates, so no array needs
+reference counting, and the incref/decref pair that numba otherwise makes for each array
+argument and record-field view (about 10% of a kinematic timestep, ``scripts/profile.py``) is
+gone. A kernel that allocates (``np.empty``, ``a @ b``, ``x[:] = y``) fails to compile there:
+write into a preallocated buffer instead (e.g. ``motor_controller.matvec_into``).
+
 :class:`FastLoop` builds them for an environment, or returns None from :meth:`FastLoop.build`
 when the body or its touch model has no compiled form (then the runner keeps its Python loop).
 
@@ -90,7 +97,7 @@ def hand_coverage(sensor_xy, hand_xy, touch_prm, gap, chain_u, tp, one, per_hand
                 counts[h, k] += 1
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def trial_loop(
     params,
     state,
