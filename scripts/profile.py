@@ -73,7 +73,9 @@ def _attribute(
             counts[re.sub(r"@.*$", "", sym)] += 1
             continue
         k = bisect.bisect_right(addrs, ip) - 1
-        counts[symbols[k][1] if k >= 0 else "unknown"] += 1
+        # a function is taken to end at the next one; the last one, or a gap, at 64 KiB
+        inside = k >= 0 and ip - addrs[k] < 65536
+        counts[symbols[k][1] if inside else "unknown code (no symbol)"] += 1
     return counts
 
 
@@ -121,13 +123,17 @@ def _profile(mode: str, timesteps: int) -> int:
         perf.send_signal(2)
         perf.wait()
         script = subprocess.run(
-            ["perf", "script", "-i", data, "-F", "ip,sym"], capture_output=True, text=True
+            ["perf", "script", "-i", data, "-F", "ip,sym,dso"], capture_output=True, text=True
         )
     samples = []
     for line in script.stdout.splitlines():
-        parts = line.split(None, 1)
-        if parts:
-            samples.append((int(parts[0], 16), parts[1].strip() if len(parts) > 1 else ""))
+        m = re.match(r"\s*([0-9a-f]+)\s+(.*?)\s*\(([^)]*)\)\s*$", line)
+        if not m:
+            continue
+        ip, sym, dso = int(m.group(1), 16), m.group(2), os.path.basename(m.group(3))
+        if sym in ("", "[unknown]") and dso and not dso.startswith(("perf-", "[unknown]")):
+            sym = f"{dso} (no symbol)"  # a stripped function of a shared library
+        samples.append((ip, sym))
     if not samples:
         print("perf recorded no samples (is perf allowed here? see perf_event_paranoid)")
         return 1
