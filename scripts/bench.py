@@ -15,7 +15,8 @@ Sections (default: all):
   Python reference loop in alternating runs, and in physics mode the ratio to the bare
   ``mj_step`` floor; then a profile of one
   kinematic timestep: the agent kernel alone (replaying recorded real inputs), the body's fast
-  step alone, the rest (the runner's loop), and the kernel's parts.
+  step alone, the rest (the runner's loop), and the kernel's parts. For a sampling profile of
+  a whole run, function by function, see ``scripts/profile.py``.
 """
 
 from __future__ import annotations
@@ -517,7 +518,7 @@ def profile_agent(n: int = 100_000, e2e_rate: float | None = None) -> None:
         rest = 1e6 / e2e_rate - kc_us - bc_us
         print(
             f"    the rest            {rest:6.2f} us/timestep (end to end minus the two above: "
-            "per-trial logs in Python, run setup, checkpoints)"
+            "trial logs and trial loop, run setup, checkpoints)"
         )
 
     P, S = agent.params, agent.state
