@@ -518,7 +518,7 @@ def profile_agent(n: int = 100_000, e2e_rate: float | None = None) -> None:
         rest = 1e6 / e2e_rate - kc_us - bc_us
         print(
             f"    the rest            {rest:6.2f} us/timestep (end to end minus the two above: "
-            "trial logs and trial loop, run setup, checkpoints)"
+            "the trial loop and its logs, Python between compiled calls, run setup, checkpoints)"
         )
 
     P, S = agent.params, agent.state
