@@ -478,9 +478,9 @@ def profile_agent(n: int = 100_000, e2e_rate: float | None = None) -> None:
             trial_step(params, state, T[i], Q[i], False)
 
     @njit
-    def body_loop(A, touch, *args):
+    def body_loop(A, touch, buffers):
         for i in range(A.shape[0]):
-            body_step(A[i], touch, *args)
+            body_step(A[i], touch, buffers)
 
     def kernel():
         replay.load_state_dict(start)
@@ -497,7 +497,7 @@ def profile_agent(n: int = 100_000, e2e_rate: float | None = None) -> None:
             task.fast_step(physics, a)
 
     def body_compiled():
-        body_loop(A, touch_buf, *compiled_body.args())
+        body_loop(A, touch_buf, compiled_body.buffers)
 
     kernel_compiled()
     body_compiled()

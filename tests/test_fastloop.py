@@ -188,14 +188,14 @@ def test_body_step_equals_task_fast_step_and_collision_test(mode):
         target = rng.uniform(-0.3, 3.5, 6)
         touch_a = env_a.task.fast_step(env_a.physics, target)
         hit_a = test_a()
-        hit_b = body_step(target, touch_b, *body.args())
+        hit_b = body_step(target, touch_b, body.buffers)
         assert touch_a.tobytes() == touch_b.tobytes()
         assert env_a.physics.get_state().tobytes() == env_b.physics.get_state().tobytes()
         assert env_a.physics.data.site_xpos.tobytes() == env_b.physics.data.site_xpos.tobytes()
         assert bool(hit_b) == hit_a
         hits += hit_a
     assert 10 < hits < steps - 10
-    assert body_step(np.full(6, np.nan), touch_b, *body.args()) < 0  # refused, nothing done
+    assert body_step(np.full(6, np.nan), touch_b, body.buffers) < 0  # refused, nothing done
 
 
 @njit(cache=True, fastmath={"reassoc", "contract"})
@@ -353,7 +353,7 @@ def test_compiled_contact_test_answers_like_contact_self_collision(tolerance):
     env = make_env(load_config(sets=["body.mode=physics"]))
     physics = env.physics
     test = ContactSelfCollision(physics, tolerance=tolerance)
-    body = CompiledBody.build(physics, env.task.touch_model, test)
+    body = CompiledBody.build(physics, env.task.touch_model, test).buffers
     rng = np.random.default_rng(2)
     hits = 0
     near = 0

@@ -20,6 +20,7 @@ import ctypes
 import glob
 import os
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import mujoco
 import numpy as np
@@ -32,6 +33,7 @@ from mjgoals.body.physics import BodyPhysics, kinematic_command, servo_command
 from mjgoals.body.touch import GaussianTouch, gaussian_observe_kernel
 
 __all__ = [
+    "BodyBuffers",
     "COLLISION_CHAIN",
     "COLLISION_CONTACTS",
     "COLLISION_NONE",
@@ -48,7 +50,7 @@ COLLISION_NONE, COLLISION_CHAIN, COLLISION_CONTACTS = 0, 1, 2
 NON_FINITE = -1
 """body_step's return value when the target holds a NaN or inf (nothing was done)."""
 
-# slots of CompiledBody.ints
+# slots of BodyBuffers.ints
 I_MODEL, I_DATA, I_KINEMATICS, I_STEP, I_GEOM_DISTANCE = 0, 1, 2, 3, 4
 I_KINEMATIC, I_SUBSTEPS, I_COLLISION, I_GAP, I_FORWARD = 5, 6, 7, 8, 9
 N_INTS = 10
@@ -120,28 +122,24 @@ def call_geom_distance(typingctx, fn, m, d, g1, g2, distmax):
 
 
 # ----------------------------------------------------------------------------- the step
-@dataclass
-class CompiledBody:
-    """Everything :func:`body_step` reads and writes, as plain arrays and ints.
+class BodyBuffers(NamedTuple):
+    """What :func:`body_step` reads and writes, by name (numba takes the named tuple as one
+    argument): views of MuJoCo's memory and of the touch model's and collision test's buffers,
+    so a step through them is a step of the physics itself."""
 
-    ints (N_INTS,) int64: model and data addresses, the three function addresses, kinematic
-    flag, substeps, collision method code, touch gap. Arrays are views of MuJoCo's memory or
-    the touch model's / collision test's own buffers (no copies of state), so a step through
-    them is a step of the physics itself."""
-
-    ints: np.ndarray
+    ints: np.ndarray  # (N_INTS,) int64: addresses, flags, substeps, collision code, touch gap
+    prm: np.ndarray  # (4, 6) servo / clip parameters (BodyPhysics)
+    qpos6: np.ndarray  # (6,) view of qpos
+    qvel6: np.ndarray  # (6,) view of qvel
     qvel: np.ndarray  # (nv,) for set_posture
     qacc_warmstart: np.ndarray  # (nv,) for set_posture
-    prm: np.ndarray  # (4, 6) servo / clip parameters (BodyPhysics)
-    qpos6: np.ndarray
-    qvel6: np.ndarray
-    prev_target: np.ndarray
-    ctrl: np.ndarray
-    site_xpos: np.ndarray
+    prev_target: np.ndarray  # (6,) the servo's memory
+    ctrl: np.ndarray  # (nu,) view of ctrl
+    site_xpos: np.ndarray  # (nsite, 3) view
     sensor_ids: np.ndarray
     hand_ids: np.ndarray
-    sensor_buf: np.ndarray
-    hand_buf: np.ndarray
+    sensor_buf: np.ndarray  # (S, 2) the sensors' (x, y) of the last body step
+    hand_buf: np.ndarray  # (2, 2) the hands' (x, y)
     touch_prm: np.ndarray  # (sigma, contact_distance)
     chain_u: np.ndarray
     tp: np.ndarray
@@ -154,6 +152,13 @@ class CompiledBody:
     limit: float
     geom_xpos: np.ndarray  # (ngeom, 3) view: geom centres (the contact test's pre-check)
     geom_rbound: np.ndarray  # (ngeom,) bounding-sphere radii
+
+
+@dataclass
+class CompiledBody:
+    """The compiled form of one body step: its :class:`BodyBuffers`, built by :meth:`build`."""
+
+    buffers: BodyBuffers
 
     @classmethod
     def build(cls, physics, touch_model, self_collision) -> CompiledBody | None:
@@ -198,72 +203,38 @@ class CompiledBody:
         else:
             return None
         return cls(
-            ints,
-            pb["qvel"],
-            pb["qacc_warmstart"],
-            pb["prm"],
-            pb["qpos6"],
-            pb["qvel6"],
-            pb["prev_target"],
-            pb["ctrl"],
-            tb["site_xpos"],
-            tb["sensor_ids"],
-            tb["hand_ids"],
-            tb["sensor_buf"],
-            tb["hand_buf"],
-            tb["prm"],
-            tb["chain_u"],
-            tb["tp"],
-            physics.touch_sensordata(),
-            lo,
-            hi,
-            pts,
-            float(eps),
-            pairs,
-            float(limit),
-            physics.data.ptr.geom_xpos,
-            np.ascontiguousarray(physics.model.ptr.geom_rbound, dtype=np.float64),
+            BodyBuffers(
+                ints=ints,
+                prm=pb["prm"],
+                qpos6=pb["qpos6"],
+                qvel6=pb["qvel6"],
+                qvel=pb["qvel"],
+                qacc_warmstart=pb["qacc_warmstart"],
+                prev_target=pb["prev_target"],
+                ctrl=pb["ctrl"],
+                site_xpos=tb["site_xpos"],
+                sensor_ids=tb["sensor_ids"],
+                hand_ids=tb["hand_ids"],
+                sensor_buf=tb["sensor_buf"],
+                hand_buf=tb["hand_buf"],
+                touch_prm=tb["prm"],
+                chain_u=tb["chain_u"],
+                tp=tb["tp"],
+                sensordata=physics.touch_sensordata(),
+                lo=lo,
+                hi=hi,
+                pts=pts,
+                eps=float(eps),
+                pairs=pairs,
+                limit=float(limit),
+                geom_xpos=physics.data.ptr.geom_xpos,
+                geom_rbound=np.ascontiguousarray(physics.model.ptr.geom_rbound, dtype=np.float64),
+            )
         )
 
     def set_posture(self, clipped: np.ndarray) -> None:
         """``BodyPhysics.set_posture`` for angles already checked and clipped (6,) [rad]."""
-        set_posture(
-            clipped,
-            self.ints,
-            self.qpos6,
-            self.qvel,
-            self.qacc_warmstart,
-            self.ctrl,
-            self.prev_target,
-        )
-
-    def args(self) -> tuple:
-        """The arguments of :func:`body_step` after ``target`` and ``touch``, in order."""
-        return (
-            self.ints,
-            self.prm,
-            self.qpos6,
-            self.qvel6,
-            self.prev_target,
-            self.ctrl,
-            self.site_xpos,
-            self.sensor_ids,
-            self.hand_ids,
-            self.sensor_buf,
-            self.hand_buf,
-            self.touch_prm,
-            self.chain_u,
-            self.tp,
-            self.sensordata,
-            self.lo,
-            self.hi,
-            self.pts,
-            self.eps,
-            self.pairs,
-            self.limit,
-            self.geom_xpos,
-            self.geom_rbound,
-        )
+        set_posture(clipped, self.buffers)
 
 
 @njit(cache=True)
@@ -287,80 +258,66 @@ def contacts_collide(ints, pairs, limit, geom_xpos, geom_rbound):
 
 
 @njit(cache=True, _nrt=False)
-def body_step(
-    target,
-    touch,
-    ints,
-    prm,
-    qpos6,
-    qvel6,
-    prev_target,
-    ctrl,
-    site_xpos,
-    sensor_ids,
-    hand_ids,
-    sensor_buf,
-    hand_buf,
-    touch_prm,
-    chain_u,
-    tp,
-    sensordata,
-    lo,
-    hi,
-    pts,
-    eps,
-    pairs,
-    limit,
-    geom_xpos,
-    geom_rbound,
-):
+def body_step(target, touch, b):
     """One body step to ``target`` (6,) rad, its touch into ``touch`` (S,) (and the touch_NN
     user sensors), then the self-collision test. Returns 1 if the body self-collides, 0 if not,
-    NON_FINITE (nothing done) if ``target`` holds a NaN or inf. The arguments after ``touch``
-    are :meth:`CompiledBody.args`."""
+    NON_FINITE (nothing done) if ``target`` holds a NaN or inf. ``b``: the
+    :class:`BodyBuffers` (:attr:`CompiledBody.buffers`)."""
+    ints = b.ints
     m, d = ints[I_MODEL], ints[I_DATA]
     if ints[I_KINEMATIC] == 1:
-        if not kinematic_command(target, prm, qpos6, qvel6):
+        if not kinematic_command(target, b.prm, b.qpos6, b.qvel6):
             return NON_FINITE
         call_model_data(ints[I_KINEMATICS], m, d)
     else:
-        if not servo_command(target, prm, prev_target, qpos6, ctrl):
+        if not servo_command(target, b.prm, b.prev_target, b.qpos6, b.ctrl):
             return NON_FINITE
         for _ in range(ints[I_SUBSTEPS]):
             call_model_data(ints[I_STEP], m, d)
         call_model_data(ints[I_KINEMATICS], m, d)
     gaussian_observe_kernel(
-        site_xpos,
-        sensor_ids,
-        hand_ids,
-        sensor_buf,
-        hand_buf,
-        touch_prm,
+        b.site_xpos,
+        b.sensor_ids,
+        b.hand_ids,
+        b.sensor_buf,
+        b.hand_buf,
+        b.touch_prm,
         ints[I_GAP],
         touch,
-        chain_u,
-        tp,
+        b.chain_u,
+        b.tp,
     )
+    sensordata = b.sensordata
     for k in range(touch.shape[0]):
         sensordata[k] = touch[k]
     method = ints[I_COLLISION]
     if method == COLLISION_CHAIN:
-        return 1 if posture_collides(qpos6, lo, hi, pts, eps) else 0
+        return 1 if posture_collides(b.qpos6, b.lo, b.hi, b.pts, b.eps) else 0
     if method == COLLISION_CONTACTS:
-        return 1 if contacts_collide(ints, pairs, limit, geom_xpos, geom_rbound) else 0
+        return 1 if contacts_collide(ints, b.pairs, b.limit, b.geom_xpos, b.geom_rbound) else 0
     return 0
 
 
-@njit(cache=True)
-def set_posture(clipped, ints, qpos6, qvel, qacc_warmstart, ctrl, prev_target):
+@njit(cache=True, _nrt=False)
+def set_posture(clipped, b):
     """What ``BodyPhysics.set_posture`` does after checking and clipping its angles: qpos =
     ``clipped`` (6,) [rad], qvel = 0, warm start = 0, ctrl = servo memory = ``clipped``, then
-    ``mj_forward``."""
+    ``mj_forward``. ``b``: the :class:`BodyBuffers`."""
+    qpos6, qvel, qacc_warmstart, ctrl, prev_target = (
+        b.qpos6,
+        b.qvel,
+        b.qacc_warmstart,
+        b.ctrl,
+        b.prev_target,
+    )
     for j in range(6):
         qpos6[j] = clipped[j]
-    qvel[:] = 0.0
-    qacc_warmstart[:] = 0.0
+    for j in range(qvel.shape[0]):
+        qvel[j] = 0.0
+    for j in range(qacc_warmstart.shape[0]):
+        qacc_warmstart[j] = 0.0
     for j in range(6):
         ctrl[j] = clipped[j]
         prev_target[j] = clipped[j]
+    ints = b.ints
     call_model_data(ints[I_FORWARD], ints[I_MODEL], ints[I_DATA])

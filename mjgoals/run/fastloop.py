@@ -31,6 +31,7 @@ loop would not, and ``tests/test_fastloop.py`` then fails). A fresh install has 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -48,9 +49,13 @@ from mjgoals.task import BodyTask
 
 __all__ = [
     "BODY_NON_FINITE",
+    "CHUNK_LIMITS",
+    "CHUNK_STATE",
     "CHUNK_TIMESTEPS",
     "Chunk",
     "FastLoop",
+    "LoopBuffers",
+    "TrialRecords",
     "body_line",
     "hand_coverage",
     "trial_loop",
@@ -65,14 +70,61 @@ CHUNK_TIMESTEPS = 4096
 (~40 ms kinematic, ~0.2 s physics), so that signals, checkpoints and the progress bar are
 served between calls."""
 
-NONE = -1  # "None" of RunState's optional integers (conv_since, ...) in the int64 arrays
+NONE = -1  # "None" of RunState's optional integers (conv_since, ...) in the records below
 
-# slots of trials_loop's ``limits`` (int64): what ends a call, and the run's settings
-L_LEFT, L_TRIALS, L_STOP_T, L_CHUNK, L_TRIAL, L_REST, L_CONV, L_STOP_CONV, L_HOLD = range(9)
-N_LIMITS = 9
-# slots of ``conv`` (int64): RunState.conv_since, conv_since_trial, first_converged,
-# stopped_early (0/1)
-C_SINCE, C_SINCE_TRIAL, C_FIRST, C_STOPPED = range(4)
+CHUNK_LIMITS = np.dtype(
+    [
+        ("left", "i8"),  # timesteps the call may run (the run's end; possibly inside a trial)
+        ("max_trials", "i8"),  # trials the call may end (rows' capacity, the run's, a snapshot)
+        ("stop_timestep", "i8"),  # end at the first trial end at or after it (benchmark point)
+        ("chunk", "i8"),  # end at the first trial end after this many timesteps of the call
+        ("trial", "i8"),  # the number of the next trial to end
+        ("rest", "i8"),  # 1: the body back to rest after each trial
+        ("convergence", "i8"),  # 1: the convergence bookkeeping (not in random behaviour)
+        ("stop_when_converged", "i8"),
+        ("hold", "i8"),  # run.converged_hold
+    ]
+)
+"""What ends a :func:`trials_loop` call, and the run's settings it needs (one record)."""
+
+CHUNK_STATE = np.dtype(
+    [
+        ("conv_since", "i8"),  # RunState.conv_since, NONE for None
+        ("conv_since_trial", "i8"),
+        ("first_converged", "i8"),
+        ("stopped_early", "i8"),  # 1 if the call ended by stopping early
+        ("trials", "i8"),  # trials recorded in TrialRecords by the call
+        ("matches", "i8"),  # matches recorded
+    ]
+)
+"""The convergence bookkeeping carried across :func:`trials_loop` calls, and its counts."""
+
+
+class LoopBuffers(NamedTuple):
+    """What :func:`trial_loop` accumulates besides the agent and the body."""
+
+    stat_counts: np.ndarray  # (2,) int64: random-behaviour steps, touched steps
+    touch_sum: np.ndarray  # (S,) float64
+    touch_sum_touched: np.ndarray  # (S,) float64
+    touched_count: np.ndarray  # (S,) int64: steps with touch > threshold
+    coverage: np.ndarray  # (2, S) int64: self-touch coverage counts [left, right hand]
+    cov_one: np.ndarray  # (2, 2) scratch of hand_coverage
+    cov_hand: np.ndarray  # (2, S) scratch of hand_coverage
+
+
+class TrialRecords(NamedTuple):
+    """The per-trial logs :func:`trials_loop` writes (B rows: its capacity)."""
+
+    rows: np.ndarray  # (B, 10) float64: trials.csv rows
+    match_ints: np.ndarray  # (B, 3) int64: timestep, trial, goal of each match
+    match_touch: np.ndarray  # (B, S)
+    match_posture: np.ndarray  # (B, 6) rad
+    match_chain: np.ndarray  # (B, 8, 2) body line
+    match_psi: np.ndarray  # (B, N) psi before the trial's update
+    som_prev: np.ndarray  # (N, D) SOM weights at the last trial end
+    readout_prev: np.ndarray  # (6, R) readout weights at the last trial end
+    rest: np.ndarray  # (6,) rad, checked and clipped
+    ranges: np.ndarray  # (6, 2) joint ranges of body_line
 
 
 @njit(cache=True)
@@ -98,104 +150,45 @@ def hand_coverage(sensor_xy, hand_xy, touch_prm, gap, chain_u, tp, one, per_hand
 
 
 @njit(cache=True, _nrt=False)
-def trial_loop(
-    params,
-    state,
-    touch,
-    posture,
-    left,
-    random_stats,
-    threshold,
-    stat_counts,
-    touch_sum,
-    touch_sum_touched,
-    touched_count,
-    coverage,
-    cov_one,
-    cov_hand,
-    ints,
-    prm,
-    qpos6,
-    qvel6,
-    prev_target,
-    ctrl,
-    site_xpos,
-    sensor_ids,
-    hand_ids,
-    sensor_buf,
-    hand_buf,
-    touch_prm,
-    chain_u,
-    tp,
-    sensordata,
-    lo,
-    hi,
-    pts,
-    eps,
-    pairs,
-    limit,
-    geom_xpos,
-    geom_rbound,
-):
+def trial_loop(params, state, touch, posture, left, random_stats, threshold, acc, body):
     """At most ``left`` timesteps of the trial loop, stopping after a TRIAL_END (or BAD_INPUT).
 
     touch (S,): the last body step's touch on entry, overwritten by every body step;
-    posture (6,): a view of MuJoCo's qpos. Returns the last ``trial_step`` code (-1 if
+    posture (6,): a view of MuJoCo's qpos; ``acc``: the :class:`LoopBuffers`; ``body``: the
+    :class:`mjgoals.body.compiled.BodyBuffers`. Returns the last ``trial_step`` code (-1 if
     ``left`` is 0) or BODY_NON_FINITE. With ``random_stats``, every ACTIVE_STEP's body step
-    adds to stat_counts (steps, touched steps), touch_sum, touch_sum_touched and touched_count
-    (touch > threshold), as the runner's random-behaviour statistics do. Every body step with
-    a nonzero touch adds to ``coverage`` (2, S) int64 (:func:`hand_coverage`; cov_one (2, 2)
-    and cov_hand (2, S) are its scratch). The arguments from ``ints`` on are
-    :meth:`mjgoals.body.compiled.CompiledBody.args`."""
+    adds to acc's stat_counts (steps, touched steps), touch_sum, touch_sum_touched and
+    touched_count (touch > threshold), as the runner's random-behaviour statistics do. Every
+    body step with a nonzero touch adds to ``acc.coverage`` (:func:`hand_coverage`)."""
     code = -1
     collided = False  # a trial starts at rest (the flag of a rest step is ignored anyway)
     action = state[0].action
+    stat_counts, touch_sum, touch_sum_touched = (
+        acc.stat_counts,
+        acc.touch_sum,
+        acc.touch_sum_touched,
+    )
+    touched_count = acc.touched_count
     for _ in range(left):
         code = trial_step(params, state, touch, posture, collided)
         if code >= TRIAL_END:
             break
-        hit = body_step(
-            action,
-            touch,
-            ints,
-            prm,
-            qpos6,
-            qvel6,
-            prev_target,
-            ctrl,
-            site_xpos,
-            sensor_ids,
-            hand_ids,
-            sensor_buf,
-            hand_buf,
-            touch_prm,
-            chain_u,
-            tp,
-            sensordata,
-            lo,
-            hi,
-            pts,
-            eps,
-            pairs,
-            limit,
-            geom_xpos,
-            geom_rbound,
-        )
+        hit = body_step(action, touch, body)
         if hit == NON_FINITE:
             return BODY_NON_FINITE
         collided = hit == 1
         for k in range(touch.shape[0]):
             if touch[k] != 0.0:
                 hand_coverage(
-                    sensor_buf,
-                    hand_buf,
-                    touch_prm,
-                    ints[I_GAP],
-                    chain_u,
-                    tp,
-                    cov_one,
-                    cov_hand,
-                    coverage,
+                    body.sensor_buf,
+                    body.hand_buf,
+                    body.touch_prm,
+                    body.ints[I_GAP],
+                    body.chain_u,
+                    body.tp,
+                    acc.cov_one,
+                    acc.cov_hand,
+                    acc.coverage,
                     COVERAGE_THRESHOLD,
                 )
                 break
@@ -216,128 +209,39 @@ def trial_loop(
 
 @njit(cache=True)
 def trials_loop(
-    params,
-    state,
-    touch,
-    posture,
-    limits,
-    conv,
-    counts,
-    rows,
-    match_ints,
-    match_touch,
-    match_posture,
-    match_chain,
-    match_psi,
-    som_prev,
-    readout_prev,
-    rest,
-    ranges,
-    qvel,
-    qacc_warmstart,
-    random_stats,
-    threshold,
-    stat_counts,
-    touch_sum,
-    touch_sum_touched,
-    touched_count,
-    coverage,
-    cov_one,
-    cov_hand,
-    ints,
-    prm,
-    qpos6,
-    qvel6,
-    prev_target,
-    ctrl,
-    site_xpos,
-    sensor_ids,
-    hand_ids,
-    sensor_buf,
-    hand_buf,
-    touch_prm,
-    chain_u,
-    tp,
-    sensordata,
-    lo,
-    hi,
-    pts,
-    eps,
-    pairs,
-    limit,
-    geom_xpos,
-    geom_rbound,
+    params, state, touch, posture, limits, chunk, rec, random_stats, threshold, acc, body
 ):
     """Whole trials of :func:`trial_loop`, each with the runner's trial-end bookkeeping,
     exactly as the runner's Python loop does it (``mjgoals.run.runner``), until one of the
-    ``limits`` (int64, slots ``L_*``) ends the call:
+    ``limits`` (a :data:`CHUNK_LIMITS` record array of one) ends the call: ``left`` timesteps
+    done, ``max_trials`` trials ended, a trial end at or after ``stop_timestep``, a trial end
+    after ``chunk`` timesteps, or an early stop (convergence held for ``hold`` timesteps).
 
-    - L_LEFT timesteps are done (the run's end; possibly inside a trial);
-    - L_TRIALS trials have ended (the rows' capacity, the run's trial count, the next snapshot);
-    - a trial ends at timestep >= L_STOP_T (the next benchmark evaluation point);
-    - a trial ends after L_CHUNK timesteps of this call;
-    - the run stops early (convergence held for L_HOLD timesteps, with L_STOP_CONV).
-
-    At each trial end: its row of ``rows`` (B, 10) float64 (trials.csv's columns: trial,
-    start, end, goal, matched, steps, psi and xi of the goal or NaN, the SOM's and readout's
-    weight change since the last trial end, with ``som_prev`` and ``readout_prev`` updated); on
-    a match, ``match_ints`` (B, 3) int64 (timestep, trial, goal), ``match_touch`` (B, S),
-    ``match_posture`` (B, 6) rad, ``match_chain`` (B, 8, 2) (:func:`body_line` with
-    ``ranges``) and ``match_psi`` (B, N) (psi before the trial's update); then the trial
-    counter (L_TRIAL on entry) + 1, the body back to ``rest`` (6,) rad (already checked and
-    clipped) if L_REST, and, if L_CONV, the convergence bookkeeping in ``conv`` (slots ``C_*``,
-    -1 for None). ``counts`` (2,) int64 gets the numbers of trials and matches recorded.
-    Returns the last :func:`trial_loop` code: TRIAL_END if the call ended at a trial end."""
+    At each trial end: its row of ``rec.rows`` (trials.csv's columns: trial, start, end, goal,
+    matched, steps, psi and xi of the goal or NaN, the SOM's and readout's weight change since
+    the last trial end, with ``rec.som_prev`` and ``rec.readout_prev`` updated); on a match,
+    the match record (timestep, trial, goal; touch, posture, :func:`body_line`, psi before the
+    trial's update); then the trial counter + 1, the body back to ``rec.rest`` if
+    ``limits.rest``, and, if ``limits.convergence``, the convergence bookkeeping in ``chunk``
+    (a :data:`CHUNK_STATE` record array of one, which also gets the numbers of trials and
+    matches recorded). Returns the last :func:`trial_loop` code: TRIAL_END if the call ended
+    at a trial end."""
     s = state[0]
+    lim = limits[0]
+    c = chunk[0]
     t_begin = s.timestep
     n_trials = 0
     n_matches = 0
-    trial = limits[L_TRIAL]
+    trial = lim.trial
     code = -1
-    counts[0] = 0
-    counts[1] = 0
+    c.trials = 0
+    c.matches = 0
     while True:
-        remaining = limits[L_LEFT] - (s.timestep - t_begin)
+        remaining = lim.left - (s.timestep - t_begin)
         if remaining <= 0:
             break
         code = trial_loop(
-            params,
-            state,
-            touch,
-            posture,
-            remaining,
-            random_stats,
-            threshold,
-            stat_counts,
-            touch_sum,
-            touch_sum_touched,
-            touched_count,
-            coverage,
-            cov_one,
-            cov_hand,
-            ints,
-            prm,
-            qpos6,
-            qvel6,
-            prev_target,
-            ctrl,
-            site_xpos,
-            sensor_ids,
-            hand_ids,
-            sensor_buf,
-            hand_buf,
-            touch_prm,
-            chain_u,
-            tp,
-            sensordata,
-            lo,
-            hi,
-            pts,
-            eps,
-            pairs,
-            limit,
-            geom_xpos,
-            geom_rbound,
+            params, state, touch, posture, remaining, random_stats, threshold, acc, body
         )
         if code != TRIAL_END:  # the run's timesteps are used up, or an error
             break
@@ -345,7 +249,7 @@ def trials_loop(
         now_t = s.timestep
         goal = s.ended_goal
         start = s.trial_start
-        row = rows[n_trials]
+        row = rec.rows[n_trials]
         row[0] = trial
         row[1] = start
         row[2] = now_t
@@ -354,44 +258,44 @@ def trials_loop(
         row[5] = now_t - start + 1
         row[6] = s.psi[goal] if goal >= 0 else np.nan
         row[7] = s.xi[goal] if goal >= 0 else np.nan
-        row[8] = change_since(s.W_som, som_prev)
-        row[9] = change_since(s.W_out, readout_prev)
+        row[8] = change_since(s.W_som, rec.som_prev)
+        row[9] = change_since(s.W_out, rec.readout_prev)
         if s.ended_matched == 1:
-            match_ints[n_matches, 0] = now_t
-            match_ints[n_matches, 1] = trial
-            match_ints[n_matches, 2] = goal
-            match_touch[n_matches, :] = touch
-            match_posture[n_matches, :] = posture
-            match_chain[n_matches, :, :] = body_line(posture, ranges)
-            match_psi[n_matches, :] = s.psi_before
+            rec.match_ints[n_matches, 0] = now_t
+            rec.match_ints[n_matches, 1] = trial
+            rec.match_ints[n_matches, 2] = goal
+            rec.match_touch[n_matches, :] = touch
+            rec.match_posture[n_matches, :] = posture
+            rec.match_chain[n_matches, :, :] = body_line(posture, rec.ranges)
+            rec.match_psi[n_matches, :] = s.psi_before
             n_matches += 1
         n_trials += 1
         trial += 1
-        if limits[L_REST] == 1:
-            set_posture(rest, ints, qpos6, qvel, qacc_warmstart, ctrl, prev_target)
+        if lim.rest == 1:
+            set_posture(rec.rest, body)
         stop = False
-        if limits[L_CONV] == 1:  # all goals competent: since when, and for how long
+        if lim.convergence == 1:  # all goals competent: since when, and for how long
             if s.psi.min() >= COMPETENT:
-                if conv[C_SINCE] == NONE:
-                    conv[C_SINCE] = now_t
-                    conv[C_SINCE_TRIAL] = trial
-                if conv[C_FIRST] == NONE:
-                    conv[C_FIRST] = now_t
-                if limits[L_STOP_CONV] == 1 and now_t - conv[C_SINCE] >= limits[L_HOLD]:
-                    conv[C_STOPPED] = 1
+                if c.conv_since == NONE:
+                    c.conv_since = now_t
+                    c.conv_since_trial = trial
+                if c.first_converged == NONE:
+                    c.first_converged = now_t
+                if lim.stop_when_converged == 1 and now_t - c.conv_since >= lim.hold:
+                    c.stopped_early = 1
                     stop = True
             else:
-                conv[C_SINCE] = NONE
-                conv[C_SINCE_TRIAL] = NONE
+                c.conv_since = NONE
+                c.conv_since_trial = NONE
         if (
             stop
-            or n_trials >= limits[L_TRIALS]
-            or now_t >= limits[L_STOP_T]
-            or now_t - t_begin >= limits[L_CHUNK]
+            or n_trials >= lim.max_trials
+            or now_t >= lim.stop_timestep
+            or now_t - t_begin >= lim.chunk
         ):
             break
-    counts[0] = n_trials
-    counts[1] = n_matches
+    c.trials = n_trials
+    c.matches = n_matches
     return code
 
 
@@ -469,8 +373,10 @@ class FastLoop:
     cov_one: np.ndarray  # (2, 2) scratch of hand_coverage
     cov_hand: np.ndarray  # (2, S) scratch of hand_coverage
     cov_sink: np.ndarray  # (2, S) int64: coverage counted when the caller passes none
-    capacity: int = 1024  # trials per run_trials call at most (the buffers' rows)
-    buffers: dict = field(default_factory=dict, repr=False)  # run_trials' (made on first use)
+    capacity: int = 1024  # trials per run_trials call at most (the records' rows)
+    limits: np.ndarray = field(default_factory=lambda: np.zeros(1, CHUNK_LIMITS), repr=False)
+    chunk: np.ndarray = field(default_factory=lambda: np.zeros(1, CHUNK_STATE), repr=False)
+    records: TrialRecords | None = field(default=None, repr=False)  # made on first use
 
     @classmethod
     def build(cls, agent, env, self_collision, *, threshold: float) -> FastLoop | None:
@@ -519,94 +425,20 @@ class FastLoop:
         added to it; every body step's self-touch coverage is added to ``coverage`` (2, S)
         int64 (None: counted into a scratch buffer and dropped). Returns the last code;
         ValueError if the agent's action was not finite."""
-        if coverage is None:
-            coverage = self.cov_sink
-        self._check(coverage, logs)
-        stats = logs is not None
-        if stats:
-            ts, tst, tc = logs.touch_sum, logs.touch_sum_touched, logs.touched_count
-        else:
-            ts, tst, tc = self.touch, self.touch, self.stat_counts
+        acc = self._accumulators(self.cov_sink if coverage is None else coverage, logs)
         code = trial_loop(
             self.params,
             self.state,
             self.touch,
             self.posture,
             left,
-            stats,
+            logs is not None,
             self.threshold,
-            self.stat_counts,
-            ts,
-            tst,
-            tc,
-            coverage,
-            self.cov_one,
-            self.cov_hand,
-            *self.body.args(),
+            acc,
+            self.body.buffers,
         )
-        if stats:
-            logs.steps += int(self.stat_counts[0])
-            logs.touched_steps += int(self.stat_counts[1])
-            self.stat_counts[:] = 0
-        if code == BODY_NON_FINITE:
-            self._non_finite()
+        self._finish(code, logs)
         return int(code)
-
-    def _check(self, coverage, logs) -> None:
-        """ValueError unless ``coverage`` and ``logs``' statistics fit the compiled loop."""
-        s_n = self.touch.shape[0]
-        if not (
-            isinstance(coverage, np.ndarray)
-            and coverage.shape == (2, s_n)
-            and coverage.dtype == np.int64
-            and coverage.flags.c_contiguous
-            and coverage.flags.writeable
-        ):
-            raise ValueError(f"coverage must be a writable int64 array of shape (2, {s_n})")
-        if logs is None:
-            return
-        n = self.touch.shape
-        for name, dtype in (
-            ("touch_sum", np.float64),
-            ("touch_sum_touched", np.float64),
-            ("touched_count", np.int64),
-        ):
-            arr = getattr(logs, name)
-            if not (
-                isinstance(arr, np.ndarray)
-                and arr.shape == n
-                and arr.dtype == dtype
-                and arr.flags.c_contiguous
-            ):
-                raise ValueError(f"logs.{name} must be a {np.dtype(dtype)} array of shape {n}")
-
-    def _non_finite(self) -> None:
-        a = self.state[0]["action"]
-        raise ValueError(
-            "action must be 6 finite numbers (target joint angles, rad, shape (6,)); "
-            f"got non-finite values {a.tolist()}"
-        )
-
-    def _buffers(self) -> dict:
-        b = self.buffers
-        if not b:
-            k, s_n = self.capacity, self.touch.shape[0]
-            n_goals = self.state[0]["psi"].shape[0]
-            b.update(
-                {
-                    "limits": np.zeros(N_LIMITS, dtype=np.int64),
-                    "conv": np.zeros(4, dtype=np.int64),
-                    "counts": np.zeros(2, dtype=np.int64),
-                    "rows": np.zeros((k, 10)),
-                    "match_ints": np.zeros((k, 3), dtype=np.int64),
-                    "match_touch": np.zeros((k, s_n)),
-                    "match_posture": np.zeros((k, 6)),
-                    "match_chain": np.zeros((k, 8, 2)),
-                    "match_psi": np.zeros((k, n_goals)),
-                    "rest": np.zeros(6),
-                }
-            )
-        return b
 
     def run_trials(
         self,
@@ -634,8 +466,98 @@ class FastLoop:
         None to leave it; ``convergence``: RunState's (conv_since, conv_since_trial,
         first_converged) to continue, or None for none (random behaviour). ``logs`` and
         ``coverage`` are as for :meth:`run`. ValueError if the agent's action was not finite."""
-        b = self._buffers()
-        self._check(coverage, logs)
+        acc = self._accumulators(coverage, logs)
+        rec = self._records(som_prev, readout_prev)
+        big = np.iinfo(np.int64).max
+        lim = self.limits[0]
+        lim["left"] = max(0, min(int(left), big))
+        lim["max_trials"] = max(1, min(int(max_trials), self.capacity))
+        lim["stop_timestep"] = min(int(stop_timestep), big)
+        lim["chunk"] = max(1, int(chunk))
+        lim["trial"] = int(trial)
+        lim["rest"] = 0 if rest is None else 1
+        lim["convergence"] = 0 if convergence is None else 1
+        lim["stop_when_converged"] = int(bool(stop_when_converged))
+        lim["hold"] = int(hold)
+        if rest is not None:
+            rec.rest[:] = rest
+        c = self.chunk[0]
+        since, since_trial, first = convergence or (None, None, None)
+        c["conv_since"] = NONE if since is None else int(since)
+        c["conv_since_trial"] = NONE if since_trial is None else int(since_trial)
+        c["first_converged"] = NONE if first is None else int(first)
+        c["stopped_early"] = 0
+        code = trials_loop(
+            self.params,
+            self.state,
+            self.touch,
+            self.posture,
+            self.limits,
+            self.chunk,
+            rec,
+            logs is not None,
+            self.threshold,
+            acc,
+            self.body.buffers,
+        )
+        self._finish(code, logs)
+        n, m = int(c["trials"]), int(c["matches"])
+        mi = rec.match_ints[:m]
+
+        def opt(name):
+            v = int(c[name])
+            return None if v == NONE else v
+
+        return Chunk(
+            int(code),
+            rec.rows[:n],
+            mi[:, 0],
+            mi[:, 1],
+            mi[:, 2],
+            rec.match_touch[:m],
+            rec.match_posture[:m],
+            rec.match_chain[:m],
+            rec.match_psi[:m],
+            opt("conv_since"),
+            opt("conv_since_trial"),
+            opt("first_converged"),
+            bool(c["stopped_early"]),
+        )
+
+    def _accumulators(self, coverage, logs) -> LoopBuffers:
+        """The :class:`LoopBuffers` of a call: ``coverage`` and ``logs``' random-behaviour
+        statistics (or scratch sinks without logs); ValueError if one does not fit."""
+        s_n = self.touch.shape[0]
+        if not (
+            isinstance(coverage, np.ndarray)
+            and coverage.shape == (2, s_n)
+            and coverage.dtype == np.int64
+            and coverage.flags.c_contiguous
+            and coverage.flags.writeable
+        ):
+            raise ValueError(f"coverage must be a writable int64 array of shape (2, {s_n})")
+        if logs is None:
+            ts, tst, tc = self.touch, self.touch, self.stat_counts
+        else:
+            n = self.touch.shape
+            for name, dtype in (
+                ("touch_sum", np.float64),
+                ("touch_sum_touched", np.float64),
+                ("touched_count", np.int64),
+            ):
+                arr = getattr(logs, name)
+                if not (
+                    isinstance(arr, np.ndarray)
+                    and arr.shape == n
+                    and arr.dtype == dtype
+                    and arr.flags.c_contiguous
+                ):
+                    raise ValueError(f"logs.{name} must be a {np.dtype(dtype)} array of shape {n}")
+            ts, tst, tc = logs.touch_sum, logs.touch_sum_touched, logs.touched_count
+        return LoopBuffers(self.stat_counts, ts, tst, tc, coverage, self.cov_one, self.cov_hand)
+
+    def _records(self, som_prev: np.ndarray, readout_prev: np.ndarray) -> TrialRecords:
+        """The :class:`TrialRecords` (made once) with the caller's previous weights."""
         w_som, w_out = self.state[0]["W_som"], self.state[0]["W_out"]
         for name, arr, like in (
             ("som_prev", som_prev, w_som),
@@ -649,84 +571,32 @@ class FastLoop:
                 and arr.flags.writeable
             ):
                 raise ValueError(f"{name} must be a writable float64 array of shape {like.shape}")
-        big = np.iinfo(np.int64).max
-        lim = b["limits"]
-        lim[L_LEFT] = max(0, min(int(left), big))
-        lim[L_TRIALS] = max(1, min(int(max_trials), self.capacity))
-        lim[L_STOP_T] = min(int(stop_timestep), big)
-        lim[L_CHUNK] = max(1, int(chunk))
-        lim[L_TRIAL] = int(trial)
-        lim[L_REST] = 0 if rest is None else 1
-        lim[L_CONV] = 0 if convergence is None else 1
-        lim[L_STOP_CONV] = int(bool(stop_when_converged))
-        lim[L_HOLD] = int(hold)
-        if rest is not None:
-            b["rest"][:] = rest
-        conv = b["conv"]
-        for k, v in enumerate(convergence or (None, None, None)):
-            conv[k] = NONE if v is None else int(v)
-        conv[C_STOPPED] = 0
-        stats = logs is not None
-        ts, tst, tc = (
-            (logs.touch_sum, logs.touch_sum_touched, logs.touched_count)
-            if stats
-            else (self.touch, self.touch, self.stat_counts)
-        )
-        code = trials_loop(
-            self.params,
-            self.state,
-            self.touch,
-            self.posture,
-            lim,
-            conv,
-            b["counts"],
-            b["rows"],
-            b["match_ints"],
-            b["match_touch"],
-            b["match_posture"],
-            b["match_chain"],
-            b["match_psi"],
-            som_prev,
-            readout_prev,
-            b["rest"],
-            JOINT_RANGES,
-            self.body.qvel,
-            self.body.qacc_warmstart,
-            stats,
-            self.threshold,
-            self.stat_counts,
-            ts,
-            tst,
-            tc,
-            coverage,
-            self.cov_one,
-            self.cov_hand,
-            *self.body.args(),
-        )
-        if stats:
+        if self.records is None:
+            k, s_n = self.capacity, self.touch.shape[0]
+            self.records = TrialRecords(
+                rows=np.zeros((k, 10)),
+                match_ints=np.zeros((k, 3), dtype=np.int64),
+                match_touch=np.zeros((k, s_n)),
+                match_posture=np.zeros((k, 6)),
+                match_chain=np.zeros((k, 8, 2)),
+                match_psi=np.zeros((k, self.state[0]["psi"].shape[0])),
+                som_prev=som_prev,
+                readout_prev=readout_prev,
+                rest=np.zeros(6),
+                ranges=np.ascontiguousarray(JOINT_RANGES, dtype=np.float64),
+            )
+        return self.records._replace(som_prev=som_prev, readout_prev=readout_prev)
+
+    def _finish(self, code: int, logs) -> None:
+        """After a call: move the random-behaviour step counts into ``logs``; ValueError if
+        the agent's action was not finite (the body did not step)."""
+        if logs is not None:
             logs.steps += int(self.stat_counts[0])
             logs.touched_steps += int(self.stat_counts[1])
             self.stat_counts[:] = 0
         if code == BODY_NON_FINITE:
-            self._non_finite()
-        n, m = int(b["counts"][0]), int(b["counts"][1])
-        mi = b["match_ints"][:m]
-
-        def opt(v):
-            return None if v == NONE else int(v)
-
-        return Chunk(
-            int(code),
-            b["rows"][:n],
-            mi[:, 0],
-            mi[:, 1],
-            mi[:, 2],
-            b["match_touch"][:m],
-            b["match_posture"][:m],
-            b["match_chain"][:m],
-            b["match_psi"][:m],
-            opt(conv[C_SINCE]),
-            opt(conv[C_SINCE_TRIAL]),
-            opt(conv[C_FIRST]),
-            bool(conv[C_STOPPED]),
-        )
+            a = self.state[0]["action"]
+            raise ValueError(
+                "action must be 6 finite numbers (target joint angles, rad, shape (6,)); "
+                f"got non-finite values {a.tolist()}"
+            )
