@@ -21,7 +21,7 @@ from mjgoals.body import model as body_model
 from mjgoals.body.physics import DEFAULT_SUBSTEPS, MODES, BodyPhysics
 from mjgoals.body.touch import GaussianTouch
 
-__all__ = ["LIMIT_TOLERANCE", "REACH", "BodyTask", "load", "observation_bounds"]
+__all__ = ["LIMIT_TOLERANCE", "REACH", "BodyTask", "load", "make_env", "observation_bounds"]
 
 LIMIT_TOLERANCE = 0.05
 """rad: in physics mode a joint may sit this far outside its range (measured maximum under the
@@ -181,4 +181,28 @@ def load(
         time_limit=time_limit,
         n_sub_steps=substeps,
         **kw,
+    )
+
+
+def make_env(cfg, mode: str | None = None) -> control.Environment:
+    """The body environment of a run's config (a :class:`mjgoals.config.Config`): its touch
+    model (``[touch]``) on its body (``[body]``), seeded with ``run.seed``; ``mode`` overrides
+    ``cfg.body.mode``."""
+    from mjgoals.body.contact_touch import ContactTouch
+    from mjgoals.config import ConfigError
+
+    t = cfg.touch
+    if 2 * t.gap >= body_model.N_SENSORS:
+        raise ConfigError(f"touch.gap = {t.gap} must be < half the {body_model.N_SENSORS} sensors")
+    if t.model == "contact":
+        touch = ContactTouch(sigma=t.contact_sigma, gap=t.gap)
+    else:
+        touch = GaussianTouch(sigma=t.sigma, contact_distance=t.contact_distance, gap=t.gap)
+    return load(
+        mode=mode or cfg.body.mode,
+        seed=cfg.run.seed,
+        sensor_layout=cfg.body.sensor_layout,
+        contacts=cfg.body.contacts,
+        substeps=cfg.body.substeps,
+        touch_model=touch,
     )

@@ -24,3 +24,49 @@ def _ruff() -> list[str]:
 def test_ruff_is_clean(args):
     proc = subprocess.run([*_ruff(), *args], cwd=ROOT, capture_output=True, text=True)
     assert proc.returncode == 0, proc.stdout + proc.stderr
+
+
+def _imports(path: Path) -> list[tuple[str, list[str]]]:
+    """(module, names) of every import in ``path`` (top level and inside functions)."""
+    import ast
+
+    out = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            out += [(a.name, []) for a in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            out.append((node.module, [a.name for a in node.names]))
+    return out
+
+
+def _package_modules():
+    for path in sorted((ROOT / "mjgoals").rglob("*.py")):
+        rel = path.relative_to(ROOT).with_suffix("")
+        yield ".".join(rel.parts).removesuffix(".__init__"), path
+
+
+CLI = ("mjgoals.cli", "mjgoals.__main__")
+RUNNER = ("mjgoals.run.runner", "mjgoals.run.agent_runner", "mjgoals.run.fastloop")
+
+
+@pytest.mark.skipif(not (ROOT / "mjgoals").is_dir(), reason="not in a source checkout")
+def test_module_layering():
+    """The dependency rules of the developers' guide: no library module imports a CLI
+    module; the analysis never imports the runner (its CLI, which launches runs, may); the
+    agent, the agents and the body import nothing of the runner's package; no private name is
+    imported across modules."""
+    bad = []
+    for name, path in _package_modules():
+        is_cli = name in CLI or name.endswith(".cli")
+        for module, names in _imports(path):
+            if not is_cli and (module in CLI or module.endswith(".cli")):
+                bad.append(f"{name} imports the CLI module {module}")
+            if name.startswith("mjgoals.analysis") and not is_cli and module in RUNNER:
+                bad.append(f"{name} (analysis) imports the runner {module}")
+            if name.startswith(("mjgoals.agent.", "mjgoals.agents", "mjgoals.body")) and (
+                module == "mjgoals.run" or module.startswith("mjgoals.run.")
+            ):
+                bad.append(f"{name} imports {module} (the runner's package)")
+            if module.startswith("mjgoals"):
+                bad += [f"{name} imports the private {module}.{n}" for n in names if n[0] == "_"]
+    assert not bad, "\n".join(bad)

@@ -50,7 +50,7 @@ from mjgoals.agent.state import (
 from mjgoals.agents.base import TrainingBody
 from mjgoals.body.collision import make_self_collision
 from mjgoals.config import AgentConfig, Config, ConfigError, apply_agent_settings
-from mjgoals.run.loader import make_env
+from mjgoals.task import make_env
 
 __all__ = [
     "AGENT",

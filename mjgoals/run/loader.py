@@ -16,35 +16,11 @@ from typing import TYPE_CHECKING
 from mjgoals.config import Config
 from mjgoals.errors import UserError
 from mjgoals.run.rundir import CHECKPOINT, RunDir
+from mjgoals.task import make_env
 
 if TYPE_CHECKING:
     from mjgoals.agent.agent import Agent
     from mjgoals.run.state import RunState
-
-
-def make_env(cfg: Config, mode: str | None = None):
-    """The body environment (``dm_env``) for ``cfg``; ``mode`` overrides ``cfg.body.mode``."""
-    from mjgoals.body.contact_touch import ContactTouch
-    from mjgoals.body.model import N_SENSORS
-    from mjgoals.body.touch import GaussianTouch
-    from mjgoals.config import ConfigError
-    from mjgoals.task import load
-
-    t = cfg.touch
-    if 2 * t.gap >= N_SENSORS:
-        raise ConfigError(f"touch.gap = {t.gap} must be < half the {N_SENSORS} sensors")
-    if t.model == "contact":
-        touch = ContactTouch(sigma=t.contact_sigma, gap=t.gap)
-    else:
-        touch = GaussianTouch(sigma=t.sigma, contact_distance=t.contact_distance, gap=t.gap)
-    return load(
-        mode=mode or cfg.body.mode,
-        seed=cfg.run.seed,
-        sensor_layout=cfg.body.sensor_layout,
-        contacts=cfg.body.contacts,
-        substeps=cfg.body.substeps,
-        touch_model=touch,
-    )
 
 
 @dataclass
