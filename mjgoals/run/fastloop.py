@@ -415,10 +415,6 @@ class FastLoop:
         ``clip_angles(check_action(angles))`` (6,) [rad] computed once by the caller."""
         self.body.set_posture(clipped)
 
-    def body_line(self) -> np.ndarray:
-        """(8, 2) body line of the current posture, equal to ``forward_kinematics``'s."""
-        return body_line(self.posture, JOINT_RANGES)
-
     def run(self, left: int, logs=None, *, coverage: np.ndarray | None = None) -> int:
         """At most ``left`` timesteps (see :func:`trial_loop`), touch in ``self.touch``; with
         ``logs`` (a :class:`mjgoals.run.state.Logs`), the random-behaviour statistics are
