@@ -7,6 +7,7 @@ import shlex
 from typing import Any
 
 from mjgoals.compare.aggregate import FIG_COVERAGE, FIG_SUCCESS, THRESHOLDS
+from mjgoals.sweep.aggregate import aligned_text
 
 
 def _pct(v: float | None) -> str:
@@ -60,16 +61,7 @@ def table(data: dict[str, Any]) -> tuple[list[str], list[list[str]]]:
 def text_table(data: dict[str, Any]) -> str:
     """The table aligned for a terminal."""
     header, rows = table(data)
-    widths = [max(len(r[i]) for r in [header, *rows]) for i in range(len(header))]
-    lines = [
-        "  ".join(
-            c.ljust(w) if i == 0 else c.rjust(w)
-            for i, (c, w) in enumerate(zip(r, widths, strict=True))
-        )
-        for r in [header, *rows]
-    ]
-    lines.insert(1, "  ".join("-" * w for w in widths))
-    return "\n".join(lines)
+    return aligned_text(header, rows)
 
 
 def _paired(a: dict[str, Any], b: dict[str, Any]) -> tuple[int, int, int]:

@@ -139,6 +139,13 @@ def format_table(agg: dict[str, Any]) -> str:
                 f"{p['wall_seconds']['total']:.0f}",
             )
         )
+    return aligned_text(header, rows)
+
+
+def aligned_text(header, rows) -> str:
+    """A text table for a terminal: ``header`` and each of ``rows`` (sequences of str of one
+    length), the first column left-aligned, the others right-aligned, a rule under the
+    header."""
     widths = [max(len(r[i]) for r in [header, *rows]) for i in range(len(header))]
     lines = [
         "  ".join(
