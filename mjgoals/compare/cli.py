@@ -8,7 +8,7 @@ from pathlib import Path
 
 from mjgoals.compare.plan import DEFAULT_EVALUATIONS, CompareOptions, parse_agents, run_compare
 from mjgoals.errors import UserError
-from mjgoals.sweep import BACKENDS
+from mjgoals.sweep.cli import add_backend_options
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -54,19 +54,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         dest="sets",
         help="override one config value of every run (repeatable)",
     )
-    p.add_argument("--backend", choices=BACKENDS, default="local", help="local processes or Ray")
-    p.add_argument(
-        "--workers",
-        type=int,
-        metavar="K",
-        help="parallel runs (default: CPU count); for ray, num_cpus of a local cluster",
-    )
-    p.add_argument(
-        "--address",
-        metavar="ADDR",
-        help="ray: address of a running cluster (DIR must be on a shared filesystem)",
-    )
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_backend_options(p)
     p.set_defaults(func=_cmd_compare)
 
 

@@ -56,25 +56,7 @@ def register(subparsers) -> None:
         help="a config key and its values, e.g. predictor.tau_xi=5,1 (repeatable; "
         "the grid is the product)",
     )
-    p.add_argument(
-        "--backend",
-        choices=BACKENDS,
-        default="local",
-        help="a pool of persistent local worker processes, one run at a time each "
-        "(default), or Ray tasks",
-    )
-    p.add_argument(
-        "--workers",
-        type=int,
-        metavar="K",
-        help="parallel runs (default: CPU count); for ray, num_cpus of a local cluster",
-    )
-    p.add_argument(
-        "--address",
-        metavar="ADDR",
-        help="ray: address of a running cluster (DIR must be on a shared filesystem)",
-    )
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_backend_options(p)
     add_config_options(p.add_argument_group("run options (as for mjgoals run)"), per_run=False)
     p.set_defaults(func=_cmd_sweep)
 
@@ -100,3 +82,27 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         command=["mjgoals", *sys.argv[1:]],
     )
     return 0 if agg["complete"] else 1
+
+
+def add_backend_options(p: argparse.ArgumentParser) -> None:
+    """--backend, --workers, --address and --no-progress: how a sweep's runs execute (also
+    ``mjgoals compare``'s)."""
+    p.add_argument(
+        "--backend",
+        choices=BACKENDS,
+        default="local",
+        help="a pool of persistent local worker processes, one run at a time each "
+        "(default), or Ray tasks",
+    )
+    p.add_argument(
+        "--workers",
+        type=int,
+        metavar="K",
+        help="parallel runs (default: CPU count); for ray, num_cpus of a local cluster",
+    )
+    p.add_argument(
+        "--address",
+        metavar="ADDR",
+        help="ray: address of a running cluster (DIR must be on a shared filesystem)",
+    )
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
