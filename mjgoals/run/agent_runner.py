@@ -37,7 +37,7 @@ from mjgoals.benchmark.geometry import HANDS
 from mjgoals.body.collision import make_self_collision
 from mjgoals.body.touch import GaussianTouch
 from mjgoals.config import Config, to_dict
-from mjgoals.errors import RunInterrupted, UserError
+from mjgoals.errors import UserError
 from mjgoals.run.checkpoint import check_physics_state, read_checkpoint, write_checkpoint
 from mjgoals.run.loader import make_env
 from mjgoals.run.lock import DirLock
@@ -48,8 +48,6 @@ from mjgoals.run.rundir import (
     SUMMARY,
     atomic_write_bytes,
     benchmark_csv_bytes,
-    checkpoint_info,
-    clean_stale,
     json_bytes,
     npz_bytes,
 )
@@ -58,7 +56,9 @@ from mjgoals.run.session import (
     open_for_resume,
     prepare_new_run,
     record_resume,
+    repair_finished,
     rewrite_changed,
+    run_interrupted,
 )
 
 __all__ = [
@@ -139,9 +139,7 @@ def run_agent(
                     raise KeyboardInterrupt
             _loop(cfg, st, out, stop, progress=progress)
         except KeyboardInterrupt:
-            info = checkpoint_info(out) if lock.held else None
-            saved = info.get("timestep") if info else None
-            raise RunInterrupted(out, saved if isinstance(saved, int) else None) from None
+            raise run_interrupted(out, lock) from None
         finally:
             lock.release()
     return summary(cfg, st)
@@ -151,12 +149,7 @@ def repair_agent(out: str | Path) -> list[str]:
     """Regenerate a finished agent run's missing or damaged derived files from its checkpoint,
     byte-identical to the originals; returns the names rewritten (empty: all intact)."""
     out = Path(out)
-    with DirLock(out):
-        clean_stale(out)
-        st, cfg = load_agent_checkpoint(out)
-        if not st.finished:
-            raise UserError(f"{out}: the run has not finished; continue it with --resume")
-        return _rewrite_derived(cfg, st, out)
+    return repair_finished(out, load_agent_checkpoint, derived_files)
 
 
 def evaluation_points(cfg: Config) -> list[int]:

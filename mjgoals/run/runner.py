@@ -32,7 +32,7 @@ from mjgoals.body.model import N_SENSORS, REST_POSTURE, clip_angles, forward_kin
 from mjgoals.body.physics import check_action
 from mjgoals.body.touch import GaussianTouch
 from mjgoals.config import Config
-from mjgoals.errors import RunInterrupted, UserError
+from mjgoals.errors import UserError
 from mjgoals.run.checkpoint import check_physics_state, load_checkpoint, save_checkpoint
 from mjgoals.run.derived import benchmark_row, derived_files, summary
 from mjgoals.run.fastloop import FastLoop
@@ -43,8 +43,6 @@ from mjgoals.run.rundir import (
     COMPETENT,
     RunDir,
     atomic_write_bytes,
-    checkpoint_info,
-    clean_stale,
 )
 from mjgoals.run.session import (
     StopSignals,
@@ -52,7 +50,9 @@ from mjgoals.run.session import (
     package_versions,
     prepare_new_run,
     record_resume,
+    repair_finished,
     rewrite_changed,
+    run_interrupted,
 )
 from mjgoals.run.state import Logs, RunState, take_snapshot
 
@@ -124,9 +124,7 @@ def run(
             finally:
                 bar.close()
         except KeyboardInterrupt:
-            info = checkpoint_info(out) if lock.held else None
-            saved = info.get("timestep") if info else None
-            raise RunInterrupted(out, saved if isinstance(saved, int) else None) from None
+            raise run_interrupted(out, lock) from None
         finally:
             lock.release()
     return summary(cfg, state)
@@ -140,12 +138,7 @@ def repair(out: str | Path) -> list[str]:
         from mjgoals.run.agent_runner import repair_agent
 
         return repair_agent(out)
-    with DirLock(out):
-        clean_stale(out)
-        state, cfg = load_checkpoint(out)
-        if not state.finished:
-            raise UserError(f"{out}: the run has not finished; continue it with --resume")
-        return _rewrite_derived(cfg, state, out)
+    return repair_finished(out, load_checkpoint, derived_files)
 
 
 # ----------------------------------------------------------------------------- internals

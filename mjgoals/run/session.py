@@ -15,7 +15,7 @@ from importlib import metadata
 from pathlib import Path
 
 from mjgoals.config import Config, to_toml
-from mjgoals.errors import UserError
+from mjgoals.errors import RunInterrupted, UserError
 from mjgoals.run.lock import DirLock
 from mjgoals.run.rundir import (
     CONFIG,
@@ -25,6 +25,7 @@ from mjgoals.run.rundir import (
     atomic_write,
     atomic_write_bytes,
     check_replaceable,
+    checkpoint_info,
     clean_stale,
     clear_dir,
     is_empty_dir,
@@ -40,7 +41,9 @@ __all__ = [
     "package_versions",
     "prepare_new_run",
     "record_resume",
+    "repair_finished",
     "rewrite_changed",
+    "run_interrupted",
 ]
 
 
@@ -183,3 +186,23 @@ def open_for_resume(out: Path, lock: DirLock, load: Callable):
     lock.acquire()
     clean_stale(out)
     return load(out)
+
+
+def repair_finished(out: Path, load: Callable, derived: Callable) -> list[str]:
+    """Regenerate a finished run's missing or damaged derived files: lock ``out``, remove stale
+    temp files, ``load(out)`` -> (state, cfg), refuse an unfinished run in one line, then write
+    what ``derived(cfg, state)`` ({name: bytes}) says differs. Returns the names written."""
+    with DirLock(out):
+        clean_stale(out)
+        state, cfg = load(out)
+        if not state.finished:
+            raise UserError(f"{out}: the run has not finished; continue it with --resume")
+        return rewrite_changed(out, derived(cfg, state))
+
+
+def run_interrupted(out: Path, lock: DirLock) -> RunInterrupted:
+    """The :class:`RunInterrupted` of a run stopped by a signal: with the timestep of its last
+    checkpoint if this process held the lock (else unknown)."""
+    info = checkpoint_info(out) if lock.held else None
+    saved = info.get("timestep") if info else None
+    return RunInterrupted(out, saved if isinstance(saved, int) else None)
