@@ -88,7 +88,9 @@ def test_kill_9_at_random_moments_then_resume_is_identical(tmp_path, mode):
             continue
         assert proc.returncode == -signal.SIGKILL, err
         landed.append((checkpoint_info(out) or {}).get("timestep"))
-        assert not [p for p in out.glob("*.npz") if p.stat().st_size == 0]
+        # no file of the run is ever left empty or cut short: only an atomic write's own temp
+        # file (".NAME.XXXX.tmp.npz", never read, removed by the resume) may be caught half made
+        assert not [p for p in out.glob("*.npz") if not _temp(p) and p.stat().st_size == 0]
     assert kills >= KILLS_PER_MODE
     # kills landed both early and in the middle of the run
     assert len({t for t in landed if t}) >= 2, landed
@@ -96,8 +98,14 @@ def test_kill_9_at_random_moments_then_resume_is_identical(tmp_path, mode):
     _assert_same(out, ref)
 
 
+def _temp(path: Path) -> bool:
+    """An atomic write's temp file (``mjgoals.run.rundir.atomic_output``): ``.NAME.XXXX.tmp*``."""
+    return path.name.startswith(".") and ".tmp" in path.name
+
+
 def _assert_same(out: Path, ref: Path) -> None:
     assert run_status(out) == "finished"
+    assert not [p.name for p in out.iterdir() if _temp(p)]  # the resume removed every temp
     for name in DERIVED:
         assert (out / name).read_bytes() == (ref / name).read_bytes(), name
     got, want = read_summary(out), read_summary(ref)
