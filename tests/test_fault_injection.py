@@ -1,6 +1,7 @@
 """kill -9 at random moments, in both body modes: every interrupted run resumes to results
 identical to an uninterrupted run (the checkpoint at timestep 0 makes every kill resumable
-once the run directory exists)."""
+once the run directory exists), and a run killed during its final writes is repaired by the
+same ``--resume``."""
 
 from __future__ import annotations
 
@@ -35,7 +36,7 @@ def _sets(mode: str) -> list[str]:
 
 def _cmd(mode: str, out: Path, status: str) -> list[str]:
     base = [sys.executable, "-m", "mjgoals", "run", "--no-progress"]
-    if status == "interrupted":
+    if status in ("interrupted", "damaged"):  # damaged: killed during the final writes
         return [*base, "--resume", str(out)]
     words = [w for s in _sets(mode) for w in ("--set", s)]
     return [*base, *words, "--out", str(out), *(["--force"] if status == "new" else [])]
@@ -58,7 +59,9 @@ def test_kill_9_at_random_moments_then_resume_is_identical(tmp_path, mode):
                 break
             out = tmp_path / f"killed{kills}-{rng.randrange(10**6)}"
             status = run_status(out)
-        assert status in ("absent", "new", "interrupted"), status
+        # "damaged": the kill landed between the final checkpoint and the summary, which the
+        # resume repairs (docs/rundir.md)
+        assert status in ("absent", "new", "interrupted", "damaged"), status
         proc = subprocess.Popen(
             _cmd(mode, out, status), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
         )
