@@ -328,6 +328,14 @@ def _alive(pid: int) -> bool:
         return False
 
 
+def _alive_after(pids, seconds: float = 15.0) -> list[int]:
+    """The ``pids`` still alive after waiting up to ``seconds`` for all of them to end."""
+    deadline = time.monotonic() + seconds
+    while any(_alive(p) for p in pids) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    return [p for p in pids if _alive(p)]
+
+
 def test_kill_9_of_the_sweep_leaves_no_worker(tmp_path):
     from mjgoals.run.lock import DirLock, lock_holder
 
@@ -356,10 +364,7 @@ def test_kill_9_of_the_sweep_leaves_no_worker(tmp_path):
     assert all(pid and pid != proc.pid for pid in workers)
     proc.send_signal(signal.SIGKILL)
     proc.communicate(timeout=30)
-    deadline = time.monotonic() + 15
-    while any(_alive(p) for p in workers) and time.monotonic() < deadline:
-        time.sleep(0.1)
-    assert not any(_alive(p) for p in workers), "a sweep worker outlived its parent"
+    assert not _alive_after(workers), "a sweep worker outlived its parent"
     assert all(lock_holder(d) is None for d in runs.glob("*"))
     # the workers checkpointed on their way out, and a re-run may take every lock now
     assert all((read_summary(d) or {}).get("finished") is False for d in runs.glob("*"))
@@ -552,7 +557,4 @@ def test_kill_9_leaves_no_idle_or_warming_worker(tmp_path):
     time.sleep(3.0)  # the first is idle on its pipe by now; the second may still be warming
     proc.send_signal(signal.SIGKILL)
     proc.communicate(timeout=30)
-    deadline = time.monotonic() + 15
-    while any(_alive(p) for p in pids) and time.monotonic() < deadline:
-        time.sleep(0.1)
-    assert not any(_alive(p) for p in pids), "a pool worker outlived its parent"
+    assert not _alive_after(pids), "a pool worker outlived its parent"

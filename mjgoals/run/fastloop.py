@@ -234,8 +234,6 @@ def trials_loop(
     n_matches = 0
     trial = lim.trial
     code = -1
-    c.trials = 0
-    c.matches = 0
     while True:
         remaining = lim.left - (s.timestep - t_begin)
         if remaining <= 0:
