@@ -473,9 +473,9 @@ def profile_agent(n: int = 100_000, e2e_rate: float | None = None) -> None:
     touch_buf = np.zeros(T.shape[1])
 
     @njit
-    def kernel_loop(params, state, T, Q):
+    def kernel_loop(params, state, memo, T, Q):
         for i in range(T.shape[0]):
-            trial_step(params, state, T[i], Q[i], False)
+            trial_step(params, state, memo, T[i], Q[i], False)
 
     @njit
     def body_loop(A, touch, buffers):
@@ -490,7 +490,7 @@ def profile_agent(n: int = 100_000, e2e_rate: float | None = None) -> None:
 
     def kernel_compiled():
         replay.load_state_dict(start)
-        kernel_loop(replay.params, replay.state, T, Q)
+        kernel_loop(replay.params, replay.state, replay.memo, T, Q)
 
     def body():
         for a in actions:

@@ -369,7 +369,52 @@ def test_compiled_contact_test_answers_like_contact_self_collision(tolerance):
 
 def test_the_per_timestep_loop_is_compiled_without_reference_counting():
     # docs: mjgoals/run/fastloop.py; the refcount pairs cost ~10% of a timestep
+    from mjgoals.body import touch
     from mjgoals.run.fastloop import trial_loop
 
     assert trial_loop.targetoptions.get("_nrt") is False
     assert body_step.targetoptions.get("_nrt") is False
+    # the body's touch kernels are compiled on their own (their own flags): without the flag
+    # they made ~20 refcount pairs per timestep (3.6% of it in scripts/profile.py)
+    for kernel in (
+        touch.gaussian_observe_kernel,
+        touch.gaussian_touch_kernel,
+        touch.gather_xy,
+        touch.touch_one_hand,
+    ):
+        assert kernel.targetoptions.get("_nrt") is False, kernel
+
+
+def _agent_state(agent) -> dict:
+    return {k: v.tobytes() for k, v in agent.state_dict().items()}
+
+
+@pytest.mark.parametrize("mode", ["kinematic", "physics"])
+def test_the_reservoir_memo_changes_no_bit_of_a_learning_run(mode):
+    """Two agents of one config and seed, with and without the reservoir memo
+    (mjgoals.agent.motor_controller.ReservoirMemo), each on its own body: the whole agent
+    state, scratch included, is the same bytes at every trial end."""
+    cfg = load_config(sets=[f"body.mode={mode}"])
+    loops = []
+    for memo_bytes in (None, 0):
+        env = make_env(cfg)
+        kw = {} if memo_bytes is None else {"memo_bytes": memo_bytes}
+        agent = Agent.for_env(cfg, 3, env, **kw)
+        fast = FastLoop.build(agent, env, make_self_collision(env.physics), threshold=0.1)
+        loops.append((agent, env, fast))
+    (with_memo, env_a, fast_a), (without, env_b, fast_b) = loops
+    assert without.memo.pot.shape[1] == 0 and with_memo.memo.pot.shape[1] == 99
+    rest = clip_angles(np.zeros(6))
+    timesteps = 20_000 if mode == "kinematic" else 4_000
+    trials = 0
+    while with_memo.timestep < timesteps:
+        code_a, code_b = fast_a.run(timesteps), fast_b.run(timesteps)
+        assert code_a == code_b
+        assert _agent_state(with_memo) == _agent_state(without), with_memo.timestep
+        assert env_a.physics.get_state().tobytes() == env_b.physics.get_state().tobytes()
+        fast_a.set_clipped_posture(rest)
+        fast_b.set_clipped_posture(rest)
+        trials += 1
+    assert trials > 50
+    assert (with_memo.memo.length > 0).sum() >= 5  # goals were pursued and replayed
+    assert without.memo.length.sum() == 0

@@ -3,11 +3,13 @@ import numpy as np
 from mjgoals.agent.motor_controller import (
     NOISE_COSINE,
     NOISE_LEAKY_TANH,
+    ReservoirMemo,
     goal_input_weights,
     noise_step,
     readout,
     readout_learn,
     reservoir_step,
+    reservoir_step_memo,
     reservoir_weights,
     update_target,
 )
@@ -147,3 +149,77 @@ def test_readout_is_the_blas_product_bit_for_bit():
         for rectify in (False, True):
             readout(w, a, z, rectify)
             assert z.tobytes() == allocating(w, a, rectify).tobytes()
+
+
+def _reservoir(n=40, n_goals=3, seed=5):
+    rng = np.random.default_rng(seed)
+    W_T = np.ascontiguousarray(reservoir_weights(n, 0.04, 0.05, 1e-10, rng).T)
+    W_gr = rng.standard_normal((n_goals, n))
+    return W_T, W_gr
+
+
+def _steps(W_T, W_gr, goal, k_steps, memo=None, start=None):
+    """(pot, a, drive) after each of k_steps steps from ``start`` (default rest)."""
+    n = W_T.shape[0]
+    pot = np.zeros(n) if start is None else start.copy()
+    a = np.maximum(np.tanh(pot), 0.0) if start is not None else np.zeros(n)
+    drive = np.zeros(n)
+    out = []
+    for k in range(k_steps):
+        if memo is None:
+            reservoir_step(W_T, W_gr, goal, pot, a, 0.05, drive)
+        else:
+            reservoir_step_memo(W_T, W_gr, goal, pot, a, 0.05, drive, k, memo)
+        out.append((pot.copy(), a.copy(), drive.copy()))
+    return out
+
+
+def _same_bits(xs, ys):
+    return all(
+        all(np.array_equal(u.view(np.int64), v.view(np.int64)) for u, v in zip(x, y, strict=True))
+        for x, y in zip(xs, ys, strict=True)
+    )
+
+
+def test_reservoir_memo_replays_the_same_bits():
+    W_T, W_gr = _reservoir()
+    live = _steps(W_T, W_gr, 1, 30)
+    memo = ReservoirMemo.empty(3, 40, steps=20)
+    first = _steps(W_T, W_gr, 1, 30, memo)  # fills steps 0..19, computes 20..29
+    assert memo.length.tolist() == [0, 20, 0]
+    saved = memo.pot.copy()
+    memo.pot[1, 5] += 1.0  # poison a stored step: a replay must come from the memo
+    second = _steps(W_T, W_gr, 1, 30, memo)
+    assert _same_bits(first, live)
+    assert not np.array_equal(second[5][0], live[5][0])  # step 5 was copied from the memo
+    memo.pot[:] = saved
+    assert _same_bits(_steps(W_T, W_gr, 1, 30, memo), live)
+    # another goal fills its own row; no goal (-1) never uses the memo
+    assert _same_bits(_steps(W_T, W_gr, 2, 7, memo), _steps(W_T, W_gr, 2, 7))
+    assert _same_bits(_steps(W_T, W_gr, -1, 7, memo), _steps(W_T, W_gr, -1, 7))
+    assert memo.length.tolist() == [0, 20, 7]
+
+
+def test_reservoir_memo_is_not_used_away_from_its_trajectory():
+    W_T, W_gr = _reservoir()
+    memo = ReservoirMemo.empty(3, 40, steps=20)
+    _steps(W_T, W_gr, 0, 20, memo)
+    before = memo.pot.copy()
+    # a trial that does not start at rest (e.g. a state loaded mid-trial) computes live
+    start = np.full(40, 0.1)
+    assert _same_bits(_steps(W_T, W_gr, 0, 20, memo, start), _steps(W_T, W_gr, 0, 20, None, start))
+    assert np.array_equal(memo.pot, before) and memo.length[0] == 20
+    # a step beyond the filled length is not stored out of order
+    pot, a, drive = np.zeros(40), np.zeros(40), np.zeros(40)
+    reservoir_step_memo(W_T, W_gr, 2, pot, a, 0.05, drive, 3, memo)
+    assert memo.length[2] == 0
+    # a memo of size 0 is never used
+    off = ReservoirMemo.empty(3, 40, steps=20, max_bytes=0)
+    assert off.pot.shape == (3, 0, 40)
+    assert _same_bits(_steps(W_T, W_gr, 0, 5, off), _steps(W_T, W_gr, 0, 5))
+
+
+def test_reservoir_memo_respects_its_memory_limit():
+    memo = ReservoirMemo.empty(25, 200, steps=99, max_bytes=1_000_000)
+    assert memo.pot.shape == (25, 8, 200)  # 1e6 // (3 * 8 * 25 * 200) steps
+    assert ReservoirMemo.empty(25, 200, steps=99).pot.shape == (25, 99, 200)

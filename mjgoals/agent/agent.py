@@ -11,6 +11,7 @@ comes from :class:`BodySpec`, usually read from the environment by :meth:`Agent.
 
 from __future__ import annotations
 
+import copy
 import functools
 from dataclasses import dataclass
 
@@ -18,7 +19,7 @@ import numpy as np
 
 from mjgoals.agent.goal_generator import encode_touch, init_goal_generator
 from mjgoals.agent.kernel import change_since, trial_step
-from mjgoals.agent.motor_controller import init_motor_controller
+from mjgoals.agent.motor_controller import MEMO_BYTES, ReservoirMemo, init_motor_controller
 from mjgoals.agent.recall import RecallResult, recall
 from mjgoals.agent.state import (
     ACTIVE_STEP,
@@ -128,11 +129,20 @@ class Agent:
 
     State lives in two one-element record arrays, ``params`` (fixed) and ``state`` (changes);
     their fields are listed in ``mjgoals.agent.state``. Use the readouts below rather than
-    the fields.
+    the fields. ``memo`` is the reservoir's trajectory memo
+    (:class:`mjgoals.agent.motor_controller.ReservoirMemo`), a cache of ``params``.
     """
 
-    def __init__(self, cfg: Config, seed: int | np.random.SeedSequence, body: BodySpec):
+    def __init__(
+        self,
+        cfg: Config,
+        seed: int | np.random.SeedSequence,
+        body: BodySpec,
+        *,
+        memo_bytes: int = MEMO_BYTES,
+    ):
         self.cfg = cfg
+        self.memo_bytes = int(memo_bytes)
         self.body = body
         root = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
         gg, mc = cfg.goal_generator, cfg.motor_controller
@@ -198,33 +208,58 @@ class Agent:
             s["rng_key"][stream] = consumer_seed(root, name).generate_state(1, np.uint64)[0]
         self.params = params
         self.state = state
+        self.memo = self._empty_memo()
         self._bind()
 
     @classmethod
-    def for_env(cls, cfg: Config, seed: int | np.random.SeedSequence, env) -> Agent:
-        """An agent for the body of ``env`` (see :meth:`BodySpec.from_env`; resets ``env``)."""
-        return cls(cfg, seed, BodySpec.from_env(env))
+    def for_env(
+        cls, cfg: Config, seed: int | np.random.SeedSequence, env, *, memo_bytes: int = MEMO_BYTES
+    ) -> Agent:
+        """An agent for the body of ``env`` (see :meth:`BodySpec.from_env`; resets ``env``).
+        ``memo_bytes``: the most memory its reservoir memo may take (0: none; results are the
+        same bits either way, see :class:`mjgoals.agent.motor_controller.ReservoirMemo`)."""
+        return cls(cfg, seed, BodySpec.from_env(env), memo_bytes=memo_bytes)
 
     # -- views, pickling -------------------------------------------------------------------
+    def _empty_memo(self) -> ReservoirMemo:
+        # k = active steps - 1 of a trial's reservoir steps: 0 .. goal_window - 2
+        steps = max(int(self.cfg.run.goal_window) - 1, 0)
+        return ReservoirMemo.empty(
+            self.dims.n_goals, self.dims.n_units, steps=steps, max_bytes=self.memo_bytes
+        )
+
+    def probe(self) -> Agent:
+        """A deep copy that shares this agent's reservoir memo (both have the same fixed
+        parameters): for recalls and other throw-away trials that must leave this agent
+        unchanged. Changes to the copy's ``params`` other than ``goal_window``, ``rest`` and
+        the switch codes outside the reservoir need a memo of their own."""
+        other = copy.deepcopy(self)
+        other.memo = self.memo
+        other._bind()
+        return other
+
     def _bind(self) -> None:
         s = self.state[0]
         #: (J,) rad: the command of the last REST_STEP/ACTIVE_STEP (a view, overwritten)
         self.action = s["action"]
         #: the fast path: ``stepper(touch, posture, collided) -> code`` without input checks.
         #: Check the buffers once with :meth:`check_inputs` before a loop.
-        self.stepper = functools.partial(trial_step, self.params, self.state)
+        self.stepper = functools.partial(trial_step, self.params, self.state, self.memo)
 
     def __getstate__(self) -> dict:
         return {
             "cfg": self.cfg,
             "body": self.body,
             "dims": self.dims,
+            "memo_bytes": self.memo_bytes,
             "params": self.params,
             "state": self.state,
         }
 
     def __setstate__(self, d: dict) -> None:
         self.__dict__.update(d)
+        self.__dict__.setdefault("memo_bytes", MEMO_BYTES)
+        self.memo = self._empty_memo()  # a cache, not pickled
         self._bind()
 
     # -- stepping --------------------------------------------------------------------------

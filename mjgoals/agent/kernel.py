@@ -1,7 +1,9 @@
 """The trial loop: one compiled timestep, in the order of ``docs/model.md`` (Trial loop).
 
-``trial_step(params, state, touch, posture, collided)`` is one timestep. ``params`` and
-``state`` are the agent's one-element record arrays (``mjgoals.agent.state``); ``touch`` (S,) and
+``trial_step(params, state, memo, touch, posture, collided)`` is one timestep. ``params`` and
+``state`` are the agent's one-element record arrays (``mjgoals.agent.state``), ``memo`` its
+:class:`mjgoals.agent.motor_controller.ReservoirMemo` (a cache: results do not depend on what
+it holds); ``touch`` (S,) and
 ``posture`` (J,) rad are the last body step's, ``collided`` says whether that body step
 self-collided. It returns REST_STEP or ACTIVE_STEP (then ``state.action`` (J,) rad is the next
 command for the body) or TRIAL_END (no body step this timestep), or BAD_INPUT if a shape is
@@ -22,7 +24,7 @@ from mjgoals.agent.motor_controller import (
     noise_step,
     readout,
     readout_learn,
-    reservoir_step,
+    reservoir_step_memo,
     restart_noise,
     update_target,
 )
@@ -135,11 +137,13 @@ def end_trial(p, s, matched, posture):
 
 
 @njit(cache=True)
-def motor_step(p, s):
-    """Reservoir (eqs. 8-9), readout (eq. 11), random trajectory (eq. 13) and their mix
-    (eq. 14) into the next command."""
+def motor_step(p, s, memo):
+    """Reservoir (eqs. 8-9; the trial's k-th step, k = active steps - 1, through ``memo``),
+    readout (eq. 11), random trajectory (eq. 13) and their mix (eq. 14) into the next
+    command."""
     g = s.goal
-    reservoir_step(p.W_rr_T, p.W_gr, g, s.pot, s.a, p.h, s.drive)
+    k = s.active_count - 1
+    reservoir_step_memo(p.W_rr_T, p.W_gr, g, s.pot, s.a, p.h, s.drive, k, memo)
     readout(s.W_out, s.a, s.z, p.readout_rectify == 1)
     if s.osc_fresh == 1:
         s.osc_fresh = 0
@@ -161,7 +165,7 @@ def motor_step(p, s):
 
 
 @njit(cache=True)
-def trial_step(params, state, touch, posture, collided):
+def trial_step(params, state, memo, touch, posture, collided):
     """One timestep of the trial loop (docs/model.md). See the module docstring."""
     p = params[0]
     s = state[0]
@@ -220,7 +224,7 @@ def trial_step(params, state, touch, posture, collided):
         end_trial(p, s, matched, posture)
         return TRIAL_END
     # 7. the next motor command
-    motor_step(p, s)
+    motor_step(p, s, memo)
     s.body_stepped = 1
     s.body_step_active = 1
     return ACTIVE_STEP

@@ -9,6 +9,8 @@ code) or pi (paper eq. 14). Both come from the environment's action spec. Equati
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numba import njit, types
 from numba.core.typing import signature
@@ -20,12 +22,15 @@ from mjgoals.agent.state import NOISE_COSINE, NOISE_LEAKY_TANH, uniform
 __all__ = [
     "NOISE_COSINE",
     "NOISE_LEAKY_TANH",
+    "MEMO_BYTES",
+    "ReservoirMemo",
     "goal_input_weights",
     "noise_step",
     "readout",
     "readout_learn",
     "recurrent_drive",
     "reservoir_step",
+    "reservoir_step_memo",
     "reservoir_weights",
     "restart_noise",
     "update_target",
@@ -152,6 +157,93 @@ def reservoir_step(W_T, W_gr, goal, pot, a, h, drive):
     for i in range(n):
         v = pot[i]
         a[i] = np.tanh(v) if v > 0.0 else 0.0
+
+
+#: the most memory (bytes) an agent's :class:`ReservoirMemo` takes; later steps are computed
+MEMO_BYTES = 64 * 2**20
+
+
+class ReservoirMemo(NamedTuple):
+    """The reservoir's trajectory under each goal, memoised (``docs/model.md``, Motor Controller).
+
+    Within a trial the reservoir is a closed system: it starts at rest (pot = a = 0, set at
+    every trial end) and its only input is the trial's goal (eqs. 8-9), so its k-th step is a
+    pure function of (W_rr, W_gr, h, goal, k). The memo keeps, for each goal g, the state after
+    each of the first ``length[g]`` steps from rest; :func:`reservoir_step_memo` replays a
+    step from it instead of computing it again. Replay copies the very bits the computation
+    gave, so a run is identical with or without the memo. It is a cache of fixed parameters,
+    not agent state: never checkpointed, and rebuilt empty when an agent is unpickled.
+
+    pot, a, drive: (N, K, n) float64, the fields of the same name after each step; length
+    (N,) int64, steps filled per goal (0..K).
+    """
+
+    pot: np.ndarray
+    a: np.ndarray
+    drive: np.ndarray
+    length: np.ndarray
+
+    @classmethod
+    def empty(
+        cls, n_goals: int, n_units: int, *, steps: int, max_bytes: int = MEMO_BYTES
+    ) -> ReservoirMemo:
+        """A memo for ``steps`` steps per goal (fewer if it would exceed ``max_bytes``; 0
+        turns it off). The arrays are zeros, so their memory is only taken as steps fill."""
+        per_step = 3 * 8 * n_goals * n_units
+        k = max(0, min(int(steps), max_bytes // max(per_step, 1)))
+        shape = (n_goals, k, n_units)
+        return cls(np.zeros(shape), np.zeros(shape), np.zeros(shape), np.zeros(n_goals, np.int64))
+
+
+@njit(cache=True)
+def _memo_at(memo_pot, memo_a, g, k, pot, a):
+    """True if (pot, a) is the state the memo starts step k of goal g from: rest for k = 0,
+    else the memo's state after step k - 1."""
+    n = pot.shape[0]
+    if k == 0:
+        for i in range(n):
+            if pot[i] != 0.0 or a[i] != 0.0:
+                return False
+        return True
+    for i in range(n):
+        if pot[i] != memo_pot[g, k - 1, i] or a[i] != memo_a[g, k - 1, i]:
+            return False
+    return True
+
+
+@njit(cache=True)
+def reservoir_step_memo(W_T, W_gr, goal, pot, a, h, drive, k, memo):
+    """:func:`reservoir_step` as the k-th step (0-based) of the trial under ``goal``, through
+    the :class:`ReservoirMemo` ``memo``: if (pot, a) is the memo's state before that step
+    (checked element by element), the step is copied from the memo, or computed and added to
+    it when it is the next one to fill; otherwise (no goal, a step beyond the memo, a state
+    that did not start at rest) it is computed as usual. The result is the same bits either
+    way. ``n`` = pot.shape[0]: a memo of another reservoir size is ignored."""
+    mp, ma, md, length = memo.pot, memo.a, memo.drive, memo.length
+    n = pot.shape[0]
+    if (
+        goal < 0
+        or goal >= length.shape[0]
+        or k < 0
+        or k >= mp.shape[1]
+        or k > length[goal]
+        or mp.shape[2] != n
+        or not _memo_at(mp, ma, goal, k, pot, a)
+    ):
+        reservoir_step(W_T, W_gr, goal, pot, a, h, drive)
+        return
+    if k < length[goal]:  # replay
+        for i in range(n):
+            pot[i] = mp[goal, k, i]
+            a[i] = ma[goal, k, i]
+            drive[i] = md[goal, k, i]
+        return
+    reservoir_step(W_T, W_gr, goal, pot, a, h, drive)
+    for i in range(n):
+        mp[goal, k, i] = pot[i]
+        ma[goal, k, i] = a[i]
+        md[goal, k, i] = drive[i]
+    length[goal] = k + 1
 
 
 @intrinsic

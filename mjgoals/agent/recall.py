@@ -6,7 +6,6 @@ The recall uses only the environment's public ``dm_env`` interface (``reset``, `
 
 from __future__ import annotations
 
-import copy
 from dataclasses import dataclass
 
 import numpy as np
@@ -44,7 +43,7 @@ def recall(
     n_goals = agent.cfg.n_goals
     if not 0 <= int(goal) < n_goals:
         raise ValueError(f"goal {goal} out of range 0..{n_goals - 1}")
-    probe = copy.deepcopy(agent)
+    probe = agent.probe()
     p, s = probe.params[0], probe.state[0]
     if max_steps is not None:
         if int(max_steps) < 1:

@@ -33,7 +33,6 @@ Neither recall changes the agent (it runs on a copy).
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 from typing import ClassVar
 
@@ -254,7 +253,7 @@ class RandomAgent(PaperAgent):
 
     def _explore(self, k: int) -> np.ndarray:
         env = self._private_env()
-        probe = copy.deepcopy(self.agent)
+        probe = self.agent.probe()
         p, s = probe.params[0], probe.state[0]
         p["goal_window"] = k + 1  # goal_window - 1 commands, then the trial ends
         s["forced"], s["learning"], s["exploration"] = NO_GOAL, 0, 1

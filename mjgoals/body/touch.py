@@ -30,9 +30,10 @@ class TouchModel(Protocol):
     def observe(self, physics, out: np.ndarray) -> np.ndarray: ...
 
 
-@njit(cache=True, nogil=True)
-def _touch_one_hand(sensor_xy, hand_x, hand_y, lo, hi, eps, inv2s2, out, chain_u, tp):
-    # Partial chain through sensors lo..hi-1 (inclusive lo, exclusive hi).
+@njit(cache=True, nogil=True, _nrt=False)
+def touch_one_hand(sensor_xy, hand_x, hand_y, lo, hi, eps, inv2s2, out, chain_u, tp):
+    """One hand's term of :func:`gaussian_touch_kernel`, added into ``out`` (n,): the hand at
+    (hand_x, hand_y) on the partial chain through sensors lo..hi-1. chain_u (n,), tp: scratch."""
     m = hi - lo
     total = 0.0
     chain_u[0] = 0.0
@@ -79,7 +80,7 @@ def _touch_one_hand(sensor_xy, hand_x, hand_y, lo, hi, eps, inv2s2, out, chain_u
             out[lo + k] += np.exp(-d * d * inv2s2)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, _nrt=False)
 def gaussian_touch_kernel(sensor_xy, hand_xy, sigma, eps, gap, out, chain_u, tp):
     """Reference section 1.3 touch, written into ``out`` (n,). See :class:`GaussianTouch`."""
     n = sensor_xy.shape[0]
@@ -87,13 +88,13 @@ def gaussian_touch_kernel(sensor_xy, hand_xy, sigma, eps, gap, out, chain_u, tp)
         out[i] = 0.0
     inv2s2 = 1.0 / (2.0 * sigma * sigma)
     # Left hand (sensor 0 side) feels sensors gap..n-1; right hand feels 0..n-1-gap.
-    _touch_one_hand(sensor_xy, hand_xy[0, 0], hand_xy[0, 1], gap, n, eps, inv2s2, out, chain_u, tp)
-    _touch_one_hand(
+    touch_one_hand(sensor_xy, hand_xy[0, 0], hand_xy[0, 1], gap, n, eps, inv2s2, out, chain_u, tp)
+    touch_one_hand(
         sensor_xy, hand_xy[1, 0], hand_xy[1, 1], 0, n - gap, eps, inv2s2, out, chain_u, tp
     )
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, _nrt=False)
 def gather_xy(site_xpos, ids, out):
     """out[k, :] = site_xpos[ids[k], :2] (no allocation)."""
     for k in range(ids.shape[0]):
@@ -101,7 +102,7 @@ def gather_xy(site_xpos, ids, out):
         out[k, 1] = site_xpos[ids[k], 1]
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, _nrt=False)
 def gaussian_observe_kernel(
     site_xpos, sensor_ids, hand_ids, sensor_buf, hand_buf, prm, gap, out, chain_u, tp
 ):

@@ -38,6 +38,7 @@ from numba import njit
 
 from mjgoals.agent.agent import ACTIVE_STEP, TRIAL_END
 from mjgoals.agent.kernel import change_since, trial_step
+from mjgoals.agent.motor_controller import ReservoirMemo
 from mjgoals.benchmark.coverage import COVERAGE_THRESHOLD
 from mjgoals.benchmark.geometry import FAR
 from mjgoals.body.compiled import I_GAP, NON_FINITE, CompiledBody, body_step, set_posture
@@ -150,7 +151,7 @@ def hand_coverage(sensor_xy, hand_xy, touch_prm, gap, chain_u, tp, one, per_hand
 
 
 @njit(cache=True, _nrt=False)
-def trial_loop(params, state, touch, posture, left, random_stats, threshold, acc, body):
+def trial_loop(params, state, memo, touch, posture, left, random_stats, threshold, acc, body):
     """At most ``left`` timesteps of the trial loop, stopping after a TRIAL_END (or BAD_INPUT).
 
     touch (S,): the last body step's touch on entry, overwritten by every body step;
@@ -170,7 +171,7 @@ def trial_loop(params, state, touch, posture, left, random_stats, threshold, acc
     )
     touched_count = acc.touched_count
     for _ in range(left):
-        code = trial_step(params, state, touch, posture, collided)
+        code = trial_step(params, state, memo, touch, posture, collided)
         if code >= TRIAL_END:
             break
         hit = body_step(action, touch, body)
@@ -209,7 +210,7 @@ def trial_loop(params, state, touch, posture, left, random_stats, threshold, acc
 
 @njit(cache=True)
 def trials_loop(
-    params, state, touch, posture, limits, chunk, rec, random_stats, threshold, acc, body
+    params, state, memo, touch, posture, limits, chunk, rec, random_stats, threshold, acc, body
 ):
     """Whole trials of :func:`trial_loop`, each with the runner's trial-end bookkeeping,
     exactly as the runner's Python loop does it (``mjgoals.run.runner``), until one of the
@@ -239,7 +240,7 @@ def trials_loop(
         if remaining <= 0:
             break
         code = trial_loop(
-            params, state, touch, posture, remaining, random_stats, threshold, acc, body
+            params, state, memo, touch, posture, remaining, random_stats, threshold, acc, body
         )
         if code != TRIAL_END:  # the run's timesteps are used up, or an error
             break
@@ -363,6 +364,7 @@ class FastLoop:
 
     params: np.ndarray
     state: np.ndarray
+    memo: ReservoirMemo
     touch: np.ndarray  # (S,) the loop's touch buffer
     posture: np.ndarray  # (6,) view of qpos
     body: CompiledBody
@@ -398,6 +400,7 @@ class FastLoop:
         return cls(
             agent.params,
             agent.state,
+            agent.memo,
             np.zeros(physics.n_sensors),
             physics.data.qpos[:6],
             body,
@@ -423,6 +426,7 @@ class FastLoop:
         code = trial_loop(
             self.params,
             self.state,
+            self.memo,
             self.touch,
             self.posture,
             left,
@@ -484,6 +488,7 @@ class FastLoop:
         code = trials_loop(
             self.params,
             self.state,
+            self.memo,
             self.touch,
             self.posture,
             self.limits,
