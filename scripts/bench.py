@@ -442,7 +442,7 @@ def profile_agent(n: int = 100_000, e2e_rate: float | None = None) -> None:
 
     from mjgoals.agent.agent import TRIAL_END, Agent
     from mjgoals.agent.goal_generator import observe_touch, som_learn, som_step
-    from mjgoals.agent.motor_controller import readout, reservoir_step
+    from mjgoals.agent.motor_controller import readout, reservoir_step, reservoir_step_memo
     from mjgoals.config import load_config
     from mjgoals.run.runner import make_env
 
@@ -531,12 +531,19 @@ def profile_agent(n: int = 100_000, e2e_rate: float | None = None) -> None:
     m = 200_000
     d_us = _best_of(lambda: [dispatch_only(P, S, t_, p_, False) for _ in range(m)]) / m * 1e6
 
+    M = agent.memo
+    g_memo = int(np.argmax(M.length))  # a goal whose first steps the run memoised
+
     @njit
-    def parts(P, S, touch, reps, which):
+    def parts(P, S, M, g_memo, touch, reps, which):
         p, s = P[0], S[0]
         for _ in range(reps):
             if which == 0:
                 reservoir_step(p.W_rr_T, p.W_gr, 3, s.pot, s.a, p.h, s.drive)
+            elif which == 5:  # from rest, so that the memo's first step applies
+                s.pot[:] = 0.0
+                s.a[:] = 0.0
+                reservoir_step_memo(p.W_rr_T, p.W_gr, g_memo, s.pot, s.a, p.h, s.drive, 0, M)
             elif which == 1:
                 readout(s.W_out, s.a, s.z, False)
             elif which == 2:
@@ -547,11 +554,18 @@ def profile_agent(n: int = 100_000, e2e_rate: float | None = None) -> None:
                 som_learn(s.W_som, s.x_hat, s.neighbourhood, p.grid, s.psi, 1e-9, 0, 0, 0.0)
 
     touched = next(t for t, _ in inputs if (t > 0.1).sum() >= 3)
-    names = ("reservoir step", "readout", "touch retina (3+ sensors)", "SOM step", "SOM learn")
+    names = (
+        "reservoir step (computed)",
+        "readout",
+        "touch retina (3+ sensors)",
+        "SOM step",
+        "SOM learn",
+        "reservoir step (memo replay)",
+    )
     print(f"  kernel parts (in isolation): empty call with the same arguments {d_us:.2f} us")
     for which, name in enumerate(names):
-        parts(P, S, touched, 1, which)
-        us = _best_of(lambda w=which: parts(P, S, touched, 5000, w)) / 5000 * 1e6
+        parts(P, S, M, g_memo, touched, 1, which)
+        us = _best_of(lambda w=which: parts(P, S, M, g_memo, touched, 5000, w)) / 5000 * 1e6
         print(f"    {name:26s} {us:6.2f} us per call")
 
 
