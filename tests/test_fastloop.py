@@ -341,7 +341,9 @@ def test_compiled_coverage_equals_hand_touch_at_every_body_step(mode):
         if fast.touch.any():
             touched += 1
             sens, hands = physics.fast_positions()
-            want += hand_touch(sens, hands, tm) >= COVERAGE_THRESHOLD
+            terms = hand_touch(sens, hands, tm)
+            assert fast.cov_hand.tobytes() == terms.tobytes()  # each hand's term, bit for bit
+            want += terms >= COVERAGE_THRESHOLD
         assert np.array_equal(mine, want)
     assert touched > 50 and (want > 0).sum() > 10
 

@@ -40,11 +40,10 @@ from mjgoals.agent.agent import ACTIVE_STEP, TRIAL_END
 from mjgoals.agent.kernel import change_since, trial_step
 from mjgoals.agent.motor_controller import ReservoirMemo
 from mjgoals.benchmark.coverage import COVERAGE_THRESHOLD
-from mjgoals.benchmark.geometry import FAR
 from mjgoals.body.compiled import I_GAP, NON_FINITE, CompiledBody, body_step, set_posture
 from mjgoals.body.model import JOINT_RANGES
 from mjgoals.body.physics import BodyPhysics
-from mjgoals.body.touch import gaussian_touch_kernel
+from mjgoals.body.touch import touch_one_hand
 from mjgoals.run.rundir import COMPETENT
 from mjgoals.task import BodyTask
 
@@ -109,8 +108,7 @@ class LoopBuffers(NamedTuple):
     touch_sum_touched: np.ndarray  # (S,) float64
     touched_count: np.ndarray  # (S,) int64: steps with touch > threshold
     coverage: np.ndarray  # (2, S) int64: self-touch coverage counts [left, right hand]
-    cov_one: np.ndarray  # (2, 2) scratch of hand_coverage
-    cov_hand: np.ndarray  # (2, S) scratch of hand_coverage
+    cov_hand: np.ndarray  # (2, S) scratch of hand_coverage: each hand's touch term
 
 
 class TrialRecords(NamedTuple):
@@ -129,24 +127,29 @@ class TrialRecords(NamedTuple):
 
 
 @njit(cache=True)
-def hand_coverage(sensor_xy, hand_xy, touch_prm, gap, chain_u, tp, one, per_hand, counts, level):
+def hand_coverage(sensor_xy, hand_xy, touch_prm, gap, chain_u, tp, per_hand, counts, level):
     """Self-touch coverage of one body step (docs/benchmark.md): for each hand h [left,
-    right], its own gaussian touch term (the touch with the other hand moved to ``FAR``, as
-    ``mjgoals.benchmark.geometry.hand_touch`` computes it, into ``per_hand[h]``), and
-    ``counts[h, k] += 1`` where it is >= ``level``. sensor_xy (S, 2), hand_xy (2, 2) link
-    units; touch_prm (sigma, contact_distance), gap: the touch model's; chain_u, tp, one
-    (2, 2), per_hand (2, S): scratch; counts (2, S) int64."""
+    right], its own gaussian touch term into ``per_hand[h]``, and ``counts[h, k] += 1`` where
+    it is >= ``level``. sensor_xy (S, 2), hand_xy (2, 2) link units; touch_prm (sigma,
+    contact_distance), gap: the touch model's; chain_u, tp, per_hand (2, S): scratch; counts
+    (2, S) int64.
+
+    A hand's term is :func:`mjgoals.body.touch.touch_one_hand` of that hand alone on zeros,
+    which is what ``mjgoals.benchmark.geometry.hand_touch`` computes, bit for bit, by moving
+    the other hand to ``FAR`` (there its term adds nothing)."""
+    n = sensor_xy.shape[0]
+    sigma = touch_prm[0]
+    inv2s2 = 1.0 / (2.0 * sigma * sigma)  # as gaussian_touch_kernel computes it
     for h in range(2):
-        for i in range(2):
-            one[i, 0] = hand_xy[i, 0]
-            one[i, 1] = hand_xy[i, 1]
-        one[1 - h, 0] = FAR
-        one[1 - h, 1] = FAR
-        gaussian_touch_kernel(
-            sensor_xy, one, touch_prm[0], touch_prm[1], gap, per_hand[h], chain_u, tp
+        out = per_hand[h]
+        for k in range(n):
+            out[k] = 0.0
+        lo, hi = (gap, n) if h == 0 else (0, n - gap)  # the sensors hand h feels
+        touch_one_hand(
+            sensor_xy, hand_xy[h, 0], hand_xy[h, 1], lo, hi, touch_prm[1], inv2s2, out, chain_u, tp
         )
         for k in range(counts.shape[1]):
-            if per_hand[h, k] >= level:
+            if out[k] >= level:
                 counts[h, k] += 1
 
 
@@ -187,7 +190,6 @@ def trial_loop(params, state, memo, touch, posture, left, random_stats, threshol
                     body.ints[I_GAP],
                     body.chain_u,
                     body.tp,
-                    acc.cov_one,
                     acc.cov_hand,
                     acc.coverage,
                     COVERAGE_THRESHOLD,
@@ -370,7 +372,6 @@ class FastLoop:
     body: CompiledBody
     threshold: float
     stat_counts: np.ndarray  # (2,) int64: steps, touched steps (since the last run call)
-    cov_one: np.ndarray  # (2, 2) scratch of hand_coverage
     cov_hand: np.ndarray  # (2, S) scratch of hand_coverage
     cov_sink: np.ndarray  # (2, S) int64: coverage counted when the caller passes none
     capacity: int = 1024  # trials per run_trials call at most (the records' rows)
@@ -406,7 +407,6 @@ class FastLoop:
             body,
             float(threshold),
             np.zeros(2, dtype=np.int64),
-            np.zeros((2, 2)),
             np.zeros((2, physics.n_sensors)),
             np.zeros((2, physics.n_sensors), dtype=np.int64),
         )
@@ -553,7 +553,7 @@ class FastLoop:
                 ):
                     raise ValueError(f"logs.{name} must be a {np.dtype(dtype)} array of shape {n}")
             ts, tst, tc = logs.touch_sum, logs.touch_sum_touched, logs.touched_count
-        return LoopBuffers(self.stat_counts, ts, tst, tc, coverage, self.cov_one, self.cov_hand)
+        return LoopBuffers(self.stat_counts, ts, tst, tc, coverage, self.cov_hand)
 
     def _records(self, som_prev: np.ndarray, readout_prev: np.ndarray) -> TrialRecords:
         """The :class:`TrialRecords` (made once) with the caller's previous weights."""
