@@ -81,17 +81,24 @@ def touch_one_hand(sensor_xy, hand_x, hand_y, lo, hi, eps, inv2s2, out, chain_u,
 
 
 @njit(cache=True, nogil=True, _nrt=False)
+def felt_sensors(hand, n, gap):
+    """(lo, hi): hand 0 (left, on the sensor-0 side) feels sensors gap..n-1, hand 1 (right)
+    feels 0..n-1-gap; hi is exclusive."""
+    return (gap, n) if hand == 0 else (0, n - gap)
+
+
+@njit(cache=True, nogil=True, _nrt=False)
 def gaussian_touch_kernel(sensor_xy, hand_xy, sigma, eps, gap, out, chain_u, tp):
     """Reference section 1.3 touch, written into ``out`` (n,). See :class:`GaussianTouch`."""
     n = sensor_xy.shape[0]
     for i in range(n):
         out[i] = 0.0
     inv2s2 = 1.0 / (2.0 * sigma * sigma)
-    # Left hand (sensor 0 side) feels sensors gap..n-1; right hand feels 0..n-1-gap.
-    touch_one_hand(sensor_xy, hand_xy[0, 0], hand_xy[0, 1], gap, n, eps, inv2s2, out, chain_u, tp)
-    touch_one_hand(
-        sensor_xy, hand_xy[1, 0], hand_xy[1, 1], 0, n - gap, eps, inv2s2, out, chain_u, tp
-    )
+    for h in range(2):  # the left hand's term, then the right hand's
+        lo, hi = felt_sensors(h, n, gap)
+        touch_one_hand(
+            sensor_xy, hand_xy[h, 0], hand_xy[h, 1], lo, hi, eps, inv2s2, out, chain_u, tp
+        )
 
 
 @njit(cache=True, nogil=True, _nrt=False)

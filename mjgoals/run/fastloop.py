@@ -43,7 +43,7 @@ from mjgoals.benchmark.coverage import COVERAGE_THRESHOLD
 from mjgoals.body.compiled import I_GAP, NON_FINITE, CompiledBody, body_step, set_posture
 from mjgoals.body.model import JOINT_RANGES
 from mjgoals.body.physics import BodyPhysics
-from mjgoals.body.touch import touch_one_hand
+from mjgoals.body.touch import felt_sensors, touch_one_hand
 from mjgoals.run.rundir import COMPETENT
 from mjgoals.task import BodyTask
 
@@ -144,7 +144,7 @@ def hand_coverage(sensor_xy, hand_xy, touch_prm, gap, chain_u, tp, per_hand, cou
         out = per_hand[h]
         for k in range(n):
             out[k] = 0.0
-        lo, hi = (gap, n) if h == 0 else (0, n - gap)  # the sensors hand h feels
+        lo, hi = felt_sensors(h, n, gap)
         touch_one_hand(
             sensor_xy, hand_xy[h, 0], hand_xy[h, 1], lo, hi, touch_prm[1], inv2s2, out, chain_u, tp
         )
