@@ -25,7 +25,7 @@ def test_kernel_matches_reference_on_random_postures():
     for _ in range(3000):
         a = rng.uniform(-0.2, 1.1, 6) * HI  # includes postures beyond the limits (clipped)
         chain = forward_kinematics(a)
-        C.body_chain_into(a, JOINT_RANGES[:, 0].copy(), HI.copy(), pts)
+        C.body_line_into(a, JOINT_RANGES[:, 0].copy(), HI.copy(), pts)
         np.testing.assert_allclose(pts, chain, atol=1e-12)
         ref = C.chain_collides_reference(chain)
         assert C.chain_self_collides(chain) == ref

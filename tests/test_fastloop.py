@@ -18,10 +18,11 @@ from mjgoals.agent.agent import Agent
 from mjgoals.agent.motor_controller import recurrent_drive, reservoir_step, reservoir_weights
 from mjgoals.body.collision import ContactSelfCollision, make_self_collision
 from mjgoals.body.compiled import CompiledBody, body_step, contacts_collide
+from mjgoals.body.kinematics import body_line_into
 from mjgoals.body.model import JOINT_RANGES, clip_angles, forward_kinematics
 from mjgoals.body.physics import check_action
 from mjgoals.config import load_config
-from mjgoals.run.fastloop import CHUNK_TIMESTEPS, FastLoop, body_line
+from mjgoals.run.fastloop import CHUNK_TIMESTEPS, FastLoop
 from mjgoals.run.loader import make_env
 from mjgoals.run.runner import run
 from mjgoals.run.state import Logs
@@ -248,14 +249,36 @@ def test_blocked_reservoir_step_is_bit_identical_to_the_plain_loop(n):
     assert not out.any()
 
 
-def test_body_line_is_forward_kinematics_bit_for_bit():
+def _fk_numpy(a):
+    """A plain-numpy statement of the body line (docs/model.md): the oracle of the kernel."""
+    th = np.minimum(np.maximum(a, JOINT_RANGES[:, 0]), JOINT_RANGES[:, 1])
+    right = np.array([1.0, 0.0]) + np.cumsum(
+        np.stack([np.cos(np.cumsum(th[3:])), np.sin(np.cumsum(th[3:]))], axis=1), axis=0
+    )
+    phi = -th[:3]
+    phi[0] += np.pi
+    left = np.array([-1.0, 0.0]) + np.cumsum(
+        np.stack([np.cos(np.cumsum(phi)), np.sin(np.cumsum(phi))], axis=1), axis=0
+    )
+    return np.concatenate([left[::-1], [[-1.0, 0.0], [1.0, 0.0]], right])
+
+
+def test_forward_kinematics_is_the_one_kernel_and_matches_its_statement():
+    """forward_kinematics (Python callers) is the kernel the compiled loop records its match
+    chains with (one code, so the same bits on every path), and agrees with a plain numpy
+    statement of the body line to rounding."""
     rng = np.random.default_rng(0)
-    angles = rng.uniform(-1.0, 5.5, (20000, 6))  # many outside the joint limits
+    angles = rng.uniform(-1.0, 5.5, (5000, 6))  # many outside the joint limits
     angles[::7] = np.where(rng.random((len(angles[::7]), 6)) < 0.5, -0.0, 0.0)
     angles[1::7] = JOINT_RANGES[:, 1]
-    angles[2::7] = rng.uniform(0.0, 1e-300, (len(angles[2::7]), 6))
+    lo, hi = JOINT_RANGES[:, 0].copy(), JOINT_RANGES[:, 1].copy()
+    pts = np.empty((8, 2))
     for a in angles:
-        assert body_line(a, JOINT_RANGES).tobytes() == forward_kinematics(a).tobytes()
+        got = forward_kinematics(a)
+        body_line_into(a, lo, hi, pts)
+        assert got.tobytes() == pts.tobytes()
+        np.testing.assert_allclose(got, _fk_numpy(a), rtol=0, atol=1e-13)
+    assert np.isnan(forward_kinematics(np.full(6, np.nan))[0]).all()
 
 
 @pytest.mark.parametrize("mode", ["kinematic", "physics"])

@@ -13,8 +13,6 @@ from mjgoals.body.model import N_SENSORS, forward_kinematics, sensor_positions_f
 from mjgoals.body.touch import GaussianTouch
 
 HANDS = ("left", "right")
-FAR = 1.0e9
-"""Where a hand is put to take it out of the touch computation (link units)."""
 
 # Non-adjacent segment pairs (i, j) of the 7-segment body line, i < j - 1.
 _PAIRS = tuple((i, j) for i in range(7) for j in range(i + 2, 7))
@@ -74,9 +72,9 @@ def hand_touch(
 ) -> np.ndarray:
     """Each hand's own contribution to the touch, (2, n_sensors) [left, right].
 
-    The gaussian touch (``GaussianTouch``) is a sum of one term per hand, so a hand's share is
-    the touch computed with the other hand moved far away (``FAR``); the two rows add up to the
-    ``touch`` observation. sensor_xy (n, 2), hand_xy (2, 2) [left, right], link units.
+    The gaussian touch (``GaussianTouch``) is a sum of one term per hand
+    (``GaussianTouch.hand_terms``, the kernel the compiled loop's coverage uses too); the two
+    rows add up to the ``touch`` observation. sensor_xy (n, 2), hand_xy (2, 2) [left, right], link units.
     """
     sens = np.ascontiguousarray(sensor_xy, dtype=np.float64)
     hands = np.ascontiguousarray(hand_xy, dtype=np.float64)
@@ -87,12 +85,7 @@ def hand_touch(
         )
     if not (np.isfinite(sens).all() and np.isfinite(hands).all()):
         raise ValueError("hand_touch: non-finite sensor or hand positions")
-    out = np.empty((2, touch_model.n_sensors))
-    for h in range(2):
-        one = hands.copy()
-        one[1 - h] = FAR
-        touch_model.compute(sens, one, out[h])
-    return out
+    return touch_model.hand_terms(sens, hands)
 
 
 def posture_hand_touch(

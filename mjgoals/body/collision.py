@@ -54,6 +54,7 @@ import numpy as np
 from numba import njit
 
 from mjgoals.body import model as body_model
+from mjgoals.body.kinematics import body_line_into
 
 CHAIN_EPSILON = 0.1
 """Tolerance of the chain test's parallel and collinear checks (a cross product, length^2)."""
@@ -115,35 +116,9 @@ def chain_collides(pts, eps):
 
 
 @njit(cache=True)
-def body_chain_into(angles, lo, hi, pts):
-    """pts (8, 2) = the body line of (6,) angles [rad] clipped to [lo, hi] (no allocation).
-
-    Same points as ``mjgoals.body.model.forward_kinematics``: right arm phi = theta from (1, 0),
-    left arm phi = -theta with phi_0 += pi from (-1, 0); L hand first, R hand last."""
-    # right arm -> pts[4..7]
-    pts[4, 0], pts[4, 1] = 1.0, 0.0
-    cum = 0.0
-    for k in range(3):
-        a = angles[3 + k]
-        a = lo[3 + k] if a < lo[3 + k] else (hi[3 + k] if a > hi[3 + k] else a)
-        cum += a
-        pts[5 + k, 0] = pts[4 + k, 0] + np.cos(cum)
-        pts[5 + k, 1] = pts[4 + k, 1] + np.sin(cum)
-    # left arm -> pts[3], pts[2], pts[1], pts[0]
-    pts[3, 0], pts[3, 1] = -1.0, 0.0
-    cum = np.pi
-    for k in range(3):
-        a = angles[k]
-        a = lo[k] if a < lo[k] else (hi[k] if a > hi[k] else a)
-        cum -= a
-        pts[2 - k, 0] = pts[3 - k, 0] + np.cos(cum)
-        pts[2 - k, 1] = pts[3 - k, 1] + np.sin(cum)
-
-
-@njit(cache=True)
 def posture_collides(angles, lo, hi, pts, eps):
     """Chain test on the body line of (6,) angles [rad] (clipped); pts is an (8, 2) scratch."""
-    body_chain_into(angles, lo, hi, pts)
+    body_line_into(angles, lo, hi, pts)
     return chain_collides(pts, eps)
 
 

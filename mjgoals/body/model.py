@@ -17,6 +17,8 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from mjgoals.body.kinematics import body_line_into
+
 MODELS_DIR = Path(__file__).resolve().parent / "mjcf"
 """Directory holding ``body.xml`` and ``scene.xml``: inside the package, so that every install
 (editable, ``pip install .``, a wheel) has them; the model card is ``models/README.md``."""
@@ -42,6 +44,8 @@ _ARM_RANGES = np.array([[0.0, 1.4 * np.pi], [0.0, 1.2 * np.pi], [0.0, 1.2 * np.p
 JOINT_RANGES: np.ndarray = np.concatenate([_ARM_RANGES, _ARM_RANGES])
 """(6, 2) float64 array of [lo, hi] joint limits in radians, in ``JOINT_NAMES`` order."""
 JOINT_RANGES.setflags(write=False)
+_LO = np.ascontiguousarray(JOINT_RANGES[:, 0])
+_HI = np.ascontiguousarray(JOINT_RANGES[:, 1])
 
 REST_POSTURE = np.zeros(N_JOINTS)
 """theta = 0: both arms straight out along the x axis."""
@@ -135,21 +139,14 @@ def forward_kinematics(angles) -> np.ndarray:
 
     angles: (6,) radians in ``JOINT_NAMES`` order; clipped to ``JOINT_RANGES`` first.
     Returns the (8, 2) body-line points [L hand, L elbow2, L elbow1, L shoulder, R shoulder,
-    R elbow1, R elbow2, R hand] in body-plane link-length units.
+    R elbow1, R elbow2, R hand] in body-plane link-length units, computed by the one kinematics
+    kernel (:func:`mjgoals.body.kinematics.body_line_into`) that every path of the package uses.
     """
-    th = clip_angles(angles)
+    a = np.ascontiguousarray(angles, dtype=np.float64)
+    if a.shape != (N_JOINTS,):
+        raise ValueError(f"a posture must be {N_JOINTS} joint angles [rad], got shape {a.shape}")
     pts = np.empty((8, 2))
-    # Right arm: phi = theta, origin (1, 0).
-    cum = np.cumsum(th[3:])
-    pts[4] = (1.0, 0.0)
-    pts[5:8] = pts[4] + np.cumsum(np.stack([np.cos(cum), np.sin(cum)], axis=1), axis=0)
-    # Left arm (mirrored): phi = -theta, phi_0 += pi, origin (-1, 0).
-    phi = -th[:3]
-    phi[0] += np.pi
-    cum = np.cumsum(phi)
-    left = np.array([-1.0, 0.0]) + np.cumsum(np.stack([np.cos(cum), np.sin(cum)], axis=1), axis=0)
-    pts[3] = (-1.0, 0.0)
-    pts[0:3] = left[::-1]
+    body_line_into(a, _LO, _HI, pts)
     return pts
 
 

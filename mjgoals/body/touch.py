@@ -27,6 +27,35 @@ class TouchModel(Protocol):
     n_sensors: int
     max_activation: float  # upper bound of every activation (may be inf)
 
+    def hand_terms(self, sensor_xy, hand_xy, out: np.ndarray | None = None) -> np.ndarray:
+        """Each hand's own term of :meth:`compute`, (2, n_sensors) [left, right]: the touch is
+        their sum. Same inputs as :meth:`compute` (finite, else ``ValueError``); returns ``out``
+        (2, n_sensors) float64 if given, else a new array."""
+        sensor_xy = np.ascontiguousarray(sensor_xy, dtype=np.float64)
+        hand_xy = np.ascontiguousarray(hand_xy, dtype=np.float64)
+        if sensor_xy.shape != (self.n_sensors, 2) or hand_xy.shape != (2, 2):
+            raise ValueError(
+                f"expected sensor_xy ({self.n_sensors}, 2) and hand_xy (2, 2), got "
+                f"{sensor_xy.shape} and {hand_xy.shape}"
+            )
+        if not (np.isfinite(sensor_xy).all() and np.isfinite(hand_xy).all()):
+            raise ValueError("non-finite sensor or hand positions")
+        if out is None:
+            out = np.empty((2, self.n_sensors))
+        elif out.shape != (2, self.n_sensors) or out.dtype != np.float64:
+            raise ValueError(f"out must be a (2, {self.n_sensors}) float64 array")
+        hand_touch_kernel(
+            sensor_xy,
+            hand_xy,
+            self.sigma,
+            self.contact_distance,
+            self.gap,
+            out,
+            self._chain_u,
+            self._tp,
+        )
+        return out
+
     def observe(self, physics, out: np.ndarray) -> np.ndarray: ...
 
 
@@ -95,6 +124,25 @@ def gaussian_touch_kernel(sensor_xy, hand_xy, sigma, eps, gap, out, chain_u, tp)
         out[i] = 0.0
     inv2s2 = 1.0 / (2.0 * sigma * sigma)
     for h in range(2):  # the left hand's term, then the right hand's
+        lo, hi = felt_sensors(h, n, gap)
+        touch_one_hand(
+            sensor_xy, hand_xy[h, 0], hand_xy[h, 1], lo, hi, eps, inv2s2, out, chain_u, tp
+        )
+
+
+@njit(cache=True, nogil=True, _nrt=False)
+def hand_touch_kernel(sensor_xy, hand_xy, sigma, eps, gap, per_hand, chain_u, tp):
+    """Each hand's own term of :func:`gaussian_touch_kernel`, into ``per_hand`` (2, n) [left,
+    right] (the two rows add up to the touch, bit for bit when one of them is zero): the one
+    code behind ``GaussianTouch.hand_terms``, the benchmark's ``hand_touch`` and the compiled
+    loop's self-touch coverage. sensor_xy (n, 2), hand_xy (2, 2) link units; chain_u (n,), tp:
+    scratch."""
+    n = sensor_xy.shape[0]
+    inv2s2 = 1.0 / (2.0 * sigma * sigma)  # as gaussian_touch_kernel computes it
+    for h in range(2):
+        out = per_hand[h]
+        for k in range(n):
+            out[k] = 0.0
         lo, hi = felt_sensors(h, n, gap)
         touch_one_hand(
             sensor_xy, hand_xy[h, 0], hand_xy[h, 1], lo, hi, eps, inv2s2, out, chain_u, tp
@@ -180,6 +228,35 @@ class GaussianTouch:
         elif out.shape != (self.n_sensors,) or out.dtype != np.float64:
             raise ValueError(f"out must be a ({self.n_sensors},) float64 array")
         gaussian_touch_kernel(
+            sensor_xy,
+            hand_xy,
+            self.sigma,
+            self.contact_distance,
+            self.gap,
+            out,
+            self._chain_u,
+            self._tp,
+        )
+        return out
+
+    def hand_terms(self, sensor_xy, hand_xy, out: np.ndarray | None = None) -> np.ndarray:
+        """Each hand's own term of :meth:`compute`, (2, n_sensors) [left, right]: the touch is
+        their sum. Same inputs as :meth:`compute` (finite, else ``ValueError``); returns ``out``
+        (2, n_sensors) float64 if given, else a new array."""
+        sensor_xy = np.ascontiguousarray(sensor_xy, dtype=np.float64)
+        hand_xy = np.ascontiguousarray(hand_xy, dtype=np.float64)
+        if sensor_xy.shape != (self.n_sensors, 2) or hand_xy.shape != (2, 2):
+            raise ValueError(
+                f"expected sensor_xy ({self.n_sensors}, 2) and hand_xy (2, 2), got "
+                f"{sensor_xy.shape} and {hand_xy.shape}"
+            )
+        if not (np.isfinite(sensor_xy).all() and np.isfinite(hand_xy).all()):
+            raise ValueError("non-finite sensor or hand positions")
+        if out is None:
+            out = np.empty((2, self.n_sensors))
+        elif out.shape != (2, self.n_sensors) or out.dtype != np.float64:
+            raise ValueError(f"out must be a (2, {self.n_sensors}) float64 array")
+        hand_touch_kernel(
             sensor_xy,
             hand_xy,
             self.sigma,

@@ -41,9 +41,9 @@ from mjgoals.agent.kernel import change_since, trial_step
 from mjgoals.agent.motor_controller import ReservoirMemo
 from mjgoals.benchmark.coverage import COVERAGE_THRESHOLD
 from mjgoals.body.compiled import I_GAP, NON_FINITE, CompiledBody, body_step, set_posture
-from mjgoals.body.model import JOINT_RANGES
+from mjgoals.body.kinematics import body_line_into
 from mjgoals.body.physics import BodyPhysics
-from mjgoals.body.touch import felt_sensors, touch_one_hand
+from mjgoals.body.touch import hand_touch_kernel
 from mjgoals.run.rundir import COMPETENT
 from mjgoals.task import BodyTask
 
@@ -56,7 +56,6 @@ __all__ = [
     "FastLoop",
     "LoopBuffers",
     "TrialRecords",
-    "body_line",
     "hand_coverage",
     "trial_loop",
     "trials_loop",
@@ -123,33 +122,22 @@ class TrialRecords(NamedTuple):
     som_prev: np.ndarray  # (N, D) SOM weights at the last trial end
     readout_prev: np.ndarray  # (6, R) readout weights at the last trial end
     rest: np.ndarray  # (6,) rad, checked and clipped
-    ranges: np.ndarray  # (6, 2) joint ranges of body_line
+    lo: np.ndarray  # (6,) joint limits of the body line [rad]
+    hi: np.ndarray
 
 
 @njit(cache=True)
 def hand_coverage(sensor_xy, hand_xy, touch_prm, gap, chain_u, tp, per_hand, counts, level):
-    """Self-touch coverage of one body step (docs/benchmark.md): for each hand h [left,
-    right], its own gaussian touch term into ``per_hand[h]``, and ``counts[h, k] += 1`` where
-    it is >= ``level``. sensor_xy (S, 2), hand_xy (2, 2) link units; touch_prm (sigma,
-    contact_distance), gap: the touch model's; chain_u, tp, per_hand (2, S): scratch; counts
-    (2, S) int64.
-
-    A hand's term is :func:`mjgoals.body.touch.touch_one_hand` of that hand alone on zeros,
-    which is what ``mjgoals.benchmark.geometry.hand_touch`` computes, bit for bit, by moving
-    the other hand to ``FAR`` (there its term adds nothing)."""
-    n = sensor_xy.shape[0]
-    sigma = touch_prm[0]
-    inv2s2 = 1.0 / (2.0 * sigma * sigma)  # as gaussian_touch_kernel computes it
+    """Self-touch coverage of one body step (docs/benchmark.md): each hand h's [left, right]
+    own gaussian touch term into ``per_hand[h]``
+    (:func:`mjgoals.body.touch.hand_touch_kernel`, the code of the benchmark's ``hand_touch``),
+    and ``counts[h, k] += 1`` where it is >= ``level``. sensor_xy (S, 2), hand_xy (2, 2) link
+    units; touch_prm (sigma, contact_distance), gap: the touch model's; chain_u, tp, per_hand
+    (2, S): scratch; counts (2, S) int64."""
+    hand_touch_kernel(sensor_xy, hand_xy, touch_prm[0], touch_prm[1], gap, per_hand, chain_u, tp)
     for h in range(2):
-        out = per_hand[h]
-        for k in range(n):
-            out[k] = 0.0
-        lo, hi = felt_sensors(h, n, gap)
-        touch_one_hand(
-            sensor_xy, hand_xy[h, 0], hand_xy[h, 1], lo, hi, touch_prm[1], inv2s2, out, chain_u, tp
-        )
         for k in range(counts.shape[1]):
-            if out[k] >= level:
+            if per_hand[h, k] >= level:
                 counts[h, k] += 1
 
 
@@ -223,7 +211,7 @@ def trials_loop(
     At each trial end: its row of ``rec.rows`` (trials.csv's columns: trial, start, end, goal,
     matched, steps, psi and xi of the goal or NaN, the SOM's and readout's weight change since
     the last trial end, with ``rec.som_prev`` and ``rec.readout_prev`` updated); on a match,
-    the match record (timestep, trial, goal; touch, posture, :func:`body_line`, psi before the
+    the match record (timestep, trial, goal; touch, posture, :func:`mjgoals.body.kinematics.body_line_into`, psi before the
     trial's update); then the trial counter + 1, the body back to ``rec.rest`` if
     ``limits.rest``, and, if ``limits.convergence``, the convergence bookkeeping in ``chunk``
     (a :data:`CHUNK_STATE` record array of one, which also gets the numbers of trials and
@@ -267,7 +255,7 @@ def trials_loop(
             rec.match_ints[n_matches, 2] = goal
             rec.match_touch[n_matches, :] = touch
             rec.match_posture[n_matches, :] = posture
-            rec.match_chain[n_matches, :, :] = body_line(posture, rec.ranges)
+            body_line_into(posture, rec.lo, rec.hi, rec.match_chain[n_matches])
             rec.match_psi[n_matches, :] = s.psi_before
             n_matches += 1
         n_trials += 1
@@ -298,39 +286,6 @@ def trials_loop(
     c.trials = n_trials
     c.matches = n_matches
     return code
-
-
-@njit(cache=True)
-def body_line(angles, ranges):
-    """(8, 2) body line of (6,) angles [rad]: ``mjgoals.body.model.forward_kinematics``
-    operation for operation (clip to ``ranges`` (6, 2), running sums of the angles, then
-    running sums of their cosines and sines added to the shoulder), so the same bits, at a
-    small fraction of the cost of its numpy calls."""
-    th = np.empty(6)
-    for j in range(6):
-        v = angles[j]
-        lo, hi = ranges[j, 0], ranges[j, 1]
-        v = v if v >= lo else lo  # np.maximum, then np.minimum
-        v = v if v <= hi else hi
-        th[j] = v
-    pts = np.empty((8, 2))
-    pts[4, 0], pts[4, 1] = 1.0, 0.0  # right arm: phi = theta from (1, 0)
-    cum, cx, cy = 0.0, 0.0, 0.0
-    for k in range(3):
-        cum = th[3] if k == 0 else cum + th[3 + k]
-        cx = np.cos(cum) if k == 0 else cx + np.cos(cum)
-        cy = np.sin(cum) if k == 0 else cy + np.sin(cum)
-        pts[5 + k, 0] = 1.0 + cx
-        pts[5 + k, 1] = 0.0 + cy
-    pts[3, 0], pts[3, 1] = -1.0, 0.0  # left arm: phi = -theta, phi_0 += pi, from (-1, 0)
-    for k in range(3):
-        phi = -th[k] + np.pi if k == 0 else -th[k]
-        cum = phi if k == 0 else cum + phi
-        cx = np.cos(cum) if k == 0 else cx + np.cos(cum)
-        cy = np.sin(cum) if k == 0 else cy + np.sin(cum)
-        pts[2 - k, 0] = -1.0 + cx
-        pts[2 - k, 1] = 0.0 + cy
-    return pts
 
 
 @dataclass
@@ -374,6 +329,7 @@ class FastLoop:
     stat_counts: np.ndarray  # (2,) int64: steps, touched steps (since the last run call)
     cov_hand: np.ndarray  # (2, S) scratch of hand_coverage
     cov_sink: np.ndarray  # (2, S) int64: coverage counted when the caller passes none
+    ranges: np.ndarray  # (6, 2) the body's joint ranges [rad] (its action spec's bounds)
     capacity: int = 1024  # trials per run_trials call at most (the records' rows)
     limits: np.ndarray = field(default_factory=lambda: np.zeros(1, CHUNK_LIMITS), repr=False)
     chunk: np.ndarray = field(default_factory=lambda: np.zeros(1, CHUNK_STATE), repr=False)
@@ -394,6 +350,7 @@ class FastLoop:
         ):
             return None
         body = CompiledBody.build(physics, task.touch_model, self_collision)
+        spec = task.action_spec(physics)
         if body is None or agent.dims.n_joints != 6:
             return None
         if agent.dims.n_sensors != physics.n_sensors:
@@ -409,6 +366,7 @@ class FastLoop:
             np.zeros(2, dtype=np.int64),
             np.zeros((2, physics.n_sensors)),
             np.zeros((2, physics.n_sensors), dtype=np.int64),
+            np.stack([spec.minimum, spec.maximum], axis=1).astype(np.float64),
         )
 
     def set_clipped_posture(self, clipped: np.ndarray) -> None:
@@ -582,7 +540,8 @@ class FastLoop:
                 som_prev=som_prev,
                 readout_prev=readout_prev,
                 rest=np.zeros(6),
-                ranges=np.ascontiguousarray(JOINT_RANGES, dtype=np.float64),
+                lo=np.ascontiguousarray(self.ranges[:, 0], dtype=np.float64),
+                hi=np.ascontiguousarray(self.ranges[:, 1], dtype=np.float64),
             )
         return self.records._replace(som_prev=som_prev, readout_prev=readout_prev)
 
