@@ -481,6 +481,28 @@ class FastLoop:
             bool(c["stopped_early"]),
         )
 
+    def warm_up(
+        self, *, coverage: np.ndarray, som_prev: np.ndarray, readout_prev: np.ndarray
+    ) -> None:
+        """Load (or compile) :func:`trials_loop` and everything it calls for this loop's
+        argument types, running no timestep (nothing changes): afterwards the first real call
+        costs no compile or cache load."""
+        scratch = np.zeros_like(coverage)
+        self.run_trials(
+            0,
+            None,
+            coverage=scratch,
+            trial=0,
+            max_trials=1,
+            stop_timestep=0,
+            som_prev=som_prev.copy(),
+            readout_prev=readout_prev.copy(),
+            rest=None,
+            convergence=None,
+            hold=0,
+            stop_when_converged=False,
+        )
+
     def _accumulators(self, coverage, logs) -> LoopBuffers:
         """The :class:`LoopBuffers` of a call: ``coverage`` and ``logs``' random-behaviour
         statistics (or scratch sinks without logs); ValueError if one does not fit."""

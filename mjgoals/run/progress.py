@@ -36,6 +36,11 @@ class Progress:
                 desc="random" if cfg.run.random else "learning",
             )
 
+    def restart_clock(self, timestep: int) -> None:
+        """Measure timesteps/s from now on (after the compiled kernels are loaded)."""
+        self._rate_t = time.perf_counter()
+        self._rate_step = timestep
+
     def update(self, timestep: int, trial: int, psi: np.ndarray) -> None:
         if self.bar is None:
             return

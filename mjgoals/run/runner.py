@@ -210,6 +210,13 @@ def _loop(
     coverage = logs.coverage
     cover = _coverage_model(cfg, task)  # the reference loop's per-hand touch (coverage)
     bench = _Benchmark(cfg, st)
+    if fast is not None:
+        # load (or compile) the compiled loop before the clock starts: a call that may run
+        # 0 timesteps does nothing but type-dispatch, so summary.json's speed and the progress
+        # bar's measure the loop, not numba's cache load (docs/rundir.md)
+        fast.warm_up(coverage=coverage, som_prev=st.som_prev, readout_prev=st.readout_prev)
+    bench.warm_up()
+    bar.restart_clock(agent.timestep)
     t0 = time.perf_counter()
     wall0 = st.wall_seconds
     last_ckpt = t0
@@ -367,6 +374,22 @@ class _Benchmark:
         self._env = None
         self._targets = None
 
+    def warm_up(self) -> None:
+        """Build the recall agent and its environment, and load the recall's compiled kernels
+        with one recall step of goal 0 (the agent is left unchanged), so that
+        the first evaluation does not put numba's cache load into the run's speed."""
+        if self.evaluations <= 0 or self._recall is not None:
+            return
+        self._ensure()
+        self.st.agent.recall(0, self._env, max_steps=1)  # leaves the agent unchanged
+
+    def _ensure(self) -> None:
+        if self._recall is None:
+            cfg, st = self.cfg, self.st
+            self._recall = paper_agent(cfg, st.agent, np.random.SeedSequence(cfg.run.seed))
+            self._env = make_env(cfg)
+            self._targets = load_targets()
+
     def due(self, now_t: int) -> bool:
         """Whether a trial end at ``now_t`` is an evaluation point (advances past it)."""
         st = self.st
@@ -404,10 +427,7 @@ class _Benchmark:
 
     def evaluate(self, now_t: int) -> None:
         cfg, st = self.cfg, self.st
-        if self._recall is None:
-            self._recall = paper_agent(cfg, st.agent, np.random.SeedSequence(cfg.run.seed))
-            self._env = make_env(cfg)
-            self._targets = load_targets()
+        self._ensure()
         k = cfg.benchmark.max_steps
         recall = self._recall
         res = evaluate(
