@@ -4,6 +4,10 @@ from __future__ import annotations
 
 from numba import njit
 
+COMPETENT = 0.9
+"""A goal is competent when its competence psi (the predictor's output) is >= 0.9; learning has
+converged when every goal is competent."""
+
 
 @njit(cache=True)
 def predictor_update(psi, xi, goal, match, pred, rate, xi_rate):

@@ -29,10 +29,11 @@ from typing import Any
 import numpy as np
 from scipy import stats
 
+from mjgoals.agent.predictor import COMPETENT
 from mjgoals.analysis import data
 from mjgoals.errors import UserError
 from mjgoals.run.loader import require_paper_agent
-from mjgoals.run.rundir import COMPETENT, RunDir, atomic_write, write_json
+from mjgoals.run.rundir import RunDir, atomic_write, write_json
 
 FORMAT = 1
 FOCUS_WINDOW = 100_000  # claim 7: focusing is measured in the first 100k timesteps

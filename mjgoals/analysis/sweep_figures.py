@@ -25,10 +25,10 @@ matplotlib.use("Agg")
 import numpy as np  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
+from mjgoals.agent.predictor import COMPETENT  # noqa: E402
 from mjgoals.analysis.figures import save_figure  # noqa: E402
 from mjgoals.errors import UserError  # noqa: E402
 from mjgoals.run.rundir import (  # noqa: E402
-    COMPETENT,
     TRIALS,
     RunDir,
     read_summary,

@@ -74,7 +74,8 @@ def hand_touch(
 
     The gaussian touch (``GaussianTouch``) is a sum of one term per hand
     (``GaussianTouch.hand_terms``, the kernel the compiled loop's coverage uses too); the two
-    rows add up to the ``touch`` observation. sensor_xy (n, 2), hand_xy (2, 2) [left, right], link units.
+    rows add up to the ``touch`` observation. sensor_xy (n, 2), hand_xy (2, 2) [left, right],
+    link units.
     """
     sens = np.ascontiguousarray(sensor_xy, dtype=np.float64)
     hands = np.ascontiguousarray(hand_xy, dtype=np.float64)

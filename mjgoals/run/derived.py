@@ -10,12 +10,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from mjgoals.agent.predictor import COMPETENT
 from mjgoals.agents.intrinsic_goals import behaviour_name
 from mjgoals.body.model import N_SENSORS
 from mjgoals.config import Config
 from mjgoals.run.rundir import (
     BENCHMARK,
-    COMPETENT,
     COVERAGE,
     MATCHES,
     RANDOM_TOUCH,

@@ -39,12 +39,12 @@ from numba import njit
 from mjgoals.agent.agent import ACTIVE_STEP, TRIAL_END
 from mjgoals.agent.kernel import change_since, trial_step
 from mjgoals.agent.motor_controller import ReservoirMemo
+from mjgoals.agent.predictor import COMPETENT
 from mjgoals.benchmark.coverage import COVERAGE_THRESHOLD
 from mjgoals.body.compiled import I_GAP, NON_FINITE, CompiledBody, body_step, set_posture
 from mjgoals.body.kinematics import body_line_into
 from mjgoals.body.physics import BodyPhysics
 from mjgoals.body.touch import hand_touch_kernel
-from mjgoals.run.rundir import COMPETENT
 from mjgoals.task import BodyTask
 
 __all__ = [
@@ -211,9 +211,10 @@ def trials_loop(
     At each trial end: its row of ``rec.rows`` (trials.csv's columns: trial, start, end, goal,
     matched, steps, psi and xi of the goal or NaN, the SOM's and readout's weight change since
     the last trial end, with ``rec.som_prev`` and ``rec.readout_prev`` updated); on a match,
-    the match record (timestep, trial, goal; touch, posture, :func:`mjgoals.body.kinematics.body_line_into`, psi before the
-    trial's update); then the trial counter + 1, the body back to ``rec.rest`` if
-    ``limits.rest``, and, if ``limits.convergence``, the convergence bookkeeping in ``chunk``
+    the match record (timestep, trial, goal; touch, posture, the body line of
+    :func:`mjgoals.body.kinematics.body_line_into`, psi before the trial's update); then the
+    trial counter + 1, the body back to ``rec.rest`` if ``limits.rest``, and, if
+    ``limits.convergence``, the convergence bookkeeping in ``chunk``
     (a :data:`CHUNK_STATE` record array of one, which also gets the numbers of trials and
     matches recorded). Returns the last :func:`trial_loop` code: TRIAL_END if the call ended
     at a trial end."""

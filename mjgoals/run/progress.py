@@ -7,8 +7,8 @@ import time
 import numpy as np
 from tqdm import tqdm
 
+from mjgoals.agent.predictor import COMPETENT
 from mjgoals.config import Config
-from mjgoals.run.rundir import COMPETENT
 
 
 class Progress:

@@ -154,8 +154,6 @@ SUMMARY_KEYS = (
     "stopped_early",
 )
 
-COMPETENT = 0.9  # a goal is competent when psi >= 0.9; converged = all goals competent
-
 
 # ----------------------------------------------------------------------------- writing
 def current_umask() -> int:

@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from mjgoals.agent.agent import ACTIVE_STEP, BAD_INPUT, TRIAL_END, Agent, change_since
+from mjgoals.agent.predictor import COMPETENT
 from mjgoals.agents import PAPER_AGENTS
 from mjgoals.agents.intrinsic_goals import paper_agent
 from mjgoals.benchmark import COVERAGE_THRESHOLD, evaluate, hand_touch, load_targets
@@ -40,7 +41,6 @@ from mjgoals.run.loader import make_env
 from mjgoals.run.lock import DirLock
 from mjgoals.run.progress import Progress
 from mjgoals.run.rundir import (
-    COMPETENT,
     RunDir,
     atomic_write_bytes,
 )
