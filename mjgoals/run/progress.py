@@ -7,8 +7,8 @@ import time
 import numpy as np
 from tqdm import tqdm
 
+from mjgoals.agent.predictor import COMPETENT
 from mjgoals.config import Config
-from mjgoals.run.rundir import COMPETENT
 
 
 class Progress:
@@ -35,6 +35,11 @@ class Progress:
                 smoothing=0.1,
                 desc="random" if cfg.run.random else "learning",
             )
+
+    def restart_clock(self, timestep: int) -> None:
+        """Measure timesteps/s from now on (after the compiled kernels are loaded)."""
+        self._rate_t = time.perf_counter()
+        self._rate_step = timestep
 
     def update(self, timestep: int, trial: int, psi: np.ndarray) -> None:
         if self.bar is None:
