@@ -86,3 +86,36 @@ def test_kernel_equals_reference_paper_preset():
     assert worst < 1e-9
     _assert_states_close(agent, s)
     assert agent.has_target.any()
+
+
+def _anchor(heading: str) -> str:
+    """GitHub's anchor of a Markdown heading."""
+    kept = "".join(c for c in heading.strip().lower() if c.isalnum() or c in " -_")
+    return kept.replace(" ", "-")
+
+
+def test_the_reference_cites_sections_of_docs_model():
+    """Every ``docs/model.md#anchor`` the package cites is a heading of docs/model.md, and
+    every part of the reference cites one."""
+    import inspect
+    import re
+    from pathlib import Path
+
+    from mjgoals.agent import reference
+
+    root = Path(__file__).resolve().parents[1]
+    doc = (root / "docs" / "model.md").read_text()
+    anchors = {_anchor(h) for h in re.findall(r"^#+ (.+)$", doc, flags=re.M)}
+    cited = set()
+    for path in (root / "mjgoals").rglob("*.py"):
+        cited |= set(re.findall(r"docs/model\.md#([a-z0-9_-]+)", path.read_text()))
+    assert "goal-generator" in anchors and cited
+    assert cited <= anchors, sorted(cited - anchors)
+    parts = [
+        f
+        for name, f in inspect.getmembers(reference, inspect.isfunction)
+        if f.__module__ == reference.__name__ and name not in ("reference_state",)
+    ]
+    assert len(parts) > 20
+    for f in parts:
+        assert "docs/model.md#" in (f.__doc__ or ""), f.__name__
