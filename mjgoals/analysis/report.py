@@ -692,66 +692,118 @@ def report_sweep(path: Path, *, random_run: Path | None = None) -> dict[str, Any
     path = Path(path)
     spec = read_spec(path)
     points = {int(p["index"]): p for p in spec.get("points", [])}
-    by_point: dict[int, list[data.RunData]] = {i: [] for i in points}
-    skipped = []
-    for r in spec.get("runs", []):
-        d = path / "runs" / str(r["name"])
-        summary = path / "runs" / str(r["name"]) / "summary.json"
-        if not summary.is_file():
-            skipped.append(str(r["name"]))
-            continue
-        by_point.setdefault(int(r["point"]), []).append(_load_learning_run(d))
+    by_point, skipped = _finished_runs(path, spec, points)
     if not any(by_point.values()):
         raise UserError(f"{path}: no finished run in the sweep yet")
-    layouts = {i: runs[0].layout for i, runs in by_point.items() if runs}
-    refs = {}
-    for lay in set(layouts.values()):
-        refs[lay] = random_reference(random_run, lay)
-    per: dict[int, dict[int, list[Result]]] = {}
-    for i, runs in by_point.items():
-        if not runs:
-            continue
-        prof, note = refs[layouts[i]]
-        ctx = {"random_profile": prof, "random_note": note}
-        per[i] = {c.id: [CLAIM_FUNCS[c.id](run, ctx) for run in runs] for c in CLAIMS}
-    tau = {i: float(by_point[i][0].cfg.predictor.tau_xi) for i in per}
-    title = {i: str(points.get(i, {}).get("title", f"point {i}")) for i in per}
-    claims = []
-    for c in CLAIMS:
-        value = {title[i]: _summarise(per[i][c.id]) for i in per}
-        oks = {i: _point_ok(per[i][c.id]) for i in per}
-        if c.id == 7:
-            used = list(per)
-        elif c.id == 10:
-            used = [i for i in per if layouts[i] != "uniform" and tau[i] > 1]
-        else:
-            used = [i for i in per if tau[i] > 1 and layouts[i] == "uniform"] or list(per)
-        if c.id == 8:
-            for i in per:
-                oks[i] = _ring_first_pooled(per[i][8])
-        measured = [oks[i] for i in used if oks[i] is not None]
-        ok = None if not measured else all(measured)
-        parts = []
-        for i in used:
-            text = f"{title[i]}: {_verdict(oks[i])} ({value[title[i]]['runs_holding']} runs)"
-            tally: dict[str, int] = {}
-            for r in per[i][c.id]:
-                for f in r.failures:
-                    tally[f] = tally.get(f, 0) + 1
-            if tally:
-                n = len(per[i][c.id])
-                text += ", failing: " + ", ".join(f"{k} {v}/{n}" for k, v in tally.items())
-            parts.append(text)
-        detail = "; ".join(parts) if parts else "no grid point this claim applies to"
-        if c.id == 7 and not any(tau[i] == 1 for i in per):
-            detail += "; the tau_xi = 1 part is not measurable (no tau_xi = 1 grid point)"
-        if c.id in (6, 9) and random_run is None:
-            detail += "; no --random-run given"
-        claims.append(_entry(c, value, _verdict(ok), detail))
+    by_point = {i: runs for i, runs in by_point.items() if runs}
+    grid = _SweepGrid(
+        per=_results_by_point(by_point, random_run),
+        layout={i: runs[0].layout for i, runs in by_point.items()},
+        tau={i: float(runs[0].cfg.predictor.tau_xi) for i, runs in by_point.items()},
+        title={i: str(points.get(i, {}).get("title", f"point {i}")) for i in by_point},
+    )
+    claims = [_sweep_claim(c, grid, random_run=random_run) for c in CLAIMS]
     doc = {"format": FORMAT, "kind": "sweep", "directory": str(path), "claims": claims}
     if skipped:
         doc["skipped_runs"] = skipped
     return doc
+
+
+@dataclass(frozen=True)
+class _SweepGrid:
+    """A sweep's grid points that have finished runs, each by its index: the claims' results
+    per run (``per[i][claim id]``), sensor layout, tau_xi and title."""
+
+    per: dict[int, dict[int, list[Result]]]
+    layout: dict[int, str]
+    tau: dict[int, float]
+    title: dict[int, str]
+
+
+def _finished_runs(
+    path: Path, spec: dict[str, Any], points: dict[int, Any]
+) -> tuple[dict[int, list[data.RunData]], list[str]]:
+    """The sweep's finished runs (those with a summary.json) by grid point index (every point
+    of ``points`` present, maybe empty), and the names of the unfinished ones."""
+    by_point: dict[int, list[data.RunData]] = {i: [] for i in points}
+    skipped = []
+    for r in spec.get("runs", []):
+        d = path / "runs" / str(r["name"])
+        if not (d / "summary.json").is_file():
+            skipped.append(str(r["name"]))
+            continue
+        by_point.setdefault(int(r["point"]), []).append(_load_learning_run(d))
+    return by_point, skipped
+
+
+def _results_by_point(
+    by_point: dict[int, list[data.RunData]], random_run: Path | None
+) -> dict[int, dict[int, list[Result]]]:
+    """Every claim's result for every run, by grid point and claim id; the touch-profile
+    claims compare with the random run of the point's sensor layout."""
+    layouts = {i: runs[0].layout for i, runs in by_point.items()}
+    refs = {lay: random_reference(random_run, lay) for lay in set(layouts.values())}
+    per = {}
+    for i, runs in by_point.items():
+        prof, note = refs[layouts[i]]
+        ctx = {"random_profile": prof, "random_note": note}
+        per[i] = {c.id: [CLAIM_FUNCS[c.id](run, ctx) for run in runs] for c in CLAIMS}
+    return per
+
+
+def _points_used(claim_id: int, grid: _SweepGrid) -> list[int]:
+    """The grid points a claim's sweep verdict rests on (docs/report.md#sweep-verdicts): every
+    point for claim 7 (it compares tau_xi values), the uneven layouts with tau_xi > 1 for
+    claim 10, and otherwise the paper's setting (uniform layout, tau_xi > 1) or, if no point
+    has it, every point."""
+    if claim_id == 7:
+        return list(grid.per)
+    if claim_id == 10:
+        return [i for i in grid.per if grid.layout[i] != "uniform" and grid.tau[i] > 1]
+    paper = [i for i in grid.per if grid.tau[i] > 1 and grid.layout[i] == "uniform"]
+    return paper or list(grid.per)
+
+
+def _failure_text(results: list[Result]) -> str:
+    """How often each named failure occurred over a point's runs, ", failing: a 1/2, b 2/2",
+    or "" if none."""
+    tally: dict[str, int] = {}
+    for r in results:
+        for f in r.failures:
+            tally[f] = tally.get(f, 0) + 1
+    if not tally:
+        return ""
+    n = len(results)
+    return ", failing: " + ", ".join(f"{k} {v}/{n}" for k, v in tally.items())
+
+
+def _sweep_claim(c: Claim, grid: _SweepGrid, *, random_run: Path | None) -> dict[str, Any]:
+    """One claim's entry of the sweep report: its summary at every point, and a verdict that
+    holds if it holds at every point it rests on (:func:`_points_used`) that measured it."""
+    results = {i: grid.per[i][c.id] for i in grid.per}
+    value = {grid.title[i]: _summarise(results[i]) for i in grid.per}
+    pooled = _ring_first_pooled if c.id == 8 else _point_ok
+    oks = {i: pooled(results[i]) for i in grid.per}
+    used = _points_used(c.id, grid)
+    measured = [oks[i] for i in used if oks[i] is not None]
+    ok = None if not measured else all(measured)
+    parts = [
+        f"{grid.title[i]}: {_verdict(oks[i])} ({value[grid.title[i]]['runs_holding']} runs)"
+        + _failure_text(results[i])
+        for i in used
+    ]
+    detail = "; ".join(parts) if parts else "no grid point this claim applies to"
+    return _entry(c, value, _verdict(ok), detail + _sweep_caveats(c.id, grid, random_run))
+
+
+def _sweep_caveats(claim_id: int, grid: _SweepGrid, random_run: Path | None) -> str:
+    """What a claim's sweep verdict could not measure, "; ..." each, or ""."""
+    text = ""
+    if claim_id == 7 and not any(grid.tau[i] == 1 for i in grid.per):
+        text += "; the tau_xi = 1 part is not measurable (no tau_xi = 1 grid point)"
+    if claim_id in (6, 9) and random_run is None:
+        text += "; no --random-run given"
+    return text
 
 
 def _ring_first_pooled(results: list[Result]) -> bool | None:
