@@ -83,102 +83,17 @@ def findings(data: dict[str, Any]) -> str:
     """One paragraph of what the numbers say, computed from them."""
     per = data["per_agent"]
     done = [a for a in data["agents"] if per[a]["summary"]["seeds"] > 0]
-    T = data["timesteps"]
     if not done:
         return (
             "No planned run is usable yet (finished, with its benchmark.csv and coverage.npz), "
-            f"so there is nothing to compare (T = {T:,} timesteps)."
+            f"so there is nothing to compare (T = {data['timesteps']:,} timesteps)."
         )
-    final = {a: per[a]["summary"]["final_success_mean"] for a in done}
-    order = sorted(done, key=lambda a: -final[a])
-    best, worst = order[0], order[-1]
-    n_seeds = {a: per[a]["summary"]["seeds"] for a in done}
-    parts = []
-
-    def sd_text(a: str) -> str:
-        sd = per[a]["summary"]["final_success_sd"]
-        return "" if sd is None else f" ± {_pct(sd)}"
-
-    if len(done) == 1:
-        parts.append(
-            f"After {T:,} timesteps ({data['mode']} mode), {best} reaches "
-            f"{_pct(final[best])}{sd_text(best)} of the benchmark targets "
-            f"over {n_seeds[best]} seed(s)."
-        )
-    else:
-        top = [a for a in order if final[a] == final[best]]
-        bottom = [a for a in order if final[a] == final[worst]]
-        parts.append(
-            f"After {T:,} timesteps ({data['mode']} mode), "
-            + (
-                f"{best} has the highest benchmark success"
-                if len(top) == 1
-                else f"{', '.join(top)} share the highest benchmark success"
-            )
-            + f", {_pct(final[best])}{sd_text(best)} of the targets (mean ± sd over "
-            f"{n_seeds[best]} seeds), and "
-            + (worst if len(bottom) == 1 else ", ".join(bottom))
-            + f" the lowest, {_pct(final[worst])}{sd_text(worst)}."
-        )
-        comparisons = []
-        for other in order[1:]:
-            w, t, lose = _paired(per[best], per[other])
-            if w + t + lose:
-                comparisons.append(
-                    f"{best} is above {other} on {w} of {w + t + lose} paired seeds"
-                    + (f" (equal on {t})" if t else "")
-                )
-        if comparisons:
-            parts.append("Seed by seed, " + "; ".join(comparisons) + ".")
-        if "random" in done and best != "random":
-            floor = per["random"]
-            above = [a for a in order if a != "random" and _above_every_seed(per[a], floor)]
-            parts.append(
-                f"Against the random floor ({_pct(final['random'])}), "
-                + (
-                    f"{', '.join(above)} {'is' if len(above) == 1 else 'are'} above it on "
-                    "every paired seed."
-                    if above
-                    else "no agent is above it on every paired seed."
-                )
-            )
-    for level in THRESHOLDS:
-        key = f"timesteps_to_{round(level * 100)}"
-        reached = [a for a in order if per[a]["summary"][key] is not None]
-        if not reached and level != THRESHOLDS[0] and parts[-1].startswith("No agent's"):
-            continue  # the lower level was not reached either: said already
-        if reached:
-            first = min(reached, key=lambda a: per[a]["summary"][key])
-            parts.append(
-                f"The seed-mean success reaches {round(level * 100)}% for "
-                f"{', '.join(reached)}; first {first}, at {_steps(per[first]['summary'][key])} "
-                "timesteps."
-            )
-        else:
-            parts.append(
-                f"No agent's seed-mean success reaches {round(level * 100)}% by {T:,} timesteps."
-            )
-    cov = {
-        a: (per[a]["summary"]["coverage_left_mean"] + per[a]["summary"]["coverage_right_mean"])
-        for a in done
-    }
-    n_s = per[best]["coverage"]["left"]["n_sensors"]
-    most, fewest = max(done, key=lambda a: cov[a]), min(done, key=lambda a: cov[a])
-    s_most = per[most]["summary"]
-    if len(done) > 1 and cov[most] != cov[fewest]:
-        s_few = per[fewest]["summary"]
-        parts.append(
-            f"Coverage is widest for {most} (left hand {s_most['coverage_left_mean']:.1f}, "
-            f"right hand {s_most['coverage_right_mean']:.1f} of {n_s} sensors) and narrowest "
-            f"for {fewest} ({s_few['coverage_left_mean']:.1f}, "
-            f"{s_few['coverage_right_mean']:.1f})."
-        )
-    else:
-        parts.append(
-            f"Coverage: left hand {s_most['coverage_left_mean']:.1f}, right hand "
-            f"{s_most['coverage_right_mean']:.1f} of {n_s} sensors"
-            + (" for every agent." if len(done) > 1 else ".")
-        )
+    order = sorted(done, key=lambda a: -per[a]["summary"]["final_success_mean"])
+    parts = [_success_sentence(data, order)]
+    if len(order) > 1:
+        parts += _paired_sentences(per, order)
+    parts += _threshold_sentences(per, order, data["timesteps"])
+    parts.append(_coverage_sentence(per, done, best=order[0]))
     n_failed = sum(len(per[a]["failed"]) for a in data["agents"])
     if n_failed:
         parts.append(
@@ -186,6 +101,113 @@ def findings(data: dict[str, Any]) -> str:
             "see `failed` in compare.json)."
         )
     return " ".join(parts)
+
+
+def _final(per: dict[str, Any], agent: str) -> float:
+    return per[agent]["summary"]["final_success_mean"]
+
+
+def _mean_sd_text(per: dict[str, Any], agent: str) -> str:
+    """An agent's final success, "mean%" or "mean% ± sd%"."""
+    sd = per[agent]["summary"]["final_success_sd"]
+    return _pct(_final(per, agent)) + ("" if sd is None else f" ± {_pct(sd)}")
+
+
+def _success_sentence(data: dict[str, Any], order: list[str]) -> str:
+    """The final benchmark success of the best and the worst of the agents in ``order`` (best
+    first), ties named together."""
+    per, T = data["per_agent"], data["timesteps"]
+    best, worst = order[0], order[-1]
+    opening = f"After {T:,} timesteps ({data['mode']} mode), "
+    if len(order) == 1:
+        return (
+            f"{opening}{best} reaches {_mean_sd_text(per, best)} of the benchmark targets "
+            f"over {per[best]['summary']['seeds']} seed(s)."
+        )
+    top = [a for a in order if _final(per, a) == _final(per, best)]
+    bottom = [a for a in order if _final(per, a) == _final(per, worst)]
+    highest = (
+        f"{best} has the highest benchmark success"
+        if len(top) == 1
+        else f"{', '.join(top)} share the highest benchmark success"
+    )
+    return (
+        f"{opening}{highest}, {_mean_sd_text(per, best)} of the targets (mean ± sd over "
+        f"{per[best]['summary']['seeds']} seeds), and "
+        + (worst if len(bottom) == 1 else ", ".join(bottom))
+        + f" the lowest, {_mean_sd_text(per, worst)}."
+    )
+
+
+def _paired_sentences(per: dict[str, Any], order: list[str]) -> list[str]:
+    """Seed-by-seed comparisons of the best agent with each other one, and of every agent
+    with the random floor (if "random" ran and is not the best)."""
+    best = order[0]
+    comparisons = []
+    for other in order[1:]:
+        w, t, lose = _paired(per[best], per[other])
+        if w + t + lose:
+            comparisons.append(
+                f"{best} is above {other} on {w} of {w + t + lose} paired seeds"
+                + (f" (equal on {t})" if t else "")
+            )
+    sentences = ["Seed by seed, " + "; ".join(comparisons) + "."] if comparisons else []
+    if "random" in order and best != "random":
+        floor = per["random"]
+        above = [a for a in order if a != "random" and _above_every_seed(per[a], floor)]
+        sentences.append(
+            f"Against the random floor ({_pct(_final(per, 'random'))}), "
+            + (
+                f"{', '.join(above)} {'is' if len(above) == 1 else 'are'} above it on "
+                "every paired seed."
+                if above
+                else "no agent is above it on every paired seed."
+            )
+        )
+    return sentences
+
+
+def _threshold_sentences(per: dict[str, Any], order: list[str], T: int) -> list[str]:
+    """For each success level of ``THRESHOLDS``: which agents' seed-mean success reaches it,
+    and the first; a level nobody reaches is said once (the higher ones are not repeated)."""
+    sentences: list[str] = []
+    for level in THRESHOLDS:
+        key = f"timesteps_to_{round(level * 100)}"
+        reached = [a for a in order if per[a]["summary"][key] is not None]
+        if reached:
+            first = min(reached, key=lambda a: per[a]["summary"][key])
+            sentences.append(
+                f"The seed-mean success reaches {round(level * 100)}% for "
+                f"{', '.join(reached)}; first {first}, at {_steps(per[first]['summary'][key])} "
+                "timesteps."
+            )
+        elif not (sentences and sentences[-1].startswith("No agent's")):
+            sentences.append(
+                f"No agent's seed-mean success reaches {round(level * 100)}% by {T:,} timesteps."
+            )
+    return sentences
+
+
+def _coverage_sentence(per: dict[str, Any], done: list[str], *, best: str) -> str:
+    """The widest and the narrowest coverage (left + right hand) of the agents ``done`` (ties:
+    the first in ``done``), or the one coverage if all are equal; sensors counted on the best
+    agent's body."""
+    s = {a: per[a]["summary"] for a in done}
+    cov = {a: s[a]["coverage_left_mean"] + s[a]["coverage_right_mean"] for a in done}
+    n_s = per[best]["coverage"]["left"]["n_sensors"]
+    most, fewest = max(done, key=lambda a: cov[a]), min(done, key=lambda a: cov[a])
+    if len(done) > 1 and cov[most] != cov[fewest]:
+        return (
+            f"Coverage is widest for {most} (left hand {s[most]['coverage_left_mean']:.1f}, "
+            f"right hand {s[most]['coverage_right_mean']:.1f} of {n_s} sensors) and narrowest "
+            f"for {fewest} ({s[fewest]['coverage_left_mean']:.1f}, "
+            f"{s[fewest]['coverage_right_mean']:.1f})."
+        )
+    return (
+        f"Coverage: left hand {s[most]['coverage_left_mean']:.1f}, right hand "
+        f"{s[most]['coverage_right_mean']:.1f} of {n_s} sensors"
+        + (" for every agent." if len(done) > 1 else ".")
+    )
 
 
 def _seeds_text(n: int) -> str:
