@@ -140,8 +140,8 @@ def _success_sentence(data: dict[str, Any], order: list[str]) -> str:
 
 
 def _paired_sentences(per: dict[str, Any], order: list[str]) -> list[str]:
-    """Seed-by-seed comparisons of the best agent with each other one, and of every agent
-    with the random floor (if "random" ran and is not the best)."""
+    """Seed-by-seed comparisons of the best agent (``order[0]``) with each other one, and of
+    every agent with the random floor (if "random" ran and is not the best)."""
     best = order[0]
     comparisons = []
     for other in order[1:]:
@@ -153,18 +153,20 @@ def _paired_sentences(per: dict[str, Any], order: list[str]) -> list[str]:
             )
     sentences = ["Seed by seed, " + "; ".join(comparisons) + "."] if comparisons else []
     if "random" in order and best != "random":
-        floor = per["random"]
-        above = [a for a in order if a != "random" and _above_every_seed(per[a], floor)]
-        sentences.append(
-            f"Against the random floor ({_pct(_final(per, 'random'))}), "
-            + (
-                f"{', '.join(above)} {'is' if len(above) == 1 else 'are'} above it on "
-                "every paired seed."
-                if above
-                else "no agent is above it on every paired seed."
-            )
-        )
+        sentences.append(_random_floor_sentence(per, order))
     return sentences
+
+
+def _random_floor_sentence(per: dict[str, Any], order: list[str]) -> str:
+    """Which agents of ``order`` are above the random agent on every paired seed."""
+    floor = per["random"]
+    above = [a for a in order if a != "random" and _above_every_seed(per[a], floor)]
+    if not above:
+        verdict = "no agent is above it on every paired seed."
+    else:
+        verb = "is" if len(above) == 1 else "are"
+        verdict = f"{', '.join(above)} {verb} above it on every paired seed."
+    return f"Against the random floor ({_pct(_final(per, 'random'))}), {verdict}"
 
 
 def _threshold_sentences(per: dict[str, Any], order: list[str], T: int) -> list[str]:
