@@ -24,9 +24,10 @@ off-screen with MuJoCo into ``DIR/videos/goal_KK.mp4``:
   goal window and is labelled "no match" from its last step on.
 
 ``all_goals.mp4`` shows every goal on the goal map (goal 0 bottom-left, as in Fig 4), one
-``TILE``-sized tile per goal on the same clock (shorter recalls hold their last posture). It is
-made only when every learnt goal is rendered (not for a ``--goal`` subset). ``timelapse.mp4``
-(optional) shows the body at match events spread over the whole run, from the logs alone.
+``TILE_HEIGHT``-high tile per goal on the same clock (shorter recalls hold their last posture).
+It is made only when every learnt goal is rendered (not for a ``--goal`` subset).
+``timelapse.mp4`` (optional) shows the body at match events spread over the whole run, from the
+logs alone.
 
 Files are H.264 mp4 (yuv420p, playable in browsers) written through mediapy with the
 imageio-ffmpeg binary. Rendering runs in up to ``workers`` processes (default 2), one job per
@@ -646,42 +647,14 @@ def render_videos(
     t_all = time.perf_counter()
     rd = RunDir(Path(run_dir))
     cfg = rd.config()
-    snaps = rd.snapshots()
     n = cfg.n_goals
-    if not has_agent(rd.path):
-        raise UserError(
-            f"{rd.path}: missing {CHECKPOINT} (the learnt agent) - incomplete run directory?"
-        )
-    targets_posture = np.asarray(snaps["targets"][-1])
-    learnt = [k for k in range(n) if not np.isnan(targets_posture[k]).any()]
-    if goals is None:
-        goals = learnt
-    else:
-        bad = [g for g in goals if not 0 <= g < n]
-        if bad:
-            raise UserError(f"--goal {bad[0]} out of range 0..{n - 1}")
-        goals = sorted(set(goals))
-        for g in goals:
-            if g not in learnt:
-                log(
-                    f"warning: goal {g} has no learnt target; its video shows the untrained readout"
-                )
+    learnt = _learnt_goals(_final_targets(rd), n_goals=n)
+    goals = _goals_to_render(goals, learnt, n_goals=n, log=log)
     if not learnt:
-        log(
-            f"{rd.path}: no learnt goals (no goal has a target yet)"
-            + ("; nothing to render" if not goals and not timelapse else "")
-        )
-    make_mosaic = bool(mosaic and goals and set(learnt) <= set(goals))
-    if mosaic and goals and not make_mosaic:
-        log(
-            f"all_goals.mp4 not made: {len(set(learnt) & set(goals))} of {len(learnt)} learnt "
-            "goals rendered (run without --goal for the mosaic)"
-        )
+        log(_no_learnt_note(rd.path, nothing=not (goals or timelapse)))
+    make_mosaic = _mosaic_wanted(mosaic, goals=goals, learnt=learnt, log=log)
     w, h = check_size(size or SIZE)
-    if workers is None:
-        workers = min(2, os.cpu_count() or 1)
-    if workers < 1:
-        raise UserError(f"workers must be >= 1, got {workers}")
+    workers = _check_workers(workers)
     backend = _check_gl()
 
     out = rd.path / "videos"
@@ -689,34 +662,164 @@ def render_videos(
     agent = load_agent(rd.path)
     env = make_env(cfg, mode)
     targets = goal_targets(rd.matches(), n)
-    layout = cfg.body.sensor_layout
+    recs, recall_seconds = _recall_goals(agent, goals, env)
+    stats = _render_stats(
+        backend=backend,
+        mode=mode or cfg.body.mode,
+        size=(w, h),
+        workers=workers,
+        recall_seconds=recall_seconds,
+    )
+    jobs = _jobs(
+        recs,
+        out=out,
+        layout=cfg.body.sensor_layout,
+        size=(w, h),
+        targets=targets,
+        mosaic_side=cfg.goal_generator.grid_side if make_mosaic else 0,
+    )
+    paths = _render_jobs(jobs, workers, stats=stats, learnt=learnt, log=log)
+    stats["videos_seconds"] = time.perf_counter() - t_all
+    if timelapse:
+        layout = cfg.body.sensor_layout
+        paths.append(_render_timelapse(rd, layout, size=(w, h), targets=targets, stats=stats))
+    stats["total_seconds"] = time.perf_counter() - t_all
+    write_json(out / "render.json", _merge_stats(out / "render.json", stats))
+    if goals:
+        log(_summary_line(len(goals), mosaic=make_mosaic, stats=stats))
+    if report:
+        from mjgoals.analysis.report_page import write_report_page
+
+        write_report_page(rd.path)
+    return paths
+
+
+def _recall_goals(agent, goals: list[int], env) -> tuple[dict[int, Recalled], float]:
+    """Each goal's recall by ``agent`` on ``env`` (:func:`recall_goal`), and their time in s."""
     t0 = time.perf_counter()
     recs = {g: recall_goal(agent, g, env) for g in goals}
-    t_recall = time.perf_counter() - t0
-    tile = (body_width(TILE_HEIGHT), TILE_HEIGHT)
-    jobs = []
-    if make_mosaic:  # the longest job first
-        jobs.append(
-            _Job(
-                "mosaic",
-                out / "all_goals.mp4",
-                layout,
-                tile,
-                tuple(recs.values()),
-                targets,
-                n,
-                cfg.goal_generator.grid_side,
-            )
+    return recs, time.perf_counter() - t0
+
+
+def _no_learnt_note(path: Path, *, nothing: bool) -> str:
+    """The note for a run without learnt goals; ``nothing``: no video is asked for either."""
+    return f"{path}: no learnt goals (no goal has a target yet)" + (
+        "; nothing to render" if nothing else ""
+    )
+
+
+def _summary_line(n_videos: int, *, mosaic: bool, stats: dict) -> str:
+    """The closing log line: how many videos, in what time, with what backend and processes."""
+    return (
+        f"{n_videos} goal videos{' + mosaic' if mosaic else ''} in "
+        f"{stats['videos_seconds']:.1f} s ({stats['backend']}, {stats['processes']} processes); "
+        f"total {stats['total_seconds']:.1f} s"
+    )
+
+
+def _final_targets(rd: RunDir) -> np.ndarray:
+    """The run's last snapshot of the goals' target postures (n_goals, J); the run must have
+    its learnt agent."""
+    snaps = rd.snapshots()
+    if not has_agent(rd.path):
+        raise UserError(
+            f"{rd.path}: missing {CHECKPOINT} (the learnt agent) - incomplete run directory?"
         )
-    jobs += [
-        _Job("goal", out / f"goal_{g:02d}.mp4", layout, (w, h), (recs[g],), targets, n, 0)
-        for g in goals
+    return np.asarray(snaps["targets"][-1])
+
+
+def _learnt_goals(targets: np.ndarray, *, n_goals: int) -> list[int]:
+    """The goals whose target posture in ``targets`` (n_goals, J) is learnt (not NaN)."""
+    return [k for k in range(n_goals) if not np.isnan(targets[k]).any()]
+
+
+def _goals_to_render(
+    goals: list[int] | None, learnt: list[int], *, n_goals: int, log: Callable[[str], None]
+) -> list[int]:
+    """The goals asked for, checked and sorted (default: the learnt ones); an unlearnt goal is
+    rendered with a warning."""
+    if goals is None:
+        return learnt
+    bad = [g for g in goals if not 0 <= g < n_goals]
+    if bad:
+        raise UserError(f"--goal {bad[0]} out of range 0..{n_goals - 1}")
+    goals = sorted(set(goals))
+    for g in goals:
+        if g not in learnt:
+            log(f"warning: goal {g} has no learnt target; its video shows the untrained readout")
+    return goals
+
+
+def _mosaic_wanted(
+    mosaic: bool, *, goals: list[int], learnt: list[int], log: Callable[[str], None]
+) -> bool:
+    """Whether to make ``all_goals.mp4``: asked for, and every learnt goal is rendered (a
+    ``--goal`` subset would show the others as having no skill)."""
+    make = bool(mosaic and goals and set(learnt) <= set(goals))
+    if mosaic and goals and not make:
+        log(
+            f"all_goals.mp4 not made: {len(set(learnt) & set(goals))} of {len(learnt)} learnt "
+            "goals rendered (run without --goal for the mosaic)"
+        )
+    return make
+
+
+def _check_workers(workers: int | None) -> int:
+    """The number of rendering processes: ``workers``, checked, or min(2, CPUs)."""
+    if workers is None:
+        return min(2, os.cpu_count() or 1)
+    if workers < 1:
+        raise UserError(f"workers must be >= 1, got {workers}")
+    return workers
+
+
+def _jobs(
+    recs: dict[int, Recalled],
+    *,
+    out: Path,
+    layout: str,
+    size: tuple[int, int],
+    targets: np.ndarray,
+    mosaic_side: int,
+) -> list[_Job]:
+    """One job per goal video (W, H) ``size`` of the recalls ``recs``, after the mosaic (the
+    longest job) on a ``mosaic_side`` x ``mosaic_side`` goal map if that is not 0.
+    ``targets``: (n_goals, 30) target touch."""
+    n = targets.shape[0]
+    jobs = [
+        _Job("goal", out / f"goal_{g:02d}.mp4", layout, size, (r,), targets, n, 0)
+        for g, r in recs.items()
     ]
-    stats: dict = {
+    if mosaic_side:
+        mosaic = _Job(
+            "mosaic",
+            out / "all_goals.mp4",
+            layout,
+            _tile(),
+            tuple(recs.values()),
+            targets,
+            n,
+            mosaic_side,
+        )
+        jobs.insert(0, mosaic)
+    return jobs
+
+
+def _tile() -> tuple[int, int]:
+    """(W, H) of a mosaic tile: ``TILE_HEIGHT`` high, as wide as the body view needs."""
+    return body_width(TILE_HEIGHT), TILE_HEIGHT
+
+
+def _render_stats(
+    *, backend: str, mode: str, size: tuple[int, int], workers: int, recall_seconds: float
+) -> dict:
+    """The settings part of ``render.json`` and the recall time; the other timings are added
+    as they are measured."""
+    return {
         "backend": backend,
-        "mode": mode or cfg.body.mode,
-        "size": [w, h],
-        "tile": list(tile),
+        "mode": mode,
+        "size": list(size),
+        "tile": list(_tile()),
         "fps": FPS,
         "timing": {
             "intro_frames": INTRO_FRAMES,
@@ -725,9 +828,16 @@ def render_videos(
         },
         "target": f"mean touch over each goal's last {TARGET_MATCHES} matches (matches.npz)",
         "workers": workers,
-        "recall_seconds": t_recall,
+        "recall_seconds": recall_seconds,
         "goals": {},
     }
+
+
+def _render_jobs(
+    jobs: list[_Job], workers: int, *, stats: dict, learnt: list[int], log: Callable[[str], None]
+) -> list[Path]:
+    """Render ``jobs`` in up to ``workers`` processes; their stats go into ``stats`` (per goal,
+    under "goals"); returns the videos' paths, sorted."""
     stats["processes"] = min(workers, len(jobs)) if len(jobs) > 1 else 1
     paths: list[Path] = []
     for job, st in _run_jobs(jobs, workers):
@@ -737,46 +847,46 @@ def render_videos(
             stats["mosaic_frames"] = st["frames"]
             continue
         rec = job.recs[0]
-        stats["goals"][str(rec.goal)] = {
-            "matched": rec.matched,
-            "steps": rec.steps,
-            "body_steps": len(rec.angles) - 1,
-            "frames": st["frames"],
-            "match_frame": None
-            if rec.match_row is None
-            else first_frame_at(len(rec.angles), rec.match_row),
-            "seconds": st["seconds"],
-            "learnt": rec.goal in learnt,
-            "mode": stats["mode"],
-            "size": [w, h],
-        }
+        stats["goals"][str(rec.goal)] = _goal_stats(rec, st, learnt=learnt, stats=stats)
         log(
             f"goal {rec.goal:2d}: {'matched' if rec.matched else 'not matched'} at body step "
             f"{len(rec.angles) - 1} ({rec.steps} agent timesteps), {st['frames']} frames"
         )
     paths.sort()
-    stats["videos_seconds"] = time.perf_counter() - t_all
-    if timelapse:
-        t0 = time.perf_counter()
-        p = out / "timelapse.mp4"
-        with BodyView(body_width(h), h, layout) as view:
-            count = write_mp4(p, timelapse_frames(rd, view, (w, h), targets), (h, w))
-        paths.append(p)
-        stats["timelapse_seconds"] = time.perf_counter() - t0
-        stats["timelapse_frames"] = count
-    stats["total_seconds"] = time.perf_counter() - t_all
-    write_json(out / "render.json", _merge_stats(out / "render.json", stats))
-    if goals:
-        log(
-            f"{len(goals)} goal videos{' + mosaic' if make_mosaic else ''} in "
-            f"{stats['videos_seconds']:.1f} s ({backend}, {stats['processes']} processes); "
-            f"total {stats['total_seconds']:.1f} s"
-        )
-    if report:
-        from mjgoals.analysis.report_page import write_report_page
-
-        write_report_page(rd.path)
     return paths
+
+
+def _goal_stats(rec: Recalled, st: dict, *, learnt: list[int], stats: dict) -> dict:
+    """One goal video's entry of ``render.json``: its recall, frames and time (``st``), with
+    this render's mode and size (from ``stats``)."""
+    return {
+        "matched": rec.matched,
+        "steps": rec.steps,
+        "body_steps": len(rec.angles) - 1,
+        "frames": st["frames"],
+        "match_frame": None
+        if rec.match_row is None
+        else first_frame_at(len(rec.angles), rec.match_row),
+        "seconds": st["seconds"],
+        "learnt": rec.goal in learnt,
+        "mode": stats["mode"],
+        "size": stats["size"],
+    }
+
+
+def _render_timelapse(
+    rd: RunDir, layout: str, *, size: tuple[int, int], targets: np.ndarray, stats: dict
+) -> Path:
+    """Write ``videos/timelapse.mp4`` of (W, H) ``size``; its time and frames go into
+    ``stats``. ``targets``: (n_goals, 30) target touch."""
+    t0 = time.perf_counter()
+    w, h = size
+    p = rd.path / "videos" / "timelapse.mp4"
+    with BodyView(body_width(h), h, layout) as view:
+        count = write_mp4(p, timelapse_frames(rd, view, (w, h), targets), (h, w))
+    stats["timelapse_seconds"] = time.perf_counter() - t0
+    stats["timelapse_frames"] = count
+    return p
 
 
 def _merge_stats(path: Path, stats: dict) -> dict:
