@@ -177,39 +177,15 @@ def aggregate_runs(
 
 
 def _agent_numbers(used, failed, points: list[int]) -> dict[str, Any]:
+    """One agent's numbers of ``compare.json`` (docs/compare.md) from its usable runs ``used``
+    ((RunRef, RunData, indices of ``points`` in its benchmark.csv) per seed) and the entries of
+    the ``failed`` ones; ``points``: the nominal evaluation timesteps."""
     seeds = [str(ref.seed) for ref, _, _ in used]
     success = np.array(
         [run.benchmark["success_rate"][idx] for _, run, idx in used], dtype=np.float64
     ).reshape(len(used), len(points))
     stats = _stats(success)
-    by_hand: dict[str, Any] = {}
-    for hand in HANDS:
-        finals = [float(run.benchmark[f"success_{hand}"][idx[-1]]) for _, run, idx in used]
-        known = [v for v in finals if not math.isnan(v)]
-        by_hand[hand] = {
-            "mean": float(np.mean(known)) if known and len(known) == len(finals) else None,
-            "per_seed": dict(zip(seeds, finals, strict=True)),
-        }
-    coverage: dict[str, Any] = {}
-    for h, hand in enumerate(HANDS):
-        covered = np.array([run.covered()[h] for _, run, _ in used], dtype=bool)
-        counts = covered.sum(axis=1) if used else np.zeros(0, np.int64)
-        coverage[hand] = {
-            "mean": float(counts.mean()) if used else None,
-            "sd": float(counts.std(ddof=1)) if len(used) > 1 else None,
-            "per_seed": dict(zip(seeds, (int(c) for c in counts), strict=True)),
-            "fraction": covered.mean(axis=0).tolist() if used else None,
-            "n_sensors": int(covered.shape[1]) if used else None,
-        }
-    mean = stats["mean"]
-    timing: dict[str, Any] = {}
-    for key in ("wall_seconds", "benchmark_seconds", "timesteps_per_second"):
-        values = [_number(run.summary.get(key)) for _, run, _ in used]
-        known = [v for v in values if v is not None]
-        timing[key] = {
-            "mean": float(np.mean(known)) if known and len(known) == len(values) else None,
-            "per_seed": dict(zip(seeds, values, strict=True)),
-        }
+    coverage = _coverage(used, seeds)
     return {
         "timesteps": list(points),
         "seeds": [int(s) for s in seeds],
@@ -223,20 +199,78 @@ def _agent_numbers(used, failed, points: list[int]) -> dict[str, Any]:
                 for s, (_, run, idx) in zip(seeds, used, strict=True)
             },
         },
-        "final_success_by_hand": by_hand,
+        "final_success_by_hand": _final_success_by_hand(used, seeds),
         "coverage": coverage,
-        "timing": timing,
-        "summary": {
-            "seeds": len(used),
-            "final_success_mean": mean[-1] if mean else None,
-            "final_success_sd": stats["sd"][-1] if stats["sd"] else None,
-            **{
-                f"timesteps_to_{round(level * 100)}": first_reaching(points, mean, level)
-                for level in THRESHOLDS
-            },
-            "coverage_left_mean": coverage["left"]["mean"],
-            "coverage_right_mean": coverage["right"]["mean"],
+        "timing": _timing(used, seeds),
+        "summary": _summary(len(used), stats, coverage, points),
+    }
+
+
+def _mean_if_all(values: list[float | None]) -> float | None:
+    """The mean of ``values`` if every one is known (not None, not NaN) and there is one."""
+    known = [v for v in values if v is not None and not math.isnan(v)]
+    return float(np.mean(known)) if known and len(known) == len(values) else None
+
+
+def _final_success_by_hand(used, seeds: list[str]) -> dict[str, Any]:
+    """Per hand: each seed's success at the last evaluation on the targets of that hand, and
+    their mean (None if some seed has none)."""
+    by_hand: dict[str, Any] = {}
+    for hand in HANDS:
+        finals = [float(run.benchmark[f"success_{hand}"][idx[-1]]) for _, run, idx in used]
+        by_hand[hand] = {
+            "mean": _mean_if_all(finals),
+            "per_seed": dict(zip(seeds, finals, strict=True)),
+        }
+    return by_hand
+
+
+def _coverage(used, seeds: list[str]) -> dict[str, Any]:
+    """Per hand: how many sensors each seed's hand touched during learning (mean, sd, per
+    seed), and per sensor the fraction of seeds that touched it (n_sensors,)."""
+    coverage: dict[str, Any] = {}
+    for h, hand in enumerate(HANDS):
+        covered = np.array([run.covered()[h] for _, run, _ in used], dtype=bool)
+        counts = covered.sum(axis=1) if used else np.zeros(0, np.int64)
+        coverage[hand] = {
+            "mean": float(counts.mean()) if used else None,
+            "sd": float(counts.std(ddof=1)) if len(used) > 1 else None,
+            "per_seed": dict(zip(seeds, (int(c) for c in counts), strict=True)),
+            "fraction": covered.mean(axis=0).tolist() if used else None,
+            "n_sensors": int(covered.shape[1]) if used else None,
+        }
+    return coverage
+
+
+def _timing(used, seeds: list[str]) -> dict[str, Any]:
+    """Each seed's wall time, benchmark time (s) and speed (timesteps/s) as its summary.json
+    gives them, and their means (None if some seed has none)."""
+    timing: dict[str, Any] = {}
+    for key in ("wall_seconds", "benchmark_seconds", "timesteps_per_second"):
+        values = [_number(run.summary.get(key)) for _, run, _ in used]
+        timing[key] = {
+            "mean": _mean_if_all(values),
+            "per_seed": dict(zip(seeds, values, strict=True)),
+        }
+    return timing
+
+
+def _summary(
+    n_seeds: int, stats: dict[str, Any], coverage: dict[str, Any], points: list[int]
+) -> dict[str, Any]:
+    """The headline numbers of the comparison table: the final seed-mean success and its sd,
+    the first point reaching each level of ``THRESHOLDS``, the mean coverage per hand."""
+    mean = stats["mean"]
+    return {
+        "seeds": n_seeds,
+        "final_success_mean": mean[-1] if mean else None,
+        "final_success_sd": stats["sd"][-1] if stats["sd"] else None,
+        **{
+            f"timesteps_to_{round(level * 100)}": first_reaching(points, mean, level)
+            for level in THRESHOLDS
         },
+        "coverage_left_mean": coverage["left"]["mean"],
+        "coverage_right_mean": coverage["right"]["mean"],
     }
 
 
