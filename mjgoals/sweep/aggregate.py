@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 
 from mjgoals.run.rundir import read_summary, run_status
-from mjgoals.sweep.plan import SPEC_FORMAT, PlannedRun, Sweep
+from mjgoals.sweep.plan import SPEC_FORMAT, PlannedRun, Point, Sweep
 
 
 def quantiles(values: list[float]) -> dict[str, float | None]:
@@ -65,41 +65,51 @@ def aggregate(sweep: Sweep, results: dict[str, dict] | None = None) -> dict[str,
     """Per grid point: runs, converged fraction, time to convergence, final psi, wall time."""
     results = results or {}
     records = [_run_record(sweep, r, results.get(r.name)) for r in sweep.runs]
-    points = []
-    for p in sweep.points:
-        recs = [r for r in records if r["point"] == p.index]
-        fin = [r for r in recs if r["status"] == "finished"]
-        conv = [r for r in fin if r["converged"] and r["converged_timestep"] is not None]
-        comps = [r["final_mean_competence"] for r in fin if r["final_mean_competence"] is not None]
-        walls = [float(r["wall_seconds"]) for r in fin if r.get("wall_seconds") is not None]
-        points.append(
-            {
-                "index": p.index,
-                "label": p.label,
-                "title": p.title,
-                "values": p.values,
-                "runs": len(recs),
-                "finished": len(fin),
-                "failed": sum(r["status"] == "failed" for r in recs),
-                "converged": len(conv),
-                "converged_fraction": len(conv) / len(fin) if fin else None,
-                "time_to_convergence": quantiles([float(r["converged_timestep"]) for r in conv]),
-                "final_mean_competence": {
-                    "mean": float(np.mean(comps)) if comps else None,
-                    "std": float(np.std(comps)) if comps else None,
-                },
-                "wall_seconds": {
-                    "total": float(np.sum(walls)) if walls else 0.0,
-                    "mean": float(np.mean(walls)) if walls else None,
-                },
-            }
-        )
+    points = [_point_entry(p, [r for r in records if r["point"] == p.index]) for p in sweep.points]
     return {
         "format": SPEC_FORMAT,
         "complete": all(r["status"] == "finished" for r in records),
         "points": points,
         "runs": records,
     }
+
+
+def _point_entry(p: Point, recs: list[dict[str, Any]]) -> dict[str, Any]:
+    """One grid point ``p`` of ``sweep.json`` from the records of its runs: how many finished,
+    failed and converged, the time to convergence (quantiles, timesteps), the final mean
+    competence (mean, std over finished runs) and the wall time (s)."""
+    fin = [r for r in recs if r["status"] == "finished"]
+    conv = [r for r in fin if r["converged"] and r["converged_timestep"] is not None]
+    comps = [r["final_mean_competence"] for r in fin if r["final_mean_competence"] is not None]
+    walls = [float(r["wall_seconds"]) for r in fin if r.get("wall_seconds") is not None]
+    return {
+        "index": p.index,
+        "label": p.label,
+        "title": p.title,
+        "values": p.values,
+        "runs": len(recs),
+        "finished": len(fin),
+        "failed": sum(r["status"] == "failed" for r in recs),
+        "converged": len(conv),
+        "converged_fraction": len(conv) / len(fin) if fin else None,
+        "time_to_convergence": quantiles([float(r["converged_timestep"]) for r in conv]),
+        "final_mean_competence": _mean_std(comps),
+        "wall_seconds": _wall_seconds(walls),
+    }
+
+
+def _mean_std(values: list[float]) -> dict[str, float | None]:
+    """Mean and (population) std of ``values``; None if there are none."""
+    if not values:
+        return {"mean": None, "std": None}
+    return {"mean": float(np.mean(values)), "std": float(np.std(values))}
+
+
+def _wall_seconds(walls: list[float]) -> dict[str, float | None]:
+    """Total (0 if none) and mean (None if none) of the runs' wall times ``walls`` (s)."""
+    if not walls:
+        return {"total": 0.0, "mean": None}
+    return {"total": float(np.sum(walls)), "mean": float(np.mean(walls))}
 
 
 def _fmt_steps(v: float | None) -> str:
