@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import reprlib
 import tomllib
 from dataclasses import dataclass, field, fields
 from pathlib import Path
@@ -338,52 +339,68 @@ def choice_code(section: str, key: str, value: str) -> int:
 # keys for which infinity is meaningful (never stop / never checkpoint by time)
 INFINITE_OK = {("motor_controller", "readout_stop_competence"), ("run", "checkpoint_seconds")}
 
-# (section, key) -> (low, high), both inclusive; None bound = unbounded
-RANGES: dict[tuple[str, str], tuple[float | None, float | None]] = {
+# The bounds of every numeric setting: (section, key) -> (low, high), both inclusive (a list's
+# bounds hold for each of its numbers). Every int and float setting has both; only the keys of
+# INFINITE_OK may be inf. The bounds are wide (what a researcher could want, usually 10-1000x
+# the default) but finite: each one caps a loop, an allocation or a wait. Memory and time
+# per setting, measured or counted on the default body (30 sensors, 6 joints):
+#  - run.reset_window + run.goal_window: the longest trial; the compiled loop serves signals,
+#    checkpoints and the progress bar only at trial ends, and every benchmark recall runs
+#    reset_window + benchmark.max_steps body steps per goal in Python (~40 kB of logs per
+#    thousand steps). 1,000 + 10,000 keep a trial under ~1 s of physics.
+#  - run.timesteps 1e9 (~3 h kinematic at ~100k timesteps/s); run.trials 1e8 (~200 bytes of
+#    logs per trial in memory).
+#  - goal_generator: grid_side <= 20 (400 goals) x retina 200 x 200 is a 128 MB SOM.
+#  - knowledge.memory_size 1e7 samples of (posture, touch): ~2.9 GB of float64.
+# `mjgoals config --bounds` prints this table with each default.
+RANGES: dict[tuple[str, str], tuple[float, float]] = {
     ("body", "substeps"): (1, 100),
-    ("touch", "sigma"): (1e-9, None),
-    ("touch", "contact_sigma"): (1e-9, None),
-    ("touch", "contact_distance"): (0.0, None),
-    ("touch", "gap"): (0, None),  # checked against the body's sensor count by the runner
+    ("touch", "sigma"): (1e-9, 100.0),
+    ("touch", "contact_sigma"): (1e-9, 100.0),
+    ("touch", "contact_distance"): (0.0, 100.0),
+    ("touch", "gap"): (0, 1000),  # checked against the body's sensor count by the runner
     ("goal_generator", "grid_side"): (2, 20),
     ("goal_generator", "retina_rows"): (2, 200),
     ("goal_generator", "retina_cols"): (2, 200),
-    ("goal_generator", "retina_sigma_x"): (0.0, None),
-    ("goal_generator", "retina_sigma_y"): (0.0, None),
-    ("goal_generator", "touch_threshold"): (0.0, None),
+    ("goal_generator", "retina_x"): (-1000.0, 1000.0),  # link units (the reach is +-4)
+    ("goal_generator", "retina_y"): (-1000.0, 1000.0),
+    ("goal_generator", "retina_sensor_y"): (-1000.0, 1000.0),
+    ("goal_generator", "retina_sigma_x"): (0.0, 1000.0),
+    ("goal_generator", "retina_sigma_y"): (0.0, 1000.0),
+    ("goal_generator", "touch_threshold"): (0.0, 100.0),
     ("goal_generator", "learning_rate"): (0.0, 1.0),
-    ("goal_generator", "neighbourhood_baseline"): (1e-6, None),
-    ("goal_generator", "neighbourhood_scale"): (0.0, None),
-    ("goal_generator", "match_threshold"): (None, 0.5),
-    ("goal_generator", "init_scale"): (0.0, None),
-    ("goal_selector", "temperature"): (1e-6, None),
+    ("goal_generator", "neighbourhood_baseline"): (1e-6, 1000.0),
+    ("goal_generator", "neighbourhood_scale"): (0.0, 1000.0),
+    ("goal_generator", "match_threshold"): (-1e6, 0.5),
+    ("goal_generator", "init_scale"): (0.0, 100.0),
+    ("goal_selector", "temperature"): (1e-6, 1e6),
     ("motor_controller", "reservoir_size"): (8, 4000),
-    ("motor_controller", "tau"): (1.0, None),
+    ("motor_controller", "tau"): (1.0, 1e6),
     ("motor_controller", "symmetric_share"): (0.0, 1.0),
     ("motor_controller", "epsilon"): (1e-15, 0.5),
-    ("motor_controller", "goal_gain"): (0.0, None),
-    ("motor_controller", "readout_init"): (0.0, None),
-    ("motor_controller", "readout_learning_rate"): (0.0, None),
-    ("motor_controller", "readout_learn_start"): (0, None),
-    ("motor_controller", "readout_stop_competence"): (0.0, None),
-    ("motor_controller", "noise_period_scale"): (1e-6, None),
+    ("motor_controller", "goal_gain"): (0.0, 1e4),
+    ("motor_controller", "readout_init"): (0.0, 100.0),
+    ("motor_controller", "readout_learning_rate"): (0.0, 1e4),
+    ("motor_controller", "readout_learn_start"): (0, 1_000_000),
+    ("motor_controller", "readout_stop_competence"): (0.0, math.inf),
+    ("motor_controller", "noise_period_scale"): (1e-6, 1e6),
     ("motor_controller", "match_decay"): (0.0, 1.0),
     ("motor_controller", "collision_restart_phases"): (1, 1_000_000),
     ("predictor", "learning_rate"): (1e-9, 1.0),
-    ("predictor", "tau_xi"): (1.0, None),
+    ("predictor", "tau_xi"): (1.0, 1e6),
     ("run", "seed"): (0, 2**32 - 1),
-    ("run", "timesteps"): (0, None),
-    ("run", "trials"): (0, None),
-    ("run", "goal_window"): (1, None),
-    ("run", "reset_window"): (1, None),
-    ("run", "converged_hold"): (0, None),
-    ("run", "snapshot_every"): (1, None),
-    ("run", "checkpoint_seconds"): (0.0, None),
+    ("run", "timesteps"): (0, 1_000_000_000),
+    ("run", "trials"): (0, 100_000_000),
+    ("run", "goal_window"): (1, 10_000),
+    ("run", "reset_window"): (1, 1_000),
+    ("run", "converged_hold"): (0, 1_000_000_000),
+    ("run", "snapshot_every"): (1, 100_000_000),
+    ("run", "checkpoint_seconds"): (0.0, math.inf),
     ("benchmark", "evaluations"): (0, 1000),
     ("benchmark", "max_steps"): (1, 10_000),
     ("babbling", "hold"): (1, 1_000_000),
-    ("babbling", "speed"): (1e-6, None),
-    ("babbling", "recall_pace"): (1e-6, None),
+    ("babbling", "speed"): (1e-6, 10.0),  # rad per timestep (a joint range is <= 1.4 pi)
+    ("babbling", "recall_pace"): (1e-6, 10.0),
     ("babbling", "recall_settle"): (0, 10_000),
     ("babbling", "recall_margin"): (0.0, 1.0),
     ("rl", "episode_steps"): (2, 100_000),
@@ -399,79 +416,130 @@ RANGES: dict[tuple[str, str], tuple[float | None, float | None]] = {
     ("rl", "net_width"): (1, 4096),
     ("rl", "net_depth"): (1, 16),
     ("rl", "memory_resolution"): (0.0, 1.0),
-    ("rl", "recall_pace"): (1e-6, None),
+    ("rl", "recall_pace"): (1e-6, 10.0),
     ("rl", "recall_settle"): (0, 10_000),
     ("knowledge", "neighbours"): (1, 64),
-    ("knowledge", "bandwidth"): (1e-6, None),
-    ("knowledge", "store_error"): (0.0, None),
-    ("knowledge", "memory_size"): (1, 100_000_000),
+    ("knowledge", "bandwidth"): (1e-6, 10.0),
+    ("knowledge", "store_error"): (0.0, 100.0),
+    ("knowledge", "memory_size"): (1, 10_000_000),
     ("knowledge", "batch"): (1, 1_000_000),
     ("knowledge", "sample_every"): (1, 1000),
     ("knowledge", "window"): (1, 100_000),
-    ("knowledge", "split_samples"): (4, None),
+    ("knowledge", "split_samples"): (4, 10_000_000),
     ("knowledge", "min_width"): (1e-6, 1.0),
     ("knowledge", "epsilon"): (0.0, 1.0),
-    ("knowledge", "step_size"): (1e-6, None),
-    ("knowledge", "stuck_tolerance"): (0.0, None),
+    ("knowledge", "step_size"): (1e-6, 10.0),
+    ("knowledge", "stuck_tolerance"): (0.0, 100.0),
     ("knowledge", "recall_seeds"): (1, 100_000),
     ("knowledge", "recall_candidates"): (1, 1_000_000),
     ("knowledge", "recall_rounds"): (0, 1000),
-    ("knowledge", "recall_sigma"): (0.0, None),
-    ("knowledge", "recall_pace"): (1e-6, None),
+    ("knowledge", "recall_sigma"): (0.0, 10.0),
+    ("knowledge", "recall_pace"): (1e-6, 10.0),
     ("knowledge", "recall_hold"): (1, 10_000),
 }
+
+#: the longest value an error message quotes (a bad value may be a huge string or list)
+_SHOWN = reprlib.Repr()
+_SHOWN.maxstring = _SHOWN.maxother = 60
+_SHOWN.maxlist = _SHOWN.maxtuple = _SHOWN.maxdict = 6
+
+
+def shown(value: Any) -> str:
+    """``repr(value)`` cut to a readable length, safe for values nested any depth."""
+    return _SHOWN.repr(value)
+
+
+def _to_bool(where: str, value: Any) -> bool:
+    if isinstance(value, bool):
+        return value
+    if isinstance(value, str) and value.lower() in ("true", "false", "1", "0", "yes", "no"):
+        return value.lower() in ("true", "1", "yes")
+    raise ConfigError(f"{where} must be true or false, got {shown(value)}")
+
+
+def _int_from_text(where: str, text: str) -> int:
+    """``"12"``, ``"1_000"`` or an integral float text (``"1e3"``) -> int."""
+    try:
+        return int(text.replace("_", ""))
+    except ValueError:
+        pass
+    try:
+        f = float(text)
+    except ValueError:
+        raise ConfigError(f"{where} must be an integer, got {shown(text)}") from None
+    if not f.is_integer():
+        raise ConfigError(f"{where} must be an integer, got {shown(text)}")
+    return int(f)
+
+
+def _to_int(where: str, value: Any) -> int:
+    if isinstance(value, str):
+        value = _int_from_text(where, value)
+    if isinstance(value, float) and value.is_integer():
+        value = int(value)
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise ConfigError(f"{where} must be an integer, got {shown(value)}")
+    return value
+
+
+def _to_float(where: str, value: Any, *, infinite_ok: bool) -> float:
+    if isinstance(value, str):
+        try:
+            value = float(value)
+        except ValueError:
+            raise ConfigError(f"{where} must be a number, got {shown(value)}") from None
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ConfigError(f"{where} must be a number, got {shown(value)}")
+    value = float(value)
+    if math.isnan(value) or (math.isinf(value) and not infinite_ok):
+        raise ConfigError(f"{where} must be a finite number, got {shown(value)}")
+    return value
+
+
+def _to_tuple(section: str, key: str, value: Any, default: tuple) -> tuple:
+    if isinstance(value, str):
+        value = [p for p in value.strip("[]() ").split(",") if p.strip()]
+    if not isinstance(value, list | tuple) or len(value) != len(default):
+        raise ConfigError(
+            f"{section}.{key} must be a list of {len(default)} numbers, got {shown(value)}"
+        )
+    return tuple(_coerce(section, key, v, d) for v, d in zip(value, default, strict=True))
+
+
+def _to_str(where: str, value: Any) -> str:
+    if not isinstance(value, str):
+        raise ConfigError(f"{where} must be a string, got {shown(value)}")
+    return value
 
 
 def _coerce(section: str, key: str, value: Any, default: Any) -> Any:
     """Convert ``value`` (from TOML or a ``--set`` string) to the type of ``default``."""
     where = f"{section}.{key}"
-    if isinstance(default, bool):
-        if isinstance(value, bool):
-            return value
-        if isinstance(value, str) and value.lower() in ("true", "false", "1", "0", "yes", "no"):
-            return value.lower() in ("true", "1", "yes")
-        raise ConfigError(f"{where} must be true or false, got {value!r}")
+    if isinstance(default, bool):  # before int: a bool is an int
+        return _to_bool(where, value)
     if isinstance(default, int):
-        if isinstance(value, str):
-            try:
-                value = int(value.replace("_", ""))
-            except ValueError:
-                try:
-                    f = float(value)
-                except ValueError:
-                    raise ConfigError(f"{where} must be an integer, got {value!r}") from None
-                if not f.is_integer():
-                    raise ConfigError(f"{where} must be an integer, got {value!r}") from None
-                value = int(f)
-        if isinstance(value, float) and value.is_integer():
-            value = int(value)
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(f"{where} must be an integer, got {value!r}")
-        return value
+        return _to_int(where, value)
     if isinstance(default, float):
-        if isinstance(value, str):
-            try:
-                value = float(value)
-            except ValueError:
-                raise ConfigError(f"{where} must be a number, got {value!r}") from None
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise ConfigError(f"{where} must be a number, got {value!r}")
-        value = float(value)
-        if math.isnan(value) or (math.isinf(value) and (section, key) not in INFINITE_OK):
-            raise ConfigError(f"{where} must be a finite number, got {value!r}")
-        return value
+        return _to_float(where, value, infinite_ok=(section, key) in INFINITE_OK)
     if isinstance(default, tuple):
-        if isinstance(value, str):
-            parts = [p for p in value.strip("[]() ").split(",") if p.strip()]
-            value = parts
-        if not isinstance(value, list | tuple) or len(value) != len(default):
-            raise ConfigError(f"{where} must be a list of {len(default)} numbers, got {value!r}")
-        return tuple(_coerce(section, key, v, d) for v, d in zip(value, default, strict=True))
+        return _to_tuple(section, key, value, default)
     if isinstance(default, str):
-        if not isinstance(value, str):
-            raise ConfigError(f"{where} must be a string, got {value!r}")
-        return value
+        return _to_str(where, value)
     raise ConfigError(f"{where}: unsupported type")  # pragma: no cover
+
+
+def _apply_section(current: Any, section: str, values: dict[str, Any], origin: str) -> Any:
+    """``current`` (one section's dataclass) with ``values`` coerced and applied."""
+    known = {f.name for f in fields(current)}
+    changes = {}
+    for key, value in values.items():
+        if key not in known:
+            raise ConfigError(
+                f"{origin}: unknown key {section}.{shown(key)[1:-1]} "
+                f"(known: {', '.join(sorted(known))})"
+            )
+        changes[key] = _coerce(section, key, value, getattr(current, key))
+    return dataclasses.replace(current, **changes)
 
 
 def _apply(cfg: Config, updates: dict[str, Any], origin: str) -> Config:
@@ -481,36 +549,80 @@ def _apply(cfg: Config, updates: dict[str, Any], origin: str) -> Config:
     for section, values in updates.items():
         if section not in sections:
             raise ConfigError(
-                f"{origin}: unknown config section [{section}] "
+                f"{origin}: unknown config section [{shown(section)[1:-1]}] "
                 f"(known: {', '.join(sorted(sections))})"
             )
         if not isinstance(values, dict):
             raise ConfigError(f"{origin}: [{section}] must be a table of key = value")
         current = new_sections.get(section, getattr(cfg, section))
-        known = {f.name for f in fields(current)}
-        changes = {}
-        for key, value in values.items():
-            if key not in known:
-                raise ConfigError(
-                    f"{origin}: unknown key {section}.{key} (known: {', '.join(sorted(known))})"
-                )
-            changes[key] = _coerce(section, key, value, getattr(current, key))
-        new_sections[section] = dataclasses.replace(current, **changes)
+        new_sections[section] = _apply_section(current, section, values, origin)
     return dataclasses.replace(cfg, **new_sections)
 
 
-def validate(cfg: Config) -> Config:
-    """Check every value against its allowed choices and range; return ``cfg`` unchanged."""
+def _type_ok(value: Any, default: Any) -> bool:
+    """Whether ``value`` has the type of a setting whose default is ``default`` (an int is a
+    valid float setting; a list setting is a tuple of the same length)."""
+    if isinstance(default, tuple):
+        return (
+            isinstance(value, tuple)
+            and len(value) == len(default)
+            and all(map(_type_ok, value, default))
+        )
+    if isinstance(default, float):
+        return isinstance(value, int | float) and not isinstance(value, bool)
+    return type(value) is type(default)
+
+
+def _bound_text(x: float) -> str:
+    if isinstance(x, int):
+        return f"{x:_}" if abs(x) >= 10_000 else str(x)
+    return "inf" if math.isinf(x) else f"{x:g}"
+
+
+def _check_types(cfg: Config) -> None:
+    defaults = Config()
+    for sec in fields(Config):
+        section, default_section = getattr(cfg, sec.name), getattr(defaults, sec.name)
+        for f in fields(default_section):
+            value, default = getattr(section, f.name), getattr(default_section, f.name)
+            if not _type_ok(value, default):
+                raise ConfigError(
+                    f"{sec.name}.{f.name} must be of type {type(default).__name__}, "
+                    f"got {shown(value)}"
+                )
+
+
+def _finite_enough(section: str, key: str, x: float) -> bool:
+    """False for NaN, and for inf where the setting does not mean something by it."""
+    if not isinstance(x, float) or math.isfinite(x):
+        return True
+    return not math.isnan(x) and (section, key) in INFINITE_OK
+
+
+def _check_ranges(cfg: Config) -> None:
+    for (section, key), (lo, hi) in RANGES.items():
+        value = getattr(getattr(cfg, section), key)
+        for x in value if isinstance(value, tuple) else (value,):
+            if not _finite_enough(section, key, x):
+                raise ConfigError(f"{section}.{key} must be a finite number, got {shown(x)}")
+            if not lo <= x <= hi:
+                raise ConfigError(
+                    f"{section}.{key} = {shown(value)} is out of range "
+                    f"[{_bound_text(lo)}, {_bound_text(hi)}]"
+                )
+
+
+def _check_choices(cfg: Config) -> None:
     for (section, key), choices in CHOICES.items():
         value = getattr(getattr(cfg, section), key)
         if value not in choices:
-            raise ConfigError(f"{section}.{key} must be one of {', '.join(choices)}, got {value!r}")
-    for (section, key), (lo, hi) in RANGES.items():
-        value = getattr(getattr(cfg, section), key)
-        if (lo is not None and value < lo) or (hi is not None and value > hi):
-            lo_s = "-inf" if lo is None else f"{lo:g}"
-            hi_s = "inf" if hi is None else f"{hi:g}"
-            raise ConfigError(f"{section}.{key} = {value!r} is out of range [{lo_s}, {hi_s}]")
+            raise ConfigError(
+                f"{section}.{key} must be one of {', '.join(choices)}, got {shown(value)}"
+            )
+
+
+def _check_together(cfg: Config) -> None:
+    """The rules that tie several settings together."""
     gg = cfg.goal_generator
     if gg.retina_x[0] >= gg.retina_x[1] or gg.retina_y[0] >= gg.retina_y[1]:
         raise ConfigError("goal_generator.retina_x / retina_y must be increasing [low, high]")
@@ -531,7 +643,34 @@ def validate(cfg: Config) -> Config:
             raise ConfigError(
                 f"agent {cfg.agent.name} implies {section}.{key} = {_toml_value(value)}"
             )
+
+
+def validate(cfg: Config) -> Config:
+    """Check every value's type, its allowed choices or range (``CHOICES``, ``RANGES``) and
+    the rules that tie settings together; return ``cfg`` unchanged. A failure is a one-line
+    ConfigError naming the setting."""
+    if not isinstance(cfg, Config):
+        raise ConfigError(f"expected a mjgoals.config.Config, got {type(cfg).__name__}")
+    _check_types(cfg)
+    _check_choices(cfg)
+    _check_ranges(cfg)
+    _check_together(cfg)
     return cfg
+
+
+def bounds_table() -> list[tuple[str, str, str, str]]:
+    """(setting, default, low, high) of every numeric setting, as TOML-like text: the
+    documented bounds (``RANGES``)."""
+    defaults = Config()
+    return [
+        (
+            f"{section}.{key}",
+            _toml_value(getattr(getattr(defaults, section), key)),
+            _bound_text(lo),
+            _bound_text(hi),
+        )
+        for (section, key), (lo, hi) in RANGES.items()
+    ]
 
 
 def parse_set(items: list[str]) -> dict[str, dict[str, str]]:
@@ -567,16 +706,26 @@ def load_config(
     return validate(apply_agent_settings(cfg))
 
 
+MAX_TOML_BYTES = 1 << 20
+"""The largest config file read (1 MiB; a full config.toml is about 4 kB)."""
+
+
 def read_toml(path: str | Path) -> dict[str, Any]:
-    """Read a TOML file; a missing or malformed file raises ConfigError."""
+    """Read a TOML file; a missing, oversized or malformed file raises ConfigError (arrays
+    nested deeper than Python's parser recurses are malformed here too)."""
     p = Path(path)
     if not p.is_file():
         raise ConfigError(f"config file not found: {p}")
+    with p.open("rb") as fh:
+        data = fh.read(MAX_TOML_BYTES + 1)
+    if len(data) > MAX_TOML_BYTES:
+        raise ConfigError(f"{p}: larger than {MAX_TOML_BYTES} bytes; not a config file")
     try:
-        with p.open("rb") as fh:
-            return tomllib.load(fh)
+        return tomllib.loads(data.decode("utf-8"))
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{p}: not valid TOML ({exc})") from None
+    except RecursionError:
+        raise ConfigError(f"{p}: not valid TOML (values nested too deeply)") from None
 
 
 def from_dict(data: dict[str, Any]) -> Config:
