@@ -35,9 +35,18 @@ from __future__ import annotations
 
 from typing import Any
 
-import gymnasium
 import numpy as np
-from gymnasium import spaces
+
+try:
+    import gymnasium
+    from gymnasium import spaces
+except ModuleNotFoundError as exc:  # the optional extra is not installed
+    if exc.name is None or exc.name.split(".")[0] != "gymnasium":
+        raise
+    raise ModuleNotFoundError(
+        "mjgoals.gym needs Gymnasium, an optional extra: pip install 'mjgoals[gym]'",
+        name=exc.name,
+    ) from None
 
 from mjgoals.body import model as body_model
 from mjgoals.body.physics import as_action
@@ -157,6 +166,10 @@ class BodyEnv(gymnasium.Env):
 
     # ------------------------------------------------------------------ gymnasium API
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        if seed is not None:
+            if not isinstance(seed, int | np.integer) or isinstance(seed, bool) or seed < 0:
+                raise ValueError(f"seed must be None or an integer >= 0, got {seed!r:.60}")
+            seed = int(seed)
         super().reset(seed=seed)
         start = (options or {}).get("start", self.start)
         if start not in STARTS:

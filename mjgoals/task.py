@@ -167,8 +167,9 @@ def load(
     then uses ``gap = n_sensors // 4``). contacts: ``"none"`` | ``"hands"`` | ``"all"``.
     substeps: MuJoCo steps (2 ms each) per env step in physics mode. step_limit: episode
     length in env steps (default: unlimited). The fast path:
-    ``env.task.fast_step(env.physics, action)``.
+    ``env.task.fast_step(env.physics, action)``. A bad argument is a ``ValueError`` naming it.
     """
+    _check_load_arguments(seed, substeps, time_limit, step_limit, environment_kwargs)
     physics = BodyPhysics.from_body(mode, sensor_layout, contacts, substeps, n_sensors=n_sensors)
     task = BodyTask(mode, touch_model, contacts, substeps, random=seed, n_sensors=n_sensors)
     control_timestep = physics.model.opt.timestep * substeps
@@ -182,6 +183,59 @@ def load(
         n_sub_steps=substeps,
         **kw,
     )
+
+
+MAX_SUBSTEPS = 100
+"""The most MuJoCo steps per env step ``load`` accepts (the config's ``body.substeps`` bound):
+one env step is one compiled call, which a signal cannot interrupt."""
+
+ENVIRONMENT_KWARGS = ("flat_observation", "legacy_step")
+"""The ``dm_control.rl.control.Environment`` options ``load`` passes on (the others it sets)."""
+
+
+def _is_int(x) -> bool:
+    return isinstance(x, int | np.integer) and not isinstance(x, bool | np.bool_)
+
+
+def _check_load_arguments(seed, substeps, time_limit, step_limit, environment_kwargs) -> None:
+    """ValueError naming the first of ``load``'s arguments that is not usable (mode, layout,
+    contacts and the touch model are checked where they are used)."""
+    _check_seed(seed)
+    if _is_int(substeps) and not 1 <= substeps <= MAX_SUBSTEPS:
+        raise ValueError(f"substeps must be in [1, {MAX_SUBSTEPS}], got {substeps}")
+    _check_limits(time_limit, step_limit)
+    _check_environment_kwargs(environment_kwargs)
+
+
+def _check_seed(seed) -> None:
+    if seed is None or isinstance(seed, np.random.RandomState):
+        return
+    if not (_is_int(seed) and 0 <= seed <= 2**32 - 1):
+        raise ValueError(
+            "seed must be None, an integer in [0, 2**32 - 1] or a numpy RandomState, "
+            f"got {seed!r:.60}"
+        )
+
+
+def _check_limits(time_limit, step_limit) -> None:
+    number = isinstance(time_limit, int | float | np.number) and not isinstance(time_limit, bool)
+    if not number or not time_limit > 0:  # NaN fails "> 0" too
+        raise ValueError(f"time_limit must be a number > 0 (inf: none), got {time_limit!r:.60}")
+    if step_limit is not None and not (_is_int(step_limit) and step_limit >= 1):
+        raise ValueError(f"step_limit must be None or an integer >= 1, got {step_limit!r:.60}")
+
+
+def _check_environment_kwargs(kwargs) -> None:
+    if kwargs is None:
+        return
+    if not isinstance(kwargs, dict):
+        raise ValueError(f"environment_kwargs must be a dict, got {kwargs!r:.60}")
+    unknown = sorted(set(map(str, kwargs)) - set(ENVIRONMENT_KWARGS))
+    if unknown:
+        raise ValueError(
+            f"environment_kwargs: unknown option(s) {', '.join(unknown)} "
+            f"(known: {', '.join(ENVIRONMENT_KWARGS)})"
+        )
 
 
 def make_env(cfg, mode: str | None = None) -> control.Environment:
