@@ -16,6 +16,17 @@ from mjgoals.errors import UserError
 
 TOUCH_THRESHOLD = 0.1  # a sensor counts as touched at a step if its activation exceeds this
 
+MAX_STEPS = 1_000_000
+"""``--steps`` at most: the targets are made up front, (steps, 6) float64 (48 MB here); a
+physics episode of this length takes a few minutes."""
+
+DESCRIPTION = (
+    "Run a headless episode of random smooth motion of the body (each joint follows a sum of "
+    "two random sinusoids inside its range). Prints the steps per second and how often each "
+    "sensor was touched; with --video, renders off-screen and writes an mp4 with the touched "
+    "sensor sites lit in proportion to their activation."
+)
+
 
 def smooth_random_targets(n_steps: int, rng: np.random.Generator) -> np.ndarray:
     """(n_steps, 6) smooth random target angles [rad] inside the joint ranges: per joint a sum
@@ -35,6 +46,7 @@ def smooth_random_targets(n_steps: int, rng: np.random.Generator) -> np.ndarray:
 def run_episode(
     mode: str = "physics",
     steps: int = 1000,
+    *,
     seed: int = 0,
     video: str | None = None,
     width: int = 320,
@@ -110,13 +122,13 @@ def run_episode(
 def _cmd(args: argparse.Namespace) -> int:
     from mjgoals.errors import UserError
 
-    if args.steps <= 0:
-        raise UserError("--steps must be positive")
+    if not 1 <= args.steps <= MAX_STEPS:
+        raise UserError(f"--steps must be in [1, {MAX_STEPS:_}], got {args.steps}")
     if not 0 <= args.seed < 2**32:
         raise UserError(f"--seed must be in 0 .. 2**32 - 1, got {args.seed}")
     if args.video and not str(args.video).endswith(".mp4"):
         raise UserError("--video must name an .mp4 file")
-    res = run_episode(args.mode, args.steps, args.seed, args.video)
+    res = run_episode(args.mode, args.steps, seed=args.seed, video=args.video)
     print(
         f"mode={args.mode} steps={res['steps']} seed={args.seed}: "
         f"{res['steps_per_second']:.0f} steps/s (simulation + touch), "
@@ -137,10 +149,29 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "episode",
         help="run a headless episode of random smooth motion of the body",
-        description=__doc__,
+        description=DESCRIPTION,
     )
-    p.add_argument("--mode", choices=("physics", "kinematic"), default="physics")
-    p.add_argument("--steps", type=int, default=1000)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--video", metavar="FILE.mp4", default=None)
+    p.add_argument(
+        "--mode",
+        choices=("physics", "kinematic"),
+        default="physics",
+        help="physics: MuJoCo dynamics with the position servo; kinematic: each posture set "
+        "directly (default: physics)",
+    )
+    p.add_argument(
+        "--steps",
+        type=int,
+        default=1000,
+        help=f"env steps (20 ms each), 1 to {MAX_STEPS:_} (default: 1000)",
+    )
+    p.add_argument(
+        "--seed", type=int, default=0, help="seed of the random motion, 0 to 2**32 - 1 (default: 0)"
+    )
+    p.add_argument(
+        "--video",
+        metavar="FILE.mp4",
+        default=None,
+        help="also render the episode to this mp4, 320x240 at 50 fps (default: no video; "
+        "needs a GL backend)",
+    )
     p.set_defaults(func=_cmd)

@@ -10,26 +10,50 @@ from datetime import datetime
 from pathlib import Path
 
 from mjgoals.agents import AGENTS, PAPER_AGENTS, agent_class
-from mjgoals.config import PRESETS, Config, ConfigError, load_config, parse_set, to_toml
+from mjgoals.config import (
+    PRESETS,
+    RANGES,
+    Config,
+    ConfigError,
+    bounds_table,
+    load_config,
+    parse_set,
+    to_toml,
+)
 from mjgoals.errors import UserError
+
+MAX_REPEATS = 1000
+"""``evaluate --repeats`` at most (each repeat recalls every goal once)."""
+
+MAX_START_NOISE = 1.0
+"""rad: ``evaluate --start-noise`` at most (a joint range is 1.2-1.4 pi rad)."""
 
 
 def add_config_options(p: argparse.ArgumentParser, *, per_run: bool = True) -> None:
     """The options that build a run's config (shared with ``mjgoals sweep``, which passes
-    ``per_run=False``: it derives each run's seed itself and has no random mode)."""
-    p.add_argument("--config", metavar="FILE.toml", help="TOML file with config sections")
+    ``per_run=False``: it derives each run's seed itself and has no random mode). Each help
+    text names the config key it sets and its default."""
+    d = Config()
+    p.add_argument(
+        "--config",
+        metavar="FILE.toml",
+        help="TOML file with config sections (default: none, every key at its default; "
+        "'mjgoals config' prints them all)",
+    )
     p.add_argument(
         "--set",
         metavar="SECTION.KEY=VALUE",
         action="append",
         default=[],
         dest="sets",
-        help="override one config value (repeatable)",
+        help="override one config value (repeatable); 'mjgoals config --bounds' lists every "
+        "numeric key with its default and allowed range",
     )
     p.add_argument(
         "--preset",
         choices=sorted(PRESETS),
-        help="'paper': every code-vs-paper switch set to the paper's equations",
+        help="'paper': every code-vs-paper switch set to the paper's equations (default: "
+        "none, the authors' code's values)",
     )
     if per_run:
         p.add_argument(
@@ -38,16 +62,29 @@ def add_config_options(p: argparse.ArgumentParser, *, per_run: bool = True) -> N
             help="the agent that learns (agent.name; default intrinsic-goals, the paper's): "
             + ", ".join(AGENTS),
         )
-        p.add_argument("--seed", type=int, help="run seed (run.seed)")
-    p.add_argument("--mode", choices=["physics", "kinematic"], help="body mode (body.mode)")
+        p.add_argument("--seed", type=int, help=f"run seed (run.seed; default {d.run.seed})")
+    p.add_argument(
+        "--mode",
+        choices=["physics", "kinematic"],
+        help=f"body mode (body.mode; default {d.body.mode})",
+    )
     g = p.add_mutually_exclusive_group()
-    g.add_argument("--timesteps", type=int, help="run length in timesteps (run.timesteps)")
-    g.add_argument("--trials", type=int, help="run length in trials (run.trials)")
+    g.add_argument(
+        "--timesteps",
+        type=int,
+        help=f"run length in timesteps (run.timesteps; default {d.run.timesteps:_})",
+    )
+    g.add_argument(
+        "--trials",
+        type=int,
+        help="run length in trials, instead of timesteps (run.trials; default "
+        f"{d.run.trials}: the run is counted in timesteps)",
+    )
     if per_run:
         p.add_argument(
             "--random",
             action="store_true",
-            help="random motor behaviour: exploration only, no learning (run.random)",
+            help="random motor behaviour: exploration only, no learning (run.random; default off)",
         )
 
 
@@ -100,7 +137,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="continue an interrupted run directory; on a finished one, regenerate "
         "missing or damaged derived files from its checkpoint",
     )
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--no-progress", action="store_true", help="no progress bar (default: a bar on stderr)"
+    )
     p.set_defaults(func=_run)
 
     c = sub.add_parser(
@@ -110,7 +149,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         "output is a valid --config file.",
     )
     add_config_options(c)
-    c.set_defaults(func=lambda args: print(to_toml(config_from_args(args)), end="") or 0)
+    c.add_argument(
+        "--bounds",
+        action="store_true",
+        help="print every numeric key with its default and allowed range instead",
+    )
+    c.set_defaults(func=_config)
 
     e = sub.add_parser(
         "evaluate",
@@ -118,22 +162,45 @@ def register(sub: argparse._SubParsersAction) -> None:
         description="Recall each goal from the rest posture (no exploration, "
         "no learning) and write DIR/evaluation.csv.",
     )
-    e.add_argument("dir", metavar="DIR")
-    e.add_argument("--repeats", type=int, default=10, help="recalls per goal (default 10)")
+    e.add_argument("dir", metavar="DIR", help="a finished run directory")
+    e.add_argument(
+        "--repeats",
+        type=int,
+        default=10,
+        help=f"recalls per goal, 1 to {MAX_REPEATS} (default 10)",
+    )
     e.add_argument(
         "--start-noise",
         type=float,
         default=0.02,
         help="|N(0, s)| rad added to the rest posture for each repeat after the "
-        "first (default 0.02; 0 = every repeat identical)",
+        f"first, 0 to {MAX_START_NOISE:g} (default 0.02; 0 = every repeat identical)",
     )
     e.add_argument(
         "--mode",
         choices=["physics", "kinematic"],
         help="body mode for the recall (default: the run's)",
     )
-    e.add_argument("--max-steps", type=int, help="active steps per recall (default: goal window)")
+    e.add_argument(
+        "--max-steps",
+        type=int,
+        help=f"active steps per recall, 1 to {RANGES[('run', 'goal_window')][1]:_} (default: "
+        "the run's goal window)",
+    )
     e.set_defaults(func=_evaluate)
+
+
+def _config(args: argparse.Namespace) -> int:
+    """``mjgoals config``: the resolved config as TOML, or (``--bounds``) the bounds table."""
+    cfg = config_from_args(args)
+    if not args.bounds:
+        print(to_toml(cfg), end="")
+        return 0
+    rows = [("key", "default", "min", "max"), *bounds_table()]
+    widths = [max(len(r[i]) for r in rows) for i in range(4)]
+    for row in rows:
+        print("  ".join(cell.ljust(w) for cell, w in zip(row, widths, strict=True)).rstrip())
+    return 0
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -227,8 +294,7 @@ def _evaluate(args: argparse.Namespace) -> int:
     from mjgoals.run.loader import require_paper_agent
 
     require_paper_agent(Path(args.dir), command="evaluate")
-    if not math.isfinite(args.start_noise):
-        raise UserError(f"--start-noise must be a finite number, got {args.start_noise}")
+    check_evaluate_options(args)
     table = evaluate(
         Path(args.dir),
         repeats=args.repeats,
@@ -238,3 +304,18 @@ def _evaluate(args: argparse.Namespace) -> int:
     )
     print(json.dumps(table["summary"]))
     return 0
+
+
+def check_evaluate_options(args: argparse.Namespace) -> None:
+    """One-line UserErrors for ``evaluate`` options outside their bounds."""
+    if not math.isfinite(args.start_noise):
+        raise UserError(f"--start-noise must be a finite number, got {args.start_noise}")
+    if not 0.0 <= args.start_noise <= MAX_START_NOISE:
+        raise UserError(
+            f"--start-noise must be in [0, {MAX_START_NOISE:g}] rad, got {args.start_noise:g}"
+        )
+    if not 1 <= args.repeats <= MAX_REPEATS:
+        raise UserError(f"--repeats must be in [1, {MAX_REPEATS}], got {args.repeats}")
+    hi = RANGES[("run", "goal_window")][1]
+    if args.max_steps is not None and not 1 <= args.max_steps <= hi:
+        raise UserError(f"--max-steps must be in [1, {hi}], got {args.max_steps}")
