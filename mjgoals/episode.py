@@ -55,6 +55,8 @@ def run_episode(
 ) -> dict:
     """Run an episode through the fast path. Returns {"steps_per_second", "touch_counts" (30,),
     "steps"}; writes ``video`` (mp4) if given (one frame per step)."""
+    if isinstance(steps, bool) or not isinstance(steps, int) or not 1 <= steps <= MAX_STEPS:
+        raise ValueError(f"steps must be an integer in [1, {MAX_STEPS}], got {steps!r:.60}")
     import mjgoals.body  # noqa: F401  (GL backend first)
     from mjgoals.task import load
 

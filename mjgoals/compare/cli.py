@@ -7,8 +7,7 @@ import sys
 from pathlib import Path
 
 from mjgoals.compare.plan import DEFAULT_EVALUATIONS, CompareOptions, parse_agents, run_compare
-from mjgoals.errors import UserError
-from mjgoals.sweep.cli import add_backend_options
+from mjgoals.sweep.cli import add_backend_options, check_counts
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -59,14 +58,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
-    if args.address and args.backend != "ray":
-        raise UserError("--address needs --backend ray")
-    if args.seeds < 1:
-        raise UserError(f"--seeds must be >= 1, got {args.seeds}")
-    if args.workers is not None and args.workers < 1:
-        raise UserError(f"--workers must be >= 1, got {args.workers}")
+    agents = parse_agents(args.agents)
+    check_counts(args, points=len(agents))
     opts = CompareOptions(
-        agents=parse_agents(args.agents),
+        agents=agents,
         seeds=args.seeds,
         base_seed=args.base_seed,
         mode=args.mode,

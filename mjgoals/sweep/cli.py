@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 
@@ -10,6 +11,18 @@ from mjgoals.errors import UserError
 from mjgoals.run.cli import add_config_options, config_from_args
 from mjgoals.sweep.execute import BACKENDS, run_sweep
 from mjgoals.sweep.plan import parse_grid, plan_sweep
+
+MAX_SEEDS = 10_000
+"""``--seeds`` at most (per grid point, or per agent in ``mjgoals compare``)."""
+
+MAX_RUNS = 100_000
+"""Runs in one sweep at most (grid points x seeds): each is a run directory and a task."""
+
+MAX_WORKERS = 1024
+"""``--workers`` at most (local: one process each; ray: the local cluster's CPUs)."""
+
+MAX_BASE_SEED = 2**32 - 1
+"""``--base-seed`` at most (the range of ``run.seed``)."""
 
 
 def run_option_words(args: argparse.Namespace) -> list[str]:
@@ -61,16 +74,35 @@ def register(subparsers) -> None:
     p.set_defaults(func=_cmd_sweep)
 
 
-def _cmd_sweep(args: argparse.Namespace) -> int:
+def check_counts(args: argparse.Namespace, *, points: int = 1) -> None:
+    """One-line UserErrors for --seeds, --base-seed, --workers and --address outside their
+    bounds, before any work (``points``: grid points or agents, each run for every seed)."""
     if args.address and args.backend != "ray":
         raise UserError("--address needs --backend ray")
+    if not 1 <= args.seeds <= MAX_SEEDS:
+        raise UserError(f"--seeds must be in [1, {MAX_SEEDS:_}], got {args.seeds}")
+    if not 0 <= args.base_seed <= MAX_BASE_SEED:
+        raise UserError(f"--base-seed must be in [0, 2**32 - 1], got {args.base_seed}")
+    if args.workers is not None and not 1 <= args.workers <= MAX_WORKERS:
+        raise UserError(f"--workers must be in [1, {MAX_WORKERS}], got {args.workers}")
+    if points * args.seeds > MAX_RUNS:
+        raise UserError(
+            f"{points} x {args.seeds} seeds = {points * args.seeds:_} runs; at most "
+            f"{MAX_RUNS:_} in one sweep"
+        )
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    grid = parse_grid(args.grid)
+    points = math.prod(len(values) for _, values in grid)
+    check_counts(args, points=points)
     base = config_from_args(args)
     sweep = plan_sweep(
         Path(args.out),
         base,
         seeds=args.seeds,
         base_seed=args.base_seed,
-        grid=parse_grid(args.grid),
+        grid=grid,
         run_options=run_option_words(args),
     )
     agg = run_sweep(
