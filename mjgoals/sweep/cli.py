@@ -15,8 +15,9 @@ from mjgoals.sweep.plan import parse_grid, plan_sweep
 MAX_SEEDS = 10_000
 """``--seeds`` at most (per grid point, or per agent in ``mjgoals compare``)."""
 
-MAX_RUNS = 100_000
-"""Runs in one sweep at most (grid points x seeds): each is a run directory and a task."""
+MAX_RUNS = 10_000
+"""Runs in one sweep at most (grid points x seeds): each is a run directory and a task, and
+the plan of 10,000 (sweep_spec.json, ~3 MB) takes a few seconds to write."""
 
 MAX_WORKERS = 1024
 """``--workers`` at most (local: one process each; ray: the local cluster's CPUs)."""
