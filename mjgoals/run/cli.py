@@ -293,8 +293,8 @@ def _evaluate(args: argparse.Namespace) -> int:
     from mjgoals.run.evaluate import evaluate
     from mjgoals.run.loader import require_paper_agent
 
-    require_paper_agent(Path(args.dir), command="evaluate")
     check_evaluate_options(args)
+    require_paper_agent(Path(args.dir), command="evaluate")
     table = evaluate(
         Path(args.dir),
         repeats=args.repeats,
