@@ -276,9 +276,18 @@ def test_config_bounds_lists_every_bounded_key(capsys):
 @pytest.mark.parametrize(
     "argv, message",
     [
-        (["sweep", "--out", "S", "--seeds", "100000000"], "--seeds must be in [1, 10_000]"),
-        (["sweep", "--out", "S", "--seeds", "2", "--workers", "100000"], "--workers must be"),
-        (["sweep", "--out", "S", "--seeds", "2", "--base-seed", "99999999999"], "--base-seed"),
+        (
+            ["sweep", "--out", "S", "--seeds", "100000000"],
+            "--seeds must be <= 10_000, got 100000000",
+        ),
+        (
+            ["sweep", "--out", "S", "--seeds", "2", "--workers", "100000"],
+            "--workers must be <= 1024",
+        ),
+        (
+            ["sweep", "--out", "S", "--seeds", "2", "--base-seed", "99999999999"],
+            "--base-seed must be <=",
+        ),
         (
             [
                 "sweep",
@@ -295,7 +304,7 @@ def test_config_bounds_lists_every_bounded_key(capsys):
         (
             ["compare", "--out", "C", "--agents", "random,babbling", "--seeds", "100000000"]
             + ["--mode", "kinematic", "--timesteps", "100"],
-            "--seeds must be in [1, 10_000]",
+            "--seeds must be <= 10_000, got 100000000",
         ),
         (["episode", "--steps", "1000000000000"], "--steps must be in [1, 1_000_000]"),
         (["evaluate", "NOWHERE", "--repeats", "100000000"], "--repeats must be in [1, 1000]"),

@@ -80,16 +80,25 @@ def check_counts(args: argparse.Namespace, *, points: int = 1) -> None:
     bounds, before any work (``points``: grid points or agents, each run for every seed)."""
     if args.address and args.backend != "ray":
         raise UserError("--address needs --backend ray")
-    if not 1 <= args.seeds <= MAX_SEEDS:
-        raise UserError(f"--seeds must be in [1, {MAX_SEEDS:_}], got {args.seeds}")
-    if not 0 <= args.base_seed <= MAX_BASE_SEED:
-        raise UserError(f"--base-seed must be in [0, 2**32 - 1], got {args.base_seed}")
-    if args.workers is not None and not 1 <= args.workers <= MAX_WORKERS:
-        raise UserError(f"--workers must be in [1, {MAX_WORKERS}], got {args.workers}")
+    _check_count("--seeds", args.seeds, 1, MAX_SEEDS)
+    _check_count("--base-seed", args.base_seed, 0, MAX_BASE_SEED)
+    if args.workers is not None:
+        _check_count("--workers", args.workers, 1, MAX_WORKERS)
     if points * args.seeds > MAX_RUNS:
         raise UserError(
             f"{points} x {args.seeds} seeds = {points * args.seeds:_} runs; at most "
             f"{MAX_RUNS:_} in one sweep"
+        )
+
+
+def _check_count(option: str, value: int, lo: int, hi: int) -> None:
+    if value < lo:
+        raise UserError(f"{option} must be >= {lo}, got {value}")
+    if value > hi:
+        raise UserError(
+            f"{option} must be <= {hi:_}, got {value}"
+            if hi >= 10_000
+            else f"{option} must be <= {hi}, got {value}"
         )
 
 
