@@ -26,13 +26,13 @@ COMMANDS = (
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from mjgoals import __version__
+    import mjgoals  # its __version__ (the package is imported already: this module is in it)
 
     parser = argparse.ArgumentParser(
         prog="mjgoals",
         description="A simulated body that learns to know itself through intrinsic goals.",
     )
-    parser.add_argument("--version", action="version", version=f"mjgoals {__version__}")
+    parser.add_argument("--version", action="version", version=f"mjgoals {mjgoals.__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
     for name in COMMANDS:
