@@ -3,7 +3,9 @@
 Every parameter of a run lives here, one section per part of the model. Defaults are the values
 of the authors' published code; ``PRESETS["paper"]`` turns every code-versus-paper switch to the
 paper's version (the table of switches is in ``docs/model.md``). Validation happens once, in
-:func:`validate`, and raises :class:`ConfigError` with a one-line message. The string choices of
+:func:`validate`, and raises :class:`ConfigError` with a one-line message: every value's type,
+every switch against its choices (``CHOICES``), every number against its documented bounds
+(``RANGES``, printed by ``mjgoals config --bounds``). The string choices of
 every switch (``CHOICES``) are also the integer codes the agent's kernel compares against
 (:func:`choice_code`), so there is one mapping from names to numbers.
 """

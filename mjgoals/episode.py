@@ -43,6 +43,12 @@ def smooth_random_targets(n_steps: int, rng: np.random.Generator) -> np.ndarray:
     return lo + (hi - lo) * np.clip(u, 0.0, 1.0)
 
 
+def check_steps(steps: int) -> None:
+    """ValueError unless ``steps`` is an integer in [1, MAX_STEPS]."""
+    if isinstance(steps, bool) or not isinstance(steps, int) or not 1 <= steps <= MAX_STEPS:
+        raise ValueError(f"steps must be an integer in [1, {MAX_STEPS}], got {steps!r:.60}")
+
+
 def run_episode(
     mode: str = "physics",
     steps: int = 1000,
@@ -55,8 +61,7 @@ def run_episode(
 ) -> dict:
     """Run an episode through the fast path. Returns {"steps_per_second", "touch_counts" (30,),
     "steps"}; writes ``video`` (mp4) if given (one frame per step)."""
-    if isinstance(steps, bool) or not isinstance(steps, int) or not 1 <= steps <= MAX_STEPS:
-        raise ValueError(f"steps must be an integer in [1, {MAX_STEPS}], got {steps!r:.60}")
+    check_steps(steps)
     import mjgoals.body  # noqa: F401  (GL backend first)
     from mjgoals.task import load
 
