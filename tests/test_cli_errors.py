@@ -17,7 +17,7 @@ import pytest
 from mjgoals.cli import main
 from mjgoals.config import load_config
 from mjgoals.errors import RunInterrupted
-from mjgoals.run.rundir import checkpoint_info, run_status
+from mjgoals.run.rundir import checkpoint_info, is_temp_name, run_status
 from mjgoals.run.runner import run
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -165,7 +165,7 @@ def test_file_size_limit_is_one_line_and_keeps_earlier_results(tmp_path):
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and "File too large" in lines[0] and str(out) in lines[0], lines
     assert run_status(out) in ("interrupted", "new")
-    assert not [p for p in out.iterdir() if p.name.endswith(".tmp")]
+    assert not [p for p in out.iterdir() if is_temp_name(p.name)]
     # evaluate and figures of a finished run, under the same limit
     done = tmp_path / "done"
     run(load_config(sets=["body.mode=kinematic", "run.timesteps=3000"]), done, progress=False)
@@ -202,12 +202,13 @@ def test_stale_temp_files_are_cleaned_at_the_next_start(tmp_path):
     out = tmp_path / "r"
     cfg = load_config(sets=["body.mode=kinematic", "run.timesteps=2000"])
     run(cfg, out, progress=False)
-    (out / ".trials.csv.abc123.tmp").write_text("left by a kill -9")
+    (out / ".mjgoals-tmp-abc123abc123-trials.csv").write_text("left by a kill -9")
     (out / "checkpoint-99.npz").write_bytes(b"an orphaned generation")
     (out / "summary.json").unlink()
     assert main(["run", "--resume", str(out), "--no-progress"]) == 0
     names = {p.name for p in out.iterdir()}
-    assert ".trials.csv.abc123.tmp" not in names and "checkpoint-99.npz" not in names
+    assert ".mjgoals-tmp-abc123abc123-trials.csv" not in names
+    assert "checkpoint-99.npz" not in names
     assert checkpoint_info(out)["arrays"] in names
 
 

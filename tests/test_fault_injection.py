@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 from mjgoals.config import load_config
-from mjgoals.run.rundir import checkpoint_info, read_summary, run_status
+from mjgoals.run.rundir import checkpoint_info, is_temp_name, read_summary, run_status
 from mjgoals.run.runner import run
 
 KILLS_PER_MODE = 6
@@ -92,7 +92,7 @@ def test_kill_9_at_random_moments_then_resume_is_identical(tmp_path, mode):
         assert proc.returncode == -signal.SIGKILL, err
         landed.append((checkpoint_info(out) or {}).get("timestep"))
         # no file of the run is ever left empty or cut short: only an atomic write's own temp
-        # file (".NAME.XXXX.tmp.npz", never read, removed by the resume) may be caught half made
+        # file (".mjgoals-tmp-XXXX-NAME", never read, removed by the resume) may be caught half made
         assert not [p for p in out.glob("*.npz") if not _temp(p) and p.stat().st_size == 0]
     assert kills >= KILLS_PER_MODE
     # kills landed both early and in the middle of the run
@@ -102,8 +102,8 @@ def test_kill_9_at_random_moments_then_resume_is_identical(tmp_path, mode):
 
 
 def _temp(path: Path) -> bool:
-    """An atomic write's temp file (``mjgoals.run.rundir.atomic_output``): ``.NAME.XXXX.tmp*``."""
-    return path.name.startswith(".") and ".tmp" in path.name
+    """An atomic write's temp file (``mjgoals.run.rundir.atomic_output``)."""
+    return is_temp_name(path.name)
 
 
 def _assert_same(out: Path, ref: Path) -> None:

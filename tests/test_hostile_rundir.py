@@ -294,11 +294,16 @@ def test_force_replaces_a_run_with_every_output_of_the_project(made, tmp_path):
     assert not (out / "figures").exists() and not (out / "report.md").exists()
     # a stranger anywhere inside (even deep in figures/) makes it not ours
     out2 = _copy(made, "run", tmp_path / "r2")
-    (out2 / "figures" / "random_run").mkdir(parents=True)
+    (out2 / "figures").mkdir()
+    _copy(made, "rnd", out2 / "figures" / "random_run")
+    check_replaceable(out2)
     (out2 / "figures" / "random_run" / "thesis.tex").write_text("precious")
     with pytest.raises(UserError, match="figures/random_run/thesis.tex"):
         check_replaceable(out2)
-    (out2 / "figures" / "random_run" / "thesis.tex").unlink()
+    (out2 / "figures" / "random_run" / "mjgoals.json").unlink()  # not a run of ours any more
+    with pytest.raises(UserError, match=r"\(figures/random_run/\)"):
+        check_replaceable(out2)
+    shutil.rmtree(out2 / "figures" / "random_run")
     (out2 / "videos").mkdir()
     (out2 / "videos" / "holiday.mov").write_bytes(b"precious")
     with pytest.raises(UserError, match="videos/holiday.mov"):

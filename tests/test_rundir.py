@@ -153,16 +153,16 @@ def test_status_and_stale_temp_cleaning(tmp_path):
     (d / "notes.txt").unlink()
     write_marker(d, "run")
     assert run_status(d) == "new"
-    (d / ".trials.csv.k2j3.tmp").write_text("partial")
-    (d / ".goal_01.mp4.x9.tmp.mp4").write_text("partial")
+    (d / ".mjgoals-tmp-0123456789ab-trials.csv").write_text("partial")
+    (d / ".mjgoals-tmp-ba9876543210-goal_01.mp4").write_text("partial")
     atomic_write_bytes(d / "checkpoint-3.npz", b"")
     atomic_write_bytes(d / "checkpoint-4.npz", b"")
     write_json(d / "checkpoint.json", {"arrays": "checkpoint-4.npz", "finished": False})
     assert run_status(d) == "interrupted"
     removed = clean_stale(d)
     assert sorted(removed) == [
-        ".goal_01.mp4.x9.tmp.mp4",
-        ".trials.csv.k2j3.tmp",
+        ".mjgoals-tmp-0123456789ab-trials.csv",
+        ".mjgoals-tmp-ba9876543210-goal_01.mp4",
         "checkpoint-3.npz",
     ]
     assert (d / "checkpoint-4.npz").exists()

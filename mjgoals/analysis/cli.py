@@ -121,10 +121,11 @@ def ensure_random_run(run_dir: Path, *, timesteps: int | None, log) -> Path:
     repaired when damaged, remade when ``timesteps`` is given and differs from its length
     (None: reuse what is there, else RANDOM_TIMESTEPS). The one place that launches a run for
     the figures: the figures themselves only read run directories."""
-    from mjgoals.run.rundir import RANDOM_RUN, RunDir, read_summary, run_status
+    from mjgoals.run.rundir import RANDOM_RUN, RunDir, output_dir, read_summary, run_status
     from mjgoals.run.runner import run as run_model
 
-    out = Path(run_dir) / RANDOM_RUN
+    # figures/ and figures/random_run: real directories of the run, never links
+    out = output_dir(run_dir, *RANDOM_RUN.split("/"), create=False)
     status = run_status(out)
     if status == "foreign":
         raise UserError(
@@ -159,7 +160,7 @@ def ensure_random_run(run_dir: Path, *, timesteps: int | None, log) -> Path:
                 timesteps=int(timesteps or RANDOM_TIMESTEPS),
             ),
         )
-        out.parent.mkdir(exist_ok=True)
+        output_dir(out.parent.parent, out.parent.name)
         log(f"figures: making the random-behaviour reference run {out}")
         run_model(rcfg, out, force=status != "absent", progress=False)
     except RunInterrupted as exc:

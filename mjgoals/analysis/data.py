@@ -7,13 +7,21 @@ own. The definitions follow the paper's figures and the authors' analysis script
 
 from __future__ import annotations
 
+import os
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from mjgoals.config import Config
-from mjgoals.run.rundir import SUMMARY, RunDir
+from mjgoals.errors import UserError
+from mjgoals.run.lock import lock_holder
+from mjgoals.run.rundir import MATCHES, SNAPSHOTS, SUMMARY, TRIALS, RunDir
+
+#: how long :func:`load_run` reads a run being written again for a consistent set (s)
+SNAPSHOT_WAIT = 5.0
+SNAPSHOT_POLL = 0.1  # s between two reads
 
 PSI_DECIMALS = 4  # the authors' code logs psi with {:6.4f}; the plateau is found at that precision
 
@@ -47,18 +55,57 @@ class RunData:
         return int(end[-1]) if end.size else 0
 
 
-def load_run(path: Path) -> RunData:
+def load_run(path: Path, *, wait_seconds: float = SNAPSHOT_WAIT) -> RunData:
     """Read a run directory; any missing or corrupt part raises a one-line ``UserError``, and
-    so does a derived file inconsistent with ``summary.json`` (row counts, last timestep)."""
+    so does a derived file inconsistent with ``summary.json`` (row counts, last timestep).
+
+    A run being written (its writer holds ``DIR/.lock``, mjgoals.run.lock) replaces its
+    derived files one after the other at each checkpoint, so a read can catch some new and
+    some old. The derived files are then read again, until they agree and none changed during
+    the read, for at most ``wait_seconds``; then a one-line UserError says the run is in use
+    (not that it needs repair). Without a writer an inconsistent set is damaged, as before.
+    """
     rd = RunDir(Path(path))
     cfg = rd.config()
-    trials = rd.trials()
-    matches = rd.matches()
-    snapshots = rd.snapshots()
-    summary = rd.summary() if rd.has(SUMMARY) else None
-    if summary is not None:
-        rd.check_consistent(summary, trials, matches, snapshots)
-    return RunData(rd.path, cfg, trials, matches, snapshots, summary)
+    deadline = time.monotonic() + wait_seconds
+    while True:
+        before = _stamps(rd.path)
+        trials = rd.trials()
+        matches = rd.matches()
+        snapshots = rd.snapshots()
+        summary = rd.summary() if rd.has(SUMMARY) else None
+        problem: UserError | None = None
+        if summary is not None:
+            try:
+                rd.check_consistent(summary, trials, matches, snapshots)
+            except UserError as exc:
+                problem = exc
+        if problem is None and _stamps(rd.path) == before:
+            return RunData(rd.path, cfg, trials, matches, snapshots, summary)
+        holder = lock_holder(rd.path)
+        if holder is None and problem is not None:
+            raise problem  # nobody is writing: the files are damaged
+        if time.monotonic() >= deadline:
+            who = f"PID {holder}" if holder and holder > 0 else "another process"
+            raise UserError(
+                f"{rd.path} is in use by {who} (a run is writing it): its files changed "
+                f"while being read for {wait_seconds:g} s; try again, or when the run ends"
+            )
+        time.sleep(SNAPSHOT_POLL)
+
+
+def _stamps(path: Path) -> list[tuple[int, int, int] | None]:
+    """(inode, mtime ns, size) of each derived file the figures read (None: absent): an
+    atomic replacement changes the inode."""
+    out: list[tuple[int, int, int] | None] = []
+    for name in (TRIALS, MATCHES, SNAPSHOTS, SUMMARY):
+        try:
+            st = os.stat(path / name)
+        except OSError:
+            out.append(None)
+            continue
+        out.append((st.st_ino, st.st_mtime_ns, st.st_size))
+    return out
 
 
 def sensor_positions(layout: str, n: int = 30) -> np.ndarray:

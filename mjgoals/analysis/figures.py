@@ -31,6 +31,7 @@ from mjgoals.run.rundir import (  # noqa: E402
     RANDOM_TOUCH,
     RunDir,
     atomic_write,
+    output_dir,
     write_json,
     write_table,
 )
@@ -706,11 +707,7 @@ def draw_figures(
         )
     run = D.load_run(rd.path)
     rnd = random_reference(run, random_run)
-    out = run.path / FIGURES
-    try:
-        out.mkdir(exist_ok=True)
-    except OSError as exc:
-        raise UserError(f"cannot create {out}: {exc.strerror or exc}") from None
+    out = output_dir(run.path, FIGURES)  # a real directory, never a link (docs/rundir.md)
     plat = D.plateau(run.matches, run.n_goals, run.last_timestep)
     t_learnt = plat["t_learnt"]
     names = fig_names(run.layout)

@@ -29,7 +29,7 @@ from typing import Any
 from urllib.parse import quote
 
 from mjgoals.errors import UserError
-from mjgoals.run.rundir import atomic_write
+from mjgoals.run.rundir import atomic_write, child_dir
 
 PAGE = "report.html"
 VERDICT_CLASS = {"holds": "ok", "does not hold": "bad", "not measurable": "na"}
@@ -567,7 +567,8 @@ def write_report_page(directory: Path) -> Path:
         if why or not isinstance(spec, dict):
             raise UserError(f"{d}/sweep_spec.json: {why or 'not an object'}")
         for r in spec.get("runs") or []:
-            run_dir = d / "runs" / str(r.get("name", "")) if isinstance(r, dict) else None
+            # a plain name inside runs/, never through a link (docs/rundir.md)
+            run_dir = child_dir(d / "runs", r.get("name")) if isinstance(r, dict) else None
             if run_dir is not None and (run_dir / "config.toml").is_file():
                 _write(run_dir / PAGE, run_page(run_dir))
         text = sweep_page(d, spec)

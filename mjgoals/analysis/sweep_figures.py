@@ -31,6 +31,7 @@ from mjgoals.run.rundir import (  # noqa: E402
     COMPETENT,
     TRIALS,
     RunDir,
+    output_dir,
     read_summary,
     run_status,
     write_json,
@@ -258,8 +259,7 @@ def draw_sweep_figures(sweep_dir: Path) -> list[Path]:
     """Draw the across-seed figures of ``sweep_dir`` into ``sweep_dir/figures/``."""
     sweep_dir = Path(sweep_dir)
     _, points, per_point = _load(sweep_dir)
-    out = sweep_dir / "figures"
-    out.mkdir(exist_ok=True)
+    out = output_dir(sweep_dir, "figures")  # a real directory, never a link (docs/rundir.md)
     paths = _curves(out, points, per_point)
     paths += _convergence(out, points, per_point)
     if len(points) == 2:

@@ -60,7 +60,7 @@ from mjgoals.body.model import (
 )
 from mjgoals.errors import UserError
 from mjgoals.run.loader import has_agent, load_agent, make_env
-from mjgoals.run.rundir import CHECKPOINT, RunDir, atomic_output, write_json
+from mjgoals.run.rundir import CHECKPOINT, VIDEOS, RunDir, atomic_output, output_dir, write_json
 
 FPS = 20
 INTRO_FRAMES = 10  # the rest posture, 0.5 s, before the skill starts
@@ -684,8 +684,7 @@ def render_videos(
         raise UserError(f"workers must be >= 1, got {workers}")
     backend = _check_gl()
 
-    out = rd.path / "videos"
-    out.mkdir(exist_ok=True)
+    out = output_dir(rd.path, VIDEOS)  # a real directory, never a link (docs/rundir.md)
     agent = load_agent(rd.path)
     env = make_env(cfg, mode)
     targets = goal_targets(rd.matches(), n)

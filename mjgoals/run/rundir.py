@@ -23,6 +23,12 @@ regenerates them byte for byte. Timesteps count from 1. A trial is ``reset_windo
 then at most ``goal_window`` active steps; ``duration = end_timestep - start_timestep + 1``.
 Goal -1 means no goal was selectable. Every file is written atomically (temp file, then
 rename) with the permissions the umask allows; nothing in a run directory is ever unpickled.
+
+What is ours (docs/rundir.md, "What is ours"): inside a run or sweep directory nothing is
+followed that is a symbolic link and nothing opened that is not a regular file or a directory
+(:func:`output_dir`, :func:`atomic_output`, the lock); only temp files this module made
+(:func:`is_temp_name`) are ever cleaned, and ``--force`` replaces only a directory whose every
+entry the format names (:func:`foreign_entries`).
 """
 
 from __future__ import annotations
@@ -33,8 +39,9 @@ import json
 import math
 import os
 import re
+import secrets
 import shutil
-import tempfile
+import stat
 import zipfile
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -68,10 +75,35 @@ LEGACY_PICKLE = "checkpoint.pkl"  # mjgoals < format 3: recognised, never loaded
 FIGURES = "figures"  # mjgoals figures DIR writes here
 RANDOM_RUN = "figures/random_run"  # the random-behaviour reference made by mjgoals figures
 VIDEOS = "videos"
+REPORT_FILES = ("report.md", "report.json", "report.html")  # mjgoals report, figures, video
+#: the files of a sweep directory (mjgoals.sweep.plan: SPEC, SWEEP_JSON) and its runs folder
+SWEEP_FILES = (MARKER, LOCK, "sweep_spec.json", "sweep.json", *REPORT_FILES)
+SWEEP_RUNS = "runs"
+#: every file name a run directory may hold, besides checkpoint-G.npz and evaluation files
+RUN_FILES = (
+    MARKER,
+    LOCK,
+    CONFIG,
+    META,
+    CHECKPOINT,
+    TRIALS,
+    MATCHES,
+    SNAPSHOTS,
+    RANDOM_TOUCH,
+    SUMMARY,
+    BENCHMARK,
+    COVERAGE,
+    LEGACY_PICKLE,
+    *REPORT_FILES,
+)
+FIGURE_SUFFIXES = (".png", ".csv", ".json", ".html")  # what figures/ holds (and random_run/)
+VIDEO_SUFFIXES = (".mp4", ".json")  # what videos/ holds
 #: the files regenerated from the checkpoint (``random_touch.npz`` only in random runs)
 DERIVED = (TRIALS, MATCHES, SNAPSHOTS, RANDOM_TOUCH, BENCHMARK, COVERAGE, SUMMARY)
 _CHECKPOINT_ARRAYS_RE = re.compile(r"^checkpoint-(\d+)\.npz$")
-_TEMP_RE = re.compile(r"^\..+\.tmp(\.[A-Za-z0-9]+)?$")  # atomic_output's temp files
+_EVALUATION_RE = re.compile(r"^evaluation(-[A-Za-z0-9_]+)?\.(csv|json)$")  # mjgoals evaluate
+TEMP_PREFIX = ".mjgoals-tmp-"  # atomic_output's temp files: TEMP_PREFIX + 12 hex + "-" + name
+_TEMP_RE = re.compile(r"^\.mjgoals-tmp-[0-9a-f]{12}-.+$")
 
 BENCHMARK_COLUMNS = (
     "timestep",  # the agent's timestep at the evaluation
@@ -171,23 +203,113 @@ def os_error(path: Path | str, exc: OSError, verb: str = "write") -> UserError:
     return UserError(f"cannot {verb} {path}: {why}")
 
 
+def _entry_kind(path: Path | str) -> str | None:
+    """What ``path`` itself is, not following a symbolic link: ``"file"`` (regular),
+    ``"dir"``, ``"symlink"``, ``"fifo"``, ``"socket"``, ``"device"``, or None if absent."""
+    try:
+        mode = os.lstat(path).st_mode
+    except FileNotFoundError:
+        return None
+    except OSError as exc:
+        raise os_error(path, exc, "inspect") from None
+    if stat.S_ISREG(mode):
+        return "file"
+    if stat.S_ISDIR(mode):
+        return "dir"
+    if stat.S_ISLNK(mode):
+        return "symlink"
+    if stat.S_ISFIFO(mode):
+        return "fifo"
+    return "socket" if stat.S_ISSOCK(mode) else "device"
+
+
+def symlink_refused(path: Path | str) -> UserError:
+    """The one-line refusal of a symbolic link met inside a run or sweep directory."""
+    return UserError(
+        f"{path} is a symbolic link: mjgoals never follows one inside a run or sweep "
+        "directory (remove the link, or use another directory)"
+    )
+
+
+def _check_target(path: Path) -> None:
+    """Refuse to replace ``path`` unless it is absent or a regular file (one line)."""
+    kind = _entry_kind(path)
+    if kind == "symlink":
+        raise symlink_refused(path)
+    if kind not in (None, "file"):
+        raise UserError(
+            f"{path} is not a regular file (a {kind}): mjgoals replaces only its own files"
+        )
+
+
+def output_dir(root: Path | str, *names: str, create: bool = True) -> Path:
+    """``root / names...``, a directory the project writes into inside the run or sweep
+    directory ``root`` (``figures``, ``videos``, ``figures/random_run``, ``runs`` ...): each
+    component made if missing (``create``; else only checked where it exists), and each a real
+    directory, never a symbolic link; otherwise a one-line UserError naming it. ``root``
+    itself is the user's and is taken as given."""
+    p = Path(root)
+    for name in names:
+        p = p / name
+        kind = _entry_kind(p)
+        if kind is None and create:
+            try:
+                os.mkdir(p)
+            except FileExistsError:
+                pass
+            except OSError as exc:
+                raise os_error(p, exc, "create") from None
+            kind = _entry_kind(p)
+        if kind == "symlink":
+            raise symlink_refused(p)
+        if kind not in (None, "dir"):
+            raise UserError(f"{p} exists and is not a directory (a {kind})")
+    return p
+
+
+def is_temp_name(name: str) -> bool:
+    """Whether ``name`` is the name of a temp file :func:`atomic_output` makes:
+    ``.mjgoals-tmp-`` + 12 random hex digits + ``-`` + the target's name."""
+    return bool(_TEMP_RE.match(name))
+
+
+def _make_temp(path: Path) -> Path:
+    """Create (exclusively, never through a link) an empty temp file for ``path`` beside it,
+    with the permissions the umask allows."""
+    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW | os.O_CLOEXEC
+    for _ in range(100):
+        tmp = path.parent / f"{TEMP_PREFIX}{secrets.token_hex(6)}-{path.name}"
+        try:
+            fd = os.open(tmp, flags, 0o600)
+        except FileExistsError:
+            continue
+        except OSError as exc:
+            raise os_error(path, exc) from None
+        try:
+            os.fchmod(fd, 0o666 & ~current_umask())
+        except OSError as exc:
+            os.close(fd)
+            _unlink_quietly(tmp)
+            raise os_error(path, exc) from None
+        os.close(fd)
+        return tmp
+    raise UserError(f"cannot write {path}: no free temp file name beside it")
+
+
 @contextlib.contextmanager
 def atomic_output(path: Path | str) -> Iterator[Path]:
-    """Yield a temp path beside ``path`` (same suffix) for a writer that wants a file name
-    (e.g. an mp4 encoder); on success it is renamed onto ``path`` with umask permissions, on
-    any failure it is removed and ``path`` is left as it was. OSErrors become UserErrors."""
+    """Yield a temp path beside ``path`` (ending in ``path``'s name, so with its suffix) for a
+    writer that wants a file name (e.g. an mp4 encoder); on success it is renamed onto
+    ``path`` with umask permissions, on any failure it is removed and ``path`` is left as it
+    was. ``path`` must be absent or a regular file: a symbolic link, a FIFO or a directory
+    there is refused (one line), before the write and again before the rename. OSErrors
+    become UserErrors."""
     path = Path(path)
-    try:
-        fd, tmp_s = tempfile.mkstemp(
-            dir=path.parent, prefix=f".{path.name}.", suffix=".tmp" + path.suffix
-        )
-        os.close(fd)
-    except OSError as exc:
-        raise os_error(path, exc) from None
-    tmp = Path(tmp_s)
+    _check_target(path)
+    tmp = _make_temp(path)
     try:
         yield tmp
-        os.chmod(tmp, 0o666 & ~current_umask())
+        _check_target(path)
         os.replace(tmp, path)
     except OSError as exc:
         _unlink_quietly(tmp)
@@ -334,27 +456,130 @@ def write_marker(path: Path, kind: str) -> None:
 
 
 def marker_kind(path: Path) -> str | None:
-    """``"run"`` / ``"sweep"`` if ``path`` holds a readable marker, else None."""
+    """``"run"`` / ``"sweep"`` if ``path`` holds a readable marker (a regular file), else None."""
+    marker = Path(path) / MARKER
     try:
-        data = json.loads((Path(path) / MARKER).read_text())
-    except (OSError, ValueError):
+        if _entry_kind(marker) != "file":
+            return None
+        data = json.loads(marker.read_text())
+    except (OSError, ValueError, UserError):
         return None
     kind = data.get("kind") if isinstance(data, dict) else None
     return kind if kind in ("run", "sweep") else None
 
 
+def _entries(path: Path) -> list[os.DirEntry]:
+    try:
+        with os.scandir(path) as it:
+            return sorted(it, key=lambda e: e.name)
+    except OSError as exc:
+        raise os_error(path, exc, "read") from None
+
+
+def _dirent_kind(e: os.DirEntry) -> str:
+    if e.is_symlink():
+        return "symlink"
+    if e.is_dir(follow_symlinks=False):
+        return "dir"
+    if e.is_file(follow_symlinks=False):
+        return "file"
+    return _entry_kind(e.path) or "file"  # a FIFO, socket or device (None: just removed)
+
+
 def is_empty_dir(path: Path) -> bool:
-    """A directory holding nothing, or only a lock file and stale temp files."""
+    """A directory holding nothing, or only its lock file (``.lock``, which the lock itself
+    checks) and temp files of :func:`atomic_output` (regular files named by
+    :func:`is_temp_name`): what a killed process leaves before writing anything."""
     path = Path(path)
     if not path.is_dir():
         return False
-    return all(e.name == LOCK or _TEMP_RE.match(e.name) for e in path.iterdir())
+    return all(
+        e.name == LOCK or (is_temp_name(e.name) and _dirent_kind(e) == "file")
+        for e in _entries(path)
+    )
+
+
+_MAX_NESTING = 3  # run directories inside a sweep's runs/ and a run's figures/random_run
+
+
+def foreign_entries(path: Path, kind: str) -> list[str]:
+    """What in ``path``, an mjgoals ``kind`` (``"run"`` / ``"sweep"``) directory, the format
+    does not name (docs/rundir.md, "What is ours"): paths relative to ``path``, directories
+    with a trailing ``/``, an entry of the wrong kind (a link, a FIFO ...) with its kind.
+    Nested run directories (``runs/<name>/``, ``figures/random_run/``) are checked the same
+    way; an empty list means every entry is the project's own."""
+    out: list[str] = []
+    _foreign(Path(path), kind, "", 0, out)
+    return out
+
+
+def _own_file(e: os.DirEntry, rel: str, out: list[str], ok: bool) -> None:
+    k = _dirent_kind(e)
+    if ok and k == "file":
+        return
+    out.append(rel + ("/" if k == "dir" else "" if k == "file" else f" ({k})"))
+
+
+def _foreign(path: Path, kind: str, prefix: str, depth: int, out: list[str]) -> None:
+    for e in _entries(path):
+        rel = prefix + e.name
+        k = _dirent_kind(e)
+        if e.name == LOCK and k != "dir":  # whatever it is, the lock refuses a non-file
+            continue
+        if kind in ("run", "sweep") and k == "dir" and e.name == FIGURES:
+            _foreign_files(Path(e.path), FIGURE_SUFFIXES, rel + "/", depth, out, nested=True)
+        elif kind == "run" and k == "dir" and e.name == VIDEOS:
+            _foreign_files(Path(e.path), VIDEO_SUFFIXES, rel + "/", depth, out, nested=False)
+        elif kind == "sweep" and k == "dir" and e.name == SWEEP_RUNS:
+            for r in _entries(Path(e.path)):
+                _nested_run(r, f"{rel}/{r.name}", depth, out)
+        else:
+            names = RUN_FILES if kind == "run" else SWEEP_FILES
+            known = e.name in names or is_temp_name(e.name)
+            if kind == "run":
+                known = known or bool(
+                    _CHECKPOINT_ARRAYS_RE.match(e.name) or _EVALUATION_RE.match(e.name)
+                )
+            _own_file(e, rel, out, known)
+
+
+def _foreign_files(path, suffixes, prefix, depth, out, *, nested: bool) -> None:
+    """``figures/`` / ``videos/``: regular files with one of ``suffixes`` (and temp files);
+    in ``figures/`` also the random-behaviour run directory ``random_run/``."""
+    for e in _entries(path):
+        if nested and e.name == Path(RANDOM_RUN).name and e.is_dir(follow_symlinks=False):
+            _nested_run(e, prefix + e.name, depth, out)
+            continue
+        ok = e.name.endswith(suffixes) or is_temp_name(e.name)
+        _own_file(e, prefix + e.name, out, ok)
+
+
+def _nested_run(e: os.DirEntry, rel: str, depth: int, out: list[str]) -> None:
+    """A run directory inside ours: empty, or a run directory (marker) of the project's
+    own entries."""
+    k = _dirent_kind(e)
+    if k != "dir":
+        out.append(rel + ("" if k == "file" else f" ({k})"))
+        return
+    p = Path(e.path)
+    if is_empty_dir(p):
+        return
+    if depth >= _MAX_NESTING or marker_kind(p) != "run":
+        out.append(rel + "/")
+        return
+    _foreign(p, "run", rel + "/", depth + 1, out)
+
+
+def _listed(names: list[str], limit: int = 8) -> str:
+    more = len(names) - limit
+    return ", ".join(names[:limit]) + (f" and {more} more" if more > 0 else "")
 
 
 def check_replaceable(path: Path, *, option: str = "--force") -> None:
-    """Refuse to replace ``path`` unless it is absent, an empty directory, or an mjgoals run or
-    sweep directory (by its marker); never ``/``, ``$HOME``, the current directory or one of
-    its parents. A refusal is a one-line UserError."""
+    """Refuse to replace ``path`` unless it is absent, an empty directory (:func:`is_empty_dir`),
+    or an mjgoals run or sweep directory (by its marker) every entry of which the format names
+    (:func:`foreign_entries`); never ``/``, ``$HOME``, the current directory or one of its
+    parents. A refusal is a one-line UserError (listing what is not ours)."""
     p = Path(path)
     if not p.exists():
         return
@@ -367,44 +592,61 @@ def check_replaceable(path: Path, *, option: str = "--force") -> None:
         raise UserError(f"{option} refuses {p}: it is /, $HOME, the current directory or a parent")
     if home.is_relative_to(real):
         raise UserError(f"{option} refuses {p}: it holds $HOME")
+    _check_ours(p, option)
+
+
+def _check_ours(p: Path, option: str) -> None:
     if is_empty_dir(p):
         return
-    if marker_kind(p) is None:
+    kind = marker_kind(p)
+    if kind is None:
         raise UserError(
             f"{option} refuses {p}: not an mjgoals run or sweep directory (no {MARKER}) "
             "and not empty"
         )
+    foreign = foreign_entries(p, kind)
+    if foreign:
+        raise UserError(
+            f"{option} refuses {p}: it holds what an mjgoals {kind} directory does not "
+            f"({_listed(foreign)}); move that out, or choose another directory"
+        )
 
 
-def clear_dir(path: Path, *, keep: tuple[str, ...] = (LOCK,)) -> None:
-    """Delete everything in ``path`` except the names in ``keep`` (symlinks are removed, never
-    followed). Call :func:`check_replaceable` first."""
-    for entry in Path(path).iterdir():
+def clear_dir(path: Path, *, keep: tuple[str, ...] = (LOCK,), option: str = "--force") -> None:
+    """Delete everything in ``path`` except the names in ``keep``, after checking again (the
+    directory may have changed since :func:`check_replaceable`, which the caller runs first)
+    that every entry is the project's own; symbolic links are never followed."""
+    path = Path(path)
+    _check_ours(path, option)
+    for entry in _entries(path):
         if entry.name in keep:
             continue
         try:
-            if entry.is_dir() and not entry.is_symlink():
-                shutil.rmtree(entry)
+            if _dirent_kind(entry) == "dir":
+                shutil.rmtree(entry.path)
             else:
-                entry.unlink()
+                os.unlink(entry.path)
         except OSError as exc:
-            raise os_error(entry, exc, "remove") from None
+            raise os_error(entry.path, exc, "remove") from None
 
 
 def clean_stale(path: Path) -> list[str]:
-    """Remove temp files left by a killed process, and checkpoint array files that
-    ``checkpoint.json`` does not name. Call only while holding the directory's lock.
-    Returns the names removed."""
+    """Remove temp files left by a killed process (regular files :func:`is_temp_name` names:
+    never a directory, a link or a file merely named like a temp file), and checkpoint array
+    files that ``checkpoint.json`` does not name. Call only while holding the directory's
+    lock. Returns the names removed."""
     path = Path(path)
     current = checkpoint_arrays_name(path)
     removed = []
-    for entry in path.iterdir():
+    for entry in _entries(path):
         name = entry.name
-        stale = bool(_TEMP_RE.match(name)) and entry.is_file()
+        if _dirent_kind(entry) != "file":
+            continue
+        stale = is_temp_name(name)
         if _CHECKPOINT_ARRAYS_RE.match(name) and current is not None and name != current:
             stale = True
         if stale:
-            _unlink_quietly(entry)
+            _unlink_quietly(Path(entry.path))
             removed.append(name)
     return removed
 
@@ -510,7 +752,8 @@ def run_status(path: Path) -> str:
 
 def child_dir(root: Path, name: Any, *, what: str = "run name") -> Path:
     """``root / name`` for a ``name`` read from a file: a single plain path component that
-    resolves inside ``root`` (no ``..``, no separators, not absolute); else a UserError."""
+    resolves inside ``root`` (no ``..``, no separators, not absolute); else a UserError.
+    Neither ``root`` nor ``root / name`` may be a symbolic link (a one-line UserError)."""
     text = name if isinstance(name, str) else None
     ok = (
         text is not None
@@ -521,6 +764,9 @@ def child_dir(root: Path, name: Any, *, what: str = "run name") -> Path:
         and not Path(text).is_absolute()
     )
     if ok:
+        if _entry_kind(root) == "symlink":
+            raise symlink_refused(root)
+        output_dir(root, text, create=False)
         candidate = Path(root) / text
         ok = candidate.resolve().is_relative_to(Path(root).resolve())
     if not ok:
