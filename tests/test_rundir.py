@@ -132,6 +132,9 @@ def test_force_refuses_what_is_not_a_run(tmp_path, monkeypatch):
     with pytest.raises(UserError, match="HOME"):
         check_replaceable(run)
     monkeypatch.setenv("HOME", str(tmp_path / "elsewhere"))
+    with pytest.raises(UserError, match=r"does not \(sub/\)"):  # not a run's entry
+        check_replaceable(run)
+    (run / "sub").rmdir()
     check_replaceable(run)  # a run directory: fine
     (tmp_path / "empty").mkdir()
     check_replaceable(tmp_path / "empty")
