@@ -381,3 +381,28 @@ def test_report_reads_the_set_the_writer_completes(made, tmp_path, capsys):
     assert (out / "report.md").read_text().replace(str(out), "X") == (
         (ref / "report.md").read_text().replace(str(ref), "X")
     )
+
+
+@pytest.mark.parametrize("kind", ["fifo", "dev-zero"])
+def test_a_repair_never_reads_a_fifo_or_follows_a_link(made, tmp_path, kind):
+    """``run --resume`` of a finished run compares each derived file with what it should
+    hold: a FIFO there is not opened (it would block for good), a link to /dev/zero not
+    followed (an unbounded read); either is refused in one line."""
+    import subprocess
+    import sys
+
+    out = _copy(made, "run", tmp_path / "r")
+    (out / "summary.json").unlink()
+    if kind == "fifo":
+        os.mkfifo(out / "summary.json")
+    else:
+        (out / "summary.json").symlink_to("/dev/zero")
+    r = subprocess.run(
+        [sys.executable, "-m", "mjgoals", "run", "--resume", str(out), "--no-progress"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    lines = r.stderr.strip().splitlines()
+    assert r.returncode == 2 and len(lines) == 1, r.stderr
+    assert str(out / "summary.json") in lines[0], lines

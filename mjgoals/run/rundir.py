@@ -203,7 +203,7 @@ def os_error(path: Path | str, exc: OSError, verb: str = "write") -> UserError:
     return UserError(f"cannot {verb} {path}: {why}")
 
 
-def _entry_kind(path: Path | str) -> str | None:
+def entry_kind(path: Path | str) -> str | None:
     """What ``path`` itself is, not following a symbolic link: ``"file"`` (regular),
     ``"dir"``, ``"symlink"``, ``"fifo"``, ``"socket"``, ``"device"``, or None if absent."""
     try:
@@ -233,7 +233,7 @@ def symlink_refused(path: Path | str) -> UserError:
 
 def _check_target(path: Path) -> None:
     """Refuse to replace ``path`` unless it is absent or a regular file (one line)."""
-    kind = _entry_kind(path)
+    kind = entry_kind(path)
     if kind == "symlink":
         raise symlink_refused(path)
     if kind not in (None, "file"):
@@ -251,7 +251,7 @@ def output_dir(root: Path | str, *names: str, create: bool = True) -> Path:
     p = Path(root)
     for name in names:
         p = p / name
-        kind = _entry_kind(p)
+        kind = entry_kind(p)
         if kind is None and create:
             try:
                 os.mkdir(p)
@@ -259,7 +259,7 @@ def output_dir(root: Path | str, *names: str, create: bool = True) -> Path:
                 pass
             except OSError as exc:
                 raise os_error(p, exc, "create") from None
-            kind = _entry_kind(p)
+            kind = entry_kind(p)
         if kind == "symlink":
             raise symlink_refused(p)
         if kind not in (None, "dir"):
@@ -459,7 +459,7 @@ def marker_kind(path: Path) -> str | None:
     """``"run"`` / ``"sweep"`` if ``path`` holds a readable marker (a regular file), else None."""
     marker = Path(path) / MARKER
     try:
-        if _entry_kind(marker) != "file":
+        if entry_kind(marker) != "file":
             return None
         data = json.loads(marker.read_text())
     except (OSError, ValueError, UserError):
@@ -483,7 +483,7 @@ def _dirent_kind(e: os.DirEntry) -> str:
         return "dir"
     if e.is_file(follow_symlinks=False):
         return "file"
-    return _entry_kind(e.path) or "file"  # a FIFO, socket or device (None: just removed)
+    return entry_kind(e.path) or "file"  # a FIFO, socket or device (None: just removed)
 
 
 def is_empty_dir(path: Path) -> bool:
@@ -764,7 +764,7 @@ def child_dir(root: Path, name: Any, *, what: str = "run name") -> Path:
         and not Path(text).is_absolute()
     )
     if ok:
-        if _entry_kind(root) == "symlink":
+        if entry_kind(root) == "symlink":
             raise symlink_refused(root)
         output_dir(root, text, create=False)
         candidate = Path(root) / text

@@ -6,6 +6,7 @@ repair of derived files. The file names and statuses are mjgoals.run.rundir's
 from __future__ import annotations
 
 import contextlib
+import os
 import platform
 import signal
 import sys
@@ -28,6 +29,7 @@ from mjgoals.run.rundir import (
     checkpoint_info,
     clean_stale,
     clear_dir,
+    entry_kind,
     is_empty_dir,
     run_status,
     write_json,
@@ -169,14 +171,26 @@ def rewrite_changed(out: Path, files: dict[str, bytes]) -> list[str]:
     returns the names written."""
     fixed = []
     for name, data in files.items():
-        try:
-            same = (out / name).read_bytes() == data
-        except OSError:
-            same = False
-        if not same:
+        if not _holds(out / name, data):
             atomic_write_bytes(out / name, data)
             fixed.append(name)
     return fixed
+
+
+def _holds(path: Path, data: bytes) -> bool:
+    """Whether ``path`` is a regular file (not a link, never opened if a FIFO) holding exactly
+    ``data``; reads at most ``len(data) + 1`` bytes."""
+    if entry_kind(path) != "file":
+        return False  # absent, or not ours: the atomic write refuses what is not a file
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_CLOEXEC)
+    except OSError:
+        return False
+    with os.fdopen(fd, "rb") as fh:
+        try:
+            return fh.read(len(data) + 1) == data
+        except OSError:
+            return False
 
 
 def open_for_resume(out: Path, lock: DirLock, load: Callable):
