@@ -764,10 +764,10 @@ def child_dir(root: Path, name: Any, *, what: str = "run name") -> Path:
         and not Path(text).is_absolute()
     )
     if ok:
-        if entry_kind(root) == "symlink":
-            raise symlink_refused(root)
-        output_dir(root, text, create=False)
         candidate = Path(root) / text
+        for p in (Path(root), candidate):
+            if entry_kind(p) == "symlink":
+                raise symlink_refused(p)
         ok = candidate.resolve().is_relative_to(Path(root).resolve())
     if not ok:
         raise UserError(f"{what} {name!r} does not name a directory inside {root}")
