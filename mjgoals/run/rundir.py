@@ -76,8 +76,16 @@ FIGURES = "figures"  # mjgoals figures DIR writes here
 RANDOM_RUN = "figures/random_run"  # the random-behaviour reference made by mjgoals figures
 VIDEOS = "videos"
 REPORT_FILES = ("report.md", "report.json", "report.html")  # mjgoals report, figures, video
+#: what ``mjgoals compare`` adds to its sweep directory (mjgoals.compare.aggregate)
+COMPARE_FILES = (
+    "compare.json",
+    "compare.csv",
+    "compare.md",
+    "success_vs_timesteps.png",
+    "coverage.png",
+)
 #: the files of a sweep directory (mjgoals.sweep.plan: SPEC, SWEEP_JSON) and its runs folder
-SWEEP_FILES = (MARKER, LOCK, "sweep_spec.json", "sweep.json", *REPORT_FILES)
+SWEEP_FILES = (MARKER, LOCK, "sweep_spec.json", "sweep.json", *REPORT_FILES, *COMPARE_FILES)
 SWEEP_RUNS = "runs"
 #: every file name a run directory may hold, besides checkpoint-G.npz and evaluation files
 RUN_FILES = (
