@@ -432,8 +432,7 @@ def test_end_to_end_tiny_grid_and_resume(tmp_path, capsys):
     rc = main(argv)
     runs = sorted((out / "runs").iterdir())
     assert len(runs) == 4
-    if any(not (r / "benchmark.csv").is_file() for r in runs):
-        pytest.skip("the runner does not write benchmark.csv yet (issue 12, paper runner)")
+    assert all((r / "benchmark.csv").is_file() for r in runs)
     assert rc == 0, capsys.readouterr().err
     data = json.loads((out / "compare.json").read_text())
     assert data["complete"] and data["timesteps"] == 20000 and data["evaluations"] == 2
