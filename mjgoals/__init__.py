@@ -6,8 +6,12 @@ mjgoals.gym`` registers it with Gymnasium as ``mjgoals/Body-v0``); the agent liv
 ``mjgoals.agent``, runs in ``mjgoals.run``.
 """
 
-from mjgoals import numba_cache  # noqa: F401  (a writable numba cache, before numba loads)
+from mjgoals import numba_cache
 from mjgoals.gl import select_gl_backend
+
+# numba's cache of mjgoals' kernels keyed on the package's sources, installed before any
+# kernel is decorated (docs/compiled_cache.md); numba itself is not imported here
+numba_cache.configure()
 
 select_gl_backend()  # MUJOCO_GL must be set before mujoco / dm_control are imported
 
