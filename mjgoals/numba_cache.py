@@ -4,7 +4,8 @@ numba keys a cached function on its own source file only (the ``.nbi`` index hol
 hash): a kernel that calls one from another module (``kernel.trial_step`` calls the predictor,
 ``run/fastloop.py`` inlines the agent's and the body's kernels) keeps running the old code
 after the other module is edited. Here every mjgoals kernel is cached instead in a directory
-named by a digest of *all* the package's sources (every ``mjgoals/**/*.py``), the Python,
+named by a digest of *all* the package's files (every ``mjgoals/**/*.py`` and the package
+data, :func:`source_files`), the Python,
 numba, llvmlite and NumPy versions and the numba settings that change the generated code; the
 same digest is the index's source stamp. Any edit anywhere in the package, or an upgrade,
 gives a new directory, hence a fresh compile; old directories are pruned
@@ -62,6 +63,7 @@ __all__ = [
     "probe_writable",
     "prune",
     "settings",
+    "source_files",
 ]
 
 #: the environment variable that names the cache root (wins over everything else)
@@ -122,11 +124,24 @@ def probe_writable(path: Path) -> bool:
     return True
 
 
+def source_files(package_dir: Path) -> list[Path]:
+    """Every file of the package a kernel can depend on, in a fixed order: the ``*.py``
+    sources and the package data (the MJCF body, the benchmark's targets: a kernel may hold a
+    constant read from them), not ``__pycache__``, dot files or editor backups (``*~``)."""
+    out = []
+    for dirpath, dirnames, filenames in os.walk(package_dir):
+        dirnames[:] = [d for d in dirnames if d != "__pycache__" and not d.startswith(".")]
+        for name in filenames:
+            if not (name.startswith(".") or name.endswith(("~", ".pyc", ".pyo"))):
+                out.append(Path(dirpath, name))
+    return sorted(out, key=lambda p: p.relative_to(package_dir).parts)
+
+
 def package_digest(package_dir: Path, *, extra: Iterable[str] = ()) -> str:
-    """A hex digest (:data:`DIGEST_CHARS` long) of every ``*.py`` under ``package_dir`` (its
-    path relative to the package, and its bytes) and of the strings in ``extra``."""
+    """A hex digest (:data:`DIGEST_CHARS` long) of :func:`source_files` (each one's path
+    relative to the package, and its bytes) and of the strings in ``extra``."""
     h = hashlib.sha256()
-    for path in sorted(package_dir.rglob("*.py"), key=lambda p: p.relative_to(package_dir).parts):
+    for path in source_files(package_dir):
         data = path.read_bytes()
         h.update(f"{path.relative_to(package_dir).as_posix()}\0{len(data)}\0".encode())
         h.update(data)
