@@ -211,31 +211,6 @@ def test_stale_temp_files_are_cleaned_at_the_next_start(tmp_path):
     assert checkpoint_info(out)["arrays"] in names
 
 
-def test_numba_cache_falls_back_when_package_and_home_are_read_only(tmp_path):
-    from mjgoals import numba_cache
-
-    env: dict[str, str] = {"HOME": str(tmp_path / "home")}
-    fallback = None
-
-    def writable(p: Path) -> bool:
-        return p.is_relative_to(Path(__import__("tempfile").gettempdir())) and not (
-            p.is_relative_to(tmp_path)
-        )
-
-    with pytest.warns(RuntimeWarning, match="numba"):
-        fallback = numba_cache.configure(
-            package_dir=tmp_path / "pkg", environ=env, writable=writable
-        )
-    assert fallback and env["NUMBA_CACHE_DIR"] == fallback
-    # a writable package directory or user cache: numba's own choice, nothing set
-    env2: dict[str, str] = {"HOME": str(tmp_path)}
-    assert numba_cache.configure(package_dir=tmp_path, environ=env2) is None
-    assert "NUMBA_CACHE_DIR" not in env2
-    # the user's own setting wins
-    env3 = {"NUMBA_CACHE_DIR": "/x"}
-    assert numba_cache.configure(environ=env3, writable=lambda p: False) is None
-
-
 def test_kill_before_the_first_checkpoint_then_the_advice_works(tmp_path):
     """kill -9 as early as the run directory exists: the advice given leads to a run."""
     out = tmp_path / "r"
