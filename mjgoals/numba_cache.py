@@ -5,11 +5,10 @@ hash): a kernel that calls one from another module (``kernel.trial_step`` calls 
 ``run/fastloop.py`` inlines the agent's and the body's kernels) keeps running the old code
 after the other module is edited. Here every mjgoals kernel is cached instead in a directory
 named by a digest of *all* the package's files (every ``mjgoals/**/*.py`` and the package
-data, :func:`source_files`), the Python,
-numba, llvmlite and NumPy versions and the numba settings that change the generated code; the
-same digest is the index's source stamp. Any edit anywhere in the package, or an upgrade,
-gives a new directory, hence a fresh compile; old directories are pruned
-(:func:`prune`). See docs/compiled_cache.md.
+data, :func:`source_files`), the Python, numba, llvmlite and NumPy versions and the numba
+settings that change the generated code; the same digest is the index's source stamp. Any
+edit anywhere in the package, or an upgrade, gives a new directory, hence a fresh compile;
+old directories are pruned (:func:`prune`). See docs/compiled_cache.md.
 
 Where (:func:`cache_root`): ``$MJGOALS_CACHE_DIR``, else ``$NUMBA_CACHE_DIR/mjgoals``, else
 ``$XDG_CACHE_HOME/mjgoals/numba`` (``~/.cache/mjgoals/numba``); where that is not writable (a
@@ -31,23 +30,20 @@ light and the order of ``import numba`` / ``import mjgoals`` does not matter.
 
 from __future__ import annotations
 
-import hashlib
-import importlib.abc
-import importlib.util
-import json
 import os
 import re
-import shutil
 import stat
 import sys
-import tempfile
 import time
 import warnings
-from collections.abc import Callable, Iterable, MutableMapping
-from dataclasses import dataclass
 from pathlib import Path
-from types import ModuleType
-from typing import Any
+from typing import TYPE_CHECKING, Any, NamedTuple
+
+if TYPE_CHECKING:
+    from collections.abc import Callable, Iterable, MutableMapping
+    from types import ModuleType
+
+# hashlib, json, shutil and tempfile are imported where used: ``import mjgoals`` stays light
 
 __all__ = [
     "CACHE_DIR_ENV",
@@ -102,8 +98,7 @@ CODEGEN_SETTINGS = (
 PACKAGE_DIR = Path(__file__).resolve().parent
 
 
-@dataclass(frozen=True)
-class CacheSettings:
+class CacheSettings(NamedTuple):
     """Where this process caches mjgoals' kernels: ``directory = root / digest``."""
 
     root: Path
@@ -115,6 +110,8 @@ class CacheSettings:
 
 def probe_writable(path: Path) -> bool:
     """Whether a file can be created in ``path`` (made if missing), the way numba checks."""
+    import tempfile
+
     try:
         path.mkdir(parents=True, exist_ok=True)
         with tempfile.TemporaryFile(dir=path):
@@ -140,6 +137,8 @@ def source_files(package_dir: Path) -> list[Path]:
 def package_digest(package_dir: Path, *, extra: Iterable[str] = ()) -> str:
     """A hex digest (:data:`DIGEST_CHARS` long) of :func:`source_files` (each one's path
     relative to the package, and its bytes) and of the strings in ``extra``."""
+    import hashlib
+
     h = hashlib.sha256()
     for path in source_files(package_dir):
         data = path.read_bytes()
@@ -169,10 +168,12 @@ def toolchain_versions() -> dict[str, str]:
     return out
 
 
-def private_temp_dir(*, warn: bool = True) -> Path | None:
+def private_temp_dir() -> Path | None:
     """``<tempdir>/mjgoals-numba-<uid>``, made ``0o700`` and checked to be this user's own and
     not a symlink (a cache another user could write would be loaded as code); else a fresh
     private directory (``mkdtemp``: nothing kept across runs); None if neither can be made."""
+    import tempfile
+
     base = Path(tempfile.gettempdir())
     uid = os.getuid() if hasattr(os, "getuid") else None
     path = base / f"mjgoals-numba-{uid if uid is not None else 'user'}"
@@ -260,6 +261,8 @@ def is_own_directory(path: Path) -> bool:
     """Whether ``path`` is provably a digest directory written by this module: a real
     directory (no symlink) named by a digest, holding :data:`MARKER`, and nothing but numba's
     index and data files and subdirectories of the same (the package's subpackages)."""
+    import json
+
     if path.is_symlink() or not path.is_dir() or not DIGEST_RE.fullmatch(path.name):
         return False
     marker = path / MARKER
@@ -290,6 +293,8 @@ def prune(
     those beyond the ``keep_recent`` most recently used that were not used in the last hour;
     only directories :func:`is_own_directory` proves ours, never ``keep``. Returns those
     removed."""
+    import shutil
+
     now = time.time() if now is None else now
     try:
         candidates = [p for p in root.iterdir() if p != keep and is_own_directory(p)]
@@ -314,6 +319,8 @@ def prune(
 def prepare(cfg: CacheSettings) -> None:
     """Make ``cfg.directory`` with its marker (or mark it used now); prune old ones when it
     is new. Errors (a read-only shared cache) are ignored: numba then just cannot save."""
+    import json
+
     marker = cfg.directory / MARKER
     try:
         if marker.is_file():
@@ -459,8 +466,9 @@ def fallback_versions() -> dict[str, str]:
     return out
 
 
-class AfterImport(importlib.abc.MetaPathFinder):
-    """A one-shot import hook: once ``name`` has been executed, call ``then(module)``."""
+class AfterImport:
+    """A one-shot import hook (a ``sys.meta_path`` finder): once ``name`` has been executed,
+    call ``then(module)``."""
 
     def __init__(self, name: str, then: Callable[[ModuleType], object]) -> None:
         self.name = name
@@ -471,6 +479,8 @@ class AfterImport(importlib.abc.MetaPathFinder):
             return None
         if self in sys.meta_path:
             sys.meta_path.remove(self)
+        import importlib.util
+
         spec = importlib.util.find_spec(fullname)
         if spec is None or spec.loader is None:
             return spec
@@ -478,7 +488,7 @@ class AfterImport(importlib.abc.MetaPathFinder):
         return spec
 
 
-class ThenLoader(importlib.abc.Loader):
+class ThenLoader:
     """Wraps a loader: executes the module, restores the real loader on it, calls ``then``."""
 
     def __init__(self, loader: Any, then: Callable[[ModuleType], object]) -> None:

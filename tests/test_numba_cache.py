@@ -13,6 +13,7 @@ import os
 import shutil
 import subprocess
 import sys
+import tempfile
 import textwrap
 import time
 import types
@@ -267,7 +268,7 @@ def test_the_cache_root_in_order_and_a_read_only_home_falls_back_to_temp(tmp_pat
 
 
 def test_the_private_temp_directory_is_never_another_users(tmp_path, monkeypatch):
-    monkeypatch.setattr(numba_cache.tempfile, "tempdir", str(tmp_path))
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
     shared = tmp_path / f"mjgoals-numba-{os.getuid()}"
     shared.mkdir(mode=0o777)
     shared.chmod(0o777)  # writable by anyone: a cache there could be someone else's code
