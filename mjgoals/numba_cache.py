@@ -51,7 +51,9 @@ __all__ = [
     "KEEP_RECENT",
     "MARKER",
     "CacheSettings",
+    "CompileTime",
     "cache_root",
+    "compile_timer",
     "configure",
     "current_settings",
     "install",
@@ -536,3 +538,42 @@ def current_settings() -> CacheSettings | None:
         if is_own_locator(cls):
             return cls.mjgoals_settings()
     return None
+
+
+class CompileTime:
+    """What :func:`compile_timer` measured: ``seconds`` (wall) numba spent compiling kernels
+    or loading them from the cache inside the block."""
+
+    def __init__(self, listener: Any = None) -> None:
+        self.listener = listener
+
+    @property
+    def seconds(self) -> float:
+        done = self.listener is not None and self.listener.done
+        return float(self.listener.duration) if done else 0.0
+
+
+def compile_timer() -> Any:
+    """A context manager giving a :class:`CompileTime`: the wall seconds numba holds its
+    compiler lock inside the block (every compile and every load from the disk cache; numba's
+    event API, ``numba.core.event``), so a run's speed can exclude them::
+
+        with compile_timer() as ct:
+            loop()
+        speed = timesteps / (wall - ct.seconds)
+
+    Imports numba. Where that API is missing, ``seconds`` stays 0.0."""
+    import contextlib
+
+    try:
+        from numba.core import event
+    except ImportError:
+        return contextlib.nullcontext(CompileTime())
+    listener = event.TimingListener()
+
+    @contextlib.contextmanager
+    def timing():
+        with event.install_listener("numba:compiler_lock", listener):
+            yield CompileTime(listener)
+
+    return timing()

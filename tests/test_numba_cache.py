@@ -300,3 +300,18 @@ def test_installing_twice_keeps_one_locator():
         assert len(caching.CacheImpl._locator_classes) == len(before)
     finally:
         caching.CacheImpl._locator_classes[:] = before
+
+
+def test_compile_timer_counts_compiling_and_not_running():
+    from numba import njit
+
+    @njit(cache=False)
+    def add_one(x):
+        return x + 1.0
+
+    with numba_cache.compile_timer() as first:
+        assert add_one(1.0) == 2.0
+    with numba_cache.compile_timer() as again:
+        for _ in range(1000):
+            add_one(1.0)
+    assert first.seconds > 0.0 and again.seconds == 0.0
