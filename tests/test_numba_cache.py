@@ -315,3 +315,31 @@ def test_compile_timer_counts_compiling_and_not_running():
         for _ in range(1000):
             add_one(1.0)
     assert first.seconds > 0.0 and again.seconds == 0.0
+
+
+def test_a_read_only_install_caches_outside_the_package(tmp_path):
+    """As a wheel in a read-only site-packages: the package directory is never written."""
+    site = tmp_path / "site"
+    pkg = copy_package(site)
+    modes = {}
+    for p in [pkg, *pkg.rglob("*")]:
+        modes[p] = p.stat().st_mode
+        p.chmod(modes[p] & ~0o222)
+    before = sorted(str(p) for p in pkg.rglob("*"))
+    call = (
+        "import numpy as np; from mjgoals.agent.predictor import predictor_update as f; "
+        "psi = np.zeros(3); f(psi, np.zeros(3), 1, 1.0, 0.0, 0.5, 1.0); print(psi[1])"
+    )
+    env = child_env(site, MJGOALS_CACHE_DIR=str(tmp_path / "c"))
+    try:
+        for _ in range(2):  # compiled and saved, then loaded
+            r = subprocess.run(
+                [sys.executable, "-c", call], env=env, capture_output=True, text=True, check=True
+            )
+            assert r.stdout.strip() == "0.5"
+        assert sorted(str(p) for p in pkg.rglob("*")) == before
+    finally:
+        for p, mode in modes.items():
+            p.chmod(mode)
+    (directory,) = (tmp_path / "c").iterdir()
+    assert any(p.suffix == ".nbc" for p in (directory / "agent").iterdir())
