@@ -443,6 +443,7 @@ def install(
         return "none"
     prepare(cfg)
     env["NUMBA_CACHE_DIR"] = str(cfg.directory)
+    env.setdefault(CACHE_DIR_ENV, str(cfg.root))  # a child process: the same root, not nested
     reload = getattr(getattr(caching, "config", None), "reload_config", None)
     if callable(reload) and environ is None:
         reload()

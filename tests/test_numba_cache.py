@@ -281,11 +281,17 @@ def test_the_private_temp_directory_is_never_another_users(tmp_path, monkeypatch
 
 def test_unexpected_numba_internals_fall_back_to_numba_cache_dir(tmp_path):
     fake = types.ModuleType("numba.core.caching")  # a numba whose locator list moved
-    env = {"MJGOALS_CACHE_DIR": str(tmp_path)}
+    env = {"NUMBA_CACHE_DIR": str(tmp_path / "nb")}
     with pytest.warns(RuntimeWarning, match="NUMBA_CACHE_DIR"):
         assert numba_cache.install(fake, environ=env) == "NUMBA_CACHE_DIR"
     directory = Path(env["NUMBA_CACHE_DIR"])
-    assert directory.parent == tmp_path and numba_cache.is_own_directory(directory)
+    assert directory.parent == tmp_path / "nb" / "mjgoals"
+    assert numba_cache.is_own_directory(directory)
+    # a child process inheriting the environment uses the same directory, not one inside it
+    child = dict(env)
+    with pytest.warns(RuntimeWarning, match="NUMBA_CACHE_DIR"):
+        numba_cache.install(fake, environ=child)
+    assert child["NUMBA_CACHE_DIR"] == str(directory)
 
 
 def test_installing_twice_keeps_one_locator():
