@@ -259,28 +259,54 @@ def settings(
     )
 
 
-def is_own_directory(path: Path) -> bool:
-    """Whether ``path`` is provably a digest directory written by this module: a real
-    directory (no symlink) named by a digest, holding :data:`MARKER`, and nothing but numba's
-    index and data files and subdirectories of the same (the package's subpackages)."""
+def has_own_marker(path: Path) -> bool:
+    """Whether ``path`` holds a :data:`MARKER` file (not a symlink) written by this module."""
     import json
 
-    if path.is_symlink() or not path.is_dir() or not DIGEST_RE.fullmatch(path.name):
-        return False
     marker = path / MARKER
     if marker.is_symlink() or not marker.is_file():
         return False
     try:
-        if json.loads(marker.read_text()).get("written_by") != __name__:
-            return False
-        for dirpath, dirnames, filenames in os.walk(path):
-            if any(Path(dirpath, d).is_symlink() for d in dirnames):
-                return False
-            if not all(OWN_FILE_RE.fullmatch(f) for f in filenames):
-                return False
-    except (OSError, ValueError, AttributeError):
+        info = json.loads(marker.read_text())
+    except (OSError, ValueError):
         return False
+    return isinstance(info, dict) and info.get("written_by") == __name__
+
+
+def holds_only_cache_files(path: Path) -> bool:
+    """Whether everything under ``path`` is numba's index and data files or the marker, in
+    real subdirectories (no symlink anywhere)."""
+    for dirpath, dirnames, filenames in os.walk(path):
+        if any(Path(dirpath, d).is_symlink() for d in dirnames):
+            return False
+        if not all(OWN_FILE_RE.fullmatch(f) for f in filenames):
+            return False
     return True
+
+
+def is_own_directory(path: Path) -> bool:
+    """Whether ``path`` is provably a digest directory written by this module: a real
+    directory (no symlink) named by a digest, holding :data:`MARKER`, and nothing but numba's
+    index and data files and subdirectories of the same (the package's subpackages)."""
+    if path.is_symlink() or not path.is_dir() or not DIGEST_RE.fullmatch(path.name):
+        return False
+    return has_own_marker(path) and holds_only_cache_files(path)
+
+
+def last_used(root: Path, *, keep: Path | None) -> list[tuple[float, Path]]:
+    """(last use, path) of the digest directories under ``root`` proved ours, but ``keep``;
+    the most recently used first."""
+    try:
+        candidates = [p for p in root.iterdir() if p != keep and is_own_directory(p)]
+    except OSError:
+        return []
+    used = []
+    for p in candidates:
+        try:
+            used.append(((p / MARKER).stat().st_mtime, p))
+        except OSError:
+            continue
+    return sorted(used, reverse=True)
 
 
 def prune(
@@ -298,19 +324,9 @@ def prune(
     import shutil
 
     now = time.time() if now is None else now
-    try:
-        candidates = [p for p in root.iterdir() if p != keep and is_own_directory(p)]
-    except OSError:
-        return []
-    used = []
-    for p in candidates:
-        try:
-            used.append(((p / MARKER).stat().st_mtime, p))
-        except OSError:
-            continue
-    used.sort(reverse=True)
     removed = []
-    for rank, (mtime, path) in enumerate(used, start=1 if keep is not None else 0):
+    first_rank = 0 if keep is None else 1  # ``keep`` counts as the most recent
+    for rank, (mtime, path) in enumerate(last_used(root, keep=keep), start=first_rank):
         age = now - mtime
         if age > keep_days * 86400 or (rank >= keep_recent and age > MIN_AGE_S):
             shutil.rmtree(path, ignore_errors=True)
@@ -406,6 +422,20 @@ def is_own_locator(cls: object) -> bool:
     return getattr(cls, "mjgoals_package_dir", None) is not None
 
 
+def locator_list(caching: ModuleType) -> list | None:
+    """numba's list of locator classes, if it has the shape this module was written for
+    (numba 0.60 to 0.68): a list of classes, and a ``_CacheLocator`` base with the locator
+    protocol's abstract methods; else None."""
+    classes = getattr(getattr(caching, "CacheImpl", None), "_locator_classes", None)
+    base = getattr(caching, "_CacheLocator", None)
+    protocol = {"get_cache_path", "get_source_stamp", "get_disambiguator"}
+    if not (isinstance(classes, list) and all(isinstance(c, type) for c in classes)):
+        return None
+    if not (isinstance(base, type) and protocol <= set(getattr(base, "__abstractmethods__", ()))):
+        return None
+    return classes
+
+
 def install(
     caching: ModuleType,
     *,
@@ -415,29 +445,30 @@ def install(
     """Put the package's locator first in numba's locator list (replacing one installed
     before); where that list is not as expected, fall back to ``NUMBA_CACHE_DIR``. Returns
     ``"locator"``, ``"NUMBA_CACHE_DIR"`` or ``"none"`` (no writable directory)."""
+    classes = locator_list(caching)
+    if classes is None:
+        return install_cache_dir(caching, package_dir=package_dir, environ=environ)
+    classes[:] = [c for c in classes if not is_own_locator(c)]
+    classes.insert(0, make_locator(caching, package_dir=package_dir, environ=environ))
+    if getattr(getattr(caching, "config", None), "CACHE_LOCATOR_CLASSES", ""):
+        warnings.warn(
+            "mjgoals: NUMBA_CACHE_LOCATOR_CLASSES is set, so numba does not key the cache "
+            "of mjgoals' kernels on the package's sources (docs/compiled_cache.md)",
+            RuntimeWarning,
+            stacklevel=2,
+        )
+    return "locator"
+
+
+def install_cache_dir(
+    caching: ModuleType,
+    *,
+    package_dir: Path = PACKAGE_DIR,
+    environ: MutableMapping[str, str] | None = None,
+) -> str:
+    """The fallback of :func:`install`: ``NUMBA_CACHE_DIR`` set to the digest directory (then
+    every numba cache of the process goes there), with a warning."""
     env = os.environ if environ is None else environ
-    impl = getattr(caching, "CacheImpl", None)
-    classes = getattr(impl, "_locator_classes", None)
-    base = getattr(caching, "_CacheLocator", None)
-    expected = (
-        isinstance(classes, list)
-        and isinstance(base, type)
-        and all(isinstance(c, type) for c in classes)
-        and {"get_cache_path", "get_source_stamp", "get_disambiguator"}
-        <= set(getattr(base, "__abstractmethods__", ()))
-    )
-    if expected:
-        classes[:] = [c for c in classes if not is_own_locator(c)]
-        classes.insert(0, make_locator(caching, package_dir=package_dir, environ=environ))
-        config = getattr(caching, "config", None)
-        if getattr(config, "CACHE_LOCATOR_CLASSES", ""):
-            warnings.warn(
-                "mjgoals: NUMBA_CACHE_LOCATOR_CLASSES is set, so numba does not key the cache "
-                "of mjgoals' kernels on the package's sources (docs/compiled_cache.md)",
-                RuntimeWarning,
-                stacklevel=2,
-            )
-        return "locator"
     cfg = settings(package_dir=package_dir, environ=environ, versions=fallback_versions())
     if cfg is None:
         return "none"
@@ -451,7 +482,7 @@ def install(
         f"mjgoals: numba's cache locators are not as expected; every numba cache in this "
         f"process goes to {cfg.directory} (NUMBA_CACHE_DIR)",
         RuntimeWarning,
-        stacklevel=2,
+        stacklevel=3,
     )
     return "NUMBA_CACHE_DIR"
 
