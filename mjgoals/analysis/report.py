@@ -27,7 +27,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy import stats
 
 from mjgoals.agent.predictor import COMPETENT
 from mjgoals.analysis import data
@@ -294,6 +293,8 @@ def claim2(run: data.RunData, ctx: dict) -> Result:
 
 
 def claim3(run: data.RunData, ctx: dict) -> Result:
+    from scipy import stats  # imported here: 0.7 s at CLI start-up
+
     succ = data.successful_trials(run, _t_learnt(run) + 50_000)
     if succ["age"].size < 20 or np.ptp(succ["age"]) == 0:
         return Result({}, None, "fewer than 20 successful trials")
@@ -318,6 +319,8 @@ def claim3(run: data.RunData, ctx: dict) -> Result:
 
 
 def claim4(run: data.RunData, ctx: dict) -> Result:
+    from scipy import stats  # imported here: 0.7 s at CLI start-up
+
     conv, t_conv = _converged(run)
     if not conv or t_conv is None:
         return Result({}, None, "the run did not converge")
@@ -553,6 +556,8 @@ def rf_centres_widths(weights: np.ndarray, rows: int, cols: int) -> tuple[np.nda
 
 
 def claim11(run: data.RunData, ctx: dict) -> Result:
+    from scipy import stats  # imported here: 0.7 s at CLI start-up
+
     snap = run.snapshots
     if snap["trial"].size == 0:
         return Result({}, None, "no snapshot")
@@ -810,6 +815,8 @@ def _sweep_caveats(claim_id: int, grid: _SweepGrid, random_run: Path | None) -> 
 def _ring_first_pooled(results: list[Result]) -> bool | None:
     """Sweep rule of claim 8: mean P(ring first) over seeds > 0.5 by a one-sample t-test
     (p < 0.05), and falls below 0.9 seen in some run."""
+    from scipy import stats  # imported here: 0.7 s at CLI start-up
+
     ps = [r.value["p_ring_first"] for r in results if r.ok is not None]
     if len(ps) < 3:
         return _point_ok(results)
