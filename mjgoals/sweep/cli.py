@@ -103,6 +103,7 @@ def add_backend_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--address",
         metavar="ADDR",
-        help="ray: address of a running cluster (DIR must be on a shared filesystem)",
+        help="ray: HOST:PORT of a running cluster; DIR is on this machine, no shared "
+        "filesystem needed (docs/cluster.md)",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
