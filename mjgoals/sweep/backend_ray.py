@@ -11,6 +11,7 @@ the same result as an uninterrupted run. How to run on a cluster: ``docs/cluster
 
 from __future__ import annotations
 
+import signal
 import time
 from pathlib import Path
 from typing import Any
@@ -75,11 +76,13 @@ def run_ray(jobs, workers: int, address: str | None, on_result, progress) -> Non
     started = False
     if not ray.is_initialized():
         kwargs: dict[str, Any] = {"log_to_driver": False}
+        term = signal.getsignal(signal.SIGTERM)
         if address:
             ray.init(address=address, **kwargs)
         else:  # "local": never join a cluster that happens to run on this machine
             ray.init(address="local", num_cpus=workers, include_dashboard=False, **kwargs)
         started = True
+        _restore_sigterm(term)
     sync = None
     pending: dict[Any, Any] = {}
     try:
@@ -109,6 +112,16 @@ def run_ray(jobs, workers: int, address: str | None, on_result, progress) -> Non
             ray.kill(sync)
         if started:
             ray.shutdown()
+
+
+def _restore_sigterm(handler) -> None:
+    """Put back the SIGTERM handler ``ray.init`` replaced (its own exits at once): the
+    sweep's, which stops the runs with a checkpoint."""
+    if callable(handler) or handler in (signal.SIG_DFL, signal.SIG_IGN):
+        try:
+            signal.signal(signal.SIGTERM, handler)
+        except ValueError:  # not the main thread: ray.init left it alone too
+            pass
 
 
 def _collect(ray, sync, pending: dict, on_result, *, timeout: float, stopping: bool = False):
