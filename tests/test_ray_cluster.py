@@ -239,7 +239,7 @@ class Cluster:
         self.procs: list[subprocess.Popen] = []
         self.logs = base / "logs"
         self.logs.mkdir()
-        self.netns = self._spawn(
+        self.netns = self.spawn(
             ["unshare", "--net", "sh", "-c", "ip link set lo up && exec sleep 3600"], "netns"
         )
         deadline = time.monotonic() + 20
@@ -260,7 +260,7 @@ class Cluster:
     def enter(self, cmd: list[str]) -> list[str]:
         return ["nsenter", f"--net=/proc/{self.netns.pid}/ns/net", *cmd]
 
-    def _spawn(self, cmd: list[str], name: str) -> subprocess.Popen:
+    def spawn(self, cmd: list[str], name: str) -> subprocess.Popen:
         log = open(self.logs / f"{name}.log", "wb")  # noqa: SIM115 - closed with the process
         proc = subprocess.Popen(
             cmd, stdout=log, stderr=subprocess.STDOUT, env=self.env, start_new_session=True
@@ -274,7 +274,7 @@ class Cluster:
 
     def _node(self, name: str, script: str) -> subprocess.Popen:
         ns = ["unshare", "--mount", "--propagation", "private", "--pid", "--fork", "--mount-proc"]
-        return self._spawn(self.enter([*ns, "sh", "-c", script]), name)
+        return self.spawn(self.enter([*ns, "sh", "-c", script]), name)
 
     def _wait_started(self, name: str, proc: subprocess.Popen, timeout: float = 90) -> None:
         deadline = time.monotonic() + timeout
@@ -284,19 +284,20 @@ class Cluster:
             time.sleep(0.2)
 
     def start(self) -> None:
-        common = f"--node-ip-address=127.0.0.1 --num-cpus=1 --object-store-memory={OBJECT_STORE} --disable-usage-stats --block"
-        self.head = self._node(
-            "head",
-            f"exec {RAY_CLI} start --head --port={PORT} --include-dashboard=false --temp-dir={self.base}/head {common}",
+        common = (
+            f"--node-ip-address=127.0.0.1 --num-cpus=1 --object-store-memory={OBJECT_STORE} "
+            "--disable-usage-stats --block"
         )
+        head = f"--head --port={PORT} --include-dashboard=false --temp-dir={self.base}/head"
+        self.head = self._node("head", f"exec {RAY_CLI} start {head} {common}")
         self._wait_started("head", self.head)
         # the worker node: a tmpfs over the whole test directory (sweep, head, logs: all gone)
         private = f"{self.base}/node"
         self.worker = self._node(
             "worker",
-            f"mount -t tmpfs -o size=512m tmpfs {self.base} && mkdir -p {private}/ray {private}/tmp "
-            f"&& TMPDIR={private}/tmp exec {RAY_CLI} start --address=127.0.0.1:{PORT} "
-            f"--temp-dir={private}/ray {common}",
+            f"mount -t tmpfs -o size=512m tmpfs {self.base} "
+            f"&& mkdir -p {private}/ray {private}/tmp && TMPDIR={private}/tmp "
+            f"exec {RAY_CLI} start --address=127.0.0.1:{PORT} --temp-dir={private}/ray {common}",
         )
         self._wait_started("worker", self.worker)
 
@@ -331,6 +332,15 @@ def _sweep_cmd(out: Path, *extra: str) -> list[str]:
     return [*cmd, "--no-progress", *extra]
 
 
+#: what differs between two runs of one config: wall times, meta.json's times, command and
+#: resume record, and the checkpoint's generation (how many checkpoints the clock allowed)
+VOLATILE = {
+    "meta.json": ("created", "command", "resumed"),
+    SUMMARY: ("wall_seconds", "timesteps_per_second", "benchmark_seconds"),
+    CHECKPOINT: ("wall_seconds", "benchmark_seconds", "generation", "arrays"),
+}
+
+
 def _comparable(run_dir: Path) -> dict[str, object]:
     """Every file of a run directory but the lock, with what legitimately differs between two
     runs of the same config taken out: the wall times, meta.json's times, command and resume
@@ -345,17 +355,9 @@ def _comparable(run_dir: Path) -> dict[str, object]:
         if name.startswith("checkpoint-"):
             out["checkpoint-G.npz"] = hashlib.sha256(data).hexdigest()
             continue
-        if name in ("meta.json", "summary.json", CHECKPOINT):
+        if name in VOLATILE:
             obj = json.loads(data)
-            for key in (
-                "created",
-                "command",
-                "resumed",
-                "wall_seconds",
-                "timesteps_per_second",
-                "generation",
-                "arrays",
-            ):
+            for key in VOLATILE[name]:
                 obj.pop(key, None)
             out[name] = obj
             continue
@@ -398,7 +400,7 @@ def test_cluster_without_shared_storage_survives_a_lost_node():
         cluster.start()
         print(f"cluster up at {time.monotonic() - t0:.1f} s")
         out = base / "driver" / "ray"
-        driver = cluster._spawn(
+        driver = cluster.spawn(
             cluster.enter(_sweep_cmd(out, "--backend", "ray", "--address", f"127.0.0.1:{PORT}")),
             "driver",
         )
@@ -424,7 +426,8 @@ def test_cluster_without_shared_storage_survives_a_lost_node():
             time.sleep(0.1)
         cluster.kill_worker()
         print(
-            f"killed the worker node at {time.monotonic() - t0:.1f} s, running {victim} (checkpoint at {shipped} on the driver)"
+            f"killed the worker node at {time.monotonic() - t0:.1f} s, running {victim} "
+            f"(checkpoint at timestep {shipped} on the driver)"
         )
         local_text, _ = local.communicate(timeout=300)
         assert local.returncode == 0, local_text
