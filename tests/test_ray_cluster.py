@@ -447,3 +447,65 @@ def test_cluster_without_shared_storage_survives_a_lost_node():
     finally:
         cluster.close()
         shutil.rmtree(base, ignore_errors=True)
+
+
+@pytest.mark.slow
+def test_sigterm_of_a_ray_sweep_checkpoints_and_resumes(tmp_path):
+    """``ray.init`` replaces the sweep's SIGTERM handler with one that exits at once; the
+    backend puts the sweep's back, so a SIGTERM cancels the runs, each ships a checkpoint,
+    and the same command resumes to the local backend's run directories."""
+    pytest.importorskip("ray")
+    env = {k: v for k, v in os.environ.items() if not k.startswith("RAY_")}
+    env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(REPO), env.get("PYTHONPATH")]))
+    env["RAY_USAGE_STATS_ENABLED"] = "0"
+    sets = [
+        "--seeds",
+        "1",
+        "--set",
+        "run.timesteps=150000",
+        "--set",
+        "run.stop_when_converged=false",
+    ]
+    out, ref = tmp_path / "ray", tmp_path / "local"
+
+    def cmd(path: Path, *extra: str) -> list[str]:
+        base = _sweep_cmd(path, *extra)
+        i = base.index("--seeds")
+        return [*base[:i], *sets, *base[i + 2 :]]
+
+    sweep = subprocess.Popen(
+        cmd(out, "--backend", "ray", "--workers", "1"),
+        env=env,
+        start_new_session=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+    )
+    try:
+        info = out / "runs" / "base__seed00" / CHECKPOINT
+        deadline = time.monotonic() + 150
+        seen = 0
+        while seen <= 0:
+            assert sweep.poll() is None, sweep.communicate()[0].decode()
+            assert time.monotonic() < deadline, "no checkpoint reached the sweep directory"
+            with contextlib.suppress(OSError, ValueError, KeyError):
+                seen = json.loads(info.read_text())["timestep"]
+            time.sleep(0.1)
+        sweep.send_signal(signal.SIGTERM)
+        text = sweep.communicate(timeout=120)[0].decode()
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(sweep.pid, signal.SIGKILL)
+    assert sweep.returncode == 130, text
+    agg = json.loads((out / "sweep.json").read_text())
+    assert agg["invocation"]["interrupted"] is True
+    assert run_status(out / "runs" / "base__seed00") == "interrupted"
+    stopped = json.loads(info.read_text())["timestep"]
+    assert stopped >= seen
+    for path, extra in ((out, ("--backend", "ray", "--workers", "1")), (ref, ())):
+        res = subprocess.run(
+            cmd(path, *extra), env=env, capture_output=True, text=True, timeout=300
+        )
+        assert res.returncode == 0, res.stdout + res.stderr
+    meta = json.loads((out / "runs" / "base__seed00" / "meta.json").read_text())
+    assert [r["at_timestep"] for r in meta["resumed"]] == [stopped]
+    assert _comparable(out / "runs" / "base__seed00") == _comparable(ref / "runs" / "base__seed00")

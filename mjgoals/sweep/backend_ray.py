@@ -48,11 +48,15 @@ def check_address(address: str | None) -> None:
 def _lost(exc: BaseException) -> str:
     """One line for a task that did not return: its node or worker died on every attempt, or
     it raised before running (e.g. the run directory is in use)."""
+    from ray.exceptions import RayTaskError
+
     from mjgoals.sweep.ray_sync import error_cause
 
     cause = error_cause(exc)
     if isinstance(cause, UserError):
         return str(cause)
+    if isinstance(exc, RayTaskError):  # the task itself raised (not retried): say what
+        return one_line(cause)
     return (
         f"lost after {RETRIES + 1} attempts ({one_line(cause)}); re-run the sweep to resume "
         "it from its last checkpoint"
@@ -72,15 +76,20 @@ def run_ray(jobs, workers: int, address: str | None, on_result, progress) -> Non
     from mjgoals.run.session import package_versions
     from mjgoals.sweep.ray_sync import RunSync, run_on_node, version_key, wait_ready
 
-    jobs = list(jobs)
+    # absolute: the actor's working directory is not this process's
+    jobs = [(run, str(Path(path).absolute()), command) for run, path, command in jobs]
     started = False
     if not ray.is_initialized():
         kwargs: dict[str, Any] = {"log_to_driver": False}
         term = signal.getsignal(signal.SIGTERM)
-        if address:
-            ray.init(address=address, **kwargs)
-        else:  # "local": never join a cluster that happens to run on this machine
-            ray.init(address="local", num_cpus=workers, include_dashboard=False, **kwargs)
+        try:
+            if address:
+                ray.init(address=address, **kwargs)
+            else:  # "local": never join a cluster that happens to run on this machine
+                ray.init(address="local", num_cpus=workers, include_dashboard=False, **kwargs)
+        except (ConnectionError, RuntimeError, ValueError, TimeoutError) as exc:
+            where = f"the Ray cluster at {address}" if address else "a local Ray instance"
+            raise UserError(f"cannot start or join {where}: {one_line(exc)}") from None
         started = True
         _restore_sigterm(term)
     sync = None
@@ -90,12 +99,12 @@ def run_ray(jobs, workers: int, address: str | None, on_result, progress) -> Non
         sync = (
             ray.remote(num_cpus=0, max_restarts=0)(RunSync)
             .options(scheduling_strategy=NodeAffinitySchedulingStrategy(here, soft=False))
-            .remote([str(Path(p)) for _, p, _ in jobs], version_key(package_versions()))
+            .remote([path for _, path, _ in jobs], version_key(package_versions()))
         )
         wait_ready(sync, ray, ACTOR_START_SECONDS)
         remote = ray.remote(num_cpus=1, max_retries=RETRIES, retry_exceptions=False)(run_on_node)
         for run, path, command in jobs:
-            pending[remote.remote(sync, str(path), run.cfg, command)] = (run, str(path))
+            pending[remote.remote(sync, path, run.cfg, command)] = (run, path)
         slots = int(ray.cluster_resources().get("CPU", workers)) or workers
         while pending:
             _collect(ray, sync, pending, on_result, timeout=0.5)
@@ -109,7 +118,10 @@ def run_ray(jobs, workers: int, address: str | None, on_result, progress) -> Non
                 ray.get(sync.close.remote(), timeout=30)
             except Exception:  # noqa: BLE001,S110 - the actor's end releases its locks anyway
                 pass
-            ray.kill(sync)
+            try:
+                ray.kill(sync)
+            except Exception:  # noqa: BLE001,S110 - already gone with its node or session
+                pass
         if started:
             ray.shutdown()
 

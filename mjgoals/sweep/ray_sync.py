@@ -351,9 +351,14 @@ class RunSync:
 
 # ----------------------------------------------------------------------------- the task side
 def error_cause(exc: BaseException) -> BaseException:
-    """The user-facing exception inside a Ray error (a RayTaskError's ``cause``)."""
-    cause = getattr(exc, "cause", None)
-    return cause if isinstance(cause, BaseException) else exc
+    """The user-facing exception inside a Ray error (a RayTaskError's ``cause``, through
+    nested task and actor calls)."""
+    for _ in range(8):
+        cause = getattr(exc, "cause", None)
+        if not isinstance(cause, BaseException) or cause is exc:
+            break
+        exc = cause
+    return exc
 
 
 class _Shipper(threading.Thread):
