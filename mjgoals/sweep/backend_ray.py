@@ -12,6 +12,7 @@ the same result as an uninterrupted run. How to run on a cluster: ``docs/cluster
 from __future__ import annotations
 
 import signal
+import socket
 import time
 from pathlib import Path
 from typing import Any
@@ -43,6 +44,22 @@ def check_address(address: str | None) -> None:
             "written on the cluster's head node); run mjgoals on a node of the cluster, e.g. "
             "the head node, with --address HOST:PORT"
         )
+
+
+def check_reachable(address: str, *, timeout: float = 10.0) -> None:
+    """A one-line UserError if nothing listens at ``address`` (``HOST:PORT``): ``ray.init``
+    itself retries an unreachable address for minutes. Other forms (``auto``) are left to
+    Ray."""
+    host, sep, port = address.strip().rpartition(":")
+    if not sep or not port.isdigit() or not host:
+        return
+    host = host.strip("[]")
+    try:
+        with socket.create_connection((host, int(port)), timeout=timeout):
+            pass
+    except OSError as exc:
+        why = exc.strerror or type(exc).__name__
+        raise UserError(f"--address {address}: no Ray cluster answers there ({why})") from None
 
 
 def _lost(exc: BaseException) -> str:
@@ -84,6 +101,7 @@ def run_ray(jobs, workers: int, address: str | None, on_result, progress) -> Non
         term = signal.getsignal(signal.SIGTERM)
         try:
             if address:
+                check_reachable(address)
                 ray.init(address=address, **kwargs)
             else:  # "local": never join a cluster that happens to run on this machine
                 ray.init(address="local", num_cpus=workers, include_dashboard=False, **kwargs)

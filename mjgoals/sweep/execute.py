@@ -132,10 +132,12 @@ def run_sweep(
     if backend not in BACKENDS:
         raise UserError(f"unknown backend {backend!r} (known: {', '.join(BACKENDS)})")
     if backend == "ray":
-        from mjgoals.sweep.backend_ray import check_address, import_ray
+        from mjgoals.sweep.backend_ray import check_address, check_reachable, import_ray
 
-        import_ray()  # fail before touching the directory
+        ray = import_ray()  # fail before touching the directory
         check_address(address)
+        if address and not ray.is_initialized():
+            check_reachable(address)
     if workers is not None and workers < 1:
         raise UserError(f"--workers must be >= 1, got {workers}")
     workers = workers or os.cpu_count() or 1
