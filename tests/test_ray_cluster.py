@@ -37,7 +37,9 @@ from mjgoals.errors import UserError
 from mjgoals.run.rundir import CHECKPOINT, DERIVED, LOCK, SUMMARY, run_status
 from mjgoals.run.runner import run
 from mjgoals.run.session import package_versions
+from mjgoals.sweep.execute import execute_run
 from mjgoals.sweep.ray_sync import (
+    CheckpointShipper,
     RunSync,
     consistent_snapshot,
     read_run_files,
@@ -181,6 +183,46 @@ def test_actor_refuses_foreign_and_resumes_interrupted(finished_run, tmp_path):
         n for n in os.listdir(part) if n in {*DERIVED, CHECKPOINT, info["arrays"]}
     } | {"mjgoals.json", "config.toml", "meta.json"}
     sync.close()
+
+
+def test_shipper_mirrors_only_consistent_checkpoints(tmp_path):
+    """A real run checkpointing after every trial, its checkpoints shipped while it writes
+    them: after every shipment the mirror is a resumable run directory whose derived files
+    belong to its checkpoint, and the final shipment is the run directory itself."""
+    local, mirror = tmp_path / "local", tmp_path / "mirror"
+    shipped: list[int] = []
+
+    def send(files: dict[str, bytes]) -> bool:
+        write_run_files(mirror, files)
+        info = json.loads((mirror / CHECKPOINT).read_text())
+        blob = (mirror / info["arrays"]).read_bytes()
+        assert hashlib.sha256(blob).hexdigest() == info["arrays_sha256"]
+        summary = json.loads((mirror / SUMMARY).read_text())
+        assert (summary["timesteps"], summary["finished"]) == (info["timestep"], info["finished"])
+        assert run_status(mirror) in ("interrupted", "finished")
+        assert sorted(p.name for p in mirror.glob("checkpoint-*.npz")) == [info["arrays"]]
+        shipped.append(info["timestep"])
+        return True
+
+    cfg = load_config(
+        sets=["body.mode=kinematic", "run.checkpoint_seconds=0", "run.timesteps=20000"]
+    )
+    shipper = CheckpointShipper(local, send, {}, poll_seconds=0.0005)  # racing the writer
+    shipper.start()
+    try:
+        result = execute_run(cfg, str(local), None)
+    finally:
+        shipper.stopping.set()
+        shipper.join()
+    assert result["status"] == "ok", result
+    assert shipper.error is None
+    print(f"{len(shipped)} shipments")
+    assert len(shipped) >= 3 and shipped == sorted(shipped), shipped
+    write_run_files(mirror, read_run_files(local, everything=True), complete=True)
+    assert _comparable(mirror) == _comparable(local)
+    for name in os.listdir(local):
+        if name != LOCK:
+            assert (mirror / name).read_bytes() == (local / name).read_bytes(), name
 
 
 # ----------------------------------------------------------------------------- the cluster

@@ -14,6 +14,7 @@ from __future__ import annotations
 import signal
 import socket
 import time
+from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
@@ -80,7 +81,13 @@ def _lost(exc: BaseException) -> str:
     )
 
 
-def run_ray(jobs, workers: int, address: str | None, on_result, progress) -> None:
+def run_ray(
+    jobs: Iterable[tuple[Any, Any, list[str] | None]],
+    workers: int,
+    address: str | None,
+    on_result: Callable[[Any, dict], None],
+    progress: Any,
+) -> None:
     """Execute ``jobs`` ((planned run, run directory, command) each) as Ray tasks;
     ``on_result(run, result)`` as each ends. Uses the Ray session already initialised in this
     process, else connects to ``address`` or starts a private local instance of ``workers``
@@ -108,8 +115,9 @@ def run_ray(jobs, workers: int, address: str | None, on_result, progress) -> Non
         except (ConnectionError, RuntimeError, ValueError, TimeoutError) as exc:
             where = f"the Ray cluster at {address}" if address else "a local Ray instance"
             raise UserError(f"cannot start or join {where}: {one_line(exc)}") from None
+        finally:
+            _restore_sigterm(term)
         started = True
-        _restore_sigterm(term)
     sync = None
     pending: dict[Any, Any] = {}
     try:
@@ -161,8 +169,7 @@ def _collect(ray, sync, pending: dict, on_result, *, timeout: float, stopping: b
         try:
             result = ray.get(ref)
         except Exception as exc:  # noqa: BLE001 - the task never returned: lost or cancelled
-            cancelled = type(exc).__name__ == "TaskCancelledError"
-            if stopping and cancelled:
+            if stopping and isinstance(exc, ray.exceptions.TaskCancelledError):
                 result = {"status": "interrupted"}
             else:
                 result = {"status": "failed", "error": _lost(exc)}

@@ -34,6 +34,8 @@ How to run a sweep on a cluster: ``docs/cluster.md``.
 from __future__ import annotations
 
 import _thread
+import contextlib
+import errno
 import hashlib
 import json
 import os
@@ -69,6 +71,7 @@ from mjgoals.sweep.execute import execute_run, one_line
 
 __all__ = [
     "POLL_SECONDS",
+    "CheckpointShipper",
     "RunSync",
     "consistent_snapshot",
     "error_cause",
@@ -99,7 +102,7 @@ def _read_regular(path: Path) -> bytes | None:
     except FileNotFoundError:
         return None
     except OSError as exc:
-        if exc.errno == 40:  # ELOOP: a symlink
+        if exc.errno == errno.ELOOP:  # a symlink
             return None
         raise os_error(path, exc, "read") from None
     try:
@@ -361,13 +364,21 @@ def error_cause(exc: BaseException) -> BaseException:
     return exc
 
 
-class _Shipper(threading.Thread):
+class CheckpointShipper(threading.Thread):
     """Ships each new consistent checkpoint of ``local`` through ``send(files) -> bool``
     (only the files that changed since the last shipment); a refusal (a later attempt began)
     interrupts the run, which then checkpoints and stops."""
 
-    def __init__(self, local: Path, send: Callable[[Files], bool], sent: Files) -> None:
+    def __init__(
+        self,
+        local: Path,
+        send: Callable[[Files], bool],
+        sent: Files,
+        *,
+        poll_seconds: float = POLL_SECONDS,
+    ) -> None:
         super().__init__(name="mjgoals-ray-shipper", daemon=True)
+        self.poll_seconds = poll_seconds
         self.local = local
         self.send = send
         self.sent = {name: _digest(data) for name, data in sent.items()}
@@ -401,11 +412,14 @@ class _Shipper(threading.Thread):
         self._seen = stamp
 
     def run(self) -> None:
-        while not self.stopping.wait(POLL_SECONDS):
+        while not self.stopping.wait(self.poll_seconds):
             try:
                 self.poll()
             except Exception as exc:  # noqa: BLE001 - reported with the run's result
+                # the driver cannot take the checkpoints: stop the run (it checkpoints here)
                 self.error = one_line(error_cause(exc))
+                self.stopping.set()
+                _thread.interrupt_main()
                 return
 
 
@@ -433,24 +447,30 @@ def run_on_node(sync: Any, path: str, cfg: Config, command: list[str] | None) ->
         def send(files: Files, complete: bool = False) -> bool:
             return ray.get(sync.push.remote(path, token, files, complete))
 
-        shipper = _Shipper(local, send, begun["files"])
+        shipper = CheckpointShipper(local, send, begun["files"])
         shipper.start()
         try:
             result = execute_run(cfg, str(local), command)
         finally:
             shipper.stopping.set()
-            shipper.join()
+            while shipper.is_alive():
+                with contextlib.suppress(KeyboardInterrupt):  # its own late interrupt
+                    shipper.join()
         result["node"] = node
-        for key in ("error",):
-            if isinstance(result.get(key), str):
-                result[key] = result[key].replace(str(local), path)
+        if isinstance(result.get("error"), str):  # name the driver's directory, not ours
+            result["error"] = result["error"].replace(str(local), path)
         if shipper.superseded:
             return {"status": "failed", "error": f"{path}: superseded by a later attempt"}
         # the whole directory, as the run left it (finished, failed, or interrupted)
         if not send(read_run_files(local, everything=True), True):
             return {"status": "failed", "error": f"{path}: superseded by a later attempt"}
-        if shipper.error is not None and result["status"] == "ok":
-            result["sync_warning"] = shipper.error
+        if shipper.error is not None and result["status"] == "interrupted":
+            result = {
+                "status": "failed",
+                "error": f"stopped: a checkpoint could not be shipped to the driver "
+                f"({shipper.error}); re-run the sweep to resume it",
+                "node": node,
+            }
         return result
     finally:
         shutil.rmtree(scratch, ignore_errors=True)
