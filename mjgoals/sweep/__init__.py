@@ -11,7 +11,8 @@ Layout of a sweep directory::
 
 Modules: :mod:`~mjgoals.sweep.plan` (seeds, grid, names, spec), :mod:`~mjgoals.sweep.execute`
 (one run, the whole sweep), :mod:`~mjgoals.sweep.backend_local`,
-:mod:`~mjgoals.sweep.backend_ray`, :mod:`~mjgoals.sweep.aggregate`, :mod:`~mjgoals.sweep.cli`.
+:mod:`~mjgoals.sweep.backend_ray` (with :mod:`~mjgoals.sweep.ray_sync`: clusters without
+shared storage, ``docs/cluster.md``), :mod:`~mjgoals.sweep.aggregate`, :mod:`~mjgoals.sweep.cli`.
 """
 
 from mjgoals.sweep.aggregate import aggregate, format_table, paired_by_seed, quantiles
