@@ -3,45 +3,72 @@
 :func:`body_step` does exactly what ``BodyTask.fast_step`` (``BodyPhysics.fast_step`` then the
 touch model's ``observe``) and the self-collision test of :mod:`mjgoals.body.collision` do,
 in the same order and with the same kernels, but from numba nopython code: MuJoCo's C
-functions (``mj_kinematics``, ``mj_step``, ``mj_geomDistance``) are called through their
-addresses in the very ``libmujoco`` the ``mujoco`` package has loaded, with the raw pointers of
-the model and data (``MjModel._address``, ``MjData._address``). Addresses are passed as
-integer arguments (:class:`CompiledBody` collects them), never embedded in the compiled
-code, so every kernel here is cached on disk like the others (``cache=True``).
+functions (``mj_kinematics``, ``mj_step``, ``mj_forward``, ``mj_geomDistance``) are called
+through their addresses in the very ``libmujoco`` the ``mujoco`` package has loaded, with the
+raw pointers of the model and data (``MjModel._address``, ``MjData._address``). Addresses are
+passed as integer arguments (:class:`CompiledBody` collects them), never embedded in the
+compiled code, so every kernel here is cached on disk like the others (``cache=True``).
+
+Calling C functions by address is safe only where their signatures are the ones written
+here, so :meth:`CompiledBody.build` first checks the installed MuJoCo
+(:func:`mujoco_unsupported`: a version in :data:`MUJOCO_SUPPORTED`, double-precision
+``mjtNum``, the library the package loaded found where its wheels put it) and then the calls
+themselves (:func:`self_check`: one forward, step, kinematics and geom distance of a scratch
+copy through the compiled calls, bit for bit against ``mujoco.mj_forward`` & co. on another
+copy). If either fails it returns None with one warning (:class:`MujocoFallbackWarning`):
+the caller then keeps its Python loop through MuJoCo's public API (``BodyTask.fast_step``),
+which gives the same results, only slower. ``MJGOALS_COMPILED_BODY=0`` in the environment
+asks for that path without a warning.
 
 Only the gaussian touch model (:class:`mjgoals.body.touch.GaussianTouch`) has a compiled form;
 :meth:`CompiledBody.build` returns None for anything else, and the caller then keeps its
 Python loop.
+
+:func:`quiet_timers` stops MuJoCo's profiler clock for a block (see there).
 """
 
 from __future__ import annotations
 
+import copy
 import ctypes
-import glob
 import os
+import re
+import sys
+import warnings
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import NamedTuple
 
 import mujoco
 import numpy as np
 from llvmlite import ir
-from numba import njit, types
+from numba import cfunc, njit, types
 from numba.extending import intrinsic
 
 from mjgoals.body.collision import ChainSelfCollision, ContactSelfCollision, posture_collides
 from mjgoals.body.physics import BodyPhysics, kinematic_command, servo_command
 from mjgoals.body.touch import GaussianTouch, gaussian_observe_kernel
+from mjgoals.errors import UserError
 
 __all__ = [
     "BodyBuffers",
     "COLLISION_CHAIN",
     "COLLISION_CONTACTS",
     "COLLISION_NONE",
+    "COMPILED_BODY_ENV",
+    "MUJOCO_SUPPORTED",
     "NON_FINITE",
     "CompiledBody",
+    "MujocoFallbackWarning",
     "body_step",
+    "compiled_body_wanted",
     "contacts_collide",
     "mujoco_functions",
+    "mujoco_library",
+    "mujoco_unsupported",
+    "quiet_timers",
+    "self_check",
     "set_posture",
 ]
 
@@ -55,22 +82,90 @@ I_MODEL, I_DATA, I_KINEMATICS, I_STEP, I_GEOM_DISTANCE = 0, 1, 2, 3, 4
 I_KINEMATIC, I_SUBSTEPS, I_COLLISION, I_GAP, I_FORWARD = 5, 6, 7, 8, 9
 N_INTS = 10
 
+MUJOCO_SUPPORTED = ((4, 0, 1), (5, 0, 0))
+"""The ``mujoco`` versions the compiled body is built for: from the first (included) to the
+second (excluded), the range ``pyproject.toml`` asks for. Across it ``mujoco.h`` declares
+``void mj_step(const mjModel*, mjData*)``, the same for ``mj_forward`` and ``mj_kinematics``,
+``mjtNum mj_geomDistance(const mjModel*, mjData*, int, int, mjtNum, mjtNum*)``, and the
+package ships the library it loads next to itself (``libmujoco.so.<version>``,
+``libmujoco.<version>.dylib``, ``mujoco.dll``). Both ends are tested (``.ci/run``)."""
 
-def _library() -> ctypes.CDLL:
-    """The libmujoco shared library of the ``mujoco`` package (already loaded by it)."""
-    here = os.path.dirname(mujoco.__file__)
-    found = sorted(glob.glob(os.path.join(here, "libmujoco.so*")))
-    found += sorted(glob.glob(os.path.join(here, "libmujoco*.dylib")))
-    found += sorted(glob.glob(os.path.join(here, "mujoco.dll")))
-    if not found:
-        raise RuntimeError(f"no libmujoco shared library next to {mujoco.__file__}")
-    return ctypes.CDLL(found[0])
+COMPILED_BODY_ENV = "MJGOALS_COMPILED_BODY"
+"""Environment variable: ``0`` turns the compiled body off (``1`` or unset: on where the
+checks pass)."""
+
+
+class MujocoFallbackWarning(RuntimeWarning):
+    """The compiled body is off for the installed MuJoCo; runs take the public API path."""
+
+
+def compiled_body_wanted(environ: dict[str, str] | None = None) -> bool:
+    """Whether :data:`COMPILED_BODY_ENV` (in ``environ``, default ``os.environ``) allows the
+    compiled body: unset, empty or ``1`` yes, ``0`` no; anything else is a
+    :class:`mjgoals.errors.UserError`."""
+    value = (os.environ if environ is None else environ).get(COMPILED_BODY_ENV, "").strip()
+    if value in ("", "1"):
+        return True
+    if value == "0":
+        return False
+    raise UserError(f"{COMPILED_BODY_ENV} must be 0 or 1, not {value!r}")
+
+
+def _version_tuple(text: str) -> tuple[int, int, int] | None:
+    """(major, minor, patch) of a version string such as ``4.0.1`` (``4.2.0rc1``: its
+    release part); None if it does not start with three numbers."""
+    found = re.match(r"(\d+)\.(\d+)\.(\d+)", text)
+    return None if found is None else (int(found[1]), int(found[2]), int(found[3]))
+
+
+def _library_name(version: str) -> str:
+    """The file name of libmujoco in the ``mujoco`` package of ``version`` on this platform."""
+    if sys.platform == "win32":
+        return "mujoco.dll"
+    if sys.platform == "darwin":
+        return f"libmujoco.{version}.dylib"
+    return f"libmujoco.so.{version}"
+
+
+def mujoco_library() -> ctypes.CDLL:
+    """The libmujoco that the ``mujoco`` package has loaded (its Python extensions link it
+    by name; on Windows its ``__init__`` loads it by path), taken where the package ships it
+    and, where the platform allows, only if already loaded (``RTLD_NOLOAD``), so that this is
+    never a second copy. OSError if it is not there."""
+    path = os.path.join(os.path.dirname(mujoco.__file__), _library_name(mujoco.__version__))
+    if not os.path.isfile(path):
+        raise OSError(f"no {os.path.basename(path)} in {os.path.dirname(path)}")
+    mode = ctypes.DEFAULT_MODE | getattr(os, "RTLD_NOLOAD", 0)
+    return ctypes.CDLL(path, mode=mode)
+
+
+def mujoco_unsupported() -> str | None:
+    """None if the installed ``mujoco`` is one the compiled body is built for; otherwise
+    why not, in a few words (a version outside :data:`MUJOCO_SUPPORTED`, a single-precision
+    build, the library not where the package ships it or not the one it loaded)."""
+    version = str(getattr(mujoco, "__version__", "?"))
+    parsed = _version_tuple(version)
+    lo, hi = MUJOCO_SUPPORTED
+    if parsed is None or not lo <= parsed < hi:
+        span = f"{'.'.join(map(str, lo))} to before {'.'.join(map(str, hi))}"
+        return f"mujoco {version} is outside the versions it is built for ({span})"
+    if getattr(mujoco, "MJTNUM_BYTES", 8) != 8:
+        return f"mujoco {version} is built with single-precision mjtNum"
+    try:
+        lib = mujoco_library()
+    except OSError as e:
+        return f"the library of mujoco {version} was not found ({e})"
+    lib.mj_versionString.restype = ctypes.c_char_p
+    loaded = lib.mj_versionString().decode(errors="replace")
+    if loaded != version or mujoco.mj_versionString() != version:
+        return f"mujoco {version} has loaded libmujoco {loaded}"
+    return None
 
 
 def mujoco_functions() -> tuple[int, int, int, int]:
     """Addresses of (mj_kinematics, mj_step, mj_geomDistance, mj_forward) in the package's
-    libmujoco."""
-    lib = _library()
+    libmujoco (:func:`mujoco_library`)."""
+    lib = mujoco_library()
     return tuple(
         ctypes.cast(getattr(lib, name), ctypes.c_void_p).value
         for name in ("mj_kinematics", "mj_step", "mj_geomDistance", "mj_forward")
@@ -121,6 +216,109 @@ def call_geom_distance(typingctx, fn, m, d, g1, g2, distmax):
     return sig, codegen
 
 
+# ----------------------------------------------------------------------------- checks
+@njit(cache=True, _nrt=False)
+def self_check_calls(functions, m, d, g1, g2):
+    """``mj_forward``, ``mj_step``, ``mj_kinematics`` of the model and data at addresses
+    ``m``, ``d`` through the compiled C calls, then ``mj_geomDistance(m, d, g1, g2, 1, NULL)``
+    (0.0 without a pair, ``g1`` < 0). ``functions``: (4,) int64, :func:`mujoco_functions`."""
+    call_model_data(functions[3], m, d)
+    call_model_data(functions[1], m, d)
+    call_model_data(functions[0], m, d)
+    if g1 < 0:
+        return 0.0
+    return call_geom_distance(functions[2], m, d, g1, g2, 1.0)
+
+
+# what self_check compares: every mjData array the compiled body's calls write or read back
+SELF_CHECK_FIELDS = (
+    "time",
+    "qpos",
+    "qvel",
+    "qacc",
+    "qacc_warmstart",
+    "act",
+    "qfrc_actuator",
+    "qfrc_constraint",
+    "xpos",
+    "xquat",
+    "geom_xpos",
+    "geom_xmat",
+    "site_xpos",
+    "sensordata",
+)
+
+
+def _geom_pair(model) -> tuple[int, int]:
+    """Two solid geoms (sphere to box) on different bodies, (-1, -1) if there are none."""
+    solid = [
+        g
+        for g in range(model.ngeom)
+        if int(mujoco.mjtGeom.mjGEOM_SPHERE) <= model.geom_type[g] <= int(mujoco.mjtGeom.mjGEOM_BOX)
+    ]
+    for g1 in solid:
+        for g2 in solid:
+            if model.geom_bodyid[g2] != model.geom_bodyid[g1]:
+                return g1, g2
+    return -1, -1
+
+
+def self_check(physics, *, functions: tuple[int, int, int, int] | None = None) -> str | None:
+    """None if one ``mj_forward``, ``mj_step``, ``mj_kinematics`` and ``mj_geomDistance`` of
+    a scratch copy of ``physics``'s data (joints moving, actuators pushing) through the
+    compiled calls (:func:`self_check_calls` with ``functions``, default
+    :func:`mujoco_functions`) leave it bit for bit as the public API (``mujoco.mj_forward``
+    & co.) leaves another copy; otherwise the first field that differs, in a few words.
+    ``physics`` itself is not touched."""
+    model, data = physics.model.ptr, physics.data.ptr
+    fns = np.array(mujoco_functions() if functions is None else functions, dtype=np.int64)
+    compiled, public = copy.copy(data), copy.copy(data)
+    for d in (compiled, public):
+        d.qvel[:] = np.linspace(-1.0, 1.0, model.nv)
+        d.ctrl[:] = np.linspace(-0.5, 0.5, model.nu)
+    g1, g2 = _geom_pair(model)
+    got = self_check_calls(fns, model._address, compiled._address, g1, g2)
+    mujoco.mj_forward(model, public)
+    mujoco.mj_step(model, public)
+    mujoco.mj_kinematics(model, public)
+    want = mujoco.mj_geomDistance(model, public, g1, g2, 1.0, None) if g1 >= 0 else 0.0
+    for name in SELF_CHECK_FIELDS:
+        a, b = np.asarray(getattr(compiled, name)), np.asarray(getattr(public, name))
+        if a.tobytes() != b.tobytes():
+            return f"a step through the compiled calls differs from the public API ({name})"
+    if np.float64(got).tobytes() != np.float64(want).tobytes():
+        return "mj_geomDistance through the compiled call differs from the public API"
+    return None
+
+
+def _zero_clock() -> float:
+    return 0.0
+
+
+@contextmanager
+def quiet_timers() -> Iterator[None]:
+    """MuJoCo's profiler clock stopped for the block, restored after.
+
+    The ``mujoco`` bindings install a timer callback (``mjcb_time``) that reads the system's
+    monotonic clock twice per timed stage of every ``mj_step`` and ``mj_forward``, for the
+    statistics in ``mjData.timer`` (nothing else reads them, here or in MuJoCo's
+    computation). Their documented way to install a callback (the Python bindings' manual,
+    Callbacks: a ctypes pointer to a native function passed to ``mujoco.set_mjcb_time``,
+    called without the GIL) installs here a native clock that always reads 0, so the timers
+    record 0, as MuJoCo's do with no callback (Programming, Simulation: "Otherwise all timer
+    durations are 0"); the physics is the same to the bit. ``mujoco.set_mjcb_time(None)``
+    cannot stop the clock: in mujoco 4 it puts the bindings' default clock back. On exit the
+    callback that was there (``mujoco.get_mjcb_time()``; None: the bindings' default) is put
+    back. The callback is global to the process, like every ``mjcb_`` callback."""
+    clock = cfunc(types.float64(), cache=True)(_zero_clock)
+    previous = mujoco.get_mjcb_time()
+    mujoco.set_mjcb_time(clock.ctypes)
+    try:
+        yield
+    finally:
+        mujoco.set_mjcb_time(previous)
+
+
 # ----------------------------------------------------------------------------- the step
 class BodyBuffers(NamedTuple):
     """What :func:`body_step` reads and writes, by name (numba takes the named tuple as one
@@ -164,14 +362,29 @@ class CompiledBody:
     def build(cls, physics, touch_model, self_collision) -> CompiledBody | None:
         """The compiled form of one body step of ``physics`` with ``touch_model``, then
         ``self_collision`` (a :func:`mjgoals.body.collision.make_self_collision` test, or None
-        for none); None if one of them has no compiled form (then use the Python path)."""
+        for none); None if one of them has no compiled form, if :data:`COMPILED_BODY_ENV` is
+        0, or (with a :class:`MujocoFallbackWarning`) if the installed MuJoCo fails
+        :func:`mujoco_unsupported` or :func:`self_check`: then use the Python path."""
         if not isinstance(physics, BodyPhysics) or type(touch_model) is not GaussianTouch:
+            return None
+        if not compiled_body_wanted():
             return None
         pb = physics.fast_buffers()
         tb = touch_model.observe_buffers(physics)
         if tb is None:
             return None
-        fk, fs, fg, ff = mujoco_functions()
+        reason = mujoco_unsupported()
+        functions = None if reason else mujoco_functions()
+        reason = reason or self_check(physics, functions=functions)
+        if reason is not None:
+            warnings.warn(
+                f"mjgoals: the compiled body is off: {reason}; the body steps through "
+                "MuJoCo's Python API (the same results, slower)",
+                MujocoFallbackWarning,
+                stacklevel=2,
+            )
+            return None
+        fk, fs, fg, ff = functions
         ints = np.zeros(N_INTS, dtype=np.int64)
         ints[I_MODEL] = physics.model.ptr._address
         ints[I_DATA] = physics.data.ptr._address
