@@ -28,6 +28,7 @@ from mjgoals.agents import PAPER_AGENTS
 from mjgoals.agents.intrinsic_goals import paper_agent
 from mjgoals.benchmark import COVERAGE_THRESHOLD, evaluate, hand_touch, load_targets
 from mjgoals.body.collision import make_self_collision
+from mjgoals.body.compiled import quiet_timers
 from mjgoals.body.model import N_SENSORS, REST_POSTURE, clip_angles, forward_kinematics
 from mjgoals.body.physics import check_action
 from mjgoals.body.touch import GaussianTouch
@@ -93,7 +94,7 @@ def run(
         return run_agent(cfg, out, resume=resume, force=force, progress=progress, command=command)
     lock = DirLock(out)
     state: RunState | None = None
-    with StopSignals() as stop:
+    with StopSignals() as stop, quiet_timers():
         try:
             if resume:
                 state, cfg, repaired = _open_resume(out, lock)
