@@ -301,18 +301,24 @@ def quiet_timers() -> Iterator[None]:
 
     The ``mujoco`` bindings install a timer callback (``mjcb_time``) that reads the system's
     monotonic clock twice per timed stage of every ``mj_step`` and ``mj_forward``, for the
-    statistics in ``mjData.timer`` (nothing else reads them, here or in MuJoCo's
-    computation). Their documented way to install a callback (the Python bindings' manual,
-    Callbacks: a ctypes pointer to a native function passed to ``mujoco.set_mjcb_time``,
-    called without the GIL) installs here a native clock that always reads 0, so the timers
-    record 0, as MuJoCo's do with no callback (Programming, Simulation: "Otherwise all timer
-    durations are 0"); the physics is the same to the bit. ``mujoco.set_mjcb_time(None)``
-    cannot stop the clock: in mujoco 4 it puts the bindings' default clock back. On exit the
-    callback that was there (``mujoco.get_mjcb_time()``; None: the bindings' default) is put
-    back. The callback is global to the process, like every ``mjcb_`` callback."""
-    clock = cfunc(types.float64(), cache=True)(_zero_clock)
+    statistics in ``mjData.timer``, which mjgoals never reads; on a physics-mode body step
+    that is about a sixth of the time. MuJoCo has no switch for its timers (no ``mjDSBL_``
+    flag); its Python bindings' manual (Callbacks) documents installing a native callback:
+    a ctypes pointer to a native function passed to ``mujoco.set_mjcb_time``, called without
+    the GIL. This installs a native clock that always reads 0, so the timers record 0, as
+    MuJoCo's do with no callback installed (Programming, Simulation: "Otherwise all timer
+    durations are 0"); the physics does not read the clock and stays the same to the bit
+    (``tests/test_compiled_mujoco.py``). ``mujoco.set_mjcb_time(None)`` does not stop the
+    clock: in mujoco 4 it puts the bindings' default clock back. On exit the callback that
+    was there (``mujoco.get_mjcb_time()``; None: the bindings' default) is put back. Like
+    every ``mjcb_`` callback, it is global to the process."""
+    compiled_clock = cfunc(types.float64(), cache=True)(_zero_clock)
+    clock = compiled_clock.ctypes
+    # the ctypes pointer keeps its machine code alive for as long as the bindings hold it
+    # (another block may restore it after this one has ended)
+    clock.compiled = compiled_clock
     previous = mujoco.get_mjcb_time()
-    mujoco.set_mjcb_time(clock.ctypes)
+    mujoco.set_mjcb_time(clock)
     try:
         yield
     finally:
