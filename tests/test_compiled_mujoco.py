@@ -130,12 +130,21 @@ def test_an_unsupported_version_falls_back_with_one_notice(monkeypatch, version)
     assert len(notices) == 1
     text = str(notices[0].message)
     assert "\n" not in text and f"mujoco {version}" in text and "Python API" in text
+    w = notices[0]  # as Python prints it: one line, no source line under it
+    printed = warnings.formatwarning(w.message, w.category, w.filename, w.lineno, w.line)
+    assert printed.count("\n") == 1 and printed.endswith("(the same results, slower)\n")
 
 
 def test_a_single_precision_build_falls_back(monkeypatch):
     monkeypatch.setattr(mujoco, "MJTNUM_BYTES", 4, raising=False)
     assert "single-precision" in mujoco_unsupported()
     with pytest.warns(MujocoFallbackWarning, match="single-precision"):
+        assert _build() is None
+
+
+def test_bindings_without_raw_addresses_fall_back(monkeypatch):
+    monkeypatch.delattr(mujoco.MjData, "_address")
+    with pytest.warns(MujocoFallbackWarning, match="_address"):
         assert _build() is None
 
 

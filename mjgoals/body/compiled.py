@@ -12,13 +12,14 @@ compiled code, so every kernel here is cached on disk like the others (``cache=T
 Calling C functions by address is safe only where their signatures are the ones written
 here, so :meth:`CompiledBody.build` first checks the installed MuJoCo
 (:func:`mujoco_unsupported`: a version in :data:`MUJOCO_SUPPORTED`, double-precision
-``mjtNum``, the library the package loaded found where its wheels put it) and then the calls
-themselves (:func:`self_check`: one forward, step, kinematics and geom distance of a scratch
-copy through the compiled calls, bit for bit against ``mujoco.mj_forward`` & co. on another
-copy). If either fails it returns None with one warning (:class:`MujocoFallbackWarning`):
-the caller then keeps its Python loop through MuJoCo's public API (``BodyTask.fast_step``),
-which gives the same results, only slower. ``MJGOALS_COMPILED_BODY=0`` in the environment
-asks for that path without a warning.
+``mjtNum``, structs with ``_address``, the library the package loaded found where its wheels
+put it) and then the calls themselves (:func:`self_check`: one forward, step, kinematics and
+geom distance of a scratch copy through the compiled calls, bit for bit against
+``mujoco.mj_forward`` & co. on another copy; this checks the raw pointers too: ``_address``
+is undocumented, though the bindings' own tests hold to it). If either fails it returns None
+with one warning (:class:`MujocoFallbackWarning`): the caller then keeps its Python loop
+through MuJoCo's public API (``BodyTask.fast_step``), which gives the same results, only
+slower. ``MJGOALS_COMPILED_BODY=0`` in the environment asks for that path without a warning.
 
 Only the gaussian touch model (:class:`mjgoals.body.touch.GaussianTouch`) has a compiled form;
 :meth:`CompiledBody.build` returns None for anything else, and the caller then keeps its
@@ -64,6 +65,7 @@ __all__ = [
     "body_step",
     "compiled_body_wanted",
     "contacts_collide",
+    "fallback_notice",
     "mujoco_functions",
     "mujoco_library",
     "mujoco_unsupported",
@@ -97,6 +99,21 @@ checks pass)."""
 
 class MujocoFallbackWarning(RuntimeWarning):
     """The compiled body is off for the installed MuJoCo; runs take the public API path."""
+
+
+def fallback_notice(reason: str) -> None:
+    """The one-line :class:`MujocoFallbackWarning` that the compiled body is off for
+    ``reason``: issued at line 0 of this module, so that it prints as one line (no source
+    line under it) and, under Python's default warning filter, once per process."""
+    warnings.warn_explicit(
+        f"mjgoals: the compiled body is off: {reason}; the body steps through MuJoCo's "
+        "Python API (the same results, slower)",
+        MujocoFallbackWarning,
+        __file__,
+        0,
+        module=__name__,
+        registry=globals().setdefault("__warningregistry__", {}),
+    )
 
 
 def compiled_body_wanted(environ: dict[str, str] | None = None) -> bool:
@@ -142,7 +159,8 @@ def mujoco_library() -> ctypes.CDLL:
 def mujoco_unsupported() -> str | None:
     """None if the installed ``mujoco`` is one the compiled body is built for; otherwise
     why not, in a few words (a version outside :data:`MUJOCO_SUPPORTED`, a single-precision
-    build, the library not where the package ships it or not the one it loaded)."""
+    build, no ``_address`` on the structs, the library not where the package ships it or not
+    the one it loaded)."""
     version = str(getattr(mujoco, "__version__", "?"))
     parsed = _version_tuple(version)
     lo, hi = MUJOCO_SUPPORTED
@@ -151,6 +169,8 @@ def mujoco_unsupported() -> str | None:
         return f"mujoco {version} is outside the versions it is built for ({span})"
     if getattr(mujoco, "MJTNUM_BYTES", 8) != 8:
         return f"mujoco {version} is built with single-precision mjtNum"
+    if not (hasattr(mujoco.MjModel, "_address") and hasattr(mujoco.MjData, "_address")):
+        return f"mujoco {version} does not give its structs' addresses (MjModel._address)"
     try:
         lib = mujoco_library()
     except OSError as e:
@@ -383,12 +403,7 @@ class CompiledBody:
         functions = None if reason else mujoco_functions()
         reason = reason or self_check(physics, functions=functions)
         if reason is not None:
-            warnings.warn(
-                f"mjgoals: the compiled body is off: {reason}; the body steps through "
-                "MuJoCo's Python API (the same results, slower)",
-                MujocoFallbackWarning,
-                stacklevel=2,
-            )
+            fallback_notice(reason)
             return None
         fk, fs, fg, ff = functions
         ints = np.zeros(N_INTS, dtype=np.int64)
