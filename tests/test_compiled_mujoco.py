@@ -26,11 +26,14 @@ from mjgoals.agent.agent import Agent
 from mjgoals.body import compiled
 from mjgoals.body.collision import make_self_collision
 from mjgoals.body.compiled import (
+    C_SIGNATURES,
     COMPILED_BODY_ENV,
     MUJOCO_SUPPORTED,
     CompiledBody,
     MujocoFallbackWarning,
     compiled_body_wanted,
+    header_mismatch,
+    header_signatures,
     mujoco_functions,
     mujoco_library,
     mujoco_unsupported,
@@ -139,6 +142,37 @@ def test_a_single_precision_build_falls_back(monkeypatch):
     monkeypatch.setattr(mujoco, "MJTNUM_BYTES", 4, raising=False)
     assert "single-precision" in mujoco_unsupported()
     with pytest.warns(MujocoFallbackWarning, match="single-precision"):
+        assert _build() is None
+
+
+def _header() -> str:
+    path = Path(mujoco.__file__).parent / "include" / "mujoco" / "mujoco.h"
+    if not path.is_file():
+        pytest.skip("this mujoco package ships no C header")
+    return path.read_text(errors="replace")
+
+
+def test_the_installed_header_declares_the_signatures_the_calls_are_written_for():
+    header = _header()
+    assert header_signatures(header) == C_SIGNATURES
+    assert header_mismatch(header, version=mujoco.__version__) is None
+    # another parameter, another return type, a function gone, another version's header
+    changed = header.replace("int geom2, mjtNum distmax", "int geom2, int flags, mjtNum distmax")
+    assert "declares mj_geomDistance as mjtNum(mjModel*,mjData*,int,int,int,mjtNum,mjtNum*)" in (
+        header_mismatch(changed, version="x")
+    )
+    changed = header.replace("MJAPI void mj_step(", "MJAPI int mj_step(")
+    assert "declares mj_step as int(mjModel*,mjData*)" in header_mismatch(changed, version="x")
+    changed = header.replace("MJAPI void mj_kinematics(", "MJAPI void mj_kinematics2(")
+    assert "mj_kinematics as not declared" in header_mismatch(changed, version="x")
+    changed = header.replace("#define mjVERSION_HEADER ", "#define mjVERSION_HEADER 9")
+    assert "not that of its library" in header_mismatch(changed, version="x")
+
+
+def test_other_c_signatures_fall_back(monkeypatch):
+    _header()
+    monkeypatch.setitem(C_SIGNATURES, "mj_step", "void(mjModel*,mjData*,int)")
+    with pytest.warns(MujocoFallbackWarning, match="declares mj_step as void"):
         assert _build() is None
 
 

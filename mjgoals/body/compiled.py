@@ -57,6 +57,7 @@ __all__ = [
     "COLLISION_CHAIN",
     "COLLISION_CONTACTS",
     "COLLISION_NONE",
+    "C_SIGNATURES",
     "COMPILED_BODY_ENV",
     "MUJOCO_SUPPORTED",
     "NON_FINITE",
@@ -66,6 +67,8 @@ __all__ = [
     "compiled_body_wanted",
     "contacts_collide",
     "fallback_notice",
+    "header_mismatch",
+    "header_signatures",
     "mujoco_functions",
     "mujoco_library",
     "mujoco_unsupported",
@@ -86,11 +89,20 @@ N_INTS = 10
 
 MUJOCO_SUPPORTED = ((4, 0, 1), (5, 0, 0))
 """The ``mujoco`` versions the compiled body is built for: from the first (included) to the
-second (excluded), the range ``pyproject.toml`` asks for. Across it ``mujoco.h`` declares
-``void mj_step(const mjModel*, mjData*)``, the same for ``mj_forward`` and ``mj_kinematics``,
-``mjtNum mj_geomDistance(const mjModel*, mjData*, int, int, mjtNum, mjtNum*)``, and the
-package ships the library it loads next to itself (``libmujoco.so.<version>``,
-``libmujoco.<version>.dylib``, ``mujoco.dll``). Both ends are tested (``.ci/run``)."""
+second (excluded), the range ``pyproject.toml`` asks for; both ends are tested (``.ci/run``:
+4.0.1 and the newest, 4.2.0 when written). Their packages ship the library they load next to
+themselves (``libmujoco.so.<version>``, ``libmujoco.<version>.dylib``, ``mujoco.dll``) and
+their C header declares the four functions as :data:`C_SIGNATURES` says (checked against the
+installed header where the package ships it, as its wheels do)."""
+
+C_SIGNATURES = {
+    "mj_kinematics": "void(mjModel*,mjData*)",
+    "mj_step": "void(mjModel*,mjData*)",
+    "mj_geomDistance": "mjtNum(mjModel*,mjData*,int,int,mjtNum,mjtNum*)",
+    "mj_forward": "void(mjModel*,mjData*)",
+}
+"""The C signatures the compiled calls are written for (``const`` and parameter names
+dropped, arrays as pointers), as :func:`header_signatures` reads them from ``mujoco.h``."""
 
 COMPILED_BODY_ENV = "MJGOALS_COMPILED_BODY"
 """Environment variable: ``0`` turns the compiled body off (``1`` or unset: on where the
@@ -156,11 +168,50 @@ def mujoco_library() -> ctypes.CDLL:
     return ctypes.CDLL(path, mode=mode)
 
 
+def header_signatures(header: str) -> dict[str, str]:
+    """The signatures of the :data:`C_SIGNATURES` functions declared (``MJAPI ...;``) in the
+    text of ``mujoco.h``, in the same form; a function not declared is left out."""
+    found = {}
+    for name in C_SIGNATURES:
+        decl = re.search(rf"MJAPI\s+([\w\s*]+?)\s*\b{name}\s*\(([^)]*)\)\s*;", header)
+        if decl is None:
+            continue
+        params = []
+        for param in decl[2].split(","):
+            tokens = re.findall(r"\w+|\*|\[", param)  # const mjModel* m -> const mjModel * m
+            tokens = [tok for tok in tokens if tok != "const"]
+            array = "[" in tokens  # mjtNum fromto[6] -> mjtNum* (the 6 dropped with the name)
+            tokens = tokens[: tokens.index("[")] if array else tokens
+            words = [tok for tok in tokens if tok != "*"]
+            if len(words) > 1 and tokens[-1] == words[-1]:
+                tokens = tokens[:-1]  # the parameter's name
+            params.append("".join(tokens) + ("*" if array else ""))
+        result = "".join(decl[1].split())
+        found[name] = f"{result}({','.join(params)})"
+    return found
+
+
+def header_mismatch(header: str, *, version: str) -> str | None:
+    """Why ``header`` (the text of ``mujoco.h``) does not declare what :data:`C_SIGNATURES`
+    says or is not the header of the loaded library (its ``mjVERSION_HEADER`` against
+    ``mujoco.mj_version()``), in a few words; None if it does and is. ``version``: the
+    ``mujoco`` version, for the message."""
+    stated = re.search(r"#define\s+mjVERSION_HEADER\s+(\d+)", header)
+    if stated is None or int(stated[1]) != mujoco.mj_version():
+        return f"the C header of mujoco {version} is not that of its library"
+    declared = header_signatures(header)
+    for name, want in C_SIGNATURES.items():
+        if declared.get(name) != want:
+            got = declared.get(name, "not declared")
+            return f"mujoco {version} declares {name} as {got}, not {want}"
+    return None
+
+
 def mujoco_unsupported() -> str | None:
     """None if the installed ``mujoco`` is one the compiled body is built for; otherwise
     why not, in a few words (a version outside :data:`MUJOCO_SUPPORTED`, a single-precision
     build, no ``_address`` on the structs, the library not where the package ships it or not
-    the one it loaded)."""
+    the one it loaded, C signatures in its header other than :data:`C_SIGNATURES`)."""
     version = str(getattr(mujoco, "__version__", "?"))
     parsed = _version_tuple(version)
     lo, hi = MUJOCO_SUPPORTED
@@ -179,7 +230,13 @@ def mujoco_unsupported() -> str | None:
     loaded = lib.mj_versionString().decode(errors="replace")
     if loaded != version or mujoco.mj_versionString() != version:
         return f"mujoco {version} has loaded libmujoco {loaded}"
-    return None
+    path = os.path.join(os.path.dirname(mujoco.__file__), "include", "mujoco", "mujoco.h")
+    try:
+        with open(path, encoding="utf-8", errors="replace") as f:
+            header = f.read()
+    except OSError:
+        return None  # a package without its C header: the version and the self-check stand
+    return header_mismatch(header, version=version)
 
 
 def mujoco_functions() -> tuple[int, int, int, int]:
