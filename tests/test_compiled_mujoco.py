@@ -113,7 +113,8 @@ def test_the_installed_mujoco_is_supported_and_its_library_is_the_loaded_one():
     lib.mj_versionString.restype = ctypes.c_char_p
     assert lib.mj_versionString().decode() == mujoco.__version__
     if sys.platform.startswith("linux"):  # the very file the bindings mapped, no second copy
-        mapped = {line.split()[-1] for line in open("/proc/self/maps") if "libmujoco" in line}
+        mapped = {line.split()[-1] for line in open("/proc/self/maps")}
+        mapped = {m for m in mapped if Path(m).name.startswith("libmujoco.so")}
         assert mapped == {str(Path(lib._name).resolve())}
     assert len(set(mujoco_functions())) == 4
 
