@@ -28,9 +28,11 @@ import mujoco
 import numpy as np
 
 from mjgoals.body.upper_body.skin import (
+    Skin,
     capsule_points,
     capsule_signed_distance,
     quat_z_to,
+    skin_of,
     sphere_points,
 )
 
@@ -132,6 +134,10 @@ SPACING: dict[str, float] = {
 density ranking of human two-point thresholds and innervation; models/upper_body.md)."""
 
 HAND_BODIES = ("left_hand", "right_hand")
+"""The touchers: their geoms (same names) are the hands of the touch layer."""
+SKIN_SCALE_NUMERIC = "upper_body_skin_scale"
+"""A MuJoCo custom numeric recording the build's ``skin_scale`` (so the spacing of a compiled
+model's taxels can be read back, :func:`skin`)."""
 
 SKIN_RGBA = (0.85, 0.65, 0.52, 1.0)
 TAXEL_RGBA = (0.2, 0.3, 0.9, 0.8)
@@ -246,9 +252,7 @@ def _build_bodies(spec: mujoco.MjSpec, *, neck: bool, thighs: bool) -> list[tupl
             neck_actuated.append((j.name, j))
     for side in SIDES:
         upper = torso.add_body(name=f"{side}_upper_arm", pos=np.array(mirror_point(SHOULDER, side)))
-        fore = upper.add_body(
-            name=f"{side}_forearm", pos=np.array([0.0, 0.0, -UPPER_ARM_LENGTH])
-        )
+        fore = upper.add_body(name=f"{side}_forearm", pos=np.array([0.0, 0.0, -UPPER_ARM_LENGTH]))
         hand = fore.add_body(name=f"{side}_hand", pos=np.array([0.0, 0.0, -FOREARM_LENGTH]))
         owners = (upper, upper, upper, fore, hand)
         for body in (upper, fore, hand):
@@ -265,6 +269,8 @@ def _build_bodies(spec: mujoco.MjSpec, *, neck: bool, thighs: bool) -> list[tupl
     for side in SIDES:
         spec.add_exclude(bodyname1="chest", bodyname2=f"{side}_upper_arm")
         spec.add_exclude(bodyname1="torso", bodyname2=f"{side}_upper_arm")
+    if neck:
+        spec.add_exclude(bodyname1="chest", bodyname2="head")
     return actuated + neck_actuated
 
 
@@ -453,10 +459,12 @@ def build_spec(
     actuated = _build_bodies(spec, neck=neck, thighs=thighs)
     _set_contact_params(spec)
     _add_actuators(spec, actuated)
+    spec.nuserdata = len(actuated)  # the servo's previous targets (sim.UpperBody)
     _add_scene(spec)
     if skin:
         layout = layout_taxels(spec.copy().compile(), skin_scale=skin_scale)
         _add_skin(spec, layout)
+        spec.add_numeric(name=SKIN_SCALE_NUMERIC, data=[float(skin_scale)], size=1)
     return spec
 
 
@@ -465,6 +473,16 @@ def build_model(
 ) -> mujoco.MjModel:
     """Compile :func:`build_spec` (same arguments)."""
     return build_spec(neck=neck, thighs=thighs, skin=skin, skin_scale=skin_scale).compile()
+
+
+def skin(model: mujoco.MjModel) -> Skin:
+    """The taxels of a compiled upper-body model (:class:`mjgoals.body.upper_body.skin.Skin`):
+    part, body, position and outward normal in its body's frame, spacing, sensordata slice."""
+    nid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_NUMERIC, SKIN_SCALE_NUMERIC)
+    if nid < 0:
+        raise ValueError("not an upper-body model with skin (no skin_scale numeric)")
+    scale = float(model.numeric_data[model.numeric_adr[nid]])
+    return skin_of(model, PARTS, lambda part: SPACING[part_kind(part)] * scale)
 
 
 def write_xml(path: str | Path = UPPER_BODY_XML) -> Path:

@@ -1,4 +1,5 @@
-"""Where the upper body's taxels sit: points spread evenly over capsule and sphere surfaces.
+"""Where the upper body's taxels sit: points spread evenly over capsule and sphere surfaces,
+and the skin of a compiled model (:func:`skin_of`).
 
 Plain numpy, run once when the model is built (``mjgoals.body.upper_body.model.build_spec``).
 Every function returns positions and outward unit normals in the geom's own frame (MuJoCo's
@@ -10,6 +11,9 @@ taxels are about ``spacing`` apart everywhere (models/upper_body.md, "Skin").
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
+import mujoco
 import numpy as np
 
 
@@ -105,3 +109,74 @@ def quat_z_to(normal) -> np.ndarray:
         return np.array([0.0, 1.0, 0.0, 0.0])
     q = np.array([w, -n[1], n[0], 0.0])
     return q / np.linalg.norm(q)
+
+
+@dataclass(frozen=True)
+class Skin:
+    """The taxels of a compiled upper-body model, in sensor order (n taxels).
+
+    ``names`` (n,) the ``touch_<part>_<k>`` sensor names; ``parts`` the part names and
+    ``part`` (n,) each taxel's index into them; ``site`` (n,) and ``body`` (n,) MuJoCo ids;
+    ``pos`` (n, 3) [m] and ``normal`` (n, 3) (unit, outward) in the taxel's body frame;
+    ``spacing`` (n,) [m] the part's taxel spacing; ``sensordata`` the slice of
+    ``data.sensordata`` holding the touch sensors (contiguous, in this order).
+    """
+
+    names: tuple[str, ...]
+    parts: tuple[str, ...]
+    part: np.ndarray
+    site: np.ndarray
+    body: np.ndarray
+    pos: np.ndarray
+    normal: np.ndarray
+    spacing: np.ndarray
+    sensordata: slice
+
+    @property
+    def n(self) -> int:
+        """Number of taxels."""
+        return len(self.names)
+
+    def counts(self) -> dict[str, int]:
+        """Taxels per part."""
+        return {p: int((self.part == k).sum()) for k, p in enumerate(self.parts)}
+
+
+def skin_of(model: mujoco.MjModel, parts, spacing_of) -> Skin:
+    """Read the skin of a compiled model: every ``touch_<part>_<k>`` user sensor, on its
+    ``taxel_<part>_<k>`` site. ``parts``: the part names in order; ``spacing_of(part)`` [m]."""
+    names, part, site, adr = [], [], [], []
+    index = {p: k for k, p in enumerate(parts)}
+    for s in range(model.nsensor):
+        name = model.sensor(s).name
+        if not name.startswith("touch_"):
+            continue
+        p = name[len("touch_") :].rsplit("_", 1)[0]
+        if p not in index or model.sensor_objtype[s] != mujoco.mjtObj.mjOBJ_SITE:
+            raise ValueError(f"touch sensor {name!r} is not on a taxel site of a known part")
+        names.append(name)
+        part.append(index[p])
+        site.append(int(model.sensor_objid[s]))
+        adr.append(int(model.sensor_adr[s]))
+    if not names:
+        raise ValueError("the model has no touch_* sensors (built with skin=False?)")
+    if adr != list(range(adr[0], adr[0] + len(adr))):
+        raise ValueError("the touch sensors are not contiguous in sensordata")
+    site_ids = np.array(site, dtype=np.int64)
+    normals = np.empty((len(site_ids), 3))
+    for k, s in enumerate(site_ids):
+        rot = np.empty(9)
+        mujoco.mju_quat2Mat(rot, model.site_quat[s])
+        normals[k] = rot.reshape(3, 3)[:, 2]
+    part_arr = np.array(part, dtype=np.int64)
+    return Skin(
+        names=tuple(names),
+        parts=tuple(parts),
+        part=part_arr,
+        site=site_ids,
+        body=model.site_bodyid[site_ids].astype(np.int64),
+        pos=model.site_pos[site_ids].copy(),
+        normal=normals,
+        spacing=np.array([spacing_of(parts[k]) for k in part_arr]),
+        sensordata=slice(adr[0], adr[0] + len(adr)),
+    )

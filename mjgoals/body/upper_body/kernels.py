@@ -1,0 +1,309 @@
+"""Compiled kernels of the upper body: geom distances, touch in both modes, the servo.
+
+All in one file on purpose: numba's cache is keyed on the file a kernel lives in, so keeping
+every kernel a kernel calls here means an edit anywhere in them recompiles them all. Each
+kernel writes into buffers it is given (no allocation: ``_nrt=False`` makes numba refuse to
+compile one that allocates) and has a plain-numpy reference in
+:mod:`mjgoals.body.upper_body.reference`, held to it by ``tests/test_upper_body.py``.
+
+Geometry: every collision geom of the body is a capsule or a sphere, described by a segment
+``a``-``b`` (world coordinates, metres; a sphere has a == b) and a radius. Signed distances are
+surface to surface, negative when the geoms overlap. Touch (models/upper_body.md, "Touch"):
+taxel ``t`` (world position ``x_t``) gets gaussian weights ``exp(-d^2 / (2 sigma_t^2))``, zero
+beyond ``cutoff_t``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+EPS = 1e-12
+
+
+@njit(cache=True, nogil=True, _nrt=False)
+def geom_segments(geom_xpos, geom_xmat, geom_ids, half, seg):
+    """seg[k] = (a, b) (2, 3), the world segment of geom ``geom_ids[k]``: its centre
+    -/+ ``half[k]`` along its local z axis. geom_xpos (ngeom, 3), geom_xmat (ngeom, 9)."""
+    for k in range(geom_ids.shape[0]):
+        g = geom_ids[k]
+        for i in range(3):
+            ax = geom_xmat[g, 3 * i + 2]
+            seg[k, 0, i] = geom_xpos[g, i] - half[k] * ax
+            seg[k, 1, i] = geom_xpos[g, i] + half[k] * ax
+
+
+@njit(cache=True, nogil=True, _nrt=False)
+def point_segment_distance(x0, x1, x2, seg, k):
+    """Distance [m] from the point (x0, x1, x2) to segment ``seg[k]``."""
+    ax, ay, az = seg[k, 0, 0], seg[k, 0, 1], seg[k, 0, 2]
+    ex, ey, ez = seg[k, 1, 0] - ax, seg[k, 1, 1] - ay, seg[k, 1, 2] - az
+    px, py, pz = x0 - ax, x1 - ay, x2 - az
+    ll = ex * ex + ey * ey + ez * ez
+    t = 0.0
+    if ll > EPS:
+        t = (px * ex + py * ey + pz * ez) / ll
+        t = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
+    dx, dy, dz = px - t * ex, py - t * ey, pz - t * ez
+    return np.sqrt(dx * dx + dy * dy + dz * dz)
+
+
+@njit(cache=True, nogil=True, _nrt=False)
+def segment_distance(seg, i, j):
+    """Distance [m] between segments ``seg[i]`` and ``seg[j]`` (closest points clamped to both
+    segments; Ericson, Real-Time Collision Detection, sec. 5.1.9)."""
+    ax, ay, az = seg[i, 0, 0], seg[i, 0, 1], seg[i, 0, 2]
+    bx, by, bz = seg[j, 0, 0], seg[j, 0, 1], seg[j, 0, 2]
+    d1x, d1y, d1z = seg[i, 1, 0] - ax, seg[i, 1, 1] - ay, seg[i, 1, 2] - az
+    d2x, d2y, d2z = seg[j, 1, 0] - bx, seg[j, 1, 1] - by, seg[j, 1, 2] - bz
+    rx, ry, rz = ax - bx, ay - by, az - bz
+    a = d1x * d1x + d1y * d1y + d1z * d1z
+    e = d2x * d2x + d2y * d2y + d2z * d2z
+    f = d2x * rx + d2y * ry + d2z * rz
+    s = 0.0
+    t = 0.0
+    if a <= EPS and e <= EPS:
+        pass
+    elif a <= EPS:
+        t = f / e
+        t = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
+    else:
+        c = d1x * rx + d1y * ry + d1z * rz
+        if e <= EPS:
+            s = -c / a
+            s = 0.0 if s < 0.0 else (1.0 if s > 1.0 else s)
+        else:
+            b = d1x * d2x + d1y * d2y + d1z * d2z
+            denom = a * e - b * b
+            if denom > EPS * a * e:
+                s = (b * f - c * e) / denom
+                s = 0.0 if s < 0.0 else (1.0 if s > 1.0 else s)
+            t = (b * s + f) / e
+            if t < 0.0:
+                t = 0.0
+                s = -c / a
+                s = 0.0 if s < 0.0 else (1.0 if s > 1.0 else s)
+            elif t > 1.0:
+                t = 1.0
+                s = (b - c) / a
+                s = 0.0 if s < 0.0 else (1.0 if s > 1.0 else s)
+    dx = rx + s * d1x - t * d2x
+    dy = ry + s * d1y - t * d2y
+    dz = rz + s * d1z - t * d2z
+    return np.sqrt(dx * dx + dy * dy + dz * dz)
+
+
+@njit(cache=True, nogil=True, _nrt=False)
+def pair_distances(seg, radius, pairs, out):
+    """out[p] = signed surface distance [m] of the capsules ``pairs[p] = (i, j)`` (indices
+    into seg (k, 2, 3) / radius (k,)); pairs (P, 2) int64, out (P,)."""
+    for p in range(pairs.shape[0]):
+        i, j = pairs[p, 0], pairs[p, 1]
+        out[p] = segment_distance(seg, i, j) - radius[i] - radius[j]
+
+
+@njit(cache=True, nogil=True, _nrt=False)
+def taxel_world(xpos, xmat, taxel_body, taxel_pos, t):
+    """World position (3 floats) [m] of taxel t: its body's xpos + xmat @ its local pos."""
+    b = taxel_body[t]
+    px, py, pz = taxel_pos[t, 0], taxel_pos[t, 1], taxel_pos[t, 2]
+    x0 = xpos[b, 0] + xmat[b, 0] * px + xmat[b, 1] * py + xmat[b, 2] * pz
+    x1 = xpos[b, 1] + xmat[b, 3] * px + xmat[b, 4] * py + xmat[b, 5] * pz
+    x2 = xpos[b, 2] + xmat[b, 6] * px + xmat[b, 7] * py + xmat[b, 8] * pz
+    return x0, x1, x2
+
+
+@njit(cache=True, nogil=True, _nrt=False)
+def gaussian_onto(xpos, xmat, taxel_body, taxel_pos, lo, hi, seg, k, r, inv2s2, cutoff, out):
+    """out[t] += exp(-d^2 inv2s2[t]) for the taxels t in lo..hi-1, d the distance of taxel t
+    to the surface of capsule ``k`` (radius ``r``), clipped at 0; nothing for d >= cutoff[t].
+    Taxel positions come from their bodies' frames (xpos (nbody, 3), xmat (nbody, 9)),
+    ``taxel_body`` (n,) and ``taxel_pos`` (n, 3) in the body frame."""
+    for t in range(lo, hi):
+        x0, x1, x2 = taxel_world(xpos, xmat, taxel_body, taxel_pos, t)
+        d = point_segment_distance(x0, x1, x2, seg, k) - r
+        if d < 0.0:
+            d = 0.0
+        if d < cutoff[t]:
+            out[t] += np.exp(-d * d * inv2s2[t])
+
+
+@njit(cache=True, nogil=True, _nrt=False)
+def kinematic_touch(
+    xpos,
+    xmat,
+    taxel_body,
+    taxel_pos,
+    skin_start,
+    seg,
+    radius,
+    pairs,
+    touch_pair,
+    dist,
+    gate,
+    inv2s2,
+    cutoff,
+    out,
+):
+    """Geometric touch, into out (n_taxels,): for every touch pair (i, j) (``touch_pair[p]``)
+    whose surfaces are closer than ``gate`` [m] (``dist`` from :func:`pair_distances`), the
+    taxels of geom i get a gaussian of their distance to geom j's surface, and those of geom j
+    of theirs to geom i's (:func:`gaussian_onto`). Geom k's taxels are
+    ``skin_start[k]..skin_start[k+1]-1``."""
+    for t in range(out.shape[0]):
+        out[t] = 0.0
+    for p in range(pairs.shape[0]):
+        if not touch_pair[p] or dist[p] >= gate:
+            continue
+        i, j = pairs[p, 0], pairs[p, 1]
+        gaussian_onto(
+            xpos,
+            xmat,
+            taxel_body,
+            taxel_pos,
+            skin_start[i],
+            skin_start[i + 1],
+            seg,
+            j,
+            radius[j],
+            inv2s2,
+            cutoff,
+            out,
+        )
+        gaussian_onto(
+            xpos,
+            xmat,
+            taxel_body,
+            taxel_pos,
+            skin_start[j],
+            skin_start[j + 1],
+            seg,
+            i,
+            radius[i],
+            inv2s2,
+            cutoff,
+            out,
+        )
+
+
+@njit(cache=True, nogil=True, _nrt=False)
+def first_collision(dist, touch_pair, tolerance):
+    """Index of the first colliding pair, or -1: a touch pair collides when its surfaces
+    overlap by more than ``tolerance`` [m] (a hand pressed into the skin beyond touching),
+    any other pair as soon as they overlap (dist < 0)."""
+    for p in range(dist.shape[0]):
+        limit = -tolerance if touch_pair[p] else 0.0
+        if dist[p] < limit:
+            return p
+    return -1
+
+
+@njit(cache=True, nogil=True, _nrt=False)
+def contact_normal_force(efc_force, adr, dim, pyramidal):
+    """Normal force [N] of one contact from the constraint forces, as ``mj_contactForce``
+    computes it: the efc row itself (frictionless or elliptic cone), or the sum of the
+    2 (dim - 1) pyramid edges (pyramidal cone)."""
+    if adr < 0:
+        return 0.0
+    if dim == 1 or not pyramidal:
+        return efc_force[adr]
+    f = 0.0
+    for k in range(2 * (dim - 1)):
+        f += efc_force[adr + k]
+    return f
+
+
+@njit(cache=True, nogil=True, _nrt=False)
+def contact_touch(
+    con_geom,
+    con_pos,
+    con_frame,
+    con_dist,
+    con_adr,
+    con_dim,
+    efc_force,
+    pyramidal,
+    geom_skin,
+    geom_toucher,
+    all_touchers,
+    xpos,
+    xmat,
+    taxel_body,
+    taxel_pos,
+    skin_start,
+    inv2s2,
+    cutoff,
+    force_scale,
+    out,
+):
+    """Touch from MuJoCo's contacts, into out (n_taxels,).
+
+    For each contact c (con_geom (ncon, 2), con_pos (ncon, 3), con_frame (ncon, 9), con_dist,
+    con_adr = efc_address, con_dim) with normal force F_c > 0 [N] and, unless
+    ``all_touchers``, a toucher geom (a hand, ``geom_toucher``) on one side: on each side
+    whose geom has skin (``geom_skin[g]`` >= 0, its skin index), the contact point is moved to
+    that geom's surface (pos + n * dist / 2, n the normal pointing into the geom) and every
+    taxel t of the geom within cutoff[t] gets F_c * exp(-d^2 inv2s2[t]) [N]. Then, if
+    force_scale > 0, each taxel's sum f becomes 1 - exp(-f / force_scale) (a saturating
+    receptor, 0 to 1); else it stays in newtons. Taxel positions as in :func:`gaussian_onto`.
+    """
+    for t in range(out.shape[0]):
+        out[t] = 0.0
+    for c in range(con_geom.shape[0]):
+        g1, g2 = con_geom[c, 0], con_geom[c, 1]
+        if not all_touchers and not (geom_toucher[g1] or geom_toucher[g2]):
+            continue
+        f = contact_normal_force(efc_force, con_adr[c], con_dim[c], pyramidal)
+        if f <= 1e-9:
+            continue
+        for side in range(2):
+            g = con_geom[c, side]
+            k = geom_skin[g]
+            if k < 0:
+                continue
+            sign = -1.0 if side == 0 else 1.0  # the frame's normal points from geom 1 to 2
+            h = 0.5 * con_dist[c] * sign
+            px = con_pos[c, 0] + h * con_frame[c, 0]
+            py = con_pos[c, 1] + h * con_frame[c, 1]
+            pz = con_pos[c, 2] + h * con_frame[c, 2]
+            for t in range(skin_start[k], skin_start[k + 1]):
+                x0, x1, x2 = taxel_world(xpos, xmat, taxel_body, taxel_pos, t)
+                dx = x0 - px
+                dy = x1 - py
+                dz = x2 - pz
+                d2 = dx * dx + dy * dy + dz * dz
+                if d2 < cutoff[t] * cutoff[t]:
+                    out[t] += f * np.exp(-d2 * inv2s2[t])
+    if force_scale > 0.0:
+        for t in range(out.shape[0]):
+            out[t] = 1.0 - np.exp(-out[t] / force_scale)
+
+
+@njit(cache=True, nogil=True, _nrt=False)
+def servo_command(target, prm, prev_target, q, ctrl):
+    """The planar body's rate- and error-limited position servo (mjgoals.body.physics), for any
+    number of joints n. Returns False, writing nothing, if ``target`` (n,) holds a NaN or inf.
+
+    prm (4, n): rows lo, hi [rad], ff_gain = kv/kp [s], and (inv_dt [1/s], max_v [rad/s],
+    max_err [rad], ...). Per joint: the clipped target; the commanded target moves toward it
+    by at most max_v / inv_dt per env step; ctrl = q + clip(cmd + ff_gain * v - q, +-max_err)
+    (v the commanded target's velocity); prev_target = cmd.
+    """
+    n = target.shape[0]
+    for j in range(n):
+        if not np.isfinite(target[j]):
+            return False
+    inv_dt, max_v, max_err = prm[3, 0], prm[3, 1], prm[3, 2]
+    max_d = max_v / inv_dt
+    for j in range(n):
+        v = target[j]
+        lo, hi = prm[0, j], prm[1, j]
+        v = lo if v < lo else (hi if v > hi else v)
+        d = v - prev_target[j]
+        d = -max_d if d < -max_d else (max_d if d > max_d else d)
+        cmd = prev_target[j] + d
+        e = cmd + prm[2, j] * (d * inv_dt) - q[j]
+        e = -max_err if e < -max_err else (max_err if e > max_err else e)
+        ctrl[j] = q[j] + e
+        prev_target[j] = cmd
+    return True

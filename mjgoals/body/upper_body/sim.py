@@ -1,0 +1,136 @@
+"""A standalone driver of the upper body: targets in; touch and self-collision out.
+
+:class:`UpperBody` holds a compiled model, its data, a touch model and the self-collision
+test, and steps in either mode, as the planar body's physics does (mjgoals/body/physics.py):
+
+* ``"kinematic"``: qpos = the target clipped to the joint ranges, ``mj_kinematics``; touch
+  from :class:`~.touch.KinematicTouch`.
+* ``"physics"``: the planar body's servo (the commanded target moves toward the clipped
+  target at most ``MAX_TARGET_SPEED``, ctrl = commanded target + (kv/kp) x its velocity, never
+  more than ``MAX_SERVO_ERROR`` from the joint), ``substeps`` ``mj_step`` calls (2 ms each),
+  then ``mj_kinematics``; touch from :class:`~.touch.PhysicsTouch`. The commanded target
+  lives in ``data.userdata`` (MuJoCo's state).
+
+After each :meth:`UpperBody.step`, ``touch`` (n_taxels,) holds the touch (also written to the
+``touch_*`` sensors) and ``collision`` the first colliding pair of parts, or -1.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from mjgoals.body.physics import DEFAULT_SUBSTEPS, MAX_SERVO_ERROR, MAX_TARGET_SPEED
+from mjgoals.body.upper_body import kernels
+from mjgoals.body.upper_body import model as ub_model
+from mjgoals.body.upper_body.collision import SelfCollision
+from mjgoals.body.upper_body.touch import touch_model
+
+MODES = ("physics", "kinematic")
+
+
+class UpperBody:
+    """The upper body in one mode. ``model`` defaults to ``build_model(neck=neck)``;
+    ``touch_kwargs`` go to the mode's touch model."""
+
+    def __init__(
+        self,
+        mode: str = "physics",
+        *,
+        neck: bool = False,
+        substeps: int = DEFAULT_SUBSTEPS,
+        model: mujoco.MjModel | None = None,
+        touch_kwargs: dict | None = None,
+    ):
+        if mode not in MODES:
+            raise ValueError(f"unknown mode {mode!r}; expected one of {MODES}")
+        if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
+            raise ValueError(f"substeps must be a positive integer, got {substeps!r}")
+        self.mode = mode
+        self.substeps = substeps
+        self.model = ub_model.build_model(neck=neck) if model is None else model
+        self.data = mujoco.MjData(self.model)
+        m = self.model
+        self.joint_names = tuple(m.actuator(a).name for a in range(m.nu))
+        self.qpos_ids = np.array([m.jnt_qposadr[m.actuator_trnid[a, 0]] for a in range(m.nu)])
+        self.dof_ids = np.array([m.jnt_dofadr[m.actuator_trnid[a, 0]] for a in range(m.nu)])
+        self.ranges = m.actuator_ctrlrange.copy()
+        self.rest = ub_model.rest_posture(neck=m.nu > 2 * len(ub_model.ARM_JOINTS))
+        self.touch_model = touch_model(mode, m, **(touch_kwargs or {}))
+        self.collision_test = (
+            self.touch_model.collision
+            if mode == "kinematic"
+            else SelfCollision(m, geometry=self.touch_model.geometry)
+        )
+        kp = m.actuator_gainprm[:, 0]
+        kv = -m.actuator_biasprm[:, 2]
+        self._prm = np.zeros((4, m.nu))
+        self._prm[0], self._prm[1], self._prm[2] = self.ranges[:, 0], self.ranges[:, 1], kv / kp
+        self._prm[3, :3] = (1.0 / (substeps * m.opt.timestep), MAX_TARGET_SPEED, MAX_SERVO_ERROR)
+        self._q = np.zeros(m.nu)
+        self._ctrl = np.zeros(m.nu)
+        self._memory = np.zeros(m.nu)
+        self.touch = np.zeros(self.touch_model.n_taxels)
+        self.collision = -1
+        self.reset()
+
+    @property
+    def n_taxels(self) -> int:
+        """Number of taxels (touch values)."""
+        return self.touch_model.n_taxels
+
+    def reset(self, posture=None) -> np.ndarray:
+        """Put the body at rest (or at ``posture``, (nu,) rad, clipped), still; returns the
+        touch there."""
+        m, d = self.model, self.data
+        mujoco.mj_resetData(m, d)
+        q = self.rest if posture is None else self._target(posture)
+        q = np.clip(q, self.ranges[:, 0], self.ranges[:, 1])
+        d.qpos[self.qpos_ids] = q
+        d.ctrl[:] = q
+        d.userdata[: m.nu] = q
+        if self.mode == "physics":
+            mujoco.mj_forward(m, d)
+        else:
+            mujoco.mj_kinematics(m, d)
+        self._observe()
+        return self.touch
+
+    def _target(self, target) -> np.ndarray:
+        t = np.ascontiguousarray(target, dtype=np.float64)
+        if t.shape != (self.model.nu,) or not np.isfinite(t).all():
+            raise ValueError(
+                f"a target must be {self.model.nu} finite joint angles [rad], got {t.shape}"
+            )
+        return t
+
+    def step(self, target) -> np.ndarray:
+        """One environment step toward ``target`` ((nu,) rad, clipped to the joint ranges);
+        returns ``self.touch`` (n_taxels,), overwritten by the next step."""
+        t = self._target(target)
+        m, d = self.model, self.data
+        if self.mode == "kinematic":
+            d.qpos[self.qpos_ids] = np.clip(t, self.ranges[:, 0], self.ranges[:, 1])
+            mujoco.mj_kinematics(m, d)
+        else:
+            self._q[:] = d.qpos[self.qpos_ids]
+            self._memory[:] = d.userdata[: m.nu]
+            kernels.servo_command(t, self._prm, self._memory, self._q, self._ctrl)
+            d.userdata[: m.nu] = self._memory
+            d.ctrl[:] = self._ctrl
+            mujoco.mj_step(m, d, self.substeps)
+            mujoco.mj_kinematics(m, d)
+        self._observe()
+        return self.touch
+
+    def _observe(self) -> None:
+        self.touch_model.observe(self.model, self.data, self.touch)
+        self.touch_model.write_sensordata(self.data, self.touch)
+        if self.mode == "kinematic":
+            self.collision = self.touch_model.self_collision()
+        else:
+            self.collision = self.collision_test.check(self.data)
+
+    def posture(self) -> np.ndarray:
+        """(nu,) joint angles now [rad], in actuator order."""
+        return self.data.qpos[self.qpos_ids].copy()

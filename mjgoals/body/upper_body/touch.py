@@ -1,0 +1,213 @@
+"""Touch on the upper body's skin, in both modes, behind one interface.
+
+Both touch models take a compiled upper-body model and have the same surface:
+``n_taxels``, ``max_activation``, ``skin`` (the taxels) and
+``observe(model, data, out) -> out``, which writes the (n_taxels,) float64 activations of the
+current state (``mujoco.MjModel`` / ``mujoco.MjData``, after ``mj_kinematics`` or ``mj_step``)
+into ``out``; ``write_sensordata(data, touch)`` puts them in the ``touch_*`` user sensors. So
+one replaces the other without the caller changing (models/upper_body.md, "Touch").
+
+* :class:`PhysicsTouch` (physics mode): MuJoCo's contacts, as MIMo's touch module does. Each
+  contact's normal force (what ``mj_contactForce`` reports) is spread over the taxels of each
+  touched part near the contact point, as a gaussian in distance (sigma = ``sigma_scale`` x
+  the part's taxel spacing, zero beyond ``cutoff_sigmas`` sigmas); each taxel's summed force
+  f [N] then reads ``1 - exp(-f / force_scale)`` (0 to 1), or f itself if ``force_scale`` is
+  None.
+* :class:`KinematicTouch` (kinematic mode): geometry only. For each touch pair (a hand and a
+  part it can meet) whose surfaces are within ``gate`` (1 cm) of each other, every taxel of
+  the part gets ``exp(-d^2 / (2 sigma^2))``, d its distance to the hand's surface (0 inside),
+  and every taxel of the hand the same with d its distance to the part's surface.
+
+``touchers="hands"`` (default, both modes): only contacts / pairs with a hand on one side make
+touch; ``"all"``: any two parts that meet.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from mjgoals.body.upper_body import kernels
+from mjgoals.body.upper_body.collision import DEFAULT_TOLERANCE, BodyGeometry, SelfCollision
+
+DEFAULT_SIGMA_SCALE = 0.5
+"""sigma of the touch gaussian, in units of the part's taxel spacing: a contact midway between
+two taxels gives each exp(-1/2) = 0.61, a neighbour of a taxel under the contact 0.14."""
+DEFAULT_CUTOFF_SIGMAS = 3.0
+DEFAULT_GATE = 0.01
+"""m: the kinematic touch's gate, how close a hand's surface must be to a part's."""
+DEFAULT_FORCE_SCALE = 0.5
+"""N: physics touch saturation, 1 - exp(-f / force_scale) (0.86 at 1 N)."""
+
+
+def _taxel_params(geometry: BodyGeometry, sigma_scale: float, cutoff_sigmas: float):
+    if not (sigma_scale > 0 and cutoff_sigmas > 0):
+        raise ValueError(
+            f"need sigma_scale > 0 and cutoff_sigmas > 0: {sigma_scale}, {cutoff_sigmas}"
+        )
+    sigma = sigma_scale * geometry.skin.spacing
+    return 1.0 / (2.0 * sigma * sigma), cutoff_sigmas * sigma
+
+
+class _SkinTouch:
+    """What both touch models share: the skin, its geometry and the sensordata writer."""
+
+    n_taxels: int
+    max_activation: float
+
+    def __init__(
+        self, model: mujoco.MjModel, touchers: str, sigma_scale: float, cutoff_sigmas: float
+    ):
+        self.geometry = BodyGeometry(model, touchers=touchers)
+        self.skin = self.geometry.skin
+        self.n_taxels = self.skin.n
+        self.touchers = touchers
+        self.sigma_scale = float(sigma_scale)
+        self.cutoff_sigmas = float(cutoff_sigmas)
+        self.inv2s2, self.cutoff = _taxel_params(self.geometry, sigma_scale, cutoff_sigmas)
+
+    def check_out(self, out: np.ndarray) -> None:
+        """A (n_taxels,) float64 C-contiguous buffer, else ``ValueError``."""
+        if not (
+            isinstance(out, np.ndarray)
+            and out.shape == (self.n_taxels,)
+            and out.dtype == np.float64
+            and out.flags.c_contiguous
+        ):
+            raise ValueError(f"out must be a C-contiguous ({self.n_taxels},) float64 array")
+
+    def write_sensordata(self, data: mujoco.MjData, touch: np.ndarray) -> None:
+        """Copy ``touch`` (n_taxels,) into the model's ``touch_*`` user sensors."""
+        data.sensordata[self.skin.sensordata] = touch
+
+
+class KinematicTouch(_SkinTouch):
+    """Geometric touch (module docstring). ``self_collision()`` then tells, from the same pair
+    distances, whether the posture collides (:class:`~.collision.SelfCollision`)."""
+
+    mode = "kinematic"
+
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        *,
+        gate: float = DEFAULT_GATE,
+        sigma_scale: float = DEFAULT_SIGMA_SCALE,
+        cutoff_sigmas: float = DEFAULT_CUTOFF_SIGMAS,
+        touchers: str = "hands",
+        tolerance: float = DEFAULT_TOLERANCE,
+    ):
+        super().__init__(model, touchers, sigma_scale, cutoff_sigmas)
+        if not gate > 0:
+            raise ValueError(f"gate must be > 0 m, got {gate!r}")
+        self.gate = float(gate)
+        self.collision = SelfCollision(model, tolerance=tolerance, geometry=self.geometry)
+        # a taxel gets at most 1 from each touch pair its part is in
+        g = self.geometry
+        per_geom = np.bincount(g.pairs[g.touch_pair].ravel(), minlength=len(g.geoms))
+        self.max_activation = float(per_geom.max()) if len(per_geom) else 0.0
+
+    def observe(self, model: mujoco.MjModel, data: mujoco.MjData, out: np.ndarray) -> np.ndarray:
+        """Touch of ``data``'s current posture into ``out`` (n_taxels,); returns ``out``."""
+        self.check_out(out)
+        g = self.geometry
+        g.update(data)
+        kernels.kinematic_touch(
+            data.xpos,
+            data.xmat,
+            self.skin.body,
+            self.skin.pos,
+            g.skin_start,
+            g.seg,
+            g.radius,
+            g.pairs,
+            g.touch_pair,
+            g.dist,
+            self.gate,
+            self.inv2s2,
+            self.cutoff,
+            out,
+        )
+        return out
+
+    def self_collision(self) -> int:
+        """First colliding pair (index into ``geometry.pairs``) of the last :meth:`observe`,
+        or -1."""
+        return self.collision.from_distances()
+
+    def __repr__(self) -> str:
+        return (
+            f"KinematicTouch(gate={self.gate}, sigma_scale={self.sigma_scale}, "
+            f"cutoff_sigmas={self.cutoff_sigmas}, touchers={self.touchers!r})"
+        )
+
+
+class PhysicsTouch(_SkinTouch):
+    """Touch from MuJoCo's contacts and their normal forces (module docstring)."""
+
+    mode = "physics"
+
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        *,
+        force_scale: float | None = DEFAULT_FORCE_SCALE,
+        sigma_scale: float = DEFAULT_SIGMA_SCALE,
+        cutoff_sigmas: float = DEFAULT_CUTOFF_SIGMAS,
+        touchers: str = "hands",
+    ):
+        super().__init__(model, touchers, sigma_scale, cutoff_sigmas)
+        if force_scale is not None and not force_scale > 0:
+            raise ValueError(f"force_scale must be > 0 N or None, got {force_scale!r}")
+        self.force_scale = force_scale
+        self.max_activation = 1.0 if force_scale is not None else float("inf")
+        g = self.geometry
+        self.geom_skin = np.full(model.ngeom, -1, dtype=np.int64)
+        self.geom_skin[g.geoms] = np.arange(len(g.geoms))
+        self.geom_toucher = np.zeros(model.ngeom, dtype=np.bool_)
+        self.geom_toucher[g.geoms[g.is_hand]] = True
+        self.pyramidal = model.opt.cone == mujoco.mjtCone.mjCONE_PYRAMIDAL
+
+    def observe(self, model: mujoco.MjModel, data: mujoco.MjData, out: np.ndarray) -> np.ndarray:
+        """Touch from ``data``'s contacts and constraint forces (after ``mj_step`` or
+        ``mj_forward``) into ``out`` (n_taxels,); returns ``out``."""
+        self.check_out(out)
+        c = data.contact
+        kernels.contact_touch(
+            c.geom,
+            c.pos,
+            c.frame,
+            c.dist,
+            c.efc_address,
+            c.dim,
+            data.efc_force,
+            self.pyramidal,
+            self.geom_skin,
+            self.geom_toucher,
+            self.touchers == "all",
+            data.xpos,
+            data.xmat,
+            self.skin.body,
+            self.skin.pos,
+            self.geometry.skin_start,
+            self.inv2s2,
+            self.cutoff,
+            0.0 if self.force_scale is None else float(self.force_scale),
+            out,
+        )
+        return out
+
+    def __repr__(self) -> str:
+        return (
+            f"PhysicsTouch(force_scale={self.force_scale}, sigma_scale={self.sigma_scale}, "
+            f"cutoff_sigmas={self.cutoff_sigmas}, touchers={self.touchers!r})"
+        )
+
+
+def touch_model(mode: str, model: mujoco.MjModel, **kwargs) -> KinematicTouch | PhysicsTouch:
+    """The touch model of ``mode`` (``"physics"`` | ``"kinematic"``) for ``model``."""
+    if mode == "physics":
+        return PhysicsTouch(model, **kwargs)
+    if mode == "kinematic":
+        return KinematicTouch(model, **kwargs)
+    raise ValueError(f"unknown mode {mode!r}; expected 'physics' or 'kinematic'")
