@@ -9,8 +9,10 @@ compile one that allocates) and has a plain-numpy reference in
 Geometry: every collision geom of the body is a capsule or a sphere, described by a segment
 ``a``-``b`` (world coordinates, metres; a sphere has a == b) and a radius. Signed distances are
 surface to surface, negative when the geoms overlap. Touch (models/upper_body.md, "Touch"):
-taxel ``t`` (world position ``x_t``) gets gaussian weights ``exp(-d^2 / (2 sigma_t^2))``, zero
-beyond ``cutoff_t``.
+around a touch point, taxel ``t`` gets ``a exp(-d^2 / (2 sigma_t^2))`` (d its distance to the
+point, a the touch's intensity), zero beyond ``cutoff_t``; both modes spread this way and
+differ only in where the touch points are and how intense (:func:`kinematic_touch`,
+:func:`contact_touch`).
 """
 
 from __future__ import annotations
@@ -34,24 +36,10 @@ def geom_segments(geom_xpos, geom_xmat, geom_ids, half, seg):
 
 
 @njit(cache=True, nogil=True, _nrt=False)
-def point_segment_distance(x0, x1, x2, seg, k):
-    """Distance [m] from the point (x0, x1, x2) to segment ``seg[k]``."""
-    ax, ay, az = seg[k, 0, 0], seg[k, 0, 1], seg[k, 0, 2]
-    ex, ey, ez = seg[k, 1, 0] - ax, seg[k, 1, 1] - ay, seg[k, 1, 2] - az
-    px, py, pz = x0 - ax, x1 - ay, x2 - az
-    ll = ex * ex + ey * ey + ez * ez
-    t = 0.0
-    if ll > EPS:
-        t = (px * ex + py * ey + pz * ez) / ll
-        t = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
-    dx, dy, dz = px - t * ex, py - t * ey, pz - t * ez
-    return np.sqrt(dx * dx + dy * dy + dz * dz)
-
-
-@njit(cache=True, nogil=True, _nrt=False)
-def segment_distance(seg, i, j):
-    """Distance [m] between segments ``seg[i]`` and ``seg[j]`` (closest points clamped to both
-    segments; Ericson, Real-Time Collision Detection, sec. 5.1.9)."""
+def segment_closest(seg, i, j):
+    """(s, t, distance [m]) of the closest points ``a_i + s (b_i - a_i)`` and
+    ``a_j + t (b_j - a_j)`` of segments ``seg[i]`` and ``seg[j]`` (s, t in [0, 1]; Ericson,
+    Real-Time Collision Detection, sec. 5.1.9)."""
     ax, ay, az = seg[i, 0, 0], seg[i, 0, 1], seg[i, 0, 2]
     bx, by, bz = seg[j, 0, 0], seg[j, 0, 1], seg[j, 0, 2]
     d1x, d1y, d1z = seg[i, 1, 0] - ax, seg[i, 1, 1] - ay, seg[i, 1, 2] - az
@@ -90,7 +78,7 @@ def segment_distance(seg, i, j):
     dx = rx + s * d1x - t * d2x
     dy = ry + s * d1y - t * d2y
     dz = rz + s * d1z - t * d2z
-    return np.sqrt(dx * dx + dy * dy + dz * dz)
+    return s, t, np.sqrt(dx * dx + dy * dy + dz * dz)
 
 
 @njit(cache=True, nogil=True, _nrt=False)
@@ -99,7 +87,7 @@ def pair_distances(seg, radius, pairs, out):
     into seg (k, 2, 3) / radius (k,)); pairs (P, 2) int64, out (P,)."""
     for p in range(pairs.shape[0]):
         i, j = pairs[p, 0], pairs[p, 1]
-        out[p] = segment_distance(seg, i, j) - radius[i] - radius[j]
+        out[p] = segment_closest(seg, i, j)[2] - radius[i] - radius[j]
 
 
 @njit(cache=True, nogil=True, _nrt=False)
@@ -114,18 +102,17 @@ def taxel_world(xpos, xmat, taxel_body, taxel_pos, t):
 
 
 @njit(cache=True, nogil=True, _nrt=False)
-def gaussian_onto(xpos, xmat, taxel_body, taxel_pos, lo, hi, seg, k, r, inv2s2, cutoff, out):
-    """out[t] += exp(-d^2 inv2s2[t]) for the taxels t in lo..hi-1, d the distance of taxel t
-    to the surface of capsule ``k`` (radius ``r``), clipped at 0; nothing for d >= cutoff[t].
-    Taxel positions come from their bodies' frames (xpos (nbody, 3), xmat (nbody, 9)),
-    ``taxel_body`` (n,) and ``taxel_pos`` (n, 3) in the body frame."""
+def spread(xpos, xmat, taxel_body, taxel_pos, lo, hi, px, py, pz, a, inv2s2, cutoff, out):
+    """out[t] += a * exp(-d^2 inv2s2[t]) for the taxels t in lo..hi-1 within cutoff[t] of
+    the point (px, py, pz), d their distance to it [m]. Taxel positions come from their
+    bodies' frames: xpos (nbody, 3), xmat (nbody, 9), ``taxel_body`` (n,), ``taxel_pos``
+    (n, 3) in the body frame."""
     for t in range(lo, hi):
         x0, x1, x2 = taxel_world(xpos, xmat, taxel_body, taxel_pos, t)
-        d = point_segment_distance(x0, x1, x2, seg, k) - r
-        if d < 0.0:
-            d = 0.0
-        if d < cutoff[t]:
-            out[t] += np.exp(-d * d * inv2s2[t])
+        dx, dy, dz = x0 - px, x1 - py, x2 - pz
+        d2 = dx * dx + dy * dy + dz * dz
+        if d2 < cutoff[t] * cutoff[t]:
+            out[t] += a * np.exp(-d2 * inv2s2[t])
 
 
 @njit(cache=True, nogil=True, _nrt=False)
@@ -145,10 +132,12 @@ def kinematic_touch(
     cutoff,
     out,
 ):
-    """Geometric touch, into out (n_taxels,): for every touch pair (i, j) (``touch_pair[p]``)
-    whose surfaces are closer than ``gate`` [m] (``dist`` from :func:`pair_distances`), the
-    taxels of geom i get a gaussian of their distance to geom j's surface, and those of geom j
-    of theirs to geom i's (:func:`gaussian_onto`). Geom k's taxels are
+    """Geometric touch, into out (n_taxels,). For every touch pair (i, j) (``touch_pair[p]``)
+    whose surfaces are closer than ``gate`` [m] (``dist`` from :func:`pair_distances`): the
+    touch point is where the two surfaces meet, i.e. the closest points c_i, c_j of the two
+    segments moved out to each surface (c_i + r_i u and c_j - r_j u, u the unit vector from
+    c_i to c_j; the axis point itself if the axes cross), and the taxels of each geom get
+    :func:`spread` (intensity 1) around its own surface's point. Geom k's taxels are
     ``skin_start[k]..skin_start[k+1]-1``."""
     for t in range(out.shape[0]):
         out[t] = 0.0
@@ -156,34 +145,25 @@ def kinematic_touch(
         if not touch_pair[p] or dist[p] >= gate:
             continue
         i, j = pairs[p, 0], pairs[p, 1]
-        gaussian_onto(
-            xpos,
-            xmat,
-            taxel_body,
-            taxel_pos,
-            skin_start[i],
-            skin_start[i + 1],
-            seg,
-            j,
-            radius[j],
-            inv2s2,
-            cutoff,
-            out,
-        )
-        gaussian_onto(
-            xpos,
-            xmat,
-            taxel_body,
-            taxel_pos,
-            skin_start[j],
-            skin_start[j + 1],
-            seg,
-            i,
-            radius[i],
-            inv2s2,
-            cutoff,
-            out,
-        )
+        s, t, d = segment_closest(seg, i, j)
+        ci0 = seg[i, 0, 0] + s * (seg[i, 1, 0] - seg[i, 0, 0])
+        ci1 = seg[i, 0, 1] + s * (seg[i, 1, 1] - seg[i, 0, 1])
+        ci2 = seg[i, 0, 2] + s * (seg[i, 1, 2] - seg[i, 0, 2])
+        cj0 = seg[j, 0, 0] + t * (seg[j, 1, 0] - seg[j, 0, 0])
+        cj1 = seg[j, 0, 1] + t * (seg[j, 1, 1] - seg[j, 0, 1])
+        cj2 = seg[j, 0, 2] + t * (seg[j, 1, 2] - seg[j, 0, 2])
+        u0, u1, u2 = 0.0, 0.0, 0.0
+        if d > 1e-9:
+            u0, u1, u2 = (cj0 - ci0) / d, (cj1 - ci1) / d, (cj2 - ci2) / d
+        ri, rj = radius[i], radius[j]
+        spread(
+            xpos, xmat, taxel_body, taxel_pos, skin_start[i], skin_start[i + 1],
+            ci0 + ri * u0, ci1 + ri * u1, ci2 + ri * u2, 1.0, inv2s2, cutoff, out,
+        )  # fmt: skip
+        spread(
+            xpos, xmat, taxel_body, taxel_pos, skin_start[j], skin_start[j + 1],
+            cj0 - rj * u0, cj1 - rj * u1, cj2 - rj * u2, 1.0, inv2s2, cutoff, out,
+        )  # fmt: skip
 
 
 @njit(cache=True, nogil=True, _nrt=False)
@@ -234,18 +214,20 @@ def contact_touch(
     inv2s2,
     cutoff,
     force_scale,
+    max_activation,
     out,
 ):
     """Touch from MuJoCo's contacts, into out (n_taxels,).
 
     For each contact c (con_geom (ncon, 2), con_pos (ncon, 3), con_frame (ncon, 9), con_dist,
     con_adr = efc_address, con_dim) with normal force F_c > 0 [N] and, unless
-    ``all_touchers``, a toucher geom (a hand, ``geom_toucher``) on one side: on each side
-    whose geom has skin (``geom_skin[g]`` >= 0, its skin index), the contact point is moved to
-    that geom's surface (pos + n * dist / 2, n the normal pointing into the geom) and every
-    taxel t of the geom within cutoff[t] gets F_c * exp(-d^2 inv2s2[t]) [N]. Then, if
-    force_scale > 0, each taxel's sum f becomes 1 - exp(-f / force_scale) (a saturating
-    receptor, 0 to 1); else it stays in newtons. Taxel positions as in :func:`gaussian_onto`.
+    ``all_touchers``, a toucher geom (a hand, ``geom_toucher``) on one side: its intensity is
+    a = 1 - exp(-F_c / force_scale) (a saturating receptor, 0 to 1), or a = F_c [N] if
+    force_scale <= 0. On each side whose geom has skin (``geom_skin[g]`` >= 0, its skin
+    index), the contact point is moved to that geom's surface (pos + n * dist / 2, n the
+    normal pointing into the geom) and every taxel t of the geom within cutoff[t] of it gets
+    a * exp(-d^2 inv2s2[t]). Each taxel's total is clipped to ``max_activation``. Taxel
+    positions as in :func:`spread`.
     """
     for t in range(out.shape[0]):
         out[t] = 0.0
@@ -256,6 +238,8 @@ def contact_touch(
         f = contact_normal_force(efc_force, con_adr[c], con_dim[c], pyramidal)
         if f <= 1e-9:
             continue
+        if force_scale > 0.0:
+            f = 1.0 - np.exp(-f / force_scale)
         for side in range(2):
             g = con_geom[c, side]
             k = geom_skin[g]
@@ -266,17 +250,13 @@ def contact_touch(
             px = con_pos[c, 0] + h * con_frame[c, 0]
             py = con_pos[c, 1] + h * con_frame[c, 1]
             pz = con_pos[c, 2] + h * con_frame[c, 2]
-            for t in range(skin_start[k], skin_start[k + 1]):
-                x0, x1, x2 = taxel_world(xpos, xmat, taxel_body, taxel_pos, t)
-                dx = x0 - px
-                dy = x1 - py
-                dz = x2 - pz
-                d2 = dx * dx + dy * dy + dz * dz
-                if d2 < cutoff[t] * cutoff[t]:
-                    out[t] += f * np.exp(-d2 * inv2s2[t])
-    if force_scale > 0.0:
-        for t in range(out.shape[0]):
-            out[t] = 1.0 - np.exp(-out[t] / force_scale)
+            spread(
+                xpos, xmat, taxel_body, taxel_pos, skin_start[k], skin_start[k + 1], px, py,
+                pz, f, inv2s2, cutoff, out,
+            )  # fmt: skip
+    for t in range(out.shape[0]):
+        if out[t] > max_activation:
+            out[t] = max_activation
 
 
 @njit(cache=True, nogil=True, _nrt=False)

@@ -20,39 +20,39 @@ def geom_segments_ref(geom_xpos, geom_xmat, geom_ids, half) -> np.ndarray:
     return np.stack([centre - h * axis, centre + h * axis], axis=1)
 
 
-def point_segment_distance_ref(points, a, b) -> np.ndarray:
-    """Distances (n,) [m] of points (n, 3) to the segment a-b."""
-    points = np.atleast_2d(points)
-    ab = b - a
-    ll = ab @ ab
-    t = np.zeros(len(points)) if ll <= 1e-12 else np.clip((points - a) @ ab / ll, 0.0, 1.0)
-    return np.linalg.norm(points - (a + t[:, None] * ab), axis=1)
-
-
-def segment_distance_ref(a1, b1, a2, b2) -> float:
-    """Distance [m] between segments a1-b1 and a2-b2: the smallest of the four endpoint-to-
-    segment distances and, if the two lines' common perpendicular lands inside both segments,
-    its length."""
-    cands = [
-        point_segment_distance_ref(a1, a2, b2)[0],
-        point_segment_distance_ref(b1, a2, b2)[0],
-        point_segment_distance_ref(a2, a1, b1)[0],
-        point_segment_distance_ref(b2, a1, b1)[0],
-    ]
+def segment_closest_ref(a1, b1, a2, b2) -> tuple[float, float, float]:
+    """(s, t, distance [m]) of the closest points a1 + s (b1 - a1), a2 + t (b2 - a2) of two
+    segments: the best of the four endpoint-to-segment candidates and, if the two lines'
+    common perpendicular lands inside both segments, that one."""
     d1, d2, r = b1 - a1, b2 - a2, a1 - a2
+
+    def param(p, a, d):  # parameter of the point of segment a + t d nearest to p
+        dd = d @ d
+        return 0.0 if dd <= 1e-12 else float(np.clip((p - a) @ d / dd, 0.0, 1.0))
+
+    cands = [
+        (0.0, param(a1, a2, d2)),
+        (1.0, param(b1, a2, d2)),
+        (param(a2, a1, d1), 0.0),
+        (param(b2, a1, d1), 1.0),
+    ]
     m = np.array([[d1 @ d1, -(d1 @ d2)], [d1 @ d2, -(d2 @ d2)]])
     if abs(np.linalg.det(m)) > 1e-12 * (d1 @ d1) * (d2 @ d2):
         s, t = np.linalg.solve(m, [-(d1 @ r), -(d2 @ r)])
         if 0.0 <= s <= 1.0 and 0.0 <= t <= 1.0:
-            cands.append(float(np.linalg.norm(a1 + s * d1 - a2 - t * d2)))
-    return float(min(cands))
+            cands.append((float(s), float(t)))
+    dists = [float(np.linalg.norm(a1 + s * d1 - a2 - t * d2)) for s, t in cands]
+    k = int(np.argmin(dists))
+    return cands[k][0], cands[k][1], dists[k]
 
 
 def pair_distances_ref(seg, radius, pairs) -> np.ndarray:
     """(P,) signed surface distances [m] of the capsule pairs."""
     return np.array(
         [
-            segment_distance_ref(seg[i, 0], seg[i, 1], seg[j, 0], seg[j, 1]) - radius[i] - radius[j]
+            segment_closest_ref(seg[i, 0], seg[i, 1], seg[j, 0], seg[j, 1])[2]
+            - radius[i]
+            - radius[j]
             for i, j in pairs
         ]
     )
@@ -62,6 +62,12 @@ def taxel_world_ref(xpos, xmat, taxel_body, taxel_pos) -> np.ndarray:
     """(n, 3) world positions of the taxels."""
     rot = np.asarray(xmat)[taxel_body].reshape(-1, 3, 3)
     return np.asarray(xpos)[taxel_body] + np.einsum("nij,nj->ni", rot, taxel_pos)
+
+
+def spread_ref(world, point, a, inv2s2, cutoff) -> np.ndarray:
+    """a * gaussian weights (n,) of taxels at ``world`` (n, 3) around ``point`` (3,)."""
+    d2 = ((world - point) ** 2).sum(axis=1)
+    return np.where(d2 < cutoff**2, a * np.exp(-d2 * inv2s2), 0.0)
 
 
 def kinematic_touch_ref(
@@ -74,11 +80,13 @@ def kinematic_touch_ref(
     for p, (i, j) in enumerate(pairs):
         if not touch_pair[p] or dist[p] >= gate:
             continue
-        for mine, other in ((i, j), (j, i)):
-            sl = slice(skin_start[mine], skin_start[mine + 1])
-            d = point_segment_distance_ref(world[sl], seg[other, 0], seg[other, 1])
-            d = np.maximum(d - radius[other], 0.0)
-            out[sl] += np.where(d < cutoff[sl], np.exp(-d * d * inv2s2[sl]), 0.0)
+        s, t, d = segment_closest_ref(seg[i, 0], seg[i, 1], seg[j, 0], seg[j, 1])
+        ci = seg[i, 0] + s * (seg[i, 1] - seg[i, 0])
+        cj = seg[j, 0] + t * (seg[j, 1] - seg[j, 0])
+        u = (cj - ci) / d if d > 1e-9 else np.zeros(3)
+        for k, point in ((i, ci + radius[i] * u), (j, cj - radius[j] * u)):
+            sl = slice(skin_start[k], skin_start[k + 1])
+            out[sl] += spread_ref(world[sl], point, 1.0, inv2s2[sl], cutoff[sl])
     return out
 
 
@@ -90,7 +98,7 @@ def first_collision_ref(dist, touch_pair, tolerance) -> int:
 
 def contact_touch_ref(
     model, data, geom_skin, geom_toucher, all_touchers, taxel_body, taxel_pos, skin_start,
-    inv2s2, cutoff, force_scale,
+    inv2s2, cutoff, force_scale, max_activation,
 ) -> np.ndarray:  # fmt: skip
     """(n,) touch from ``data``'s contacts, their normal forces from ``mj_contactForce``."""
     world = taxel_world_ref(data.xpos, data.xmat, taxel_body, taxel_pos)
@@ -104,6 +112,7 @@ def contact_touch_ref(
         mujoco.mj_contactForce(model, data, c, force)
         if con.efc_address < 0 or force[0] <= 1e-9:
             continue
+        a = 1.0 - np.exp(-force[0] / force_scale) if force_scale > 0 else force[0]
         normal = con.frame[:3]  # from geom 1 toward geom 2
         for g, into in ((g1, -normal), (g2, normal)):
             k = geom_skin[g]
@@ -111,9 +120,8 @@ def contact_touch_ref(
                 continue
             point = con.pos + into * con.dist / 2.0  # on geom g's surface
             sl = slice(skin_start[k], skin_start[k + 1])
-            d2 = ((world[sl] - point) ** 2).sum(axis=1)
-            out[sl] += np.where(d2 < cutoff[sl] ** 2, force[0] * np.exp(-d2 * inv2s2[sl]), 0.0)
-    return 1.0 - np.exp(-out / force_scale) if force_scale > 0 else out
+            out[sl] += spread_ref(world[sl], point, a, inv2s2[sl], cutoff[sl])
+    return np.minimum(out, max_activation)
 
 
 def servo_command_ref(target, prm, prev_target, q) -> tuple[np.ndarray, np.ndarray]:

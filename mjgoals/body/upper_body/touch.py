@@ -8,15 +8,17 @@ into ``out``; ``write_sensordata(data, touch)`` puts them in the ``touch_*`` use
 one replaces the other without the caller changing (models/upper_body.md, "Touch").
 
 * :class:`PhysicsTouch` (physics mode): MuJoCo's contacts, as MIMo's touch module does. Each
-  contact's normal force (what ``mj_contactForce`` reports) is spread over the taxels of each
-  touched part near the contact point, as a gaussian in distance (sigma = ``sigma_scale`` x
-  the part's taxel spacing, zero beyond ``cutoff_sigmas`` sigmas); each taxel's summed force
-  f [N] then reads ``1 - exp(-f / force_scale)`` (0 to 1), or f itself if ``force_scale`` is
-  None.
+  contact's normal force F (what ``mj_contactForce`` reports) becomes an intensity
+  ``1 - exp(-F / force_scale)`` (0 to 1; F itself in newtons if ``force_scale`` is None),
+  spread over the taxels of each touched part near the contact point as a gaussian in
+  distance (sigma = ``sigma_scale`` x the part's taxel spacing, zero beyond
+  ``cutoff_sigmas`` sigmas).
 * :class:`KinematicTouch` (kinematic mode): geometry only. For each touch pair (a hand and a
-  part it can meet) whose surfaces are within ``gate`` (1 cm) of each other, every taxel of
-  the part gets ``exp(-d^2 / (2 sigma^2))``, d its distance to the hand's surface (0 inside),
-  and every taxel of the hand the same with d its distance to the part's surface.
+  part it can meet) whose surfaces are within ``gate`` (1 cm) of each other, the hand touches
+  the part where their surfaces are closest (each surface's closest point); every taxel of
+  the part gets ``exp(-d^2 / (2 sigma^2))``, d its distance to that point on the part's
+  surface, and every taxel of the hand the same around the point on the hand's surface
+  (same sigma and cutoff as the physics touch, intensity 1).
 
 ``touchers="hands"`` (default, both modes): only contacts / pairs with a hand on one side make
 touch; ``"all"``: any two parts that meet.
@@ -37,7 +39,8 @@ DEFAULT_CUTOFF_SIGMAS = 3.0
 DEFAULT_GATE = 0.01
 """m: the kinematic touch's gate, how close a hand's surface must be to a part's."""
 DEFAULT_FORCE_SCALE = 0.5
-"""N: physics touch saturation, 1 - exp(-f / force_scale) (0.86 at 1 N)."""
+"""N: physics touch saturation, 1 - exp(-F / force_scale) (0.86 at 1 N; a hand pushed onto
+the body by its servo presses with 4-20 N, i.e. ~1)."""
 
 
 def _taxel_params(geometry: BodyGeometry, sigma_scale: float, cutoff_sigmas: float):
@@ -160,8 +163,10 @@ class PhysicsTouch(_SkinTouch):
         if force_scale is not None and not force_scale > 0:
             raise ValueError(f"force_scale must be > 0 N or None, got {force_scale!r}")
         self.force_scale = force_scale
-        self.max_activation = 1.0 if force_scale is not None else float("inf")
         g = self.geometry
+        # MuJoCo makes at most 2 contacts per capsule pair, each adding at most 1 (saturated)
+        per_geom = np.bincount(g.pairs[g.touch_pair].ravel(), minlength=len(g.geoms))
+        self.max_activation = 2.0 * float(per_geom.max()) if force_scale is not None else np.inf
         self.geom_skin = np.full(model.ngeom, -1, dtype=np.int64)
         self.geom_skin[g.geoms] = np.arange(len(g.geoms))
         self.geom_toucher = np.zeros(model.ngeom, dtype=np.bool_)
@@ -193,6 +198,7 @@ class PhysicsTouch(_SkinTouch):
             self.inv2s2,
             self.cutoff,
             0.0 if self.force_scale is None else float(self.force_scale),
+            self.max_activation,
             out,
         )
         return out
