@@ -314,7 +314,7 @@ def test_bad_input_is_a_clear_error(kin):
     with pytest.raises(ValueError, match="out must be"):
         kin.touch_model.observe(kin.model, kin.data, np.zeros(3))
     with pytest.raises(ValueError, match="force_scale"):
-        PhysicsTouch(kin.model, force_scale=-1.0)
+        PhysicsTouch(kin.skin_model, force_scale=-1.0)
 
 
 # ---------------------------------------------------------------- compiled kernels
@@ -411,3 +411,23 @@ def test_servo_kernel_matches_its_reference(phy):
 def test_geometry_rejects_a_model_without_skin():
     with pytest.raises(ValueError, match="skin"):
         BodyGeometry(ub.build_model(skin=False))
+
+
+def test_the_skinless_twin_steps_the_same_bytes_as_the_skinned_model():
+    full = ub.build_model()
+    for mode in ("physics", "kinematic"):
+        twin, skinned = UpperBody(mode), UpperBody(mode, model=full)
+        assert twin.model.nsite == 0 and skinned.model is skinned.skin_model is full
+        touched = 0.0
+        for target in np.repeat(_random_postures(twin, 15, 21), 8, axis=0):
+            a, b = twin.step(target), skinned.step(target)
+            touched = max(touched, a.max())
+            assert a.tobytes() == b.tobytes() and twin.collision == skinned.collision
+            assert twin.data.qpos.tobytes() == skinned.data.qpos.tobytes()
+        d = twin.skin_data()
+        np.testing.assert_array_equal(d.site_xpos, skinned.data.site_xpos)
+        np.testing.assert_array_equal(d.sensordata, skinned.data.sensordata)
+        np.testing.assert_array_equal(d.sensordata[twin.touch_model.skin.sensordata], twin.touch)
+        assert touched > 0.1
+    with pytest.raises(ValueError, match="twin"):
+        UpperBody(model=full, twin=True)

@@ -11,8 +11,16 @@ test, and steps in either mode, as the planar body's physics does (mjgoals/body/
   then ``mj_kinematics``; touch from :class:`~.touch.PhysicsTouch`. The commanded target
   lives in ``data.userdata`` (MuJoCo's state).
 
-After each :meth:`UpperBody.step`, ``touch`` (n_taxels,) holds the touch (also written to the
-``touch_*`` sensors) and ``collision`` the first colliding pair of parts, or -1.
+After each :meth:`UpperBody.step`, ``touch`` (n_taxels,) holds the touch and ``collision`` the
+first colliding pair of parts, or -1.
+
+Speed: MuJoCo places every site in every ``mj_kinematics`` (each substep), and the 376 taxel
+sites cost more than the rest of the body's step (models/upper_body.md, "Speed"). Sites have
+no effect on the dynamics, so by default the driver steps a *skinless twin*
+(``build_model(skin=False)``: the same bodies, geoms, joints and actuators, with the same ids)
+and the touch layer computes the taxels' positions from their bodies' frames.
+``skin_data()`` gives the full model's data at the current posture, its ``touch_*`` sensors
+filled, for rendering or reading by name.
 """
 
 from __future__ import annotations
@@ -30,8 +38,10 @@ MODES = ("physics", "kinematic")
 
 
 class UpperBody:
-    """The upper body in one mode. ``model`` defaults to ``build_model(neck=neck)``;
-    ``touch_kwargs`` go to the mode's touch model."""
+    """The upper body in one mode. ``model`` (with skin) defaults to
+    ``build_model(neck=neck)``; ``twin`` (default when ``model`` is not given) steps the
+    skinless twin instead of it (module docstring); ``touch_kwargs`` go to the mode's touch
+    model. ``model`` / ``data`` are what is stepped, ``skin_model`` the model with the taxels."""
 
     def __init__(
         self,
@@ -40,6 +50,7 @@ class UpperBody:
         neck: bool = False,
         substeps: int = DEFAULT_SUBSTEPS,
         model: mujoco.MjModel | None = None,
+        twin: bool | None = None,
         touch_kwargs: dict | None = None,
     ):
         if mode not in MODES:
@@ -48,19 +59,27 @@ class UpperBody:
             raise ValueError(f"substeps must be a positive integer, got {substeps!r}")
         self.mode = mode
         self.substeps = substeps
-        self.model = ub_model.build_model(neck=neck) if model is None else model
+        if twin is None:
+            twin = model is None
+        if twin and model is not None:
+            raise ValueError("a skinless twin is built only for the default model (model=None)")
+        self.skin_model = ub_model.build_model(neck=neck) if model is None else model
+        self.model = ub_model.build_model(neck=neck, skin=False) if twin else self.skin_model
         self.data = mujoco.MjData(self.model)
+        self._skin_data = mujoco.MjData(self.skin_model) if twin else self.data
         m = self.model
+        if twin:
+            _check_twin(self.skin_model, m)
         self.joint_names = tuple(m.actuator(a).name for a in range(m.nu))
         self.qpos_ids = np.array([m.jnt_qposadr[m.actuator_trnid[a, 0]] for a in range(m.nu)])
         self.dof_ids = np.array([m.jnt_dofadr[m.actuator_trnid[a, 0]] for a in range(m.nu)])
         self.ranges = m.actuator_ctrlrange.copy()
         self.rest = ub_model.rest_posture(neck=m.nu > 2 * len(ub_model.ARM_JOINTS))
-        self.touch_model = touch_model(mode, m, **(touch_kwargs or {}))
+        self.touch_model = touch_model(mode, self.skin_model, **(touch_kwargs or {}))
         self.collision_test = (
             self.touch_model.collision
             if mode == "kinematic"
-            else SelfCollision(m, geometry=self.touch_model.geometry)
+            else SelfCollision(self.skin_model, geometry=self.touch_model.geometry)
         )
         kp = m.actuator_gainprm[:, 0]
         kv = -m.actuator_biasprm[:, 2]
@@ -125,12 +144,37 @@ class UpperBody:
 
     def _observe(self) -> None:
         self.touch_model.observe(self.model, self.data, self.touch)
-        self.touch_model.write_sensordata(self.data, self.touch)
+        if self._skin_data is self.data:
+            self.touch_model.write_sensordata(self.data, self.touch)
         if self.mode == "kinematic":
             self.collision = self.touch_model.self_collision()
         else:
             self.collision = self.collision_test.check(self.data)
 
+    def skin_data(self) -> mujoco.MjData:
+        """The skinned model's data at the current state (``mj_kinematics`` done: taxel sites
+        placed) with the last touch in its ``touch_*`` sensors; the same object every call."""
+        d = self._skin_data
+        if d is not self.data:
+            d.qpos[:] = self.data.qpos
+            d.qvel[:] = self.data.qvel
+            mujoco.mj_kinematics(self.skin_model, d)
+            self.touch_model.write_sensordata(d, self.touch)
+        return d
+
     def posture(self) -> np.ndarray:
         """(nu,) joint angles now [rad], in actuator order."""
         return self.data.qpos[self.qpos_ids].copy()
+
+
+def _check_twin(full: mujoco.MjModel, twin: mujoco.MjModel) -> None:
+    """The twin has the same bodies, geoms, joints and actuators, with the same ids."""
+    for obj, n in (
+        (mujoco.mjtObj.mjOBJ_BODY, "nbody"),
+        (mujoco.mjtObj.mjOBJ_GEOM, "ngeom"),
+        (mujoco.mjtObj.mjOBJ_JOINT, "njnt"),
+        (mujoco.mjtObj.mjOBJ_ACTUATOR, "nu"),
+    ):
+        names = [mujoco.mj_id2name(full, obj, i) for i in range(getattr(full, n))]
+        if names != [mujoco.mj_id2name(twin, obj, i) for i in range(getattr(twin, n))]:
+            raise ValueError(f"the skinless twin differs from the model in its {n}")
