@@ -216,10 +216,33 @@ class KnowledgeConfig:
     recall_hold: int = 20  # steps the target posture is held after the way there
 
 
+# ---- [goal_babbling]: goal babbling, IMGEP / SAGG-RIAC (mjgoals/agents/goal_babbling.py) ----
+# Goals are contact locations on the skin (a coordinate along the sensor array); a goal's touch
+# is a gaussian bump there. A nearest-neighbour inverse model (the posture of the remembered
+# touch nearest the goal, by cosine) plus gaussian exploration noise gives the posture tried;
+# SAGG-RIAC regions of the goal space, split when they hold too many goals, are sampled by
+# competence progress. Values are the literature's usual ones (docs/agents.md, goal-babbling).
+@dataclass(frozen=True)
+class GoalBabblingConfig:
+    goal_width: float = 1.0  # sensor spacings: std of a goal touch's gaussian bump
+    explore_sigma: float = 0.05  # exploration noise std, share of each joint's range
+    motor_babbling: float = 0.1  # share of episodes with a uniform random posture instead
+    random_goals: float = 0.2  # epsilon: share of goals in a region drawn uniformly
+    region_goals: int = 40  # a region splits when it holds more goals than this
+    window: int = 10  # competences per half-window of the competence-progress estimate
+    min_width: float = 1.0  # sensor spacings: regions narrower than this do not split
+    speed: float = 0.24  # rad per step: the largest joint move towards a posture
+    hold: int = 3  # steps the posture is held at the end of an episode
+    stuck_tolerance: float = 0.5  # rad: missed by more than this at an episode's end -> rest
+    recall_pace: float = 0.24  # recall as babbling's (docs/agents.md, babbling)
+    recall_settle: int = 10
+    recall_margin: float = 0.05
+
+
 @dataclass(frozen=True)
 class AgentConfig:
     # which agent learns on the body (docs/agents.md): "intrinsic-goals" (the paper's model)
-    # | "random" | "babbling" | "uniform-goals" | "knowledge" | "rl"
+    # | "random" | "babbling" | "uniform-goals" | "knowledge" | "rl" | "goal-babbling"
     name: str = "intrinsic-goals"
 
 
@@ -246,6 +269,7 @@ class Config:
     babbling: BabblingConfig = field(default_factory=BabblingConfig)
     rl: RlConfig = field(default_factory=RlConfig)
     knowledge: KnowledgeConfig = field(default_factory=KnowledgeConfig)
+    goal_babbling: GoalBabblingConfig = field(default_factory=GoalBabblingConfig)
 
     @property
     def n_goals(self) -> int:
@@ -295,6 +319,7 @@ CHOICES: dict[tuple[str, str], tuple[str, ...]] = {
         "uniform-goals",
         "knowledge",
         "rl",
+        "goal-babbling",
     ),
     ("benchmark", "rule"): ("final", "any"),
     ("rl", "novelty"): ("pattern", "peak"),
@@ -438,6 +463,19 @@ RANGES: dict[tuple[str, str], tuple[float, float]] = {
     ("knowledge", "recall_sigma"): (0.0, 10.0),
     ("knowledge", "recall_pace"): (1e-6, 10.0),
     ("knowledge", "recall_hold"): (1, 10_000),
+    ("goal_babbling", "goal_width"): (1e-3, 1000.0),
+    ("goal_babbling", "explore_sigma"): (0.0, 10.0),
+    ("goal_babbling", "motor_babbling"): (0.0, 1.0),
+    ("goal_babbling", "random_goals"): (0.0, 1.0),
+    ("goal_babbling", "region_goals"): (4, 10_000_000),
+    ("goal_babbling", "window"): (1, 100_000),
+    ("goal_babbling", "min_width"): (1e-3, 1000.0),
+    ("goal_babbling", "speed"): (1e-6, 10.0),
+    ("goal_babbling", "hold"): (1, 10_000),
+    ("goal_babbling", "stuck_tolerance"): (0.0, 100.0),
+    ("goal_babbling", "recall_pace"): (1e-6, 10.0),
+    ("goal_babbling", "recall_settle"): (0, 10_000),
+    ("goal_babbling", "recall_margin"): (0.0, 1.0),
 }
 
 #: the longest value an error message quotes (a bad value may be a huge string or list)

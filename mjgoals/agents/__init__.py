@@ -20,6 +20,7 @@ AGENTS: dict[str, str] = {
     "babbling": "mjgoals.agents.babbling",
     "knowledge": "mjgoals.agents.knowledge",
     "rl": "mjgoals.agents.rl",
+    "goal-babbling": "mjgoals.agents.goal_babbling",
 }
 """agent.name -> module. The paper's agent and its two variants share the paper's runner."""
 

@@ -23,7 +23,7 @@ import numpy as np
 from mjgoals.agents.base import BodySpec, TrainingBody
 from mjgoals.config import Config
 
-__all__ = ["AGENT", "Babbling"]
+__all__ = ["AGENT", "Babbling", "memory_recall"]
 
 _INITIAL_CAPACITY = 4096
 
@@ -111,26 +111,18 @@ class Babbling:
         (cosine similarity), repeated T = min(max_steps, ceil(max joint distance from rest /
         recall_pace) + recall_settle) times; the rest posture once if nothing was remembered.
         Changes nothing."""
-        target = np.asarray(target_touch, dtype=np.float64).ravel()
-        if target.shape != (self.spec.n_sensors,) or not np.isfinite(target).all():
-            raise ValueError(
-                f"target touch must be {self.spec.n_sensors} finite numbers, got shape "
-                f"{np.shape(target_touch)}"
-            )
-        if max_steps < 1:
-            raise ValueError(f"max_steps must be >= 1, got {max_steps}")
-        norm = float(np.linalg.norm(target))
-        if self._n == 0 or norm == 0.0:
-            return self.spec.rest[None, :].copy()
-        cos = self._touch[: self._n] @ (target / norm).astype(np.float32)
-        best = int(np.argmax(cos))
-        if self.recall_margin > 0.0:  # among the near-best touches, the posture nearest rest
-            near = cos >= cos[best] - np.float32(self.recall_margin)
-            best = int(np.argmin(np.where(near, self._far[: self._n], np.inf)))
-        posture = self._posture[best]
-        far = float(self._far[best])
-        steps = math.ceil(far / self.recall_pace) + self.recall_settle
-        return np.repeat(posture[None, :], max(1, min(int(max_steps), steps)), axis=0)
+        n = self._n
+        return memory_recall(
+            target_touch,
+            touch=self._touch[:n],
+            posture=self._posture[:n],
+            far=self._far[:n],
+            rest=self.spec.rest,
+            margin=self.recall_margin,
+            pace=self.recall_pace,
+            settle=self.recall_settle,
+            max_steps=max_steps,
+        )
 
     def state_dict(self) -> dict:
         """Data only: the memory rows in use, the trajectory state and the generator's state."""
@@ -206,6 +198,48 @@ class Babbling:
         self._posture[n] = posture
         self._far[n] = np.abs(posture - self.spec.rest).max()
         self._n = n + 1
+
+
+def memory_recall(
+    target_touch: np.ndarray,
+    *,
+    touch: np.ndarray,
+    posture: np.ndarray,
+    far: np.ndarray,
+    rest: np.ndarray,
+    margin: float,
+    pace: float,
+    settle: int,
+    max_steps: int,
+) -> np.ndarray:
+    """The memory agents' recall rule (docs/agents.md, babbling): (T, n_joints) rad commands.
+
+    ``touch`` (n, n_sensors) float32 remembered touches scaled to unit length, ``posture``
+    (n, n_joints) rad the postures reached there, ``far`` (n,) rad their max-norm distance
+    from ``rest`` (n_joints,). The remembered touch with the highest cosine similarity to
+    ``target_touch`` (n_sensors,) wins; with ``margin`` > 0, among the touches within
+    ``margin`` of the best, the posture nearest rest. Its posture is repeated T =
+    min(max_steps, ceil(far / pace) + settle) times; the rest posture once if nothing is
+    remembered or the target is zero. A ValueError for a target of the wrong size or not
+    finite, or ``max_steps`` < 1."""
+    n_sensors = touch.shape[1]
+    target = np.asarray(target_touch, dtype=np.float64).ravel()
+    if target.shape != (n_sensors,) or not np.isfinite(target).all():
+        raise ValueError(
+            f"target touch must be {n_sensors} finite numbers, got shape {np.shape(target_touch)}"
+        )
+    if max_steps < 1:
+        raise ValueError(f"max_steps must be >= 1, got {max_steps}")
+    norm = float(np.linalg.norm(target))
+    if len(touch) == 0 or norm == 0.0:
+        return np.asarray(rest, dtype=np.float64)[None, :].copy()
+    cos = touch @ (target / norm).astype(np.float32)
+    best = int(np.argmax(cos))
+    if margin > 0.0:  # among the near-best touches, the posture nearest rest
+        near = cos >= cos[best] - np.float32(margin)
+        best = int(np.argmin(np.where(near, far, np.inf)))
+    steps = math.ceil(float(far[best]) / pace) + settle
+    return np.repeat(posture[best][None, :], max(1, min(int(max_steps), steps)), axis=0)
 
 
 def _int(v) -> int:
