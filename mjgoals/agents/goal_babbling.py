@@ -102,14 +102,11 @@ class GoalRegions:
     def leaf_of(self, goal: np.ndarray) -> int:
         """The leaf whose box holds ``goal`` (D,) (the upper face belongs to a leaf only at the
         space's upper bound)."""
+        top = np.max(np.array(self.hi), axis=0)
         for i, (lo, hi) in enumerate(zip(self.lo, self.hi, strict=True)):
-            if (goal >= lo).all() and ((goal < hi) | (hi >= self.hi_all)).all():
+            if (goal >= lo).all() and ((goal < hi) | (hi >= top)).all():
                 return i
         raise ValueError(f"goal {goal} is outside the goal space")
-
-    @property
-    def hi_all(self) -> np.ndarray:
-        return np.max(np.array(self.hi), axis=0)
 
     def add(self, goal: np.ndarray, competence: float) -> None:
         """Record a goal (D,) and the competence reached on it; split its leaf when full."""
