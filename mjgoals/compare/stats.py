@@ -1,0 +1,329 @@
+"""Statistics of a comparison (docs/compare.md, "Statistics"): paired tests between agents,
+Holm's correction, bootstrap intervals, and success on a log-timestep axis.
+
+Agents are paired by seed (seed ``i`` is the same run seed for every agent), so every test is
+on the per-seed differences ``d = a - b`` of two agents over the seeds both finished:
+
+* **Wilcoxon signed-rank** (``scipy.stats.wilcoxon``, two-sided). Zero differences are dropped
+  (Wilcoxon's own rule) and counted; exact null distribution when no ``|d|`` are tied, the
+  exact conditional (sign-flip) distribution of the rank statistic when some are tied and at
+  most :data:`EXACT_MAX` differences remain, else the normal approximation with tie correction.
+* **Sign-flip permutation test** on the mean difference (two-sided): exact over all ``2**n``
+  sign patterns for ``n <= EXACT_MAX``, else a seeded Monte Carlo of :data:`PERMUTATIONS`
+  patterns, ``p = (1 + #{|mean*| >= |mean|}) / (1 + PERMUTATIONS)``.
+* **Holm's step-down correction** over the family of the pairs of one metric (the Wilcoxon p
+  values; the permutation p values are corrected separately as a check).
+* **Paired bootstrap** 95 % percentile interval of the mean difference, :data:`RESAMPLES`
+  resamples of the seeds from a fixed seed.
+
+Differences are rounded to 12 decimals before testing, so that two differences that are equal
+fractions of the benchmark's targets are equal (ties and zeros) whatever the float rounding of
+the subtraction. Everything is deterministic: the same inputs give the same bytes.
+
+``scipy.stats`` is imported inside the functions that need it (it costs CLI start-up time).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from typing import Any
+
+import numpy as np
+
+ALPHA = 0.05
+RESAMPLES = 10_000  # paired bootstrap resamples
+PERMUTATIONS = 100_000  # Monte Carlo sign-flip patterns when n > EXACT_MAX
+EXACT_MAX = 16  # exact enumeration of the 2**n sign patterns up to this many differences
+SEED = 0  # the bootstrap / Monte Carlo generator's seed (numpy default_rng)
+DECIMALS = 12  # differences are rounded to this many decimals (ties, zeros)
+BUDGETS = (10_000, 30_000, 100_000)  # matched small budgets (timesteps)
+METRICS = ("final_success", "auc_log_timesteps")
+
+
+def _as_1d(x: Any, name: str) -> np.ndarray:
+    a = np.asarray(x, dtype=np.float64)
+    if a.ndim != 1:
+        raise ValueError(f"{name} must be one-dimensional, got shape {a.shape}")
+    if not np.isfinite(a).all():
+        raise ValueError(f"{name} has a value that is not a finite number")
+    return a
+
+
+def paired_differences(a: Any, b: Any) -> np.ndarray:
+    """``a - b`` (n,) of two paired samples (n,), rounded to :data:`DECIMALS` decimals."""
+    a, b = _as_1d(a, "a"), _as_1d(b, "b")
+    if a.shape != b.shape:
+        raise ValueError(f"paired samples differ in length: {a.shape[0]} and {b.shape[0]}")
+    return np.round(a - b, DECIMALS) + 0.0  # + 0.0: no negative zero
+
+
+def smallest_p(n: int) -> float:
+    """The smallest two-sided p an exact paired test (Wilcoxon or sign-flip) can give on ``n``
+    non-zero paired differences: ``2 / 2**n`` (1 for n <= 1). E.g. 0.0625 for n = 5."""
+    return 1.0 if n <= 1 else min(1.0, 2.0 ** (1 - n))
+
+
+def wilcoxon_test(d: Any) -> dict[str, Any]:
+    """Two-sided Wilcoxon signed-rank test of paired differences ``d`` (n,).
+
+    Returns ``{"p", "method", "n_nonzero", "n_zero", "statistic"}``: ``statistic`` is
+    ``W+ - W-`` (sum of the ranks of the positive differences minus that of the negative ones,
+    its sign the direction); ``method`` says which null distribution was used. All-zero
+    differences give p = 1 (method ``"all differences zero"``)."""
+    from scipy import stats
+
+    d = _as_1d(d, "d")
+    nz = d[d != 0.0]
+    n_zero = int(d.size - nz.size)
+    out: dict[str, Any] = {"n_nonzero": int(nz.size), "n_zero": n_zero}
+    if nz.size == 0:
+        return {**out, "p": 1.0, "method": "all differences zero", "statistic": 0.0}
+    ranks = stats.rankdata(np.abs(nz))
+    out["statistic"] = float(ranks[nz > 0].sum() - ranks[nz < 0].sum())
+    tied = np.unique(np.abs(nz)).size < nz.size
+    if not tied and nz.size <= 50:
+        res = stats.wilcoxon(nz, method="exact")
+        method = "exact"
+    elif nz.size <= EXACT_MAX:
+        res = stats.wilcoxon(nz, method=stats.PermutationMethod(n_resamples=2**EXACT_MAX))
+        method = "exact conditional on ties (all sign patterns)"
+    else:
+        res = stats.wilcoxon(nz, method="approx")
+        method = "normal approximation (tie-corrected)"
+    p = float(res.pvalue)
+    if not math.isfinite(p):  # scipy's approximation with zero variance: no evidence
+        p = 1.0
+    if n_zero:
+        method += f"; {n_zero} zero difference(s) dropped"
+    return {**out, "p": min(1.0, p), "method": method}
+
+
+def sign_flip_test(d: Any, *, seed: int = SEED, permutations: int = PERMUTATIONS) -> dict[str, Any]:
+    """Two-sided paired sign-flip permutation test of the mean of ``d`` (n,).
+
+    Exact over all ``2**n`` sign patterns for ``n <= EXACT_MAX``; else a Monte Carlo of
+    ``permutations`` random patterns from ``numpy.random.default_rng(seed)``, with
+    ``p = (1 + hits) / (1 + permutations)``. Returns ``{"p", "method"}``."""
+    d = _as_1d(d, "d")
+    n = d.size
+    if n == 0:
+        return {"p": 1.0, "method": "no paired seeds"}
+    observed = abs(float(d.mean()))
+    tol = 1e-12 * max(1.0, observed)
+    if n <= EXACT_MAX:
+        signs = np.array(list(itertools.product((1.0, -1.0), repeat=n)))  # (2**n, n)
+        means = np.abs(signs @ d) / n
+        return {"p": float(np.mean(means >= observed - tol)), "method": f"exact (2^{n} patterns)"}
+    rng = np.random.default_rng(seed)
+    hits = 0
+    chunk = 10_000
+    for start in range(0, permutations, chunk):
+        k = min(chunk, permutations - start)
+        signs = rng.integers(0, 2, size=(k, n)) * 2.0 - 1.0
+        hits += int(np.sum(np.abs(signs @ d) / n >= observed - tol))
+    return {
+        "p": (1 + hits) / (1 + permutations),
+        "method": f"Monte Carlo ({permutations} patterns, seed {seed})",
+    }
+
+
+def holm(pvalues: Any) -> np.ndarray:
+    """Holm's step-down adjusted p values (m,) of ``pvalues`` (m,): the i-th smallest is
+    multiplied by ``m - i`` (i from 0), made non-decreasing in that order, capped at 1."""
+    p = _as_1d(pvalues, "pvalues")
+    m = p.size
+    order = np.argsort(p, kind="stable")
+    adjusted = np.minimum(1.0, np.maximum.accumulate(p[order] * (m - np.arange(m))))
+    out = np.empty(m)
+    out[order] = adjusted
+    return out
+
+
+def bootstrap_mean_ci(
+    x: Any, *, seed: int = SEED, resamples: int = RESAMPLES, level: float = 0.95
+) -> tuple[float, float] | None:
+    """Percentile bootstrap interval of the mean of ``x`` (n,) or, column by column, of
+    ``x`` (n, P): seeds (rows) resampled with replacement ``resamples`` times from
+    ``numpy.random.default_rng(seed)``. Returns ``(low, high)`` (floats, or (P,) arrays for
+    2-D ``x``), None with fewer than 2 seeds. For paired data pass the differences."""
+    a = np.asarray(x, dtype=np.float64)
+    if a.ndim not in (1, 2) or not np.isfinite(a).all():
+        raise ValueError("bootstrap input must be a finite (n,) or (n, P) array")
+    n = a.shape[0]
+    if n < 2:
+        return None
+    rng = np.random.default_rng(seed)
+    idx = rng.integers(0, n, size=(resamples, n))
+    means = a[idx].mean(axis=1)  # (resamples,) or (resamples, P)
+    q = (1.0 - level) / 2.0
+    low, high = np.quantile(means, [q, 1.0 - q], axis=0)
+    if a.ndim == 1:
+        return float(low), float(high)
+    return low, high
+
+
+def auc_log_timesteps(timesteps: Any, success: Any) -> float | None:
+    """Area under success (P,) against log10 of ``timesteps`` (P,) (increasing, > 0), by the
+    trapezoid rule between the first and last point, divided by the log range: a number in
+    [0, 1] for success in [0, 1] (a constant curve gives that constant). None with fewer than
+    two points."""
+    t = _as_1d(timesteps, "timesteps")
+    s = _as_1d(success, "success")
+    if t.shape != s.shape:
+        raise ValueError("timesteps and success differ in length")
+    if t.size < 2:
+        return None
+    if (t <= 0).any() or (np.diff(t) <= 0).any():
+        raise ValueError("timesteps must be positive and increasing")
+    x = np.log10(t)
+    area = float(np.sum(np.diff(x) * (s[1:] + s[:-1]) / 2.0))
+    return area / float(x[-1] - x[0])
+
+
+def compare_pair(a: Any, b: Any, *, seed: int = SEED) -> dict[str, Any]:
+    """The paired tests of two agents' per-seed values ``a``, ``b`` (n,) (same seed order):
+    n, zero differences, mean difference ``a - b`` and its bootstrap 95 % interval, the
+    Wilcoxon and the sign-flip p values, and the smallest p ``n`` seeds allow."""
+    d = paired_differences(a, b)
+    w = wilcoxon_test(d) if d.size else None
+    perm = sign_flip_test(d, seed=seed)
+    ci = bootstrap_mean_ci(d, seed=seed)
+    return {
+        "n": int(d.size),
+        "n_zero": int(np.sum(d == 0.0)),
+        "mean_difference": float(d.mean()) if d.size else None,
+        "ci95": list(ci) if ci else None,
+        "wilcoxon_p": w["p"] if w else None,
+        "wilcoxon_method": w["method"] if w else None,
+        "rank_statistic": w["statistic"] if w else None,
+        "permutation_p": perm["p"] if d.size else None,
+        "permutation_method": perm["method"],
+        "smallest_p": smallest_p(int(d.size)),
+    }
+
+
+def _verdict(pair: dict[str, Any], a: str, b: str, alpha: float) -> str:
+    """``"a > b"`` / ``"a < b"`` when the Holm-adjusted Wilcoxon p is below ``alpha`` and the
+    rank statistic and the mean difference agree on the direction; else no difference."""
+    p = pair["holm_p"]
+    if p is None or p >= alpha:
+        return "no difference supported"
+    r, m = pair["rank_statistic"], pair["mean_difference"]
+    if r > 0 and m > 0:
+        return f"{a} > {b}"
+    if r < 0 and m < 0:
+        return f"{a} < {b}"
+    return "no difference supported"
+
+
+def pairwise_tests(
+    values: dict[str, dict[str, float]], agents: list[str], *, alpha: float = ALPHA
+) -> dict[str, Any]:
+    """Every pair of ``agents`` (in order: (agents[i], agents[j]), i < j) tested on the
+    per-seed ``values`` ({agent: {seed: value}}, paired by seed key), with Holm's correction
+    over the pairs that have at least one paired seed. Returns ``{"family_size", "pairs"}``;
+    each pair as :func:`compare_pair` plus ``a``, ``b``, ``holm_p``,
+    ``holm_p_permutation``, ``smallest_holm_p`` (the smallest Holm p ``n`` seeds allow in
+    this family), ``can_reach_alpha`` and ``verdict``."""
+    pairs: list[dict[str, Any]] = []
+    for i, a in enumerate(agents):
+        for b in agents[i + 1 :]:
+            va, vb = values.get(a, {}), values.get(b, {})
+            common = [s for s in va if s in vb]
+            pair = compare_pair([va[s] for s in common], [vb[s] for s in common])
+            pairs.append({"a": a, "b": b, **pair})
+    tested = [p for p in pairs if p["n"] > 0]
+    m = len(tested)
+    if m:
+        for key, src in (("holm_p", "wilcoxon_p"), ("holm_p_permutation", "permutation_p")):
+            for p, adj in zip(tested, holm([p[src] for p in tested]), strict=True):
+                p[key] = float(adj)
+    for p in pairs:
+        p.setdefault("holm_p", None)
+        p.setdefault("holm_p_permutation", None)
+        p["smallest_holm_p"] = min(1.0, m * p["smallest_p"]) if p["n"] else None
+        p["can_reach_alpha"] = p["smallest_holm_p"] is not None and p["smallest_holm_p"] < alpha
+        p["verdict"] = _verdict(p, p["a"], p["b"], alpha)
+    return {"family_size": m, "pairs": pairs}
+
+
+def _budget_points(timesteps: list[int], budgets: tuple[int, ...]) -> list[dict[str, Any]]:
+    """For each budget, the last evaluation point at or below it (None: there is none)."""
+    out = []
+    for b in budgets:
+        below = [t for t in timesteps if t <= b]
+        out.append({"budget": b, "timestep": below[-1] if below else None})
+    return out
+
+
+def comparison_statistics(
+    agents: list[str], per_agent: dict[str, dict[str, Any]], *, alpha: float = ALPHA
+) -> dict[str, Any]:
+    """``compare.json``'s ``statistics`` block (docs/compare.md) from its ``per_agent`` numbers
+    (nominal ``timesteps`` (P,), ``benchmark_success.per_seed`` {seed: (P,)}).
+
+    Per agent: the bootstrap 95 % band of the seed-mean success at every point, each seed's
+    area under success against log10(timestep) (:func:`auc_log_timesteps`) with its mean and
+    interval, and the success at the matched small budgets :data:`BUDGETS`. Per metric of
+    :data:`METRICS`: the pairwise tests of :func:`pairwise_tests`."""
+    done = [a for a in agents if per_agent[a]["summary"]["seeds"] > 0]
+    timesteps = per_agent[done[0]]["timesteps"] if done else []
+    budgets = _budget_points(timesteps, BUDGETS)
+    finals: dict[str, dict[str, float]] = {}
+    aucs: dict[str, dict[str, float]] = {}
+    agent_stats: dict[str, Any] = {}
+    for agent in agents:
+        a = per_agent[agent]
+        per_seed = a["benchmark_success"]["per_seed"]
+        seeds = list(per_seed)
+        finals[agent] = {s: per_seed[s][-1] for s in seeds}
+        auc = {s: auc_log_timesteps(a["timesteps"], per_seed[s]) for s in seeds}
+        if any(v is None for v in auc.values()):
+            auc = {}
+        aucs[agent] = auc
+        rows = np.array([per_seed[s] for s in seeds], dtype=np.float64)
+        band = bootstrap_mean_ci(rows) if rows.ndim == 2 else None
+        auc_values = np.array(list(auc.values()), dtype=np.float64)
+        auc_ci = bootstrap_mean_ci(auc_values) if auc_values.size else None
+        at_budget = []
+        for bp in budgets:
+            if bp["timestep"] is None or not seeds:
+                at_budget.append({**bp, "mean": None, "ci95": None})
+                continue
+            k = a["timesteps"].index(bp["timestep"])
+            col = rows[:, k]
+            ci = bootstrap_mean_ci(col)
+            at_budget.append({**bp, "mean": float(col.mean()), "ci95": list(ci) if ci else None})
+        agent_stats[agent] = {
+            "success_ci95": (
+                {"low": band[0].tolist(), "high": band[1].tolist()} if band is not None else None
+            ),
+            "auc_log_timesteps": {
+                "mean": float(auc_values.mean()) if auc_values.size else None,
+                "ci95": list(auc_ci) if auc_ci else None,
+                "per_seed": auc,
+            },
+            "budgets": at_budget,
+        }
+    return {
+        "alpha": alpha,
+        "tests": (
+            "paired by seed; Wilcoxon signed-rank (two-sided, zero differences dropped; exact, "
+            "exact conditional on ties for n <= 16, else normal approximation) with Holm's "
+            "correction over each metric's pairs; sign-flip permutation test of the mean "
+            f"difference (exact for n <= {EXACT_MAX}, else {PERMUTATIONS} seeded Monte Carlo "
+            f"patterns); paired percentile bootstrap 95% interval ({RESAMPLES} resamples, "
+            f"seed {SEED}); verdict from the Holm-adjusted Wilcoxon p at alpha"
+        ),
+        "auc": (
+            "area under success against log10(timestep) between the first and last "
+            "evaluation points (trapezoid), divided by the log10 range: in [0, 1]"
+        ),
+        "budgets": budgets,
+        "per_agent": agent_stats,
+        "comparisons": {
+            "final_success": pairwise_tests(finals, agents, alpha=alpha),
+            "auc_log_timesteps": pairwise_tests(aucs, agents, alpha=alpha),
+        },
+    }
