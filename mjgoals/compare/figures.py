@@ -1,7 +1,8 @@
 """The comparison's figures, drawn from ``compare.json``'s content alone (docs/compare.md).
 
-* ``success_vs_timesteps.png``: benchmark success against timesteps per agent, the mean over
-  seeds as a line and the range over seeds (min to max) as a band.
+* ``success_vs_timesteps.png``: benchmark success against timesteps (log axis) per agent, the
+  mean over seeds as a line and its bootstrap 95 % interval (``statistics.per_agent``) as a
+  band (no band with one seed).
 * ``coverage.png``: one panel per agent, the body line at the rest posture (both arms straight
   out, so every sensor is visible) with each of the 30 sensors drawn twice, above the line for
   the left hand and below it for the right hand, coloured by the fraction of seeds whose hand
@@ -35,7 +36,9 @@ def _empty(ax, text: str = "no finished run") -> None:
 
 
 def fig_success(data: dict[str, Any], path: Path) -> None:
-    """Benchmark success (0-1) against timesteps, one line + band per agent."""
+    """Benchmark success (0-1) against timesteps on a log axis, one line + bootstrap 95 % band
+    of the seed-mean per agent."""
+    bands = (data.get("statistics") or {}).get("per_agent", {})
     with matplotlib.rc_context(STYLE):
         fig = Figure(figsize=(6.4, 4.0), layout="constrained")
         ax = fig.subplots()
@@ -50,17 +53,19 @@ def fig_success(data: dict[str, Any], path: Path) -> None:
             c = colors[i % len(colors)]
             n = a["summary"]["seeds"]
             ax.plot(t, s["mean"], "-o", color=c, ms=3, lw=1.5, label=f"{agent} (n={n})")
-            ax.fill_between(t, s["min"], s["max"], color=c, alpha=0.2, lw=0)
+            band = (bands.get(agent) or {}).get("success_ci95")
+            if band is not None:
+                ax.fill_between(t, band["low"], band["high"], color=c, alpha=0.2, lw=0)
             drawn += 1
         for level in (0.5, 0.9):
             ax.axhline(level, color="0.6", lw=0.6, ls="--", zorder=0)
         ax.set_ylim(-0.02, 1.02)
-        ax.set_xlim(0, data["timesteps"])
-        ax.set_xlabel("timesteps of learning")
+        ax.set_xscale("log")
+        ax.set_xlabel("timesteps of learning (log scale)")
         ax.set_ylabel("benchmark success (fraction of targets)")
         ax.set_title(
             f"Self-touch benchmark along learning ({data['mode']}; line: mean over seeds, "
-            "band: min-max)"
+            "band: bootstrap 95% CI of the mean)"
         )
         if drawn:
             ax.legend(loc="best", frameon=False)

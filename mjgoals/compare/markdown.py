@@ -92,6 +92,7 @@ def findings(data: dict[str, Any]) -> str:
     parts = [_success_sentence(data, order)]
     if len(order) > 1:
         parts += _paired_sentences(per, order)
+    parts += statistics_sentences(data)
     parts += _threshold_sentences(per, order, data["timesteps"])
     parts.append(_coverage_sentence(per, done, best=order[0]))
     n_failed = sum(len(per[a]["failed"]) for a in data["agents"])
@@ -268,6 +269,7 @@ def markdown(data: dict[str, Any]) -> str:
         "",
         findings(data),
         "",
+        *statistics_table(data),
         *_failed_lines(data),
         *_speed_lines(data),
         f"![benchmark success against timesteps]({FIG_SUCCESS})",
@@ -278,3 +280,150 @@ def markdown(data: dict[str, Any]) -> str:
         "",
     ]
     return "\n".join(lines)
+
+
+# ----------------------------------------------------------------------------- statistics
+_METRIC_NAMES = {
+    "final_success": "final success",
+    "auc_log_timesteps": "AUC on log10 timesteps",
+}
+
+
+def _p(v: float | None) -> str:
+    if v is None:
+        return "-"
+    return f"{v:.2g}" if v < 0.001 else f"{v:.3f}"
+
+
+def _diff(metric: str, v: float | None) -> str:
+    """A difference: percentage points for success, a fraction of [0, 1] for the AUC."""
+    if v is None:
+        return "-"
+    return f"{100 * v:+.1f} pp" if metric == "final_success" else f"{v:+.3f}"
+
+
+def _diff_ci(metric: str, pair: dict[str, Any]) -> str:
+    text = _diff(metric, pair["mean_difference"])
+    ci = pair["ci95"]
+    if ci is None:
+        return text
+    return f"{text} [{_diff(metric, ci[0])}, {_diff(metric, ci[1])}]"
+
+
+def _n_text(pairs: list[dict[str, Any]]) -> str:
+    ns = sorted({p["n"] for p in pairs})
+    if len(ns) == 1:
+        return _seeds_text(ns[0])
+    return f"{ns[0]} to {ns[-1]} paired seeds"
+
+
+def statistics_table(data: dict[str, Any]) -> list[str]:
+    """compare.md's table of the pairwise tests (one row per metric and pair), and the table of
+    each agent's AUC and success at the matched small budgets; [] without statistics."""
+    st = data.get("statistics")
+    if not st:
+        return []
+    header = [
+        "metric",
+        "pair (a − b)",
+        "n",
+        "mean difference [95% CI]",
+        "Wilcoxon p",
+        "permutation p",
+        "Holm p",
+        "smallest Holm p",
+        "verdict",
+    ]
+    lines = [
+        f"Paired tests (α = {st['alpha']}): {st['tests']}.",
+        "",
+        "| " + " | ".join(header) + " |",
+        "|" + "|".join("---" if i < 2 else "---:" for i in range(len(header) - 1)) + "|---|",
+    ]
+    for metric, fam in st["comparisons"].items():
+        for p in fam["pairs"]:
+            row = [
+                _METRIC_NAMES.get(metric, metric),
+                f"{p['a']} − {p['b']}",
+                str(p["n"]),
+                _diff_ci(metric, p),
+                _p(p["wilcoxon_p"]),
+                _p(p["permutation_p"]),
+                _p(p["holm_p"]),
+                _p(p["smallest_holm_p"]),
+                p["verdict"],
+            ]
+            lines.append("| " + " | ".join(row) + " |")
+    budgets = [b for b in st["budgets"] if b["timestep"] is not None]
+    header = [
+        "agent",
+        "AUC on log10 timesteps [95% CI]",
+        *(f"success at {b['timestep']:,} (≤ {b['budget']:,})" for b in budgets),
+    ]
+    lines += [
+        "",
+        f"Success on a log-timestep axis: {st['auc']}; and at matched small budgets (the last "
+        "evaluation point at or below each budget; mean over seeds [bootstrap 95% CI]).",
+        "",
+        "| " + " | ".join(header) + " |",
+        "|" + "|".join("---" if i == 0 else "---:" for i in range(len(header))) + "|",
+    ]
+    for agent in data["agents"]:
+        a = st["per_agent"][agent]
+        auc = a["auc_log_timesteps"]
+        cells = [agent, _value_ci(auc["mean"], auc["ci95"], pct=False)]
+        by_budget = {b["budget"]: b for b in a["budgets"]}
+        cells += [
+            _value_ci(by_budget[b["budget"]]["mean"], by_budget[b["budget"]]["ci95"], pct=True)
+            for b in budgets
+        ]
+        lines.append("| " + " | ".join(cells) + " |")
+    return [*lines, ""]
+
+
+def _value_ci(v: float | None, ci: list[float] | None, *, pct: bool) -> str:
+    if v is None:
+        return "-"
+    fmt = _pct if pct else (lambda x: f"{x:.3f}")
+    return fmt(v) + ("" if ci is None else f" [{fmt(ci[0])}, {fmt(ci[1])}]")
+
+
+def statistics_sentences(data: dict[str, Any]) -> list[str]:
+    """What the paired tests support, per metric: each difference whose Holm-adjusted Wilcoxon
+    p is below α, with that p; otherwise that no difference is supported with n seeds (and
+    when n seeds cannot reach α at all, the smallest Holm p they allow)."""
+    st = data.get("statistics")
+    if not st:
+        return []
+    sentences = []
+    alpha = st["alpha"]
+    for metric, fam in st["comparisons"].items():
+        pairs = [p for p in fam["pairs"] if p["n"] > 0]
+        if not pairs:
+            continue
+        name = _METRIC_NAMES.get(metric, metric)
+        opening = (
+            f"Paired tests on the {name} (Wilcoxon signed-rank, Holm over {fam['family_size']} "
+            f"pair(s), α = {alpha})"
+        )
+        supported = [p for p in pairs if p["verdict"] != "no difference supported"]
+        claims = [
+            f"{p['verdict']} (Holm p = {_p(p['holm_p'])}, mean difference {_diff_ci(metric, p)})"
+            for p in supported
+        ]
+        if not claims:
+            text = f"{opening}: no difference is supported with {_n_text(pairs)}"
+        else:
+            rest = len(pairs) - len(supported)
+            text = f"{opening}: " + "; ".join(claims)
+            if rest:
+                text += f"; no other difference is supported with {_n_text(pairs)}"
+        unreachable = [p for p in pairs if not p["can_reach_alpha"]]
+        if unreachable:
+            smallest = min(p["smallest_holm_p"] for p in unreachable)
+            text += (
+                f" ({_n_text(unreachable)} cannot reach α = {alpha} in this family: the "
+                f"smallest Holm p they allow is {_p(smallest)})"
+            )
+        sentences.append(text + ".")
+    return sentences

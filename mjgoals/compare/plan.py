@@ -32,6 +32,7 @@ from mjgoals.compare.aggregate import (
     nominal_points,
     table_rows,
 )
+from mjgoals.compare.stats import comparison_statistics
 from mjgoals.config import Config, ConfigError, from_dict, load_config, parse_set
 from mjgoals.errors import UserError
 from mjgoals.run.rundir import atomic_write_bytes, write_json, write_table
@@ -189,6 +190,7 @@ def aggregate_compare(sweep_dir: Path, *, errors: dict[str, str] | None = None) 
         "complete": all(not a["failed"] for a in per_agent.values()),
         "alignment": ALIGNMENT,
         "per_agent": per_agent,
+        "statistics": comparison_statistics(agents, per_agent),
     }
 
 
