@@ -23,6 +23,7 @@ from matplotlib import colormaps  # noqa: E402
 from matplotlib.cm import ScalarMappable  # noqa: E402
 from matplotlib.colors import Normalize  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
+from matplotlib.ticker import FuncFormatter, NullFormatter  # noqa: E402
 
 from mjgoals.analysis.figures import STYLE, save_figure  # noqa: E402
 from mjgoals.body.model import REST_POSTURE, forward_kinematics, sensor_positions_fk  # noqa: E402
@@ -33,6 +34,16 @@ COVERAGE_CMAP = "viridis"
 
 def _empty(ax, text: str = "no finished run") -> None:
     ax.text(0.5, 0.5, text, ha="center", va="center", transform=ax.transAxes, color="0.5")
+
+
+def _plain_log_ticks(ax, data: dict[str, Any]) -> None:
+    """Tick labels of a log timestep axis as plain numbers (1,000 not 10^3); the minor ticks
+    labelled too when the evaluation points span less than a decade."""
+    plain = FuncFormatter(lambda v, _pos: f"{v:,.0f}")
+    ax.xaxis.set_major_formatter(plain)
+    points = [t for a in data["per_agent"].values() for t in a["timesteps"]]
+    narrow = points and max(points) < 10 * min(points)
+    ax.xaxis.set_minor_formatter(plain if narrow else NullFormatter())
 
 
 def fig_success(data: dict[str, Any], path: Path) -> None:
@@ -61,11 +72,12 @@ def fig_success(data: dict[str, Any], path: Path) -> None:
             ax.axhline(level, color="0.6", lw=0.6, ls="--", zorder=0)
         ax.set_ylim(-0.02, 1.02)
         ax.set_xscale("log")
+        _plain_log_ticks(ax, data)
         ax.set_xlabel("timesteps of learning (log scale)")
         ax.set_ylabel("benchmark success (fraction of targets)")
         ax.set_title(
-            f"Self-touch benchmark along learning ({data['mode']}; line: mean over seeds, "
-            "band: bootstrap 95% CI of the mean)"
+            f"Self-touch benchmark along learning ({data['mode']})\nline: mean over seeds, "
+            "band: bootstrap 95% CI of the mean"
         )
         if drawn:
             ax.legend(loc="best", frameon=False)

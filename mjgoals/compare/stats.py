@@ -249,11 +249,19 @@ def pairwise_tests(
 
 
 def _budget_points(timesteps: list[int], budgets: tuple[int, ...]) -> list[dict[str, Any]]:
-    """For each budget, the last evaluation point at or below it (None: there is none)."""
-    out = []
+    """For each budget below the run's length (the last of ``timesteps``), the last evaluation
+    point at or below it (None: there is none); a budget whose point an earlier budget already
+    has is left out."""
+    out: list[dict[str, Any]] = []
+    if not timesteps:
+        return out
     for b in budgets:
+        if b >= timesteps[-1]:
+            break
         below = [t for t in timesteps if t <= b]
-        out.append({"budget": b, "timestep": below[-1] if below else None})
+        t = below[-1] if below else None
+        if t is None or all(o["timestep"] != t for o in out):
+            out.append({"budget": b, "timestep": t})
     return out
 
 
