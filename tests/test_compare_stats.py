@@ -82,8 +82,8 @@ def test_wilcoxon_with_tied_differences_is_the_exact_conditional_distribution():
     assert w["p"] == pytest.approx(_brute_signed_rank_p(d), abs=1e-12)
 
 
-def test_wilcoxon_many_tied_differences_uses_the_normal_approximation():
-    d = np.tile([0.1, 0.2, -0.1], 7)  # 21 differences with ties
+def test_wilcoxon_beyond_fifty_differences_uses_the_normal_approximation():
+    d = np.tile([0.1, 0.2, -0.1, 0.3], 13)  # 52 differences with ties
     w = wilcoxon_test(d)
     assert w["method"].startswith("normal approximation")
     assert 0.0 < w["p"] < 1.0
@@ -282,3 +282,11 @@ def test_compare_md_claims_a_difference_the_tests_support(tmp_path):
     text = findings(data)
     assert "intrinsic-goals < random (Holm p = 0.008" in text
     assert "no difference is supported" not in text.split("AUC")[0]
+
+
+def test_wilcoxon_exact_conditional_for_many_tied_differences():
+    rng = np.random.default_rng(4)
+    d = np.round(rng.integers(-3, 8, 14) / 96, 12)  # ties and zeros, as success differences are
+    w = wilcoxon_test(d)
+    assert "ties" in w["method"]
+    assert w["p"] == pytest.approx(_brute_signed_rank_p(d), abs=1e-12)

@@ -7,7 +7,8 @@ on the per-seed differences ``d = a - b`` of two agents over the seeds both fini
 * **Wilcoxon signed-rank** (``scipy.stats.wilcoxon``, two-sided). Zero differences are dropped
   (Wilcoxon's own rule) and counted; exact null distribution when no ``|d|`` are tied, the
   exact conditional (sign-flip) distribution of the rank statistic when some are tied and at
-  most :data:`EXACT_MAX` differences remain, else the normal approximation with tie correction.
+  most :data:`EXACT_RANKS_MAX` differences remain, else the normal approximation with tie
+  correction.
 * **Sign-flip permutation test** on the mean difference (two-sided): exact over all ``2**n``
   sign patterns for ``n <= EXACT_MAX``, else a seeded Monte Carlo of :data:`PERMUTATIONS`
   patterns, ``p = (1 + #{|mean*| >= |mean|}) / (1 + PERMUTATIONS)``.
@@ -25,7 +26,6 @@ the subtraction. Everything is deterministic: the same inputs give the same byte
 
 from __future__ import annotations
 
-import itertools
 import math
 from typing import Any
 
@@ -34,7 +34,8 @@ import numpy as np
 ALPHA = 0.05
 RESAMPLES = 10_000  # paired bootstrap resamples
 PERMUTATIONS = 100_000  # Monte Carlo sign-flip patterns when n > EXACT_MAX
-EXACT_MAX = 16  # exact enumeration of the 2**n sign patterns up to this many differences
+EXACT_MAX = 16  # sign-flip test: exact enumeration of the 2**n patterns up to this n
+EXACT_RANKS_MAX = 50  # Wilcoxon: exact (conditional on ties) null up to this many differences
 SEED = 0  # the bootstrap / Monte Carlo generator's seed (numpy default_rng)
 DECIMALS = 12  # differences are rounded to this many decimals (ties, zeros)
 BUDGETS = (10_000, 30_000, 100_000)  # matched small budgets (timesteps)
@@ -82,21 +83,37 @@ def wilcoxon_test(d: Any) -> dict[str, Any]:
     ranks = stats.rankdata(np.abs(nz))
     out["statistic"] = float(ranks[nz > 0].sum() - ranks[nz < 0].sum())
     tied = np.unique(np.abs(nz)).size < nz.size
-    if not tied and nz.size <= 50:
-        res = stats.wilcoxon(nz, method="exact")
-        method = "exact"
-    elif nz.size <= EXACT_MAX:
-        res = stats.wilcoxon(nz, method=stats.PermutationMethod(n_resamples=2**EXACT_MAX))
-        method = "exact conditional on ties (all sign patterns)"
-    else:
-        res = stats.wilcoxon(nz, method="approx")
+    if nz.size > EXACT_RANKS_MAX:
+        p = float(stats.wilcoxon(nz, method="approx").pvalue)
         method = "normal approximation (tie-corrected)"
-    p = float(res.pvalue)
+    elif not tied:
+        p = float(stats.wilcoxon(nz, method="exact").pvalue)
+        method = "exact"
+    else:
+        p = _signed_rank_exact_p(ranks, nz > 0)
+        method = "exact conditional on ties (all sign patterns)"
     if not math.isfinite(p):  # scipy's approximation with zero variance: no evidence
         p = 1.0
     if n_zero:
         method += f"; {n_zero} zero difference(s) dropped"
     return {**out, "p": min(1.0, p), "method": method}
+
+
+def _signed_rank_exact_p(ranks: np.ndarray, positive: np.ndarray) -> float:
+    """Two-sided p of the signed-rank statistic under the sign-flip null, exact, for mid-ranks
+    ``ranks`` (n,) (multiples of 1/2) of which ``positive`` (n,) bool are of positive
+    differences: the distribution of W+ over all 2**n sign patterns by counting subset sums
+    of the doubled ranks (float64 counts are exact for n <= 52)."""
+    w = np.rint(2.0 * ranks).astype(np.int64)  # doubled mid-ranks: integers
+    total = int(w.sum())
+    counts = np.zeros(total + 1)
+    counts[0] = 1.0
+    for wi in w:
+        counts[wi:] = counts[wi:] + counts[: total + 1 - wi].copy()
+    w_plus = int(w[positive].sum())
+    dev = np.abs(2 * np.arange(total + 1) - total)  # |W+ - W-| (doubled) of each sum
+    extreme = dev >= abs(2 * w_plus - total)
+    return float(counts[extreme].sum() / counts.sum())
 
 
 def sign_flip_test(d: Any, *, seed: int = SEED, permutations: int = PERMUTATIONS) -> dict[str, Any]:
@@ -112,7 +129,8 @@ def sign_flip_test(d: Any, *, seed: int = SEED, permutations: int = PERMUTATIONS
     observed = abs(float(d.mean()))
     tol = 1e-12 * max(1.0, observed)
     if n <= EXACT_MAX:
-        signs = np.array(list(itertools.product((1.0, -1.0), repeat=n)))  # (2**n, n)
+        bits = (np.arange(2**n, dtype=np.int64)[:, None] >> np.arange(n)) & 1
+        signs = 1.0 - 2.0 * bits  # (2**n, n): every sign pattern
         means = np.abs(signs @ d) / n
         return {"p": float(np.mean(means >= observed - tol)), "method": f"exact (2^{n} patterns)"}
     rng = np.random.default_rng(seed)
@@ -318,7 +336,8 @@ def comparison_statistics(
         "alpha": alpha,
         "tests": (
             "paired by seed; Wilcoxon signed-rank (two-sided, zero differences dropped; exact, "
-            "exact conditional on ties for n <= 16, else normal approximation) with Holm's "
+            f"exact conditional on ties for n <= {EXACT_RANKS_MAX}, else normal approximation) "
+            "with Holm's "
             "correction over each metric's pairs; sign-flip permutation test of the mean "
             f"difference (exact for n <= {EXACT_MAX}, else {PERMUTATIONS} seeded Monte Carlo "
             f"patterns); paired percentile bootstrap 95% interval ({RESAMPLES} resamples, "
