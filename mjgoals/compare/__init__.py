@@ -6,14 +6,16 @@ numbers come from the run directories alone, through the run-directory contract
 
 Layout of a comparison directory (besides the sweep's own files)::
 
-    DIR/compare.json              per agent: evaluation points, success per seed, coverage
+    DIR/compare.json              per agent: evaluation points, success per seed, coverage;
+                                  statistics: paired tests, bootstrap intervals, log-t AUC
     DIR/compare.csv               the table: success at the end, timesteps to 50%/90%, coverage
     DIR/compare.md                the summary: command, table, figures, what the numbers say
-    DIR/success_vs_timesteps.png  benchmark success along learning, per agent
+    DIR/success_vs_timesteps.png  benchmark success along learning (log t), per agent
     DIR/coverage.png              per agent, each hand's coverage on the body
 
 Modules: :mod:`~mjgoals.compare.plan` (the sweep, running, writing),
 :mod:`~mjgoals.compare.rundata` (reading one run), :mod:`~mjgoals.compare.aggregate`,
+:mod:`~mjgoals.compare.stats` (paired tests, Holm, bootstrap, log-timestep AUC),
 :mod:`~mjgoals.compare.figures`, :mod:`~mjgoals.compare.markdown`, :mod:`~mjgoals.compare.cli`.
 """
 
