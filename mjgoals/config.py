@@ -31,6 +31,7 @@ class BodyConfig:
     # trial end: "rest" puts the body back at theta = 0, at rest (the code's body reset);
     # "move" leaves it where it is, so in physics mode the reset window has to bring it back
     trial_reset: str = "rest"
+    name: str = "planar"  # the body (docs/bodies.md): one of mjgoals.body.BODIES
 
 
 @dataclass(frozen=True)
@@ -276,6 +277,7 @@ CHOICES: dict[tuple[str, str], tuple[str, ...]] = {
     ("body", "sensor_layout"): ("uniform", "uneven", "uneven_text"),
     ("body", "contacts"): ("none", "hands", "all"),
     ("body", "trial_reset"): ("rest", "move"),
+    ("body", "name"): ("planar",),  # mjgoals.body.BODIES (tests/test_body_interface.py)
     ("touch", "model"): ("gaussian", "contact"),
     ("goal_generator", "input_change"): ("second_difference", "first_difference"),
     ("goal_generator", "learning_rule"): ("code", "paper"),

@@ -39,7 +39,7 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 
-from mjgoals.body import model as body_model
+from mjgoals.body import DEFAULT_CONTACTS, N_SENSORS, PlanarBody
 from mjgoals.body.physics import as_action
 from mjgoals.task import load, observation_bounds
 
@@ -81,9 +81,9 @@ class BodyEnv(gymnasium.Env):
         self,
         *,
         mode: str = "physics",
-        contacts: str = body_model.DEFAULT_CONTACTS,
+        contacts: str = DEFAULT_CONTACTS,
         sensor_layout: str = "uniform",
-        n_sensors: int = body_model.N_SENSORS,
+        n_sensors: int = N_SENSORS,
         touch_model: Any = "gaussian",
         substeps: int = 10,
         start: str = "rest",
@@ -95,7 +95,7 @@ class BodyEnv(gymnasium.Env):
             raise ValueError(f"unknown start {start!r}; expected one of {STARTS}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"unknown render_mode {render_mode!r}; expected None or 'rgb_array'")
-        n = body_model.check_n_sensors(n_sensors)
+        n = PlanarBody.create(n_sensors=n_sensors).n_sensors
         touch = make_touch_model(touch_model, n)
         touch_max = float(getattr(touch, "max_activation", np.inf))
         if not np.isfinite(touch_max):
@@ -114,7 +114,7 @@ class BodyEnv(gymnasium.Env):
         self._renderer = None
         self._touch = np.zeros(n)
         self.metadata = {**self.metadata, "render_fps": round(1.0 / self._env.control_timestep())}
-        lo, hi = body_model.JOINT_RANGES[:, 0], body_model.JOINT_RANGES[:, 1]
+        lo, hi = self.task.body.joint_ranges[:, 0], self.task.body.joint_ranges[:, 1]
         self._lo, self._half = lo.copy(), (hi - lo) / 2.0
         self.action_space = spaces.Box(-1.0, 1.0, shape=(6,), dtype=np.float32)
         self._bounds = {
@@ -163,7 +163,7 @@ class BodyEnv(gymnasium.Env):
             raise ValueError(f"unknown start {start!r}; expected one of {STARTS}")
         self._env.reset()
         if start == "random":
-            lo, hi = body_model.JOINT_RANGES[:, 0], body_model.JOINT_RANGES[:, 1]
+            lo, hi = self.task.body.joint_ranges[:, 0], self.task.body.joint_ranges[:, 1]
             self.physics.set_posture(self.np_random.uniform(lo, hi))
         self._touch = self.task.observe_touch(self.physics)
         return self._observation(self._touch), {}

@@ -17,9 +17,8 @@ from dm_control.rl import control
 from dm_control.suite import base
 from dm_env import specs
 
-from mjgoals.body import model as body_model
-from mjgoals.body.physics import DEFAULT_SUBSTEPS, MODES, BodyPhysics
-from mjgoals.body.touch import GaussianTouch
+from mjgoals.body import DEFAULT_CONTACTS, N_SENSORS, PlanarBody, body_from_config
+from mjgoals.body.physics import DEFAULT_SUBSTEPS, MODES
 
 __all__ = ["LIMIT_TOLERANCE", "REACH", "BodyTask", "load", "make_env", "observation_bounds"]
 
@@ -27,21 +26,20 @@ LIMIT_TOLERANCE = 0.05
 """rad: in physics mode a joint may sit this far outside its range (measured maximum under the
 three probes of ``scripts/bench.py tracking`` is well below it); kinematic mode: 0."""
 
-REACH = np.array([[-4.0, -3.0], [4.0, 3.0]])
+REACH = np.array(PlanarBody.camera.frame)
 """[[x_min, y_min], [x_max, y_max]] of every body point: each arm (3 links) reaches 3 link
 units around its shoulder at (-1, 0) / (1, 0)."""
 
 
-def observation_bounds(
-    mode: str, n_sensors: int = body_model.N_SENSORS, touch_max: float = np.inf
-) -> dict:
+def observation_bounds(mode: str, n_sensors: int = N_SENSORS, touch_max: float = np.inf) -> dict:
     """{name: (minimum, maximum)} float64 arrays of each observation's real bounds.
 
     joint_angles: ``JOINT_RANGES`` (widened by ``LIMIT_TOLERANCE`` in physics mode); touch:
     [0, touch_max] (the touch model's ``max_activation``); hand_positions (2, 2) and
     sensor_positions (n_sensors, 2): ``REACH``."""
     tol = LIMIT_TOLERANCE if mode == "physics" else 0.0
-    lo, hi = body_model.JOINT_RANGES[:, 0] - tol, body_model.JOINT_RANGES[:, 1] + tol
+    ranges = PlanarBody().joint_ranges
+    lo, hi = ranges[:, 0] - tol, ranges[:, 1] + tol
     return {
         "joint_angles": (lo, hi),
         "touch": (np.zeros(n_sensors), np.full(n_sensors, float(touch_max))),
@@ -54,26 +52,31 @@ class BodyTask(base.Task):
     """The body task: no reward (returns 0.0), no termination; the agent supplies its own goals.
 
     mode: ``"physics"`` | ``"kinematic"``; touch_model: any object with ``n_sensors`` and
-    ``observe(physics, out) -> (n_sensors,)`` (default :class:`GaussianTouch`); contacts and
-    substeps are used by ``load`` to build the physics (kept here for reference).
+    ``observe(physics, out) -> (n_sensors,)`` (default: the body's, the gaussian touch);
+    contacts and substeps are used by ``load`` to build the physics (kept here for reference).
+    ``body``: the :class:`mjgoals.body.PlanarBody` (default: the one of ``contacts``,
+    ``substeps`` and ``n_sensors``).
     """
 
     def __init__(
         self,
         mode: str = "physics",
         touch_model=None,
-        contacts: str = body_model.DEFAULT_CONTACTS,
+        contacts: str = DEFAULT_CONTACTS,
         substeps: int = DEFAULT_SUBSTEPS,
         random=None,
         *,
-        n_sensors: int = body_model.N_SENSORS,
+        n_sensors: int = N_SENSORS,
+        body: PlanarBody | None = None,
     ):
         if mode not in MODES:
             raise ValueError(f"unknown mode {mode!r}; expected one of {MODES}")
         super().__init__(random=random)
-        n = body_model.check_n_sensors(n_sensors)
+        if body is None:
+            body = PlanarBody.create(contacts=contacts, substeps=substeps, n_sensors=n_sensors)
+        n = body.n_sensors
         if touch_model is None:
-            touch_model = GaussianTouch(n_sensors=n, gap=n // 4)
+            touch_model = body.touch_model()
         got = getattr(touch_model, "n_sensors", None)
         if got != n or not callable(getattr(touch_model, "observe", None)):
             raise ValueError(
@@ -81,6 +84,7 @@ class BodyTask(base.Task):
                 f"got {type(touch_model).__name__} with n_sensors={got}"
             )
         self.mode = mode
+        self.body = body
         self.touch_model = touch_model
         self.contacts = contacts
         self.substeps = int(substeps)
@@ -89,8 +93,8 @@ class BodyTask(base.Task):
         self._spec = specs.BoundedArray(
             shape=(6,),
             dtype=np.float64,
-            minimum=body_model.JOINT_RANGES[:, 0].copy(),
-            maximum=body_model.JOINT_RANGES[:, 1].copy(),
+            minimum=body.joint_ranges[:, 0].copy(),
+            maximum=body.joint_ranges[:, 1].copy(),
             name="target_joint_angles",
         )
         self._obs_spec = collections.OrderedDict(
@@ -111,7 +115,7 @@ class BodyTask(base.Task):
 
     def initialize_episode(self, physics):
         """Rest posture theta = 0, at rest."""
-        physics.set_posture(body_model.REST_POSTURE)
+        physics.set_posture(self.body.rest_posture)
 
     def before_step(self, action, physics):
         physics.apply_target(action)
@@ -150,14 +154,14 @@ def load(
     mode: str = "physics",
     seed=None,
     sensor_layout: str = "uniform",
-    contacts: str = body_model.DEFAULT_CONTACTS,
+    contacts: str = DEFAULT_CONTACTS,
     touch_model=None,
     substeps: int = DEFAULT_SUBSTEPS,
     time_limit: float = float("inf"),
     step_limit: int | None = None,
     environment_kwargs: dict | None = None,
     *,
-    n_sensors: int = body_model.N_SENSORS,
+    n_sensors: int = N_SENSORS,
 ) -> control.Environment:
     """Build the body environment (a ``dm_env.Environment``).
 
@@ -169,8 +173,11 @@ def load(
     length in env steps (default: unlimited). The fast path:
     ``env.task.fast_step(env.physics, action)``.
     """
-    physics = BodyPhysics.from_body(mode, sensor_layout, contacts, substeps, n_sensors=n_sensors)
-    task = BodyTask(mode, touch_model, contacts, substeps, random=seed, n_sensors=n_sensors)
+    body = PlanarBody.create(
+        sensor_layout=sensor_layout, contacts=contacts, substeps=substeps, n_sensors=n_sensors
+    )
+    physics = body.physics(mode)
+    task = BodyTask(mode, touch_model, contacts, substeps, random=seed, body=body)
     control_timestep = physics.model.opt.timestep * substeps
     if step_limit is not None:
         time_limit = step_limit * control_timestep
@@ -185,24 +192,10 @@ def load(
 
 
 def make_env(cfg, mode: str | None = None) -> control.Environment:
-    """The body environment of a run's config (a :class:`mjgoals.config.Config`): its touch
-    model (``[touch]``) on its body (``[body]``), seeded with ``run.seed``; ``mode`` overrides
-    ``cfg.body.mode``."""
-    from mjgoals.body.contact_touch import ContactTouch
-    from mjgoals.config import ConfigError
-
-    t = cfg.touch
-    if 2 * t.gap >= body_model.N_SENSORS:
-        raise ConfigError(f"touch.gap = {t.gap} must be < half the {body_model.N_SENSORS} sensors")
-    if t.model == "contact":
-        touch = ContactTouch(sigma=t.contact_sigma, gap=t.gap)
-    else:
-        touch = GaussianTouch(sigma=t.sigma, contact_distance=t.contact_distance, gap=t.gap)
-    return load(
-        mode=mode or cfg.body.mode,
-        seed=cfg.run.seed,
-        sensor_layout=cfg.body.sensor_layout,
-        contacts=cfg.body.contacts,
-        substeps=cfg.body.substeps,
-        touch_model=touch,
+    """The body environment of a run's config (a :class:`mjgoals.config.Config`): the body of
+    ``[body]`` (:func:`mjgoals.body.body_from_config`) with its touch model of ``[touch]``,
+    seeded with ``run.seed``; ``mode`` overrides ``cfg.body.mode``."""
+    body = body_from_config(cfg)
+    return body.environment(
+        mode or cfg.body.mode, touch_model=body.touch_model(cfg.touch), seed=cfg.run.seed
     )

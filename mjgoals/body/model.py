@@ -50,6 +50,10 @@ _HI = np.ascontiguousarray(JOINT_RANGES[:, 1])
 REST_POSTURE = np.zeros(N_JOINTS)
 """theta = 0: both arms straight out along the x axis."""
 
+REACH: tuple[tuple[float, float], tuple[float, float]] = ((-4.0, -3.0), (4.0, 3.0))
+"""((x_min, y_min), (x_max, y_max)) of every body point: each arm (3 links) reaches 3 link
+units around its shoulder at (-1, 0) / (1, 0)."""
+
 CONTACT_POLICIES = ("none", "hands", "all")
 DEFAULT_CONTACTS = "hands"
 """Default contact policy, chosen by measurement (see models/README.md)."""
