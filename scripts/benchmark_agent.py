@@ -35,9 +35,6 @@ from mjgoals.benchmark import (
     hand_touch,
     load_targets,
 )
-from mjgoals.body.collision import make_self_collision
-from mjgoals.body.model import N_SENSORS, REST_POSTURE
-from mjgoals.body.touch import GaussianTouch
 from mjgoals.run.loader import load_agent, make_env
 from mjgoals.run.rundir import RunDir
 
@@ -66,18 +63,17 @@ def replay_coverage(run_dir: Path) -> tuple[dict, dict]:
     cfg, summary = rd.config(), rd.summary()
     if cfg.run.random:
         raise ValueError("replay is for learning runs")
-    env = make_env(cfg)
+    env, body = make_env(cfg), rd.body()
     agent = Agent.for_env(cfg, cfg.run.seed, env)
     task, physics = env.task, env.physics
-    physics.set_posture(REST_POSTURE)
-    t = cfg.touch
-    tm = GaussianTouch(sigma=t.sigma, contact_distance=t.contact_distance, gap=t.gap)
-    counter = CoverageCounter(touch_model=tm, sensor_layout=cfg.body.sensor_layout)
-    touch = np.zeros(N_SENSORS)
+    physics.set_posture(body.rest_posture)
+    tm = body.touch_model(dataclasses.replace(cfg.touch, model="gaussian"))
+    counter = CoverageCounter(touch_model=tm, body=body)
+    touch = np.zeros(body.n_sensors)
     posture = physics.data.qpos[:6]
     end = int(summary["timesteps"])
     rest = cfg.body.trial_reset == "rest"
-    collide = make_self_collision(physics) if cfg.motor_controller.collision_restart else None
+    collide = body.self_collision(physics) if cfg.motor_controller.collision_restart else None
     collided = False
     while True:  # the runner's loop order (mjgoals/run/runner.py)
         if agent.step(touch, posture, collided) != TRIAL_END:
@@ -89,7 +85,7 @@ def replay_coverage(run_dir: Path) -> tuple[dict, dict]:
         else:
             collided = False
             if rest:
-                physics.set_posture(REST_POSTURE)
+                physics.set_posture(body.rest_posture)
             if agent.timestep >= end:
                 break
     final = load_agent(run_dir)

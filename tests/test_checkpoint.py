@@ -113,7 +113,7 @@ def test_checkpoint_holds_the_agent_state_and_body(tmp_path):
     out = tmp_path / "ck"
     out.mkdir()
     (out / CONFIG).write_text(to_toml(cfg))
-    save_checkpoint(out, cfg, RunState(agent=a, logs=Logs()))
+    save_checkpoint(out, cfg, RunState(agent=a, logs=Logs(n_sensors=a.body.n_sensors)))
     st, _ = load_checkpoint(out)
     b = st.agent
     d = a.state_dict()

@@ -326,11 +326,11 @@ def test_a_non_finite_command_is_refused_like_the_python_path(mode):
 
 def test_random_statistics_buffers_are_checked():
     agent, env, fast = _loop_for("kinematic")
-    logs = Logs()
+    logs = Logs(n_sensors=30)
     logs.touched_count = np.zeros(30)  # float, not int64
     with pytest.raises(ValueError, match="touched_count"):
         fast.run(10, logs)
-    logs = Logs()
+    logs = Logs(n_sensors=30)
     logs.touch_sum = np.zeros(29)
     with pytest.raises(ValueError, match="touch_sum"):
         fast.run(10, logs)

@@ -59,7 +59,7 @@ def test_two_resumes_of_one_directory_only_one_works(tmp_path):
     # for the second resume to start while the first is running
     cfg = _cfg("run.timesteps=300000", "run.stop_when_converged=false")
     (out / "config.toml").write_text(to_toml(cfg))
-    st = RunState(agent=Agent.for_env(cfg, cfg.run.seed, make_env(cfg)), logs=Logs())
+    st = RunState(agent=Agent.for_env(cfg, cfg.run.seed, make_env(cfg)), logs=Logs(n_sensors=30))
     save_checkpoint(out, cfg, st)
     for name, data in derived_files(cfg, st).items():
         (out / name).write_bytes(data)

@@ -13,12 +13,13 @@ links, so the posture gives the same positions as the simulation; with the conta
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
 
 from mjgoals.benchmark.geometry import HANDS, posture_hand_touch
-from mjgoals.body.model import N_SENSORS
+from mjgoals.body import Body, get_body
 from mjgoals.body.touch import GaussianTouch
 
 COVERAGE_THRESHOLD = 0.5
@@ -30,21 +31,23 @@ the steps at which each hand [left, right] touched each sensor (``CoverageCounte
 class CoverageCounter:
     """Accumulates, over a stream of postures, how often each hand touched each sensor.
 
-    ``counts`` (2, 30) int64 [left, right] x sensor. ``update(posture)`` per body step (or
-    ``update_hand_touch`` with a precomputed (2, 30) per-hand touch).
+    ``counts`` (2, n) int64 [left, right] x sensor. ``update(posture)`` per body step (or
+    ``update_hand_touch`` with a precomputed (2, n) per-hand touch). ``body``: the body of the
+    postures (default: the planar body); ``touch_model``: its gaussian touch (default: the
+    body's).
     """
 
     def __init__(
         self,
         *,
         touch_model: GaussianTouch | None = None,
-        sensor_layout: str = "uniform",
+        body: Body | None = None,
         threshold: float = COVERAGE_THRESHOLD,
     ):
         if not threshold > 0.0:
             raise ValueError(f"coverage threshold must be > 0, got {threshold}")
-        self.touch_model = touch_model if touch_model is not None else GaussianTouch()
-        self.sensor_layout = sensor_layout
+        self.body = body if body is not None else get_body()
+        self.touch_model = touch_model if touch_model is not None else self.body.touch_model()
         self.threshold = float(threshold)
         self.counts = np.zeros((2, self.touch_model.n_sensors), dtype=np.int64)
         self.steps = 0
@@ -55,13 +58,12 @@ class CoverageCounter:
         self.steps += 1
 
     def update(self, posture) -> None:
-        """Count one step from its (6,) posture [rad]."""
+        """Count one step from its (J,) posture [rad]."""
         p = np.asarray(posture, dtype=np.float64)
-        if p.shape != (6,) or not np.isfinite(p).all():
-            raise ValueError(f"posture must be 6 finite joint angles, got shape {p.shape}")
-        self.update_hand_touch(
-            posture_hand_touch(p, self.touch_model, sensor_layout=self.sensor_layout)
-        )
+        j = len(self.body.joint_names)
+        if p.shape != (j,) or not np.isfinite(p).all():
+            raise ValueError(f"posture must be {j} finite joint angles, got shape {p.shape}")
+        self.update_hand_touch(posture_hand_touch(p, self.touch_model, body=self.body))
 
     def covered(self) -> dict[str, np.ndarray]:
         """{"left": (n,) bool, "right": (n,) bool}: touched at least once."""
@@ -73,26 +75,26 @@ def coverage_from_stream(
     *,
     touches: np.ndarray | None = None,
     touch_model: GaussianTouch | None = None,
-    sensor_layout: str = "uniform",
+    body: Body | None = None,
     threshold: float = COVERAGE_THRESHOLD,
 ) -> dict[str, np.ndarray]:
-    """Coverage of a stream of body steps: postures (N, 6) rad; touches (N, 30), optional, the
-    observed touch of the same steps (rows with no touch at all are skipped without
-    computing). Returns {"left": (30,) bool, "right": (30,) bool}."""
+    """Coverage of a stream of body steps of ``body`` (default: the planar body): postures
+    (N, J) rad; touches (N, n), optional, the observed touch of the same steps (rows with no
+    touch at all are skipped without computing). Returns {"left": (n,) bool, "right": (n,)
+    bool}."""
+    counter = CoverageCounter(touch_model=touch_model, body=body, threshold=threshold)
+    j, n = len(counter.body.joint_names), counter.touch_model.n_sensors
     p = np.asarray(postures, dtype=np.float64)
-    if p.ndim != 2 or p.shape[1] != 6:
-        raise ValueError(f"postures must be (N, 6), got {p.shape}")
+    if p.ndim != 2 or p.shape[1] != j:
+        raise ValueError(f"postures must be (N, {j}), got {p.shape}")
     if not np.isfinite(p).all():
         raise ValueError("postures contain non-finite joint angles")
     keep = np.ones(p.shape[0], dtype=bool)
     if touches is not None:
         t = np.asarray(touches, dtype=np.float64)
-        if t.shape != (p.shape[0], N_SENSORS):
-            raise ValueError(f"touches must be ({p.shape[0]}, {N_SENSORS}), got {t.shape}")
+        if t.shape != (p.shape[0], n):
+            raise ValueError(f"touches must be ({p.shape[0]}, {n}), got {t.shape}")
         keep = t.any(axis=1)
-    counter = CoverageCounter(
-        touch_model=touch_model, sensor_layout=sensor_layout, threshold=threshold
-    )
     for row in p[keep]:
         counter.update(row)
     return counter.covered()
@@ -104,8 +106,8 @@ def coverage_from_run(run_dir: str | Path, *, source: str = "auto") -> dict[str,
     source ``"coverage"``: the run's ``coverage.npz`` (every body step of learning,
     docs/rundir.md). ``"matches"``: the postures of ``matches.npz``, i.e. only the touches
     that matched the selected goal, a lower bound on coverage during learning. ``"auto"``:
-    the first if present, else the second. The run's touch parameters and sensor layout
-    (``config.toml``) are used.
+    the first if present, else the second. The run's body (``RunDir.body``) and touch
+    parameters (``config.toml``) are used.
     """
     from mjgoals.errors import UserError
     from mjgoals.run.rundir import RunDir
@@ -113,7 +115,7 @@ def coverage_from_run(run_dir: str | Path, *, source: str = "auto") -> dict[str,
     if source not in ("auto", "coverage", "matches"):
         raise ValueError(f"unknown coverage source {source!r}; expected auto|coverage|matches")
     rd = RunDir(Path(run_dir))
-    cfg = rd.config()
+    cfg, body = rd.config(), rd.body()
     if source == "coverage" or (source == "auto" and rd.has(COVERAGE_FILE)):
         p = rd.path / COVERAGE_FILE
         if not p.is_file():
@@ -123,12 +125,11 @@ def coverage_from_run(run_dir: str | Path, *, source: str = "auto") -> dict[str,
                 counts = np.asarray(z["counts"])
         except Exception as exc:
             raise UserError(f"{p} is corrupt ({type(exc).__name__})") from None
-        if counts.shape != (2, N_SENSORS):
-            raise UserError(f"{p}: counts must be (2, {N_SENSORS}), got {counts.shape}")
+        n = body.n_sensors
+        if counts.shape != (2, n):
+            raise UserError(f"{p}: counts must be (2, {n}), got {counts.shape}")
         return {h: counts[i] > 0 for i, h in enumerate(HANDS)}
     m = rd.matches()
-    t = cfg.touch
-    tm = GaussianTouch(sigma=t.sigma, contact_distance=t.contact_distance, gap=t.gap)
-    return coverage_from_stream(
-        m["posture"].reshape(-1, 6), touch_model=tm, sensor_layout=cfg.body.sensor_layout
-    )
+    tm = body.touch_model(dataclasses.replace(cfg.touch, model="gaussian"))
+    postures = m["posture"].reshape(-1, len(body.joint_names))
+    return coverage_from_stream(postures, touch_model=tm, body=body)

@@ -189,19 +189,21 @@ def random_posture_match_rate(
     target, "touching_rate": fraction of postures with any touch, "n_postures", "seed"}.
     """
     from mjgoals.benchmark.geometry import chain_self_intersects
-    from mjgoals.body.model import JOINT_RANGES, forward_kinematics
-    from mjgoals.task import load
+    from mjgoals.body import get_body, line_drawing
 
     if n_postures < 1:
         raise ValueError(f"n_postures must be >= 1, got {n_postures}")
     ts = targets if targets is not None else load_targets()
-    env = load("kinematic")
+    body = get_body()  # the benchmark's body (mjgoals.benchmark.targets)
+    line = line_drawing(body)
+    env = body.environment("kinematic")
     env.reset()
     task, physics = env.task, env.physics
-    lo, hi = JOINT_RANGES[:, 0], JOINT_RANGES[:, 1]
-    postures = lo + (hi - lo) * np.random.default_rng(seed).random((n_postures, 6))
+    lo, hi = body.joint_ranges[:, 0], body.joint_ranges[:, 1]
+    j = len(body.joint_names)
+    postures = lo + (hi - lo) * np.random.default_rng(seed).random((n_postures, j))
     touch = np.array([task.fast_step(physics, p).copy() for p in postures])
-    clean = np.array([not chain_self_intersects(forward_kinematics(p)) for p in postures])
+    clean = np.array([not chain_self_intersects(line.forward_kinematics(p)) for p in postures])
     m = cosine_similarity(touch, ts.touch) >= threshold
     per_target = m.mean(axis=0)
     return {

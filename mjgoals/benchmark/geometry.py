@@ -1,15 +1,16 @@
 """Body geometry the benchmark needs: self-intersection of the body line and per-hand touch.
 
-Both work on the closed-form body line of ``mjgoals.body.model.forward_kinematics`` (8 points,
-7 segments: left distal, left middle, left upper, torso, right upper, right middle, right
-distal), in body-plane link units.
+Both work on the closed-form body line of a body that has one (the planar body's
+``forward_kinematics``, :class:`mjgoals.body.LineDrawing`: 8 points, 7 segments: left distal,
+left middle, left upper, torso, right upper, right middle, right distal), in body-plane link
+units.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from mjgoals.body.model import N_SENSORS, forward_kinematics, sensor_positions_fk
+from mjgoals.body import Body, get_body, line_drawing
 from mjgoals.body.touch import GaussianTouch
 
 HANDS = ("left", "right")
@@ -62,9 +63,10 @@ def chain_self_intersects(chain: np.ndarray) -> bool:
     return any(segments_intersect(c[i], c[i + 1], c[j], c[j + 1]) for i, j in _PAIRS)
 
 
-def posture_self_intersects(posture) -> bool:
-    """``chain_self_intersects`` of the (6,) posture's body line (angles in rad, clipped)."""
-    return chain_self_intersects(forward_kinematics(posture))
+def posture_self_intersects(posture, *, body: Body | None = None) -> bool:
+    """``chain_self_intersects`` of the (6,) posture's body line (angles in rad, clipped) on
+    ``body`` (default: the planar body)."""
+    return chain_self_intersects(line_drawing(body or get_body()).forward_kinematics(posture))
 
 
 def hand_touch(
@@ -90,13 +92,16 @@ def hand_touch(
 
 
 def posture_hand_touch(
-    posture, touch_model: GaussianTouch | None = None, *, sensor_layout: str = "uniform"
+    posture, touch_model: GaussianTouch | None = None, *, body: Body | None = None
 ) -> np.ndarray:
-    """``hand_touch`` of a (6,) posture [rad] from the closed-form kinematics, (2, 30).
+    """``hand_touch`` of a (6,) posture [rad] from the closed-form kinematics of ``body``
+    (default: the planar body), (2, n_sensors); ``touch_model`` default: the body's.
 
     The hand tips are the body line's end points; the sensors sit on it at their arc lengths.
     """
-    tm = touch_model if touch_model is not None else GaussianTouch(n_sensors=N_SENSORS)
-    chain = forward_kinematics(posture)
-    sens = sensor_positions_fk(posture, sensor_layout)
-    return hand_touch(sens, chain[[0, 7]], tm)
+    b = body or get_body()
+    line = line_drawing(b)
+    tm = touch_model if touch_model is not None else b.touch_model()
+    chain = line.forward_kinematics(posture)
+    sens = line.line_points_at(chain, line.sensor_arclength)
+    return hand_touch(sens, chain[[0, -1]], tm)

@@ -2,7 +2,10 @@
 
 Generation (``generate_targets``, run by ``scripts/make_benchmark.py``; see docs/benchmark.md):
 
-1. Draw ``n_samples`` postures uniformly inside ``JOINT_RANGES`` (``numpy`` generator seeded
+The targets are defined on the default planar body (``mjgoals.body.get_body()``: 30 sensors,
+uniform layout).
+
+1. Draw ``n_samples`` postures uniformly inside its joint ranges (``numpy`` generator seeded
    with ``seed``) and step the kinematic body to each (``task.fast_step``): its ``touch``.
 2. Keep a posture if its touch is non-zero, exactly one hand causes it (``hand_touch``), its
    body line does not intersect itself (non-adjacent segments, ``chain_self_intersects``), and
@@ -27,7 +30,7 @@ import numpy as np
 
 from mjgoals.benchmark.criterion import COSINE_THRESHOLD, CRITERION, cosine_similarity
 from mjgoals.benchmark.geometry import HANDS, chain_self_intersects, hand_touch
-from mjgoals.body.model import JOINT_RANGES, N_SENSORS, forward_kinematics, sensor_arclengths
+from mjgoals.body import get_body, line_drawing
 
 VERSION = "selftouch_v1"
 DEFAULT_SEED = 20180607
@@ -51,8 +54,9 @@ ARRAYS = ("touch", "posture", "hand", "peak", "region")
 
 
 def sensor_regions(layout: str = "uniform") -> np.ndarray:
-    """(30,) region index (into ``REGIONS``) of every sensor, from its arc length."""
-    s = sensor_arclengths(layout)
+    """(30,) region index (into ``REGIONS``) of every sensor of the planar body with sensor
+    ``layout``, from its arc length (link units: 8 times its fraction of the body line)."""
+    s = line_drawing(get_body("planar", sensor_layout=layout)).sensor_arclength * 8.0
     starts = np.array([0.0, 1.0, 2.0, 3.0, 5.0, 6.0, 7.0])
     return np.clip(np.searchsorted(starts, s, side="right") - 1, 0, 6).astype(np.int64)
 
@@ -70,9 +74,11 @@ class TargetSet:
 
     def __post_init__(self) -> None:
         n = self.touch.shape[0]
-        if self.touch.shape != (n, N_SENSORS) or self.posture.shape != (n, 6):
+        body = get_body()  # the benchmark's body
+        s, j = body.n_sensors, len(body.joint_names)
+        if self.touch.shape != (n, s) or self.posture.shape != (n, j):
             raise ValueError(
-                f"target set: touch must be (n, {N_SENSORS}) and posture (n, 6), got "
+                f"target set: touch must be (n, {s}) and posture (n, {j}), got "
                 f"{self.touch.shape} and {self.posture.shape}"
             )
         for name in ("hand", "peak", "region"):
@@ -120,18 +126,20 @@ def generate_targets(
     layout). Deterministic in its arguments."""
     if n_targets < 1 or n_samples < 1 or n_perturb < 0 or perturb_sd < 0:
         raise ValueError("n_targets, n_samples must be >= 1; n_perturb, perturb_sd >= 0")
-    from mjgoals.task import load
 
-    env = load("kinematic")
+    body = get_body()
+    line = line_drawing(body)
+    env = body.environment("kinematic")
     env.reset()
     task, physics = env.task, env.physics
     tm = task.touch_model
     pose_ss, jitter_ss, pick_ss = np.random.SeedSequence(seed).spawn(3)
-    lo, hi = JOINT_RANGES[:, 0], JOINT_RANGES[:, 1]
-    postures = lo + (hi - lo) * np.random.default_rng(pose_ss).random((n_samples, 6))
-    jitter = np.random.default_rng(jitter_ss).normal(0.0, perturb_sd, (n_samples, n_perturb, 6))
+    lo, hi = body.joint_ranges[:, 0], body.joint_ranges[:, 1]
+    j = len(body.joint_names)
+    postures = lo + (hi - lo) * np.random.default_rng(pose_ss).random((n_samples, j))
+    jitter = np.random.default_rng(jitter_ss).normal(0.0, perturb_sd, (n_samples, n_perturb, j))
     cells: dict[tuple[int, int], list[int]] = {}
-    touches = np.zeros((n_samples, N_SENSORS))
+    touches = np.zeros((n_samples, body.n_sensors))
     for k in range(n_samples):
         t = task.fast_step(physics, postures[k])
         if not t.any():
@@ -143,7 +151,7 @@ def generate_targets(
         if touching.sum() != 1:
             continue
         h = int(np.argmax(touching))
-        if chain_self_intersects(forward_kinematics(postures[k])):
+        if chain_self_intersects(line.forward_kinematics(postures[k])):
             continue
         if not _stable(task, physics, postures[k], touches[k], jitter[k]):
             continue

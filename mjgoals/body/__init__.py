@@ -24,7 +24,13 @@ from mjgoals.body.model import (  # noqa: E402
     sensor_arclengths,
 )
 from mjgoals.body.planar import PlanarBody  # noqa: E402
-from mjgoals.body.registry import BODIES, body_from_config, get_body  # noqa: E402
+from mjgoals.body.registry import (  # noqa: E402
+    BODIES,
+    body_from_config,
+    body_from_record,
+    body_record,
+    get_body,
+)
 from mjgoals.body.touch import GaussianTouch, TouchModel  # noqa: E402
 
 __all__ = [
@@ -35,6 +41,8 @@ __all__ = [
     "LineDrawing",
     "PlanarBody",
     "body_from_config",
+    "body_from_record",
+    "body_record",
     "get_body",
     "line_drawing",
     "JOINT_NAMES",

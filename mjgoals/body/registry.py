@@ -15,7 +15,7 @@ from mjgoals.body.interface import Body
 from mjgoals.body.planar import PlanarBody
 from mjgoals.config import ConfigError
 
-__all__ = ["BODIES", "body_from_config", "get_body"]
+__all__ = ["BODIES", "body_from_config", "body_from_record", "body_record", "get_body"]
 
 _CLASSES = MappingProxyType({PlanarBody.name: PlanarBody})
 
@@ -42,3 +42,22 @@ def body_from_config(cfg: Any) -> Body:
     the ``[body]`` settings it takes (the planar body: ``sensor_layout``, ``contacts``,
     ``substeps``)."""
     return _body_class(cfg.body.name).from_config(cfg.body)
+
+
+def body_record(body: Body) -> dict[str, Any]:
+    """``{"name": ..., "params": {...}}``: what a run directory records of its body (JSON)."""
+    return {"name": body.name, "params": dict(body.params)}
+
+
+def body_from_record(record: Any) -> Body:
+    """The body of a :func:`body_record` (as read back from JSON); a malformed record or a bad
+    body is a one-line ConfigError."""
+    if (
+        not isinstance(record, dict)
+        or not isinstance(record.get("name"), str)
+        or not isinstance(record.get("params", {}), dict)
+    ):
+        raise ConfigError(
+            f"a body record must be {{'name': str, 'params': {{...}}}}, got {record!r:.80}"
+        )
+    return get_body(record["name"], **record.get("params", {}))

@@ -22,6 +22,7 @@ benchmark rows), read back with ``allow_pickle=False`` and checked before use.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -34,8 +35,7 @@ from mjgoals.agents import PAPER_AGENTS, agent_class
 from mjgoals.agents.base import BodyAgent, TrainingBody
 from mjgoals.benchmark import CoverageCounter, evaluate, load_targets
 from mjgoals.benchmark.geometry import HANDS
-from mjgoals.body.collision import make_self_collision
-from mjgoals.body.touch import GaussianTouch
+from mjgoals.body import body_from_config
 from mjgoals.config import Config, to_dict
 from mjgoals.errors import UserError
 from mjgoals.run.checkpoint import check_physics_state, read_checkpoint, write_checkpoint
@@ -253,17 +253,17 @@ def _rewrite_derived(cfg: Config, st: AgentRunState, out: Path) -> list[str]:
 
 
 def _coverage(cfg: Config) -> CoverageCounter:
-    t = cfg.touch
-    model = GaussianTouch(sigma=t.sigma, contact_distance=t.contact_distance, gap=t.gap)
-    return CoverageCounter(touch_model=model, sensor_layout=cfg.body.sensor_layout)
+    # the body's gaussian touch of the run's touch settings: its per-hand terms define coverage
+    body = body_from_config(cfg)
+    model = body.touch_model(dataclasses.replace(cfg.touch, model="gaussian"))
+    return CoverageCounter(touch_model=model, body=body)
 
 
 def _body(cfg: Config) -> TrainingBody:
     env = make_env(cfg)
     # the body's self-collision test (docs/self_collision.md), for agents that use it
-    return TrainingBody(
-        env, coverage=_coverage(cfg), self_collision=make_self_collision(env.physics)
-    )
+    collision = body_from_config(cfg).self_collision(env.physics)
+    return TrainingBody(env, coverage=_coverage(cfg), self_collision=collision)
 
 
 def _new_state(cfg: Config, cls) -> AgentRunState:

@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from mjgoals.agent.agent import Agent, BodySpec
-from mjgoals.body.model import N_SENSORS
+from mjgoals.body import body_from_config, body_record
 from mjgoals.config import Config, ConfigError, from_dict, to_dict
 from mjgoals.errors import UserError
 from mjgoals.run.rundir import (
@@ -28,6 +28,7 @@ from mjgoals.run.rundir import (
     CHECKPOINT_ARRAYS,
     FORMAT_VERSION,
     LEGACY_PICKLE,
+    OLDEST_READ_VERSION,
     RunDir,
     atomic_write_bytes,
     checkpoint_arrays_name,
@@ -38,14 +39,14 @@ from mjgoals.run.rundir import (
 from mjgoals.run.state import Logs, RunState
 
 FORMAT = "mjgoals-checkpoint"
-_MATCH_LOGS = {  # log list -> (dtype, trailing shape given N goals)
-    "match_timestep": (np.int64, lambda n: ()),
-    "match_trial": (np.int64, lambda n: ()),
-    "match_goal": (np.int64, lambda n: ()),
-    "match_touch": (np.float64, lambda n: (N_SENSORS,)),
-    "match_posture": (np.float64, lambda n: (6,)),
-    "match_chain": (np.float64, lambda n: (8, 2)),
-    "match_psi": (np.float64, lambda n: (n,)),
+_MATCH_LOGS = {  # log list -> (dtype, trailing shape given N goals and the agent's BodySpec)
+    "match_timestep": (np.int64, lambda n, b: ()),
+    "match_trial": (np.int64, lambda n, b: ()),
+    "match_goal": (np.int64, lambda n, b: ()),
+    "match_touch": (np.float64, lambda n, b: (b.n_sensors,)),
+    "match_posture": (np.float64, lambda n, b: (b.n_joints,)),
+    "match_chain": (np.float64, lambda n, b: (8, 2)),
+    "match_psi": (np.float64, lambda n, b: (n,)),
 }
 _SNAP_FIELDS = ("trial", "timestep", "som_weights", "targets", "psi", "xi", "discovered", "mm")
 _SCALARS = (
@@ -96,7 +97,7 @@ def state_arrays(cfg: Config, st: RunState) -> tuple[dict[str, np.ndarray], dict
     arrays["logs/trials"] = trial_rows(st)
     for name, (dtype, tail) in _MATCH_LOGS.items():
         arrays[f"logs/{name}"] = np.array(getattr(logs, name), dtype=dtype).reshape(
-            len(getattr(logs, name)), *tail(n)
+            len(getattr(logs, name)), *tail(n, st.agent.body)
         )
     if logs.snapshots:
         snaps = snapshot_arrays(logs.snapshots)
@@ -141,6 +142,7 @@ def write_checkpoint(
     info = {
         "format": fmt,
         "format_version": FORMAT_VERSION,
+        "body": body_record(body_from_config(cfg)),
         "generation": generation,
         "arrays": name,
         "arrays_sha256": hashlib.sha256(blob).hexdigest(),
@@ -190,7 +192,7 @@ def read_checkpoint(path: Path | str, *, fmt: str) -> tuple[Config, dict, dict[s
                 f"{path}: the checkpoint is format {version}, from an older mjgoals (no "
                 f"benchmark rows or coverage); run it again into a new directory"
             )
-        if version != FORMAT_VERSION:
+        if version not in (OLDEST_READ_VERSION, FORMAT_VERSION):  # 4: no body (planar)
             raise ValueError(f"format version {info.get('format_version')!r}")
         name = info["arrays"]
         if checkpoint_arrays_name(path) != name:
@@ -254,11 +256,11 @@ def _state_from(cfg: Config, info: dict, arrays: dict) -> RunState:
         {k.split("/", 1)[1]: v for k, v in arrays.items() if k.startswith("agent/")},
     )
     n = cfg.n_goals
-    logs = Logs()
+    logs = Logs(n_sensors=agent.body.n_sensors)
     rows = _arr(arrays, "logs/trials", np.float64, (None, 10))
     logs.trials = list(rows)
     for name, (dtype, tail) in _MATCH_LOGS.items():
-        logs_arr = _arr(arrays, f"logs/{name}", dtype, (None, *tail(n)))
+        logs_arr = _arr(arrays, f"logs/{name}", dtype, (None, *tail(n, agent.body)))
         setattr(logs, name, list(logs_arr))
     lengths = {len(getattr(logs, name)) for name in _MATCH_LOGS}
     if len(lengths) != 1:
@@ -278,17 +280,18 @@ def _state_from(cfg: Config, info: dict, arrays: dict) -> RunState:
         }
         cols = [_arr(arrays, f"snapshots/{f}", *shapes[f]) for f in _SNAP_FIELDS]
         logs.snapshots = [(int(c[0]), int(c[1]), *c[2:]) for c in zip(*cols, strict=True)]
-    logs.touch_sum = _arr(arrays, "logs/touch_sum", np.float64, (N_SENSORS,)).copy()
-    logs.touch_sum_touched = _arr(arrays, "logs/touch_sum_touched", np.float64, (N_SENSORS,))
+    n_s = agent.body.n_sensors
+    logs.touch_sum = _arr(arrays, "logs/touch_sum", np.float64, (n_s,)).copy()
+    logs.touch_sum_touched = _arr(arrays, "logs/touch_sum_touched", np.float64, (n_s,))
     logs.touch_sum_touched = logs.touch_sum_touched.copy()
-    logs.touched_count = _arr(arrays, "logs/touched_count", np.int64, (N_SENSORS,)).copy()
+    logs.touched_count = _arr(arrays, "logs/touched_count", np.int64, (n_s,)).copy()
     bench = _arr(arrays, "logs/benchmark", np.float64, (None, 6))
     if not np.isfinite(bench).all():
         raise ValueError("non-finite benchmark rows")
     logs.benchmark = [
         (int(r[0]), float(r[1]), float(r[2]), int(r[3]), float(r[4]), float(r[5])) for r in bench
     ]
-    logs.coverage = _arr(arrays, "logs/coverage", np.int64, (2, N_SENSORS)).copy()
+    logs.coverage = _arr(arrays, "logs/coverage", np.int64, (2, n_s)).copy()
     logs.steps = _int_or_none(info["logs"]["steps"])
     logs.touched_steps = _int_or_none(info["logs"]["touched_steps"])
     st = RunState(agent=agent, logs=logs)
@@ -311,7 +314,7 @@ def _state_from(cfg: Config, info: dict, arrays: dict) -> RunState:
         st.readout_prev = _arr(arrays, "readout_prev", np.float64, agent.readout_weights.shape)
         st.som_prev, st.readout_prev = st.som_prev.copy(), st.readout_prev.copy()
     if "touch" in arrays:
-        st.touch = _arr(arrays, "touch", np.float64, (N_SENSORS,)).copy()
+        st.touch = _arr(arrays, "touch", np.float64, (n_s,)).copy()
     if info["has_physics"]:
         phys: dict[str, Any] = {
             k.split("/", 1)[1]: v.copy() for k, v in arrays.items() if k.startswith("physics/")

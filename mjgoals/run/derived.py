@@ -12,7 +12,6 @@ import numpy as np
 
 from mjgoals.agent.predictor import COMPETENT
 from mjgoals.agents.intrinsic_goals import behaviour_name
-from mjgoals.body.model import N_SENSORS
 from mjgoals.config import Config
 from mjgoals.run.rundir import (
     BENCHMARK,
@@ -37,14 +36,14 @@ def trial_rows(st: RunState) -> np.ndarray:
 
 
 def match_arrays(cfg: Config, st: RunState) -> dict[str, np.ndarray]:
-    logs = st.logs
+    logs, spec = st.logs, st.agent.body
     m = len(logs.match_goal)
     return {
         "timestep": np.array(logs.match_timestep, dtype=np.int64),
         "trial": np.array(logs.match_trial, dtype=np.int64),
         "goal": np.array(logs.match_goal, dtype=np.int64),
-        "touch": np.array(logs.match_touch, dtype=np.float64).reshape(m, N_SENSORS),
-        "posture": np.array(logs.match_posture, dtype=np.float64).reshape(m, 6),
+        "touch": np.array(logs.match_touch, dtype=np.float64).reshape(m, spec.n_sensors),
+        "posture": np.array(logs.match_posture, dtype=np.float64).reshape(m, spec.n_joints),
         "chain": np.array(logs.match_chain, dtype=np.float64).reshape(m, 8, 2),
         "psi": np.array(logs.match_psi, dtype=np.float64).reshape(m, cfg.n_goals),
     }

@@ -48,7 +48,9 @@ from mjgoals.config import Config, ConfigError, from_dict, read_toml
 from mjgoals.errors import UserError
 
 #: version of the run-directory layout and of every file in it (docs/rundir.md)
-FORMAT_VERSION = 4
+FORMAT_VERSION = 5
+#: the oldest format whose run directories are still read (4: no body recorded, the planar body)
+OLDEST_READ_VERSION = 4
 
 # ---- every file name of a run directory
 MARKER = "mjgoals.json"
@@ -580,6 +582,28 @@ class RunDir:
 
     def summary(self) -> dict:
         return self._json(SUMMARY)
+
+    def body(self):
+        """The :class:`mjgoals.body.Body` the run ran on: the body recorded in ``meta.json``
+        (else in ``checkpoint.json``); a run directory of format 4, which records none, ran on
+        the planar body of its ``config.toml``. A bad record is a one-line UserError."""
+        from mjgoals.body import body_from_config, body_from_record
+        from mjgoals.config import ConfigError
+
+        for name in (META, CHECKPOINT):
+            if not self.has(name):
+                continue
+            record = self._json(name).get("body")
+            if record is None:
+                continue
+            try:
+                return body_from_record(record)
+            except ConfigError as exc:
+                raise UserError(f"{self.path}/{name}: body: {exc}") from None
+        try:
+            return body_from_config(self.config())
+        except ConfigError as exc:
+            raise UserError(f"{self.path}/{CONFIG}: {exc}") from None
 
     def _npz(self, name: str, keys: dict) -> dict[str, np.ndarray]:
         p = self._file(name)

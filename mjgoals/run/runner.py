@@ -18,6 +18,7 @@ checkpoints at the next trial end and stops. Files and their schema: ``docs/rund
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from pathlib import Path
 
@@ -28,8 +29,7 @@ from mjgoals.agent.predictor import COMPETENT
 from mjgoals.agents import PAPER_AGENTS
 from mjgoals.agents.intrinsic_goals import paper_agent
 from mjgoals.benchmark import COVERAGE_THRESHOLD, evaluate, hand_touch, load_targets
-from mjgoals.body.collision import make_self_collision
-from mjgoals.body.model import N_SENSORS, REST_POSTURE, clip_angles, forward_kinematics
+from mjgoals.body import Body, body_from_config, line_drawing
 from mjgoals.body.physics import check_action
 from mjgoals.body.touch import GaussianTouch
 from mjgoals.config import Config
@@ -104,15 +104,17 @@ def run(
                     raise ValueError("run() needs a config for a new run")
                 prepare_new_run(out, cfg, force=force, lock=lock, command=command)
             env = make_env(cfg)
+            body = body_from_config(cfg)
             if state is None:
-                state = RunState(agent=Agent.for_env(cfg, cfg.run.seed, env), logs=Logs())
+                agent = Agent.for_env(cfg, cfg.run.seed, env)
+                state = RunState(agent=agent, logs=Logs(n_sensors=agent.body.n_sensors))
             physics = env.physics
-            physics.set_posture(REST_POSTURE)
+            physics.set_posture(body.rest_posture)
             if state.physics is not None:
                 check_physics_state(state.physics, physics.get_full_state())
                 physics.set_full_state(state.physics)
             if state.touch is None:
-                state.touch = np.zeros(N_SENSORS)
+                state.touch = np.zeros(body.n_sensors)
             if not resume:  # the first checkpoint, at timestep 0: resumable from the start
                 state.physics = physics.get_full_state()
                 _checkpoint(cfg, state, out, stop)
@@ -194,8 +196,10 @@ def _loop(
     step, fast_step, action = agent.stepper, task.fast_step, agent.action
     # the body's self-collision after each body step: the exploration restart's trigger
     # (docs/self_collision.md); a constant False when the switch is off
+    body = body_from_config(cfg)
+    drawing = line_drawing(body)  # the match records' body line
     collision_test = (
-        make_self_collision(physics) if cfg.motor_controller.collision_restart else None
+        body.self_collision(physics) if cfg.motor_controller.collision_restart else None
     )
     self_collision = collision_test if collision_test is not None else _never
     touch = st.touch
@@ -205,10 +209,10 @@ def _loop(
     if fast is not None:
         fast.touch[:] = touch
         touch = fast.touch
-        rest_clipped = clip_angles(check_action(rest))
+        rest_clipped = body.clip(check_action(rest))
     random_logs = logs if random_mode else None
     coverage = logs.coverage
-    cover = _coverage_model(cfg, task)  # the reference loop's per-hand touch (coverage)
+    cover = _coverage_model(cfg, task, body)  # the reference loop's per-hand touch (coverage)
     bench = _Benchmark(cfg, st)
     if fast is not None:
         # load (or compile) the compiled loop before the clock starts: a call that may run
@@ -307,7 +311,7 @@ def _loop(
                 logs.match_goal.append(goal)
                 logs.match_touch.append(touch.copy())
                 logs.match_posture.append(posture.copy())
-                logs.match_chain.append(forward_kinematics(posture))
+                logs.match_chain.append(drawing.forward_kinematics(posture))
                 logs.match_psi.append(agent.competence_before_last_trial.copy())
             st.trial += 1
             if rest_between_trials:
@@ -440,13 +444,13 @@ class _Benchmark:
         st.logs.benchmark.append(benchmark_row(now_t, res))
 
 
-def _coverage_model(cfg: Config, task) -> GaussianTouch:
+def _coverage_model(cfg: Config, task, body: Body) -> GaussianTouch:
     """The gaussian touch whose per-hand terms define coverage (docs/benchmark.md): the run's
-    own, or, with the contact touch model, the gaussian one of the run's touch settings."""
+    own, or, with the contact touch model, the body's gaussian one of the run's touch
+    settings."""
     if type(task.touch_model) is GaussianTouch:
         return task.touch_model
-    t = cfg.touch
-    return GaussianTouch(sigma=t.sigma, contact_distance=t.contact_distance, gap=t.gap)
+    return body.touch_model(dataclasses.replace(cfg.touch, model="gaussian"))
 
 
 def _never() -> bool:

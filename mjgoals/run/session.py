@@ -14,6 +14,7 @@ from datetime import UTC, datetime
 from importlib import metadata
 from pathlib import Path
 
+from mjgoals.body import body_from_config, body_record
 from mjgoals.config import Config, to_toml
 from mjgoals.errors import RunInterrupted, UserError
 from mjgoals.run.lock import DirLock
@@ -140,6 +141,7 @@ def prepare_new_run(
             "mode": cfg.body.mode,
             "agent": cfg.agent.name,
             "random": cfg.run.random,
+            "body": body_record(body_from_config(cfg)),
             "versions": package_versions(),
             "command": command or sys.argv,
             "created": datetime.now(UTC).isoformat(timespec="seconds"),

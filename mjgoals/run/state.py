@@ -11,19 +11,20 @@ import dataclasses
 import numpy as np
 
 from mjgoals.agent.agent import Agent
-from mjgoals.body.model import N_SENSORS
 
 
 @dataclasses.dataclass
 class Logs:
     """Per-trial rows, per-match records, periodic snapshots, random-behaviour statistics, the
-    benchmark rows and the self-touch coverage."""
+    benchmark rows and the self-touch coverage of a body with ``n_sensors`` (S) sensors (the
+    arrays left None are allocated as zeros)."""
 
+    n_sensors: int
     trials: list = dataclasses.field(default_factory=list)  # rows of TRIAL_COLUMNS
     match_timestep: list = dataclasses.field(default_factory=list)
     match_trial: list = dataclasses.field(default_factory=list)
     match_goal: list = dataclasses.field(default_factory=list)
-    match_touch: list = dataclasses.field(default_factory=list)  # (30,) each
+    match_touch: list = dataclasses.field(default_factory=list)  # (S,) each
     match_posture: list = dataclasses.field(default_factory=list)  # (6,) rad each
     match_chain: list = dataclasses.field(default_factory=list)  # (8, 2) each
     match_psi: list = dataclasses.field(default_factory=list)  # (N,) each
@@ -31,17 +32,24 @@ class Logs:
     # random behaviour statistics
     steps: int = 0
     touched_steps: int = 0
-    touch_sum: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(N_SENSORS))
-    touch_sum_touched: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(N_SENSORS))
-    touched_count: np.ndarray = dataclasses.field(
-        default_factory=lambda: np.zeros(N_SENSORS, dtype=np.int64)
-    )
+    touch_sum: np.ndarray | None = None  # (S,)
+    touch_sum_touched: np.ndarray | None = None  # (S,)
+    touched_count: np.ndarray | None = None  # (S,) int64
     # the self-touch benchmark along learning: rows of BENCHMARK_COLUMNS (docs/rundir.md)
     benchmark: list = dataclasses.field(default_factory=list)
     # self-touch coverage of every body step: (2, S) int64 [left, right hand] x sensor
-    coverage: np.ndarray = dataclasses.field(
-        default_factory=lambda: np.zeros((2, N_SENSORS), dtype=np.int64)
-    )
+    coverage: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        n = int(self.n_sensors)
+        if self.touch_sum is None:
+            self.touch_sum = np.zeros(n)
+        if self.touch_sum_touched is None:
+            self.touch_sum_touched = np.zeros(n)
+        if self.touched_count is None:
+            self.touched_count = np.zeros(n, dtype=np.int64)
+        if self.coverage is None:
+            self.coverage = np.zeros((2, n), dtype=np.int64)
 
 
 @dataclasses.dataclass
@@ -57,7 +65,7 @@ class RunState:
     finished: bool = False
     som_prev: np.ndarray | None = None  # (N, D) SOM weights at the last trial end
     readout_prev: np.ndarray | None = None  # (6, R) readout weights at the last trial end
-    touch: np.ndarray | None = None  # (30,) touch of the last body step
+    touch: np.ndarray | None = None  # (S,) touch of the last body step
     physics: dict | None = None  # physics.get_full_state() at the checkpoint
     bench_next: int = 1  # k of the next benchmark evaluation point k * T / evaluations
 
