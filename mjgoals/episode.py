@@ -17,17 +17,23 @@ from mjgoals.errors import UserError
 TOUCH_THRESHOLD = 0.1  # a sensor counts as touched at a step if its activation exceeds this
 
 
-def smooth_random_targets(n_steps: int, rng: np.random.Generator) -> np.ndarray:
-    """(n_steps, 6) smooth random target angles [rad] inside the joint ranges: per joint a sum
-    of two sinusoids with random periods of 50-100 steps and random phases."""
-    from mjgoals.body.model import JOINT_RANGES
+def smooth_random_targets(
+    n_steps: int, rng: np.random.Generator, joint_ranges: np.ndarray | None = None
+) -> np.ndarray:
+    """(n_steps, J) smooth random target angles [rad] inside ``joint_ranges`` ((J, 2) [lo, hi]
+    rad; default: the planar body's): per joint a sum of two sinusoids with random periods of
+    50-100 steps and random phases."""
+    if joint_ranges is None:
+        from mjgoals.body import get_body
 
-    lo, hi = JOINT_RANGES[:, 0], JOINT_RANGES[:, 1]
+        joint_ranges = get_body().joint_ranges
+    lo, hi = joint_ranges[:, 0], joint_ranges[:, 1]
+    j = len(lo)
     t = np.arange(n_steps)[:, None]
-    u = np.full((n_steps, 6), 0.5)
+    u = np.full((n_steps, j), 0.5)
     for _ in range(2):
-        period = rng.uniform(50, 100, size=6)
-        phase = rng.uniform(0, 2 * np.pi, size=6)
+        period = rng.uniform(50, 100, size=j)
+        phase = rng.uniform(0, 2 * np.pi, size=j)
         u += 0.25 * np.sin(2 * np.pi * t / period + phase)
     return lo + (hi - lo) * np.clip(u, 0.0, 1.0)
 
@@ -41,15 +47,16 @@ def run_episode(
     height: int = 240,
     fps: float = 50.0,
 ) -> dict:
-    """Run an episode through the fast path. Returns {"steps_per_second", "touch_counts" (30,),
-    "steps"}; writes ``video`` (mp4) if given (one frame per step)."""
-    import mjgoals.body  # noqa: F401  (GL backend first)
-    from mjgoals.task import load
+    """Run an episode of the planar body through the fast path. Returns {"steps_per_second",
+    "touch_counts" (n_sensors,), "steps"}; writes ``video`` (mp4) if given (one frame per
+    step)."""
+    from mjgoals.body import get_body  # selects the GL backend first
 
-    env = load(mode, seed=seed)
+    body = get_body()
+    env = body.environment(mode, seed=seed)
     env.reset()
-    targets = smooth_random_targets(steps, np.random.default_rng(seed))
-    counts = np.zeros(30, dtype=np.int64)
+    targets = smooth_random_targets(steps, np.random.default_rng(seed), body.joint_ranges)
+    counts = np.zeros(body.n_sensors, dtype=np.int64)
     task, physics = env.task, env.physics
     renderer = writer = None
     if video:

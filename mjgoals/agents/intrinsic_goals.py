@@ -47,7 +47,7 @@ from mjgoals.agent.state import (
     consumer_seed,
 )
 from mjgoals.agents.base import TrainingBody
-from mjgoals.body.collision import make_self_collision
+from mjgoals.body import body_from_config
 from mjgoals.config import AgentConfig, Config, ConfigError, apply_agent_settings
 from mjgoals.task import make_env
 
@@ -172,7 +172,7 @@ class PaperAgent:
         if self._env is None:
             self._env = make_env(self.cfg)
             if self.cfg.motor_controller.collision_restart:
-                self._collision = make_self_collision(self._env.physics)
+                self._collision = body_from_config(self.cfg).self_collision(self._env.physics)
         return self._env
 
     def _cached(self, max_steps: int) -> dict[int, np.ndarray]:

@@ -9,11 +9,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from mjgoals.config import Config
 from mjgoals.run.rundir import SUMMARY, RunDir
+
+if TYPE_CHECKING:
+    from mjgoals.body import Body
 
 PSI_DECIMALS = 4  # the authors' code logs psi with {:6.4f}; the plateau is found at that precision
 
@@ -28,6 +32,15 @@ class RunData:
     matches: dict[str, np.ndarray]
     snapshots: dict[str, np.ndarray]
     summary: dict | None
+    body: Body  # the body the run ran on (RunDir.body)
+
+    @property
+    def sensor_fractions(self) -> np.ndarray:
+        """(n,) sensor positions along the run's body line, as fractions of its length (0 =
+        left hand tip, 1 = right hand tip)."""
+        from mjgoals.body import line_drawing
+
+        return np.asarray(line_drawing(self.body).sensor_arclength, dtype=np.float64)
 
     @property
     def n_goals(self) -> int:
@@ -51,21 +64,23 @@ def load_run(path: Path) -> RunData:
     """Read a run directory; any missing or corrupt part raises a one-line ``UserError``, and
     so does a derived file inconsistent with ``summary.json`` (row counts, last timestep)."""
     rd = RunDir(Path(path))
-    cfg = rd.config()
+    cfg, body = rd.config(), rd.body()
     trials = rd.trials()
     matches = rd.matches()
     snapshots = rd.snapshots()
     summary = rd.summary() if rd.has(SUMMARY) else None
     if summary is not None:
         rd.check_consistent(summary, trials, matches, snapshots)
-    return RunData(rd.path, cfg, trials, matches, snapshots, summary)
+    return RunData(rd.path, cfg, trials, matches, snapshots, summary, body)
 
 
-def sensor_positions(layout: str, n: int = 30) -> np.ndarray:
-    """Normalised sensor positions along the body line (0 = left hand tip, 1 = right hand tip)."""
-    from mjgoals.body.model import BODY_LENGTH, sensor_arclengths
+def sensor_positions(layout: str, n: int) -> np.ndarray:
+    """Normalised sensor positions along the planar body line (0 = left hand tip, 1 = right hand
+    tip) of ``n`` sensors in ``layout`` (a run's own: :attr:`RunData.sensor_fractions`)."""
+    from mjgoals.body import get_body, line_drawing
 
-    return np.asarray(sensor_arclengths(layout, n), dtype=np.float64) / BODY_LENGTH
+    body = get_body("planar", sensor_layout=layout, n_sensors=int(n))
+    return np.asarray(line_drawing(body).sensor_arclength, dtype=np.float64)
 
 
 def map_cell(k: int, side: int) -> tuple[int, int]:

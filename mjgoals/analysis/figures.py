@@ -101,7 +101,7 @@ def fig_sensors_per_goal(
     counts: np.ndarray,
 ) -> Drawn:
     lo, hi = window
-    pos = D.sensor_positions(run.layout, means.shape[1])
+    pos = run.sensor_fractions
     order = sorted(range(run.n_goals), key=lambda k: (D.three_quarter_index(means[k]), k))
     side = run.grid_side
     ymax = np.nanmax(means) if np.isfinite(means).any() else 1.0
@@ -145,7 +145,7 @@ def fig_mean_sensors(
 ) -> Drawn:
     lo, hi = window
     mean, sd, n = D.over_goals(means)
-    pos = D.sensor_positions(run.layout, means.shape[1])
+    pos = run.sensor_fractions
     fig = Figure(figsize=(7, 4), layout="constrained")
     ax = fig.add_subplot()
     if n:
@@ -245,14 +245,15 @@ def fig_receptive_fields(run: D.RunData, out: Path) -> Drawn:
 
 # ----------------------------------------------------------------------------- Fig 4B
 def fig_target_postures(run: D.RunData, out: Path) -> Drawn:
-    from mjgoals.body.model import clip_angles, forward_kinematics
+    from mjgoals.body import line_drawing
 
+    line = line_drawing(run.body)
     targets = np.asarray(run.snapshots["targets"][-1], dtype=np.float64)
     side = run.grid_side
     chains = {}
     for k in range(run.n_goals):
         if not np.isnan(targets[k]).any():
-            chains[k] = forward_kinematics(clip_angles(targets[k]))
+            chains[k] = line.forward_kinematics(run.body.clip(targets[k]))
     allp = np.concatenate(list(chains.values())) if chains else np.zeros((1, 2))
     xlim = (min(-3.5, allp[:, 0].min() - 0.2), max(3.5, allp[:, 0].max() + 0.2))
     ylim = (min(-0.1, allp[:, 1].min() - 0.2), max(3.0, allp[:, 1].max() + 0.2))
@@ -613,7 +614,7 @@ def fig_duration_vs_competence(
 # ----------------------------------------------------------------------------- Fig 10 / 12
 def fig_sensor_history(run: D.RunData, out: Path, name: str, rnd: dict) -> Drawn:
     wins = D.history_windows(run)
-    pos = D.sensor_positions(run.layout, 30)
+    pos = run.sensor_fractions
     fig = Figure(figsize=(6.5, 11), layout="constrained")
     axes = fig.subplots(len(wins), 1, sharex=True)
     rows = []

@@ -49,15 +49,7 @@ from pathlib import Path
 import numpy as np
 
 from mjgoals.analysis.data import map_cell
-from mjgoals.body.model import (
-    JOINT_NAMES,
-    N_SENSORS,
-    REST_POSTURE,
-    build_spec,
-    forward_kinematics,
-    joint_qpos_ids,
-    site_ids,
-)
+from mjgoals.body import Body, get_body, line_drawing
 from mjgoals.errors import UserError
 from mjgoals.run.loader import has_agent, load_agent, make_env
 from mjgoals.run.rundir import CHECKPOINT, RunDir, atomic_output, write_json
@@ -119,8 +111,9 @@ class Recalled:
 def recall_goal(agent, goal: int, env) -> Recalled:
     """The one place that recalls a skill (``Agent.recall``: readout only, from rest)."""
     res = agent.recall(goal, env)
-    angles = np.asarray(res.joint_angles, dtype=np.float64).reshape(-1, len(JOINT_NAMES))
-    touch = np.asarray(res.touch, dtype=np.float64).reshape(-1, N_SENSORS)
+    spec = agent.body  # the agent's BodySpec: its joints and sensors
+    angles = np.asarray(res.joint_angles, dtype=np.float64).reshape(-1, spec.n_joints)
+    touch = np.asarray(res.touch, dtype=np.float64).reshape(-1, spec.n_sensors)
     if len(angles) == 0 or len(angles) != len(touch):
         raise UserError(f"goal {goal}: the recall returned no trajectory")
     return Recalled(goal, angles, touch, bool(res.matched), int(res.steps))
@@ -129,9 +122,9 @@ def recall_goal(agent, goal: int, env) -> Recalled:
 def goal_targets(matches: dict[str, np.ndarray], n_goals: int, last: int = TARGET_MATCHES):
     """(n_goals, 30) target touch per goal: the mean touch over the goal's ``last`` latest match
     events (``matches.npz``); rows of goals that never matched are NaN."""
-    out = np.full((n_goals, N_SENSORS), np.nan)
     goal = np.asarray(matches["goal"]).astype(int)
     touch = np.asarray(matches["touch"], dtype=np.float64)
+    out = np.full((n_goals, touch.shape[1]), np.nan)
     for k in range(n_goals):
         rows = np.flatnonzero(goal == k)
         if rows.size:
@@ -173,11 +166,12 @@ def pose_at(rec: Recalled, pos: float) -> tuple[np.ndarray, np.ndarray]:
 
 
 # ----------------------------------------------------------------------------- body view
-def view_box() -> tuple[float, float, float, float]:
-    """(x0, x1, y0, y1) body-plane box holding every reachable posture: each arm's reach (the
-    shoulder-to-hand distance at rest, arm straight) in every direction around its shoulder,
-    plus the hand's radius and ``VIEW_MARGIN``."""
-    pts = forward_kinematics(REST_POSTURE)
+def view_box(body: Body | None = None) -> tuple[float, float, float, float]:
+    """(x0, x1, y0, y1) body-plane box holding every reachable posture of ``body`` (default:
+    the planar body): each arm's reach (the shoulder-to-hand distance at rest, arm straight) in
+    every direction around its shoulder, plus the hand's radius and ``VIEW_MARGIN``."""
+    body = body or get_body()
+    pts = line_drawing(body).forward_kinematics(body.rest_posture)
     shoulders = pts[[3, 4]]
     reach = max(np.linalg.norm(pts[0] - pts[3]), np.linalg.norm(pts[7] - pts[4]))
     r = reach + HAND_RADIUS + VIEW_MARGIN
@@ -189,20 +183,23 @@ def view_box() -> tuple[float, float, float, float]:
     )
 
 
-def body_width(height: int) -> int:
-    """Width in pixels (even) of a body view ``height`` px high that holds :func:`view_box`."""
-    x0, x1, y0, y1 = view_box()
+def body_width(height: int, body: Body | None = None) -> int:
+    """Width in pixels (even) of a body view ``height`` px high that holds :func:`view_box` of
+    ``body`` (default: the planar body)."""
+    x0, x1, y0, y1 = view_box(body)
     return 2 * int(np.ceil(height * (x1 - x0) / (y1 - y0) / 2))
 
 
-def render_model(sensor_layout: str = "uniform", max_size: tuple[int, int] = SIZE):
-    """A render-only MjModel of the body: collision geoms hidden, limbs ``LIMB_RADIUS`` thick,
-    hands ``HAND_RADIUS`` blue spheres, sensor sites raised above the limbs (always visible from
-    the top), a green target halo site under each sensor (``halo_KK``), a flat floor, an
-    orthographic free camera whose view height is the :func:`view_box` height."""
+def render_model(body: Body, max_size: tuple[int, int] = SIZE):
+    """A render-only MjModel of the planar ``body``: collision geoms hidden, limbs
+    ``LIMB_RADIUS`` thick, hands ``HAND_RADIUS`` blue spheres, sensor sites raised above the
+    limbs (always visible from the top), a green target halo site under each sensor
+    (``halo_KK``), a flat floor, an orthographic free camera whose view height is the
+    :func:`view_box` height."""
     import mujoco
 
-    spec = build_spec(sensor_layout, "none")
+    line_drawing(body)  # the planar body's drawing (a one-line error for another body)
+    spec = get_body(body.name, **{**body.params, "contacts": "none"}).mjcf()
     for g in spec.geoms:
         if g.name == "floor":
             g.material = ""
@@ -231,7 +228,7 @@ def render_model(sensor_layout: str = "uniform", max_size: tuple[int, int] = SIZ
         s.size = [SENSOR_RADIUS, 0, 0]
     for light in list(spec.lights):
         spec.delete(light)  # headlight only: even lighting, cheaper on llvmpipe
-    x0, x1, y0, y1 = view_box()
+    x0, x1, y0, y1 = view_box(body)
     spec.visual.global_.fovy = y1 - y0  # orthographic: view height in length units
     spec.visual.global_.offwidth = max(int(max_size[0]), 640)
     spec.visual.global_.offheight = max(int(max_size[1]), 480)
@@ -253,24 +250,31 @@ def _ramp(a: np.ndarray) -> np.ndarray:
 class BodyView:
     """Off-screen MuJoCo renderer of the render-only body at ``width`` x ``height``.
 
-    ``render(angles, touch, target)``: angles (6,) rad; touch (30,) activations (lit by
-    intensity); target (30,) or None (green halos, opacity by intensity). Returns (H, W, 3)
-    uint8."""
+    ``render(angles, touch, target)``: angles (6,) rad; touch (n,) activations (lit by
+    intensity); target (n,) or None (green halos, opacity by intensity). Returns (H, W, 3)
+    uint8. ``body``: the planar body drawn (default: ``get_body()``)."""
 
-    def __init__(self, width: int, height: int, sensor_layout: str = "uniform"):
+    def __init__(self, width: int, height: int, body: Body | None = None):
         import mujoco
 
+        body = body or get_body()
         self._mj = mujoco
-        self.model = render_model(sensor_layout, (width, height))
+        self.model = render_model(body, (width, height))
         self.data = mujoco.MjData(self.model)
-        self._qadr = joint_qpos_ids(self.model)
-        self._sensor_ids, _ = site_ids(self.model)
-        self._halo_ids = np.array(
-            [self.model.site(f"halo_{i:02d}").id for i in range(N_SENSORS)], dtype=np.int64
+        self._qadr = np.array(
+            [self.model.joint(j).qposadr[0] for j in body.joint_names], dtype=np.int64
         )
+        self._sensor_ids = np.array(
+            [self.model.site(s).id for s in body.sensor_names], dtype=np.int64
+        )
+        self._halo_ids = np.array(
+            [self.model.site("halo_" + s.removeprefix("sensor_")).id for s in body.sensor_names],
+            dtype=np.int64,
+        )
+        self.n_sensors = body.n_sensors
         self.width, self.height = int(width), int(height)
         self._renderer = mujoco.Renderer(self.model, height=height, width=width)
-        x0, x1, y0, y1 = view_box()
+        x0, x1, y0, y1 = view_box(body)
         cam = mujoco.MjvCamera()
         cam.type = mujoco.mjtCamera.mjCAMERA_FREE
         cam.orthographic = 1
@@ -291,7 +295,7 @@ class BodyView:
         m.site_rgba[self._sensor_ids, :3] = _ramp(a)
         m.site_rgba[self._sensor_ids, 3] = 1.0
         m.site_size[self._sensor_ids, 0] = SENSOR_RADIUS * (1 + SENSOR_GROWTH * a)
-        t = np.zeros(N_SENSORS) if target is None else np.asarray(target, dtype=np.float64)
+        t = np.zeros(self.n_sensors) if target is None else np.asarray(target, dtype=np.float64)
         t = np.clip(np.nan_to_num(t), 0.0, 1.0)
         m.site_rgba[self._halo_ids, :3] = HALO_RGB
         m.site_rgba[self._halo_ids, 3] = 0.85 * t
@@ -371,8 +375,8 @@ def draw_panel(
     now: np.ndarray,
     note: str,
 ) -> np.ndarray:
-    """(H, W, 3) uint8 side panel: a title, text lines, the 30-sensor strip (target against
-    now, sensor 0 = left hand tip at the top) and a note at the bottom."""
+    """(H, W, 3) uint8 side panel: a title, text lines, the sensor strip of ``now``'s n sensors
+    (target against now, sensor 0 = left hand tip at the top) and a note at the bottom."""
     from PIL import Image, ImageDraw
 
     img = Image.new("RGB", (width, height), PANEL_BG)
@@ -396,18 +400,19 @@ def draw_panel(
     note_h = len(note_lines) * (draw.textbbox((0, 0), "Ag", font=small)[3] + 2) + pad
     head_h = draw.textbbox((0, 0), "Ag", font=small)[3] + 4
     top = y + head_h
-    cell_h = max(2, (height - note_h - top - pad) // N_SENSORS)
+    n_s = len(now)
+    cell_h = max(2, (height - note_h - top - pad) // n_s)
     label_w = draw.textbbox((0, 0), "29 R hand", font=small)[2] + pad
     col_w = max(6, (width - 2 * pad - label_w - pad) // 2)
     cx = (pad + label_w, pad + label_w + col_w + pad // 2)
     draw.text((cx[0], y), "target", fill=MATCH_RGB, font=small)
     draw.text((cx[1], y), "now", fill=_rgb255(SENSOR_MID), font=small)
-    t = np.zeros(N_SENSORS) if target is None else np.clip(np.nan_to_num(target), 0.0, None)
+    t = np.zeros(n_s) if target is None else np.clip(np.nan_to_num(target), 0.0, None)
     if t.max() > 0.0:  # the target's pattern, relative to its peak (a mean of matches is weaker)
         t = t / t.max()
     now_rgb = _ramp(now)
-    names = {0: "0 L hand", N_SENSORS - 1: f"{N_SENSORS - 1} R hand"}
-    for i in range(N_SENSORS):
+    names = {0: "0 L hand", n_s - 1: f"{n_s - 1} R hand"}
+    for i in range(n_s):
         y0 = top + i * cell_h
         y1 = y0 + cell_h - (1 if cell_h > 3 else 0)
         tr = (
@@ -417,11 +422,11 @@ def draw_panel(
         )
         draw.rectangle((cx[0], y0, cx[0] + col_w, y1), fill=tr)
         draw.rectangle((cx[1], y0, cx[1] + col_w, y1), fill=_rgb255(now_rgb[i]))
-        if i in names or (i % 5 == 0 and i < N_SENSORS - 2):
+        if i in names or (i % 5 == 0 and i < n_s - 2):
             draw.text((pad, y0), names.get(i, str(i)), fill=DIM_RGB, font=small)
     if target is None:
         draw.text((cx[0] + 2, top + 2), "none", fill=DIM_RGB, font=small)
-    y = top + N_SENSORS * cell_h + pad
+    y = top + n_s * cell_h + pad
     for line in note_lines:
         draw.text((pad, y), line, fill=DIM_RGB, font=small)
         y = draw.textbbox((pad, y), line, font=small)[3] + 2
@@ -556,7 +561,7 @@ def write_mp4(path: Path, frames, shape_hw: tuple[int, int], fps: float = FPS) -
 class _Job:
     kind: str  # "goal" | "mosaic"
     path: Path
-    layout: str
+    body: Body
     size: tuple[int, int]
     recs: tuple[Recalled, ...]
     targets: np.ndarray  # (n_goals, 30)
@@ -572,11 +577,11 @@ def _run_job(job: _Job) -> dict:
         rec = job.recs[0]
         target = job.targets[rec.goal]
         target = None if np.isnan(target).any() else target
-        with BodyView(body_width(h), h, job.layout) as view:
+        with BodyView(body_width(h, job.body), h, job.body) as view:
             count = write_mp4(job.path, goal_frames(view, rec, target, job.size), (h, w))
     else:
         recs = {r.goal: r for r in job.recs}
-        with BodyView(w, h, job.layout) as view:
+        with BodyView(w, h, job.body) as view:
             count = write_mp4(
                 job.path,
                 mosaic_frames(view, recs, job.targets, job.n_goals, job.side),
@@ -689,18 +694,18 @@ def render_videos(
     agent = load_agent(rd.path)
     env = make_env(cfg, mode)
     targets = goal_targets(rd.matches(), n)
-    layout = cfg.body.sensor_layout
+    body = rd.body()
     t0 = time.perf_counter()
     recs = {g: recall_goal(agent, g, env) for g in goals}
     t_recall = time.perf_counter() - t0
-    tile = (body_width(TILE_HEIGHT), TILE_HEIGHT)
+    tile = (body_width(TILE_HEIGHT, body), TILE_HEIGHT)
     jobs = []
     if make_mosaic:  # the longest job first
         jobs.append(
             _Job(
                 "mosaic",
                 out / "all_goals.mp4",
-                layout,
+                body,
                 tile,
                 tuple(recs.values()),
                 targets,
@@ -709,7 +714,7 @@ def render_videos(
             )
         )
     jobs += [
-        _Job("goal", out / f"goal_{g:02d}.mp4", layout, (w, h), (recs[g],), targets, n, 0)
+        _Job("goal", out / f"goal_{g:02d}.mp4", body, (w, h), (recs[g],), targets, n, 0)
         for g in goals
     ]
     stats: dict = {
@@ -759,7 +764,7 @@ def render_videos(
     if timelapse:
         t0 = time.perf_counter()
         p = out / "timelapse.mp4"
-        with BodyView(body_width(h), h, layout) as view:
+        with BodyView(body_width(h, body), h, body) as view:
             count = write_mp4(p, timelapse_frames(rd, view, (w, h), targets), (h, w))
         paths.append(p)
         stats["timelapse_seconds"] = time.perf_counter() - t0

@@ -24,7 +24,9 @@ from matplotlib.colors import Normalize  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
 from mjgoals.analysis.figures import STYLE, save_figure  # noqa: E402
-from mjgoals.body.model import REST_POSTURE, forward_kinematics, sensor_positions_fk  # noqa: E402
+from mjgoals.body import body_from_record, get_body, line_drawing  # noqa: E402
+from mjgoals.config import ConfigError  # noqa: E402
+from mjgoals.errors import UserError  # noqa: E402
 
 HAND_OFFSET = 0.35  # link lengths above (left hand) / below (right hand) the body line
 COVERAGE_CMAP = "viridis"
@@ -69,11 +71,24 @@ def fig_success(data: dict[str, Any], path: Path) -> None:
         save_figure(fig, path)
 
 
+def _body(data: dict[str, Any]):
+    """The body of ``compare.json`` (its ``body`` record; one without, the planar body of its
+    ``sensor_layout``)."""
+    record = data.get("body")
+    try:
+        if record is None:
+            return get_body("planar", sensor_layout=data.get("sensor_layout") or "uniform")
+        return body_from_record(record)
+    except ConfigError as exc:
+        raise UserError(f"compare.json: body: {exc}") from None
+
+
 def fig_coverage(data: dict[str, Any], path: Path) -> None:
     """Per agent, the body at rest with each sensor's per-hand coverage fraction."""
     agents = data["agents"]
-    layout = data.get("sensor_layout") or "uniform"
-    chain = forward_kinematics(REST_POSTURE)
+    body = _body(data)
+    line = line_drawing(body)
+    chain = line.forward_kinematics(body.rest_posture)
     norm = Normalize(0.0, 1.0)
     cmap = colormaps[COVERAGE_CMAP]
     with matplotlib.rc_context(STYLE):
@@ -95,7 +110,9 @@ def fig_coverage(data: dict[str, Any], path: Path) -> None:
                 ax.set_title(f"{agent}: no finished run", loc="left")
                 continue
             n = cov["left"]["n_sensors"]
-            pos = sensor_positions_fk(REST_POSTURE, layout, n)
+            if n != body.n_sensors:
+                raise UserError(f"coverage of {n} sensors on the {body.n_sensors} of the body")
+            pos = body.sensor_positions(body.rest_posture)
             for hand, dy, marker in (("left", HAND_OFFSET, "^"), ("right", -HAND_OFFSET, "v")):
                 frac = np.asarray(cov[hand]["fraction"], dtype=float)
                 ax.scatter(

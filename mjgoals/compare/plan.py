@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from mjgoals.agents import AGENTS, PAPER_AGENTS, agent_class
+from mjgoals.body import body_record
 from mjgoals.compare.aggregate import (
     ALIGNMENT,
     COMPARE_CSV,
@@ -34,7 +35,7 @@ from mjgoals.compare.aggregate import (
 )
 from mjgoals.config import Config, ConfigError, from_dict, load_config, parse_set
 from mjgoals.errors import UserError
-from mjgoals.run.rundir import atomic_write_bytes, write_json, write_table
+from mjgoals.run.rundir import RunDir, atomic_write_bytes, run_status, write_json, write_table
 from mjgoals.sweep import Sweep, plan_sweep, read_spec, run_sweep, spec_run_dir
 
 DEFAULT_EVALUATIONS = 10
@@ -186,10 +187,22 @@ def aggregate_compare(sweep_dir: Path, *, errors: dict[str, str] | None = None) 
         "base_seed": spec.get("base_seed"),
         "seeds": spec.get("seeds"),
         "sensor_layout": base.body.sensor_layout,
+        "body": body_record(_sweep_body(refs, base)),
         "complete": all(not a["failed"] for a in per_agent.values()),
         "alignment": ALIGNMENT,
         "per_agent": per_agent,
     }
+
+
+def _sweep_body(refs: list[RunRef], base: Config):
+    """The body the sweep's runs ran on: the one the first finished run directory records
+    (``RunDir.body``), else the body of the sweep's base config (no run finished yet)."""
+    from mjgoals.body import body_from_config
+
+    for ref in refs:
+        if run_status(ref.path) == "finished":
+            return RunDir(ref.path).body()
+    return body_from_config(base)
 
 
 def write_compare(sweep_dir: Path, data: dict[str, Any]) -> dict[str, Path]:

@@ -1,7 +1,8 @@
 """Reading one run directory through the run-directory contract (docs/rundir.md) and nothing
 else: ``config.toml``, ``summary.json``, ``benchmark.csv`` and ``coverage.npz``.
 
-Every agent's runner writes these four files, so a comparison never needs to know how a run
+The body is the one the run directory records (``RunDir.body``). Every agent's runner writes
+these four files, so a comparison never needs to know how a run
 was produced. Every problem is a one-line :class:`~mjgoals.errors.UserError` naming the file;
 nothing is unpickled (``np.load(..., allow_pickle=False)``).
 """
@@ -14,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mjgoals.body.model import N_SENSORS
+from mjgoals.body import Body
 from mjgoals.config import Config
 from mjgoals.errors import UserError
 from mjgoals.run.rundir import BENCHMARK, BENCHMARK_COLUMNS, COVERAGE, RunDir
@@ -32,6 +33,7 @@ class RunData:
     ``benchmark``: the columns of benchmark.csv, each (R,) (int64 for timestep / n_targets,
     float64 otherwise), R evaluations in increasing timestep order. ``coverage``: (2, n_sensors)
     int64 counts [left, right] of body steps at which each hand touched each sensor.
+    ``body``: the body the run ran on (``RunDir.body``).
     """
 
     path: Path
@@ -42,6 +44,7 @@ class RunData:
     benchmark: dict[str, np.ndarray]
     coverage: np.ndarray
     summary: dict  # summary.json as written by the run (timing fields included)
+    body: Body
 
     def covered(self) -> np.ndarray:
         """(2, n_sensors) bool: sensors each hand touched at least once."""
@@ -122,7 +125,7 @@ def read_run(path: Path) -> RunData:
     """Read and cross-check one finished run directory (a UserError naming the problem if it
     is not finished or its contract files are missing, corrupt or disagree)."""
     rd = RunDir(Path(path))
-    cfg = rd.config()
+    cfg, body = rd.config(), rd.body()
     summary = rd.summary()
     if summary.get("finished") is not True:
         raise UserError(f"{rd.path} has not finished (resume it by re-running the command)")
@@ -130,7 +133,7 @@ def read_run(path: Path) -> RunData:
     if not isinstance(t_end, int) or isinstance(t_end, bool) or t_end < 1:
         raise UserError(f"{rd.path}/summary.json: 'timesteps' must be a positive integer")
     bench = read_benchmark(rd.path / BENCHMARK)
-    coverage = read_coverage(rd.path / COVERAGE, n_sensors=N_SENSORS)
+    coverage = read_coverage(rd.path / COVERAGE, n_sensors=body.n_sensors)
     if int(bench["timestep"][-1]) != t_end:
         raise UserError(
             f"{rd.path}/{BENCHMARK} ends at timestep {int(bench['timestep'][-1])}, the run at "
@@ -161,4 +164,6 @@ def read_run(path: Path) -> RunData:
             f"{rd.path}: summary.json agent {agent!r} disagrees with config.toml "
             f"agent.name {cfg.agent.name!r}"
         )
-    return RunData(rd.path, cfg, cfg.agent.name, int(cfg.run.seed), t_end, bench, coverage, summary)
+    return RunData(
+        rd.path, cfg, cfg.agent.name, int(cfg.run.seed), t_end, bench, coverage, summary, body
+    )

@@ -104,7 +104,7 @@ def derived_files(cfg: Config, st: RunState) -> dict[str, bytes]:
     """
     snapshots = st.logs.snapshots
     if not snapshots or snapshots[-1][1] != st.agent.timestep:  # (trial, timestep, ...)
-        extra = RunState(agent=st.agent, logs=type(st.logs)(), trial=st.trial)
+        extra = RunState(agent=st.agent, logs=type(st.logs)(st.logs.n_sensors), trial=st.trial)
         take_snapshot(extra, st.agent.timestep)
         snapshots = [*snapshots, *extra.logs.snapshots]
     files = {
