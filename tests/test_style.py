@@ -70,3 +70,22 @@ def test_module_layering():
             if module.startswith("mjgoals"):
                 bad += [f"{name} imports the private {module}.{n}" for n in names if n[0] == "_"]
     assert not bad, "\n".join(bad)
+
+
+@pytest.mark.skipif(not (ROOT / "mjgoals").is_dir(), reason="not in a source checkout")
+def test_body_model_stays_inside_the_body_package():
+    """The package speaks of a body through mjgoals.body's interface (docs/bodies.md): no module
+    outside mjgoals/body imports the planar body's model module (its constants, its kinematics),
+    and the agent packages import no body module but the interface itself."""
+    bad = []
+    for name, path in _package_modules():
+        if name == "mjgoals.body" or name.startswith("mjgoals.body."):
+            continue
+        for module, names in _imports(path):
+            if module == "mjgoals.body.model" or (module == "mjgoals.body" and "model" in names):
+                bad.append(f"{name} imports mjgoals.body.model")
+            if name.startswith(("mjgoals.agent.", "mjgoals.agents")) and module.startswith(
+                "mjgoals.body."
+            ):
+                bad.append(f"{name} (an agent) imports the body module {module}")
+    assert not bad, "\n".join(bad)
