@@ -11,6 +11,7 @@ import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -22,6 +23,9 @@ from mjgoals.run.rundir import MATCHES, SNAPSHOTS, SUMMARY, TRIALS, RunDir
 #: how long :func:`load_run` reads a run being written again for a consistent set (s)
 SNAPSHOT_WAIT = 5.0
 SNAPSHOT_POLL = 0.1  # s between two reads
+
+if TYPE_CHECKING:
+    from mjgoals.body import Body
 
 PSI_DECIMALS = 4  # the authors' code logs psi with {:6.4f}; the plateau is found at that precision
 
@@ -36,6 +40,15 @@ class RunData:
     matches: dict[str, np.ndarray]
     snapshots: dict[str, np.ndarray]
     summary: dict | None
+    body: Body  # the body the run ran on (RunDir.body)
+
+    @property
+    def sensor_fractions(self) -> np.ndarray:
+        """(n,) sensor positions along the run's body line, as fractions of its length (0 =
+        left hand tip, 1 = right hand tip)."""
+        from mjgoals.body import line_drawing
+
+        return np.asarray(line_drawing(self.body).sensor_arclength, dtype=np.float64)
 
     @property
     def n_goals(self) -> int:
@@ -66,7 +79,7 @@ def load_run(path: Path, *, wait_seconds: float = SNAPSHOT_WAIT) -> RunData:
     (not that it needs repair). Without a writer an inconsistent set is damaged, as before.
     """
     rd = RunDir(Path(path))
-    cfg = rd.config()
+    cfg, body = rd.config(), rd.body()
     deadline = time.monotonic() + wait_seconds
     while True:
         before = _stamps(rd.path)
@@ -81,7 +94,7 @@ def load_run(path: Path, *, wait_seconds: float = SNAPSHOT_WAIT) -> RunData:
             except UserError as exc:
                 problem = exc
         if problem is None and _stamps(rd.path) == before:
-            return RunData(rd.path, cfg, trials, matches, snapshots, summary)
+            return RunData(rd.path, cfg, trials, matches, snapshots, summary, body)
         holder = lock_holder(rd.path)
         if holder is None and problem is not None:
             raise problem  # nobody is writing: the files are damaged
@@ -108,11 +121,13 @@ def _stamps(path: Path) -> list[tuple[int, int, int] | None]:
     return out
 
 
-def sensor_positions(layout: str, n: int = 30) -> np.ndarray:
-    """Normalised sensor positions along the body line (0 = left hand tip, 1 = right hand tip)."""
-    from mjgoals.body.model import BODY_LENGTH, sensor_arclengths
+def sensor_positions(layout: str, n: int) -> np.ndarray:
+    """Normalised sensor positions along the planar body line (0 = left hand tip, 1 = right hand
+    tip) of ``n`` sensors in ``layout`` (a run's own: :attr:`RunData.sensor_fractions`)."""
+    from mjgoals.body import get_body, line_drawing
 
-    return np.asarray(sensor_arclengths(layout, n), dtype=np.float64) / BODY_LENGTH
+    body = get_body("planar", sensor_layout=layout, n_sensors=int(n))
+    return np.asarray(line_drawing(body).sensor_arclength, dtype=np.float64)
 
 
 def map_cell(k: int, side: int) -> tuple[int, int]:
