@@ -12,8 +12,6 @@ Schema: ``docs/rundir.md``.
 from __future__ import annotations
 
 import hashlib
-import io
-import json
 from pathlib import Path
 from typing import Any
 
@@ -28,12 +26,18 @@ from mjgoals.run.rundir import (
     CHECKPOINT_ARRAYS,
     FORMAT_VERSION,
     LEGACY_PICKLE,
+    MAX_JSON_BYTES,
+    MAX_NPZ_BYTES,
     RunDir,
     atomic_write_bytes,
     checkpoint_arrays_name,
     checkpoint_info,
     json_bytes,
     npz_bytes,
+    parse_json,
+    parse_npz,
+    read_regular,
+    regular_file,
 )
 from mjgoals.run.state import Logs, RunState
 
@@ -170,18 +174,21 @@ def read_checkpoint(path: Path | str, *, fmt: str) -> tuple[Config, dict, dict[s
     path = Path(path)
     cfg = RunDir(path).config()
     where = path / CHECKPOINT
-    if not where.is_file() and (path / LEGACY_PICKLE).is_file():
+    # every read goes through the run directory's reader layer: regular files only, sizes
+    # bounded, .npy headers checked before numpy allocates (docs/rundir.md)
+    text = read_regular(where, max_bytes=MAX_JSON_BYTES)
+    if text is None and (path / LEGACY_PICKLE).is_file():
         raise UserError(
             f"{path} is from an older mjgoals ({LEGACY_PICKLE}, a pickle: never loaded, "
             "since unpickling can run code); run it again into a new directory"
         )
-    if not where.is_file():
+    if text is None:
         raise UserError(
             f"{path}: no {CHECKPOINT} (the run was stopped before its first checkpoint "
             "at timestep 0): start it again with --force"
         )
+    info = parse_json(text, where)
     try:
-        info = json.loads(where.read_text(encoding="utf-8"))
         if not isinstance(info, dict) or info.get("format") != fmt:
             raise ValueError(f"not a checkpoint of format {fmt}")
         version = info.get("format_version")
@@ -195,13 +202,10 @@ def read_checkpoint(path: Path | str, *, fmt: str) -> tuple[Config, dict, dict[s
         name = info["arrays"]
         if checkpoint_arrays_name(path) != name:
             raise ValueError("bad arrays file name")
-        blob = (path / name).read_bytes()
-        if hashlib.sha256(blob).hexdigest() != info["arrays_sha256"]:
-            raise ValueError(f"{name} does not match its checksum")
-        with np.load(io.BytesIO(blob), allow_pickle=False) as z:
-            arrays = {k: z[k] for k in z.files}
+        if regular_file(path / name) is None:
+            raise ValueError(f"{name} is missing")
         saved_cfg = from_dict(info["config"])
-    except (OSError, ValueError, KeyError, TypeError, ConfigError) as exc:
+    except (ValueError, KeyError, TypeError, ConfigError, RecursionError) as exc:
         raise UserError(
             f"{where} is corrupt or from another version ({type(exc).__name__}: "
             f"{str(exc).splitlines()[0] if str(exc) else ''})"
@@ -211,6 +215,10 @@ def read_checkpoint(path: Path | str, *, fmt: str) -> tuple[Config, dict, dict[s
             f"{path}/config.toml no longer matches the run's checkpoint "
             "(edited after the run started?)"
         )
+    blob = read_regular(path / name, max_bytes=MAX_NPZ_BYTES)
+    if blob is None or hashlib.sha256(blob).hexdigest() != info["arrays_sha256"]:
+        raise UserError(f"{where} is corrupt ({name} does not match its checksum)")
+    arrays = parse_npz(blob, path / name)  # headers checked before anything is allocated
     return cfg, info, arrays
 
 
@@ -220,10 +228,46 @@ def load_checkpoint(path: Path | str) -> tuple[RunState, Config]:
     cfg, info, arrays = read_checkpoint(path, fmt=FORMAT)
     where = Path(path) / CHECKPOINT
     try:
+        check_finite(arrays)
         st = _state_from(cfg, info, arrays)
     except (ValueError, KeyError, TypeError) as exc:
         raise UserError(f"{where} is corrupt ({type(exc).__name__}: {exc})") from None
     return st, cfg
+
+
+#: float arrays of a paper-agent checkpoint that may hold NaN (docs/rundir.md): goal postures
+#: not made yet, and the psi / xi columns of the trial log for trials without a goal
+MAY_HOLD_NAN = {"agent/targets", "snapshots/targets", "logs/trials"}
+
+
+def check_finite(arrays: dict[str, np.ndarray]) -> None:
+    """A ValueError naming the first float array of a checkpoint that holds NaN or an
+    infinity where the format says finite (every one outside :data:`MAY_HOLD_NAN`; there,
+    infinities, NaN in ``agent/targets`` where ``agent/has_target`` is set, and NaN in any
+    trial-log column but psi / xi)."""
+    for key, v in arrays.items():
+        if v.dtype.kind not in "fc":
+            continue
+        if key not in MAY_HOLD_NAN:
+            if not np.isfinite(v).all():
+                raise ValueError(f"array {key} holds NaN or infinite values")
+            continue
+        if np.isinf(v).any():
+            raise ValueError(f"array {key} holds infinite values")
+    trials = arrays.get("logs/trials")
+    if trials is not None and trials.ndim == 2 and trials.shape[1] == 10:
+        nan_cols = np.isnan(trials).any(axis=0)
+        if nan_cols[[0, 1, 2, 3, 4, 5, 8, 9]].any():
+            raise ValueError("array logs/trials holds NaN outside its psi / xi columns")
+    targets, has = arrays.get("agent/targets"), arrays.get("agent/has_target")
+    if (
+        targets is not None
+        and has is not None
+        and targets.ndim == 2
+        and has.shape == targets.shape[:1]
+    ):
+        if np.isnan(targets[has.astype(bool)]).any():
+            raise ValueError("array agent/targets holds NaN for a goal that has a target")
 
 
 def _arr(arrays: dict, key: str, dtype, shape: tuple) -> np.ndarray:

@@ -28,13 +28,16 @@ rename) with the permissions the umask allows; nothing in a run directory is eve
 from __future__ import annotations
 
 import contextlib
+import errno
 import io
 import json
 import math
 import os
 import re
 import shutil
+import stat
 import tempfile
+import tomllib
 import zipfile
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -44,7 +47,7 @@ from typing import Any
 import numpy as np
 
 from mjgoals.agents import PAPER_AGENTS
-from mjgoals.config import Config, ConfigError, from_dict, read_toml
+from mjgoals.config import Config, ConfigError, from_dict
 from mjgoals.errors import UserError
 
 #: version of the run-directory layout and of every file in it (docs/rundir.md)
@@ -334,12 +337,10 @@ def write_marker(path: Path, kind: str) -> None:
 
 
 def marker_kind(path: Path) -> str | None:
-    """``"run"`` / ``"sweep"`` if ``path`` holds a readable marker, else None."""
-    try:
-        data = json.loads((Path(path) / MARKER).read_text())
-    except (OSError, ValueError):
-        return None
-    kind = data.get("kind") if isinstance(data, dict) else None
+    """``"run"`` / ``"sweep"`` if ``path`` holds a readable marker, else None (a marker that
+    is not a regular file is a one-line UserError: :func:`read_regular`)."""
+    data = _json_or_none(Path(path) / MARKER)
+    kind = data.get("kind") if data is not None else None
     return kind if kind in ("run", "sweep") else None
 
 
@@ -410,12 +411,9 @@ def clean_stale(path: Path) -> list[str]:
 
 
 def checkpoint_info(path: Path) -> dict | None:
-    """The parsed ``checkpoint.json`` (no arrays), or None if missing or unreadable."""
-    try:
-        data = json.loads((Path(path) / CHECKPOINT).read_text())
-    except (OSError, ValueError):
-        return None
-    return data if isinstance(data, dict) else None
+    """The parsed ``checkpoint.json`` (no arrays), or None if missing or unreadable (one that
+    is not a regular file, or too large, is a one-line UserError: :func:`read_regular`)."""
+    return _json_or_none(Path(path) / CHECKPOINT)
 
 
 def checkpoint_arrays_name(path: Path) -> str | None:
@@ -427,12 +425,17 @@ def checkpoint_arrays_name(path: Path) -> str | None:
 
 
 def read_summary(path: Path) -> dict | None:
-    """``summary.json`` of a run directory, or None if missing or unreadable."""
-    try:
-        data = json.loads((Path(path) / SUMMARY).read_text())
-    except (OSError, ValueError):
+    """``summary.json`` of a run directory, or None if missing, unreadable or not of the
+    format (:func:`check_summary`); one that is not a regular file, or too large, is a
+    one-line UserError (:func:`read_regular`)."""
+    data = _json_or_none(Path(path) / SUMMARY)
+    if data is None:
         return None
-    return data if isinstance(data, dict) else None
+    try:
+        check_summary(data, Path(path) / SUMMARY)
+    except UserError:
+        return None
+    return data
 
 
 def derived_names(random: bool) -> tuple[str, ...]:
@@ -441,11 +444,10 @@ def derived_names(random: bool) -> tuple[str, ...]:
 
 def _count_csv_rows(p: Path) -> int | None:
     try:
-        with p.open("rb") as fh:
-            data = fh.read()
+        data = _read_bytes(p, MAX_TEXT_BYTES)
     except OSError:
         return None
-    if not data.endswith(b"\n"):
+    if data is None or not data.endswith(b"\n"):
         return None
     return data.count(b"\n") - 1
 
@@ -457,31 +459,34 @@ def quick_check(path: Path, summary: dict) -> str | None:
     agent = summary.get("agent")
     if isinstance(agent, str) and agent not in PAPER_AGENTS:  # mjgoals.run.agent_runner's files
         for name in (BENCHMARK, COVERAGE, SUMMARY):
-            if not (path / name).is_file():
+            if regular_file(path / name) is None:
                 return name
         rows = _count_csv_rows(path / BENCHMARK)
         if rows is None or rows < 1:
             return BENCHMARK
-        try:
-            with zipfile.ZipFile(path / COVERAGE) as zf:
-                if "counts.npy" not in zf.namelist():
-                    return COVERAGE
-        except (OSError, zipfile.BadZipFile):
-            return COVERAGE
-        return None
+        return None if _has_members(path / COVERAGE, COVERAGE_SPEC) else COVERAGE
     for name in derived_names(bool(summary.get("random"))):
-        if not (path / name).is_file():
+        if regular_file(path / name) is None:
             return name
     if _count_csv_rows(path / TRIALS) != summary.get("trials"):
         return TRIALS
     for name, keys in ((MATCHES, MATCH_ARRAYS), (SNAPSHOTS, SNAPSHOT_ARRAYS)):
-        try:  # reads only the zip directory at the end: a truncated file fails here
-            with zipfile.ZipFile(path / name) as zf:
-                if not {f"{k}.npy" for k in keys} <= set(zf.namelist()):
-                    return name
-        except (OSError, zipfile.BadZipFile):
+        if not _has_members(path / name, keys):
             return name
     return None
+
+
+def _has_members(p: Path, keys) -> bool:
+    """Whether the zip ``p`` names an ``.npy`` of every key (reads only the zip directory at
+    the end: a truncated file fails here)."""
+    try:
+        with open_regular(p, max_bytes=MAX_NPZ_BYTES) as fh:
+            if fh is None:
+                return False
+            with zipfile.ZipFile(fh) as zf:
+                return {f"{k}.npy" for k in keys} <= set(zf.namelist())
+    except (OSError, zipfile.BadZipFile, zipfile.LargeZipFile, ValueError, EOFError):
+        return False
 
 
 def run_status(path: Path) -> str:
@@ -528,97 +533,499 @@ def child_dir(root: Path, name: Any, *, what: str = "run name") -> Path:
     return Path(root) / text
 
 
+# ----------------------------------------------------------------------------- reading files
+# Every file read from a run directory goes through the functions below (docs/rundir.md,
+# "Reading a run directory"): it must be a regular file (``lstat``; a symlink, FIFO, device,
+# socket or directory is refused, never followed or opened), its size is bounded before it is
+# read, and its content is parsed and checked against the format (dtypes, shapes against the
+# run's config, finite values) before anything uses it. Every failure is one UserError line
+# naming the file.
+
+#: the largest JSON file read from a run directory (checkpoint.json holds the config and the
+#: physics state's text; summary.json and meta.json are a few kB)
+MAX_JSON_BYTES = 64 * 2**20
+#: the largest text file (config.toml, trials.csv, benchmark.csv, evaluation.csv)
+MAX_TEXT_BYTES = 2 * 2**30
+#: the largest .npz file, and the most its arrays may hold once read
+MAX_NPZ_BYTES = 8 * 2**30
+#: the largest .npy header inside an .npz (numpy's own default bound)
+MAX_NPY_HEADER = 10_000
+#: array dtype kinds a run directory may hold: bool, integers, floats, complex, text
+_NPY_KINDS = "biufcSU"
+
+_FILE_KINDS = (
+    (stat.S_ISLNK, "a symbolic link"),
+    (stat.S_ISFIFO, "a FIFO"),
+    (stat.S_ISDIR, "a directory"),
+    (stat.S_ISCHR, "a character device"),
+    (stat.S_ISBLK, "a block device"),
+    (stat.S_ISSOCK, "a socket"),
+)
+
+
+def _not_regular(path: Path, mode: int) -> UserError:
+    kind = next((name for test, name in _FILE_KINDS if test(mode)), "not a regular file")
+    return UserError(
+        f"{path} is {kind}, not a regular file (refused: files in a run directory are "
+        "never followed or opened unless they are regular files)"
+    )
+
+
+def _size_text(n: int) -> str:
+    for unit, scale in (("GiB", 2**30), ("MiB", 2**20), ("kiB", 2**10)):
+        if n >= scale:
+            return f"{n / scale:.1f} {unit}"
+    return f"{n} bytes"
+
+
+def regular_file(path: Path | str) -> os.stat_result | None:
+    """``lstat`` of ``path`` if it is a regular file, None if it does not exist; a one-line
+    UserError if it is anything else (a symlink is refused, never followed)."""
+    p = Path(path)
+    try:
+        st = os.lstat(p)
+    except (FileNotFoundError, NotADirectoryError):
+        return None
+    except OSError as exc:
+        raise os_error(p, exc, "read") from None
+    if not stat.S_ISREG(st.st_mode):
+        raise _not_regular(p, st.st_mode)
+    return st
+
+
+@contextlib.contextmanager
+def open_regular(path: Path | str, *, max_bytes: int) -> Iterator[Any | None]:
+    """Yield ``path`` opened for binary reading (None if it does not exist): a regular file of
+    at most ``max_bytes``, opened with ``O_NOFOLLOW | O_NONBLOCK`` (a FIFO swapped in after the
+    ``lstat`` neither blocks nor is read) and checked again on the open descriptor. A file of
+    the wrong kind or size is a one-line UserError; OSErrors propagate."""
+    p = Path(path)
+    st = regular_file(p)
+    if st is None:
+        yield None
+        return
+    if st.st_size > max_bytes:
+        raise UserError(
+            f"{p} is {_size_text(st.st_size)}, more than the format allows for it "
+            f"({_size_text(max_bytes)})"
+        )
+    flags = os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0)
+    try:
+        fd = os.open(p, flags)
+    except FileNotFoundError:
+        yield None
+        return
+    except OSError as exc:
+        if exc.errno == errno.ELOOP:
+            raise _not_regular(p, stat.S_IFLNK) from None
+        raise
+    with os.fdopen(fd, "rb") as fh:
+        now = os.fstat(fh.fileno())
+        if not stat.S_ISREG(now.st_mode) or (now.st_dev, now.st_ino) != (st.st_dev, st.st_ino):
+            raise UserError(f"{p} was replaced while it was opened (refused; try again)")
+        yield fh
+
+
+def _read_bytes(p: Path, max_bytes: int) -> bytes | None:
+    with open_regular(p, max_bytes=max_bytes) as fh:
+        data = None if fh is None else fh.read(max_bytes + 1)
+    if data is not None and len(data) > max_bytes:
+        raise UserError(f"{p} grew past the format's bound ({_size_text(max_bytes)}) while read")
+    return data
+
+
+def read_regular(path: Path | str, *, max_bytes: int) -> bytes | None:
+    """The bytes of the regular file ``path`` (None if it does not exist), at most
+    ``max_bytes`` of them (:func:`open_regular`); every problem a one-line UserError."""
+    p = Path(path)
+    try:
+        return _read_bytes(p, max_bytes)
+    except OSError as exc:
+        raise os_error(p, exc, "read") from None
+
+
+def _missing(path: Path) -> UserError:
+    return UserError(f"{path.parent}: missing {path.name} (incomplete run directory?)")
+
+
+def read_text(path: Path | str, *, max_bytes: int = MAX_TEXT_BYTES) -> str:
+    """The UTF-8 text of the regular file ``path``; a one-line UserError if it is missing,
+    not a regular file, too large or not UTF-8."""
+    p = Path(path)
+    data = read_regular(p, max_bytes=max_bytes)
+    if data is None:
+        raise _missing(p)
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError:
+        raise UserError(f"{p} is corrupt (not UTF-8 text)") from None
+
+
+def _refuse_constant(name: str) -> Any:
+    raise ValueError(f"non-standard JSON constant {name}")
+
+
+def parse_json(data: bytes, where: Path | str) -> Any:
+    """Standard JSON (no NaN / Infinity constants) of ``data``; a one-line UserError naming
+    ``where`` if it is not UTF-8 or not JSON (deep nesting included)."""
+    try:
+        return json.loads(data.decode("utf-8"), parse_constant=_refuse_constant)
+    except UnicodeDecodeError:
+        raise UserError(f"{where} is corrupt (not UTF-8 text)") from None
+    except RecursionError:
+        raise UserError(f"{where} is corrupt (nested too deeply)") from None
+    except ValueError as exc:  # json.JSONDecodeError included
+        raise UserError(f"{where} is corrupt ({str(exc).splitlines()[0]})") from None
+
+
+def read_json(path: Path | str, *, max_bytes: int = MAX_JSON_BYTES) -> dict:
+    """The JSON object in the regular file ``path``; a one-line UserError if it is missing,
+    not a regular file, too large, not standard JSON or not an object."""
+    p = Path(path)
+    data = read_regular(p, max_bytes=max_bytes)
+    if data is None:
+        raise _missing(p)
+    obj = parse_json(data, p)
+    if not isinstance(obj, dict):
+        raise UserError(f"{p} is corrupt (not a JSON object)")
+    return obj
+
+
+def _json_or_none(path: Path) -> dict | None:
+    """A JSON object of a run directory, or None if it is missing or its content is corrupt
+    (callers then treat the file as absent or damaged); a file that is not a regular file or
+    is larger than the format allows is still a one-line UserError."""
+    try:
+        data = _read_bytes(Path(path), MAX_JSON_BYTES)
+    except OSError:
+        return None
+    if data is None:
+        return None
+    try:
+        obj = parse_json(data, path)
+    except UserError:
+        return None
+    return obj if isinstance(obj, dict) else None
+
+
+@dataclass(frozen=True)
+class ArraySpec:
+    """What the format says of one array: ``dtype`` (a numpy dtype name), ``shape`` (ints,
+    or symbols: ``N`` goals, ``D`` SOM inputs, ``sensors``, ``joints``, ``points`` (body
+    chain points), fixed by the run's config, and free symbols such as ``M`` and ``S`` that
+    must agree across the arrays of one file), ``finite`` (no NaN or infinity) and an
+    inclusive lower bound ``low`` (None: none)."""
+
+    dtype: str
+    shape: tuple[int | str, ...]
+    finite: bool = False
+    low: float | None = None
+
+
+MATCH_SPEC = {
+    "timestep": ArraySpec("int64", ("M",), low=0),
+    "trial": ArraySpec("int64", ("M",), low=0),
+    "goal": ArraySpec("int64", ("M",), low=0),
+    "touch": ArraySpec("float64", ("M", "sensors"), finite=True),
+    "posture": ArraySpec("float64", ("M", "joints"), finite=True),
+    "chain": ArraySpec("float64", ("M", "points", 2), finite=True),
+    "psi": ArraySpec("float64", ("M", "N"), finite=True),
+}
+SNAPSHOT_SPEC = {
+    "trial": ArraySpec("int64", ("S",), low=0),
+    "timestep": ArraySpec("int64", ("S",), low=0),
+    "som_weights": ArraySpec("float32", ("S", "N", "D"), finite=True),
+    "targets": ArraySpec("float64", ("S", "N", "joints")),  # NaN: no target yet
+    "psi": ArraySpec("float64", ("S", "N"), finite=True),
+    "xi": ArraySpec("float64", ("S", "N"), finite=True),
+    "discovered": ArraySpec("bool", ("S", "N")),
+    "match_mean": ArraySpec("float64", ("S", "N"), finite=True),
+}
+RANDOM_TOUCH_SPEC = {
+    "steps": ArraySpec("int64", (), low=0),
+    "touched_steps": ArraySpec("int64", (), low=0),
+    "touch_sum": ArraySpec("float64", ("sensors",), finite=True),
+    "touch_sum_when_touched": ArraySpec("float64", ("sensors",), finite=True),
+    "touched_count": ArraySpec("int64", ("sensors",), low=0),
+}
+COVERAGE_SPEC = {"counts": ArraySpec("int64", (2, "sensors"), low=0)}
+
+
+def format_dims(cfg: Config) -> dict[str, int]:
+    """The sizes a run's config fixes in its files' shapes (:class:`ArraySpec` symbols)."""
+    from mjgoals.body.model import N_JOINTS, N_SENSORS  # the planar body's sizes
+
+    g = cfg.goal_generator
+    return {
+        "N": cfg.n_goals,
+        "D": g.retina_rows * g.retina_cols,
+        "sensors": N_SENSORS,
+        "joints": N_JOINTS,
+        "points": N_JOINTS + 2,  # the chain: shoulder, two joints and hand of each arm
+    }
+
+
+def _npy_array(data: bytes, where: str) -> np.ndarray:
+    """One ``.npy`` member: its header is checked (version, no object dtype, shape x itemsize
+    equal to the member's size) before anything is allocated."""
+    bio = io.BytesIO(data)
+    try:
+        version = np.lib.format.read_magic(bio)
+        if version == (1, 0):
+            header = np.lib.format.read_array_header_1_0(bio, max_header_size=MAX_NPY_HEADER)
+        elif version == (2, 0):
+            header = np.lib.format.read_array_header_2_0(bio, max_header_size=MAX_NPY_HEADER)
+        else:
+            raise ValueError(f".npy version {version[0]}.{version[1]} is not read")
+    except (ValueError, SyntaxError, TypeError, OverflowError) as exc:
+        raise UserError(f"{where} is corrupt ({str(exc).splitlines()[0][:200]})") from None
+    shape, fortran, dtype = header
+    if dtype.hasobject or dtype.names is not None or dtype.subdtype is not None:
+        raise UserError(f"{where} holds {dtype} data (refused: never unpickled)")
+    if dtype.kind not in _NPY_KINDS:
+        raise UserError(f"{where} holds {dtype} data, not numbers or text")
+    count = math.prod(shape)
+    offset = bio.tell()
+    declared, held = count * dtype.itemsize, len(data) - offset
+    if declared != held:
+        raise UserError(
+            f"{where} is corrupt (its header declares {tuple(shape)} {dtype}, "
+            f"{_size_text(declared)}; the file holds {_size_text(held)})"
+        )
+    flat = np.frombuffer(data, dtype=dtype, count=count, offset=offset)
+    arr = flat.reshape(shape[::-1]).transpose() if fortran else flat.reshape(shape)
+    return arr.copy(order="K")
+
+
+def parse_npz(blob: bytes, where: Path | str, *, max_bytes: int = MAX_NPZ_BYTES) -> dict:
+    """The arrays of an ``.npz`` held in ``blob``: ``{name: array}``. Each member's ``.npy``
+    header is checked before numpy allocates anything (no pickled objects; declared shape x
+    itemsize must equal the member's size; all members together at most ``max_bytes``); a
+    one-line UserError naming ``where`` otherwise."""
+    try:
+        zf = zipfile.ZipFile(io.BytesIO(blob))
+    except (zipfile.BadZipFile, zipfile.LargeZipFile, ValueError, OSError, EOFError):
+        raise UserError(f"{where} is corrupt (not a zip archive)") from None
+    arrays: dict[str, np.ndarray] = {}
+    with zf:
+        members = zf.infolist()
+        if sum(i.file_size for i in members) > max_bytes:
+            raise UserError(f"{where} declares more than {_size_text(max_bytes)} of arrays")
+        for info in members:
+            name = info.filename
+            if not name.endswith(".npy") or info.is_dir() or name[:-4] in arrays:
+                raise UserError(f"{where} is corrupt (member {name[:80]!r})")
+            try:
+                data = zf.read(info)
+            except (zipfile.BadZipFile, ValueError, OSError, EOFError, NotImplementedError) as exc:
+                raise UserError(f"{where} is corrupt ({name}: {type(exc).__name__})") from None
+            arrays[name[:-4]] = _npy_array(data, f"{where}: {name}")
+    return arrays
+
+
+def _shape_text(shape: tuple, dims: dict[str, int]) -> str:
+    parts = [str(dims.get(d, d)) if isinstance(d, str) else str(d) for d in shape]
+    return "(" + ", ".join(parts) + ("," if len(parts) == 1 else "") + ")"
+
+
+def check_arrays(
+    arrays: dict[str, np.ndarray],
+    specs: dict[str, ArraySpec],
+    where: Path | str,
+    *,
+    dims: dict[str, int],
+) -> None:
+    """Check ``arrays`` against ``specs`` (:class:`ArraySpec`; arrays not in ``specs`` are not
+    checked): present, dtype, shape (symbols of ``dims`` fixed, other symbols agreeing across
+    the arrays), finite and lower bound where the spec says; a one-line UserError naming
+    ``where`` and the array otherwise."""
+    missing = [k for k in specs if k not in arrays]
+    if missing:
+        raise UserError(f"{where} lacks arrays: {', '.join(missing)}")
+    bound = dict(dims)
+    for key, spec in specs.items():
+        v = arrays[key]
+        want = _shape_text(spec.shape, dims)
+        if v.dtype != np.dtype(spec.dtype):
+            raise UserError(f"{where}: {key} is {v.dtype}, the format says {spec.dtype} {want}")
+        ok = v.ndim == len(spec.shape)
+        for have, sym in zip(v.shape, spec.shape, strict=False):
+            if isinstance(sym, str):
+                ok = ok and bound.setdefault(sym, have) == have
+            else:
+                ok = ok and have == sym
+        if not ok:
+            raise UserError(f"{where}: {key} has shape {v.shape}, the format says {want}")
+        if spec.finite and v.dtype.kind in "fc" and not np.isfinite(v).all():
+            raise UserError(f"{where}: {key} holds NaN or infinite values (the format says finite)")
+        if spec.low is not None and v.size and v.min() < spec.low:
+            raise UserError(f"{where}: {key} holds values below {spec.low}")
+
+
+def read_npz(
+    path: Path | str,
+    specs: dict[str, ArraySpec],
+    *,
+    dims: dict[str, int],
+    max_bytes: int = MAX_NPZ_BYTES,
+) -> dict[str, np.ndarray]:
+    """The arrays of the ``.npz`` file ``path`` (:func:`read_regular`, :func:`parse_npz`),
+    checked against ``specs`` (:func:`check_arrays`); a one-line UserError otherwise."""
+    p = Path(path)
+    blob = read_regular(p, max_bytes=max_bytes)
+    if blob is None:
+        raise _missing(p)
+    arrays = parse_npz(blob, p, max_bytes=max_bytes)
+    check_arrays(arrays, specs, p, dims=dims)
+    return arrays
+
+
+_SUMMARY_TYPES = {  # summary.json keys (where present) and what each must be
+    "seed": "int",
+    "trials": "int",
+    "timesteps": "int",
+    "goals_discovered": "int",
+    "goals_competent": "int",
+    "converged_trial": "int?",
+    "converged_timestep": "int?",
+    "first_converged_timestep": "int?",
+    "finished": "bool",
+    "converged": "bool",
+    "stopped_early": "bool",
+    "random": "bool",
+    "wall_seconds": "number?",
+    "timesteps_per_second": "number?",
+    "mean_competence": "number?",
+    "benchmark_success": "number?",
+    "mode": "str",
+    "agent": "str",
+    "competence": "numbers",
+}
+
+
+def _is_type(v: Any, kind: str) -> bool:
+    if kind.endswith("?") and v is None:
+        return True
+    kind = kind.rstrip("?")
+    if kind == "int":
+        return isinstance(v, int) and not isinstance(v, bool) and v >= 0
+    if kind == "number":
+        return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+    if kind == "bool":
+        return isinstance(v, bool)
+    if kind == "str":
+        return isinstance(v, str)
+    return isinstance(v, list) and all(_is_type(x, "number") for x in v)  # "numbers"
+
+
+def check_summary(data: dict, where: Path | str) -> None:
+    """Check the keys of a ``summary.json`` that it has against the format (non-negative
+    integers, booleans, finite numbers, a list of finite numbers for ``competence``); a
+    one-line UserError naming the first that is not."""
+    for key, kind in _SUMMARY_TYPES.items():
+        if key in data and not _is_type(data[key], kind):
+            raise UserError(f"{where} is corrupt ({key} = {str(data[key])[:60]!r})")
+
+
 # ----------------------------------------------------------------------------- reading
 @dataclass
 class RunDir:
-    """Read access to a run directory; every missing or corrupt part is a one-line UserError."""
+    """Read access to a run directory; every missing or corrupt part is a one-line UserError.
+
+    Every read goes through the reader layer above: regular files only, bounded sizes, and
+    each file checked against the format (docs/rundir.md) before it is returned."""
 
     path: Path
 
     def __post_init__(self) -> None:
         self.path = Path(self.path)
+        self._cfg: Config | None = None
         if not self.path.exists():
             raise UserError(f"run directory not found: {self.path}")
         if not self.path.is_dir():
             raise UserError(f"not a directory: {self.path}")
-        if not (self.path / CONFIG).is_file():
+        if regular_file(self.path / CONFIG) is None:
             raise UserError(f"{self.path} is not an mjgoals run directory (no {CONFIG})")
 
     def _file(self, name: str) -> Path:
         p = self.path / name
-        if not p.is_file():
+        if regular_file(p) is None:
             raise UserError(f"{self.path}: missing {name} (incomplete run directory?)")
         return p
 
     def has(self, name: str) -> bool:
-        return (self.path / name).is_file()
+        """Whether the run directory has ``name`` as a regular file (anything else there is a
+        one-line UserError)."""
+        return regular_file(self.path / name) is not None
 
     def status(self) -> str:
         return run_status(self.path)
 
     def config(self) -> Config:
+        """``config.toml``, parsed and validated (read once per RunDir)."""
+        if self._cfg is not None:
+            return self._cfg
+        where = self.path / CONFIG
+        text = read_text(self._file(CONFIG), max_bytes=MAX_JSON_BYTES)
         try:
-            return from_dict(read_toml(self._file(CONFIG)))
+            self._cfg = from_dict(tomllib.loads(text))
+        except tomllib.TOMLDecodeError as exc:
+            raise UserError(f"{where}: not valid TOML ({exc})") from None
+        except RecursionError:
+            raise UserError(f"{where} is corrupt (nested too deeply)") from None
         except ConfigError as exc:
-            raise UserError(f"{self.path}/{CONFIG}: {exc}") from None
-        except UnicodeDecodeError:
-            raise UserError(f"{self.path}/{CONFIG} is not UTF-8 text") from None
-        except OSError as exc:
-            raise os_error(self.path / CONFIG, exc, "read") from None
+            raise UserError(f"{where}: {str(exc).splitlines()[0]}") from None
+        return self._cfg
+
+    def dims(self) -> dict[str, int]:
+        """The sizes the run's config fixes in its files' shapes (:func:`format_dims`)."""
+        return format_dims(self.config())
 
     def _json(self, name: str) -> dict:
-        try:
-            data = json.loads(self._file(name).read_text(encoding="utf-8"))
-        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-            raise UserError(f"{self.path}/{name} is corrupt ({exc})") from None
-        except OSError as exc:
-            raise os_error(self.path / name, exc, "read") from None
-        if not isinstance(data, dict):
-            raise UserError(f"{self.path}/{name} is corrupt (not a JSON object)")
-        return data
+        return read_json(self._file(name))
 
     def meta(self) -> dict:
         return self._json(META)
 
     def summary(self) -> dict:
-        return self._json(SUMMARY)
-
-    def _npz(self, name: str, keys: dict) -> dict[str, np.ndarray]:
-        p = self._file(name)
-        try:
-            with np.load(p, allow_pickle=False) as z:
-                data = {k: z[k] for k in z.files}
-        except Exception as exc:  # zipfile / value / pickle-refused errors: all mean corrupt
-            raise UserError(f"{self.path}/{name} is corrupt ({type(exc).__name__})") from None
-        missing = [k for k in keys if k not in data]
-        if missing:
-            raise UserError(f"{self.path}/{name} lacks arrays: {', '.join(missing)}")
+        data = self._json(SUMMARY)
+        check_summary(data, self.path / SUMMARY)
         return data
 
+    def _npz(self, name: str, specs: dict[str, ArraySpec]) -> dict[str, np.ndarray]:
+        return read_npz(self._file(name), specs, dims=self.dims())
+
     def matches(self) -> dict[str, np.ndarray]:
-        return self._npz(MATCHES, MATCH_ARRAYS)
+        """matches.npz, checked: MATCH_SPEC (touch (M, 30), psi (M, N), goals < N ...)."""
+        data = self._npz(MATCHES, MATCH_SPEC)
+        n = self.dims()["N"]
+        if data["goal"].size and int(data["goal"].max()) >= n:
+            raise UserError(f"{self.path}/{MATCHES}: goal holds values >= {n} (the run's goals)")
+        return data
 
     def snapshots(self) -> dict[str, np.ndarray]:
-        return self._npz(SNAPSHOTS, SNAPSHOT_ARRAYS)
+        """snapshots.npz, checked against SNAPSHOT_SPEC."""
+        return self._npz(SNAPSHOTS, SNAPSHOT_SPEC)
 
     def random_touch(self) -> dict[str, np.ndarray]:
-        return self._npz(RANDOM_TOUCH, RANDOM_TOUCH_ARRAYS)
+        """random_touch.npz, checked against RANDOM_TOUCH_SPEC."""
+        return self._npz(RANDOM_TOUCH, RANDOM_TOUCH_SPEC)
+
+    def coverage(self) -> np.ndarray:
+        """``counts`` of coverage.npz: (2, 30) int64, non-negative (COVERAGE_SPEC)."""
+        return self._npz(COVERAGE, COVERAGE_SPEC)["counts"]
 
     def trials(self) -> dict[str, np.ndarray]:
         """Columns of trials.csv as arrays (int64 for integer columns, float64 otherwise;
-        an empty field is NaN)."""
-        p = self._file(TRIALS)
-        try:
-            text = p.read_text(encoding="utf-8")
-        except UnicodeDecodeError:
-            raise UserError(f"{self.path}/{TRIALS} is corrupt (not UTF-8)") from None
-        except OSError as exc:
-            raise os_error(p, exc, "read") from None
+        ``NaN`` or an empty field is NaN), checked: integers are integers, ``goal`` in
+        [-1, N), ``matched`` 0 or 1, psi / xi NaN only without a goal, the changes finite."""
+        where = self.path / TRIALS
+        text = read_text(self._file(TRIALS))
         lines = text.split("\n")
         if tuple(lines[0].split(",")) != TRIAL_COLUMNS:
-            raise UserError(f"{self.path}/{TRIALS} is corrupt (unexpected header)")
+            raise UserError(f"{where} is corrupt (unexpected header)")
         if lines[-1] != "":
-            raise UserError(f"{self.path}/{TRIALS} is corrupt (truncated last line)")
+            raise UserError(f"{where} is corrupt (truncated last line)")
         body = lines[1:-1]
         n = len(TRIAL_COLUMNS)
         table = np.zeros((len(body), n))
@@ -629,16 +1036,26 @@ class RunDir:
                     raise ValueError
                 table[i] = [float(c) if c else math.nan for c in cells]
             except ValueError:
-                raise UserError(f"{self.path}/{TRIALS} is corrupt (line {i + 2})") from None
+                raise UserError(f"{where} is corrupt (line {i + 2})") from None
         out = {}
         for i, name in enumerate(TRIAL_COLUMNS):
             col = table[:, i]
             if name in FLOAT_TRIAL_COLUMNS:
+                if np.isinf(col).any() or (name.endswith("_change") and np.isnan(col).any()):
+                    raise UserError(f"{where} is corrupt ({name} is not finite)")
                 out[name] = col
             else:
-                if np.isnan(col).any():
-                    raise UserError(f"{self.path}/{TRIALS} is corrupt (empty {name})")
+                if not (np.isfinite(col) & (col == np.round(col)) & (np.abs(col) < 2**53)).all():
+                    raise UserError(f"{where} is corrupt ({name} holds a non-integer)")
                 out[name] = col.astype(np.int64)
+        n_goals = self.dims()["N"]
+        if len(body) and (out["goal"].min() < -1 or out["goal"].max() >= n_goals):
+            raise UserError(f"{where} is corrupt (goal outside -1 .. {n_goals - 1})")
+        if not np.isin(out["matched"], (0, 1)).all():
+            raise UserError(f"{where} is corrupt (matched is not 0 or 1)")
+        for name in ("psi", "xi"):
+            if (np.isnan(out[name]) & (out["goal"] != -1)).any():
+                raise UserError(f"{where} is corrupt ({name} is empty for a trial with a goal)")
         return out
 
     def check_consistent(
