@@ -628,9 +628,12 @@ def open_regular(path: Path | str, *, max_bytes: int) -> Iterator[Any | None]:
 
 def _read_bytes(p: Path, max_bytes: int) -> bytes | None:
     with open_regular(p, max_bytes=max_bytes) as fh:
-        data = None if fh is None else fh.read(max_bytes + 1)
-    if data is not None and len(data) > max_bytes:
-        raise UserError(f"{p} grew past the format's bound ({_size_text(max_bytes)}) while read")
+        if fh is None:
+            return None
+        size = os.fstat(fh.fileno()).st_size  # <= max_bytes (open_regular)
+        data = fh.read(size + 1)
+    if len(data) > size:
+        raise UserError(f"{p} grew while it was read (refused; try again)")
     return data
 
 
@@ -642,6 +645,19 @@ def read_regular(path: Path | str, *, max_bytes: int) -> bytes | None:
         return _read_bytes(p, max_bytes)
     except OSError as exc:
         raise os_error(p, exc, "read") from None
+
+
+def same_content(path: Path | str, data: bytes) -> bool:
+    """Whether the regular file ``path`` holds exactly ``data`` (False if it is missing or
+    unreadable; a file that is not a regular file is a one-line UserError, never opened)."""
+    p = Path(path)
+    st = regular_file(p)
+    if st is None or st.st_size != len(data):
+        return False
+    try:
+        return _read_bytes(p, len(data)) == data
+    except (OSError, UserError):  # unreadable, or grew since the lstat: not the same
+        return False
 
 
 def _missing(path: Path) -> UserError:

@@ -30,6 +30,7 @@ from mjgoals.run.rundir import (
     clear_dir,
     is_empty_dir,
     run_status,
+    same_content,
     write_json,
     write_marker,
 )
@@ -169,11 +170,7 @@ def rewrite_changed(out: Path, files: dict[str, bytes]) -> list[str]:
     returns the names written."""
     fixed = []
     for name, data in files.items():
-        try:
-            same = (out / name).read_bytes() == data
-        except OSError:
-            same = False
-        if not same:
+        if not same_content(out / name, data):
             atomic_write_bytes(out / name, data)
             fixed.append(name)
     return fixed
