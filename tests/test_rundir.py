@@ -14,6 +14,7 @@ from mjgoals.errors import UserError
 from mjgoals.run import rundir
 from mjgoals.run.rundir import (
     TRIAL_COLUMNS,
+    TRIAL_TYPES,
     atomic_output,
     atomic_write_bytes,
     check_replaceable,
@@ -86,9 +87,10 @@ def test_nan_in_csv_reads_as_float_in_pandas_and_polars(tmp_path):
     p = tmp_path / "trials.csv"
     rows = np.array([[0, 1, 110, -1, 0, 110, np.nan, np.nan, 0.5, 0.25]])
     rows = np.vstack([rows, [1, 111, 150, 3, 1, 40, 0.125, -0.5, 0.0, 1.5]])
-    write_csv(p, TRIAL_COLUMNS, rows)
+    write_csv(p, TRIAL_COLUMNS, rows, types=TRIAL_TYPES)
     assert "nan" not in p.read_text()
-    assert p.read_text().splitlines()[1] == "0,1,110,-1,0,110,,,0.5,0.25"
+    assert p.read_text().splitlines()[1] == "0,1,110,-1,0,110,NaN,NaN,0.5,0.25"
+    assert p.read_text().splitlines()[2] == "1,111,150,3,1,40,0.125,-0.5,0.0,1.5"
     pd = pytest.importorskip("pandas")
     df = pd.read_csv(p)
     assert df["psi"].dtype == np.float64 and np.isnan(df["psi"][0]) and df["psi"][1] == 0.125
@@ -176,8 +178,9 @@ def test_child_dir_stays_inside(tmp_path):
 
 
 def test_csv_bytes_formats_every_value_as_its_own_cell_would():
-    """The column-wise formatter against the cell rule applied value by value (ints,
-    6 significant digits, NaN empty, inf spelled out), columns mixing all kinds."""
+    """The column-wise formatter against the declared rule applied value by value (int
+    columns as integers, float columns repr-exact, NaN as ``NaN``, inf spelled out), float
+    columns mixing all kinds of values."""
     rng = np.random.default_rng(0)
     n = 500
     rows = np.column_stack(
@@ -192,16 +195,19 @@ def test_csv_bytes_formats_every_value_as_its_own_cell_would():
         ]
     )
     cols = tuple(f"c{j}" for j in range(rows.shape[1]))
+    types = ("int", "int", "float", "float", "float", "float", "float")
 
-    def cell(v: float) -> str:  # docs/rundir.md's rule for one value
-        if np.isnan(v):
-            return ""
-        if np.isinf(v):
-            return "inf" if v > 0 else "-inf"
-        if v.is_integer() and abs(v) < 2**53:
+    def cell(v: float, kind: str) -> str:  # docs/rundir.md's rule for one value
+        if kind == "int":
             return str(int(v))
-        return f"{v:.6g}"
+        if np.isnan(v):
+            return "NaN"
+        return repr(float(v))
 
-    want = "\n".join([",".join(cols)] + [",".join(cell(float(v)) for v in r) for r in rows])
-    assert rundir.csv_bytes(cols, rows) == (want + "\n").encode()
-    assert rundir.csv_bytes(cols, np.zeros((0, len(cols)))) == (",".join(cols) + "\n").encode()
+    lines = [",".join(cell(float(v), k) for v, k in zip(r, types, strict=True)) for r in rows]
+    want = "\n".join([",".join(cols), *lines])
+    assert rundir.csv_bytes(cols, rows, types=types) == (want + "\n").encode()
+    empty = rundir.csv_bytes(cols, np.zeros((0, len(cols))), types=types)
+    assert empty == (",".join(cols) + "\n").encode()
+    with pytest.raises(ValueError, match="declared int"):
+        rundir.csv_bytes(("a",), np.array([[0.5]]), types=("int",))

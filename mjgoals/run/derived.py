@@ -22,6 +22,7 @@ from mjgoals.run.rundir import (
     SNAPSHOTS,
     SUMMARY,
     TRIAL_COLUMNS,
+    TRIAL_TYPES,
     TRIALS,
     benchmark_csv_bytes,
     csv_bytes,
@@ -109,7 +110,7 @@ def derived_files(cfg: Config, st: RunState) -> dict[str, bytes]:
         take_snapshot(extra, st.agent.timestep)
         snapshots = [*snapshots, *extra.logs.snapshots]
     files = {
-        TRIALS: csv_bytes(TRIAL_COLUMNS, trial_rows(st)),
+        TRIALS: csv_bytes(TRIAL_COLUMNS, trial_rows(st), types=TRIAL_TYPES),
         MATCHES: npz_bytes(match_arrays(cfg, st)),
         SNAPSHOTS: npz_bytes(snapshot_arrays(snapshots)),
     }

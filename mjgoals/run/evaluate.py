@@ -13,6 +13,8 @@ from mjgoals.run.lock import DirLock
 from mjgoals.run.rundir import write_json, write_table
 
 COLUMNS = ("goal", "has_target", "competence", "repeats", "successes", "success_rate", "mean_steps")
+#: the declared type of each column of evaluation.csv (docs/rundir.md, "CSV files")
+TYPES = ("int", "int", "float", "int", "int", "float", "float")
 
 
 def evaluate(
@@ -72,7 +74,7 @@ def evaluate(
     # the run's own mode writes evaluation.csv; another mode gets a file of its own
     stem = "evaluation" if mode in (None, cfg.body.mode) else f"evaluation-{mode}"
     with DirLock(path):  # not while a run writes this directory
-        write_table(path / f"{stem}.csv", COLUMNS, rows)
+        write_table(path / f"{stem}.csv", COLUMNS, rows, types=TYPES)
     rates = np.array([r[5] for r in rows])
     summary = {
         "mode": mode or cfg.body.mode,

@@ -86,14 +86,16 @@ BENCHMARK_COLUMNS = (
 )
 
 
+#: the declared type of each BENCHMARK_COLUMNS column (docs/rundir.md, "CSV files")
+BENCHMARK_TYPES = ("int", "float", "float", "int", "float", "float")
+
+
 def benchmark_csv_bytes(rows) -> bytes:
-    """benchmark.csv of ``rows`` (tuples of BENCHMARK_COLUMNS): integers as integers, the
-    rates repr-exact (``repr(float)``: reading them back gives the same floats)."""
-    lines = [",".join(BENCHMARK_COLUMNS)]
-    for t, rate, any_rate, n, left, right in rows:
-        rates = [repr(float(v)) for v in (rate, any_rate, left, right)]
-        lines.append(",".join([str(int(t)), rates[0], rates[1], str(int(n)), *rates[2:]]))
-    return ("\n".join(lines) + "\n").encode()
+    """benchmark.csv of ``rows`` (tuples of BENCHMARK_COLUMNS) against BENCHMARK_TYPES:
+    integers as integers, the rates repr-exact (``repr(float)``: reading them back gives the
+    same floats), NaN (a hand without targets) as ``NaN``."""
+    table = np.array(rows, dtype=np.float64).reshape(-1, len(BENCHMARK_COLUMNS))
+    return csv_bytes(BENCHMARK_COLUMNS, table, types=BENCHMARK_TYPES)
 
 
 TRIAL_COLUMNS = (
@@ -109,6 +111,8 @@ TRIAL_COLUMNS = (
     "readout_change",  # Frobenius norm of the readout weight change during this trial
 )
 FLOAT_TRIAL_COLUMNS = ("psi", "xi", "som_change", "readout_change")
+#: the declared type of each TRIAL_COLUMNS column (docs/rundir.md, "CSV files")
+TRIAL_TYPES = tuple("float" if c in FLOAT_TRIAL_COLUMNS else "int" for c in TRIAL_COLUMNS)
 
 MATCH_ARRAYS = {
     "timestep": "(M,) int64, timestep of the match",
@@ -270,63 +274,130 @@ def write_npz(path: Path | str, arrays: dict[str, np.ndarray]) -> None:
     atomic_write_bytes(path, npz_bytes(arrays))
 
 
-def csv_bytes(columns: tuple[str, ...] | list[str], rows: np.ndarray) -> bytes:
-    """``rows`` (n, len(columns)) float array as CSV text: integer-valued numbers as ints,
-    others with 6 significant digits, NaN as an empty field (read as a float NaN/null by
-    pandas and polars alike), inf as ``inf``/``-inf``."""
+# CSV files are written against a declared schema: every column is "int", "float" or "str".
+# An int cell is the integer; a float cell is ``repr`` of the float (the shortest text that
+# reads back as the same float, so integral values keep their ".0"), NaN is ``NaN`` and the
+# infinities ``inf`` / ``-inf``; a missing value (None) is ``NaN`` in a float column and an
+# empty field in the others. pandas
+# (``read_csv``) reads every float column as float64 and polars (``read_csv``) as Float64
+# whatever its values, all-NaN and all-integral columns included (docs/rundir.md).
+COLUMN_TYPES = ("int", "float", "str")
+
+
+def float_text(v: float) -> str:
+    """A float cell: ``repr`` (round-trip exact), ``NaN`` for NaN, ``inf`` / ``-inf``."""
+    return "NaN" if v != v else repr(float(v))
+
+
+def _check_types(n: int, types) -> tuple[str, ...]:
+    types = tuple(types)
+    if len(types) != n or any(t not in COLUMN_TYPES for t in types):
+        raise ValueError(f"types must be {n} of {COLUMN_TYPES}, got {types}")
+    return types
+
+
+def csv_bytes(
+    columns: tuple[str, ...] | list[str], rows: np.ndarray, *, types: tuple[str, ...]
+) -> bytes:
+    """``rows`` (n, len(columns)) numeric array as CSV text against ``types`` ("int" or
+    "float" per column): int columns as integers (a ValueError if a value is not one),
+    float columns as :func:`float_text`."""
+    types = _check_types(len(columns), types)
     rows = np.asarray(rows, dtype=np.float64).reshape(-1, len(columns))
     cells = []
-    for j in range(rows.shape[1]):
+    for j, kind in enumerate(types):
         col = rows[:, j]
-        if bool(np.all(np.isfinite(col) & (col == np.round(col)) & (np.abs(col) < 2**53))):
-            cells.append([str(v) for v in col.astype(np.int64).tolist()])  # _fmt's int case
+        if kind == "int":
+            if not bool(np.all(np.isfinite(col) & (col == np.round(col)) & (np.abs(col) < 2**53))):
+                raise ValueError(f"column {columns[j]!r} is declared int but holds non-integers")
+            cells.append([str(v) for v in col.astype(np.int64).tolist()])
+        elif kind == "float":
+            cells.append(["NaN" if v != v else repr(v) for v in col.tolist()])
         else:
-            cells.append([_fmt(v) for v in col.tolist()])
+            raise ValueError(f"column {columns[j]!r}: csv_bytes writes numbers only")
     lines = [",".join(columns)]
     lines.extend(",".join(row) for row in zip(*cells, strict=True))
     return ("\n".join(lines) + "\n").encode()
 
 
-def write_csv(path: Path | str, columns: tuple[str, ...], rows: np.ndarray) -> None:
-    atomic_write_bytes(path, csv_bytes(columns, rows))
+def write_csv(
+    path: Path | str, columns: tuple[str, ...], rows: np.ndarray, *, types: tuple[str, ...]
+) -> None:
+    atomic_write_bytes(path, csv_bytes(columns, rows, types=types))
 
 
-def write_table(path: Path | str, header: list[str] | tuple[str, ...], rows) -> None:
-    """Atomic comma-separated table with a header: any values, numbers formatted as in
-    :func:`write_csv` (NaN and None as an empty field, inf spelled out, integer-valued numbers
-    as ints) and anything else through ``str``."""
+def infer_types(rows) -> tuple[str, ...]:
+    """Column types of ``rows`` from the types of their values (never from the values):
+    a numeric array's dtype; else per column: bools and integers "int", floats (with or
+    without integers) "float", anything else "str"; None does not count, an all-None column
+    is "float"."""
+    if isinstance(rows, np.ndarray) and rows.ndim == 2:
+        kind = "int" if rows.dtype.kind in "biu" else "float" if rows.dtype.kind == "f" else "str"
+        return (kind,) * rows.shape[1]
+    kinds: list[set[str]] = []
+    for row in rows:
+        if not kinds:
+            kinds = [set() for _ in row]
+        for j, v in enumerate(row):
+            if v is None:
+                continue
+            if isinstance(v, bool | np.bool_ | int | np.integer):
+                kinds[j].add("int")
+            elif isinstance(v, float | np.floating):
+                kinds[j].add("float")
+            else:
+                kinds[j].add("str")
+    return tuple(
+        "str" if "str" in k else "float" if "float" in k or not k else "int" for k in kinds
+    )
+
+
+def write_table(
+    path: Path | str,
+    header: list[str] | tuple[str, ...],
+    rows,
+    *,
+    types: tuple[str, ...] | list[str] | None = None,
+) -> None:
+    """Atomic comma-separated table with a header, each column written as its declared type
+    (``types``: "int" | "float" | "str" per column; None: :func:`infer_types` of ``rows``):
+    ints as integers, floats repr-exact (:func:`float_text`: integral values keep ".0", NaN
+    is ``NaN``), None as ``NaN`` in a float column and as an empty field in the others, text
+    quoted where it holds a comma, quote or newline.
+    A value that is not of its column's type is a ValueError."""
+    rows = rows if isinstance(rows, np.ndarray) else list(rows)
+    kinds = _check_types(len(header), types if types is not None else infer_types(rows))
 
     def w(fh):
-        fh.write(",".join(str(h) for h in header) + "\n")
+        fh.write(",".join(_text_cell(str(h)) for h in header) + "\n")
         for row in rows:
-            fh.write(",".join(_cell(v) for v in row) + "\n")
+            fh.write(",".join(_cell(v, k) for v, k in zip(row, kinds, strict=True)) + "\n")
 
     atomic_write(path, w)
 
 
-def _cell(v: Any) -> str:
-    if v is None:
-        return ""
-    if isinstance(v, bool | np.bool_):
-        return str(int(v))
-    if isinstance(v, int | np.integer):
-        return str(int(v))
-    if isinstance(v, float | np.floating):
-        return _fmt(float(v))
-    text = str(v)
-    if any(c in text for c in ',"\n'):
+def _text_cell(text: str) -> str:
+    if any(c in text for c in ',"\n\r'):
         return '"' + text.replace('"', '""') + '"'
     return text
 
 
-def _fmt(v: float) -> str:
-    if math.isnan(v):
-        return ""
-    if math.isinf(v):
-        return "inf" if v > 0 else "-inf"
-    if v.is_integer() and abs(v) < 2**53:
-        return str(int(v))
-    return f"{v:.6g}"
+def _cell(v: Any, kind: str) -> str:
+    if v is None:  # missing: NaN in a float column (so that it reads as float everywhere)
+        return "NaN" if kind == "float" else ""
+    if kind == "str":
+        return _text_cell(str(v))
+    if isinstance(v, bool | np.bool_):
+        v = int(v)
+    if kind == "int":
+        if isinstance(v, int | np.integer):
+            return str(int(v))
+        if isinstance(v, float | np.floating) and float(v).is_integer() and abs(v) < 2**53:
+            return str(int(v))
+        raise ValueError(f"{v!r} in a column declared int")
+    if isinstance(v, int | np.integer | float | np.floating):
+        return float_text(float(v))
+    raise ValueError(f"{v!r} in a column declared float")
 
 
 # ----------------------------------------------------------------------------- the directory
