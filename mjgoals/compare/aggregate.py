@@ -23,8 +23,9 @@ from typing import Any
 import numpy as np
 
 from mjgoals.compare.rundata import RunData, read_run
+from mjgoals.config import Config
 from mjgoals.errors import UserError
-from mjgoals.run.rundir import run_status
+from mjgoals.run.rundir import recorded_differences, run_status
 
 COMPARE_FORMAT = "mjgoals-compare/1"
 COMPARE_JSON = "compare.json"
@@ -118,7 +119,11 @@ def first_reaching(points: list[int], mean: list[float] | None, level: float) ->
     return None
 
 
-def _check(run: RunData, ref: RunRef, timesteps: int, evaluations: int) -> None:
+def _check(
+    run: RunData, ref: RunRef, timesteps: int, evaluations: int, planned: Config | None
+) -> None:
+    """A one-line UserError if ``run`` is not the run ``ref`` planned: its agent, seed, length
+    and evaluations, then (``planned``: the planned config) every recorded setting."""
     cfg = run.cfg
     if run.agent != ref.agent:
         raise UserError(f"config.toml has agent.name {run.agent!r}, expected {ref.agent!r}")
@@ -134,6 +139,10 @@ def _check(run: RunData, ref: RunRef, timesteps: int, evaluations: int) -> None:
             f"config.toml has benchmark.evaluations {cfg.benchmark.evaluations}, "
             f"expected {evaluations}"
         )
+    differences = recorded_differences(run.path, planned) if planned is not None else []
+    if differences:
+        more = f"; and {len(differences) - 4} more" if len(differences) > 4 else ""
+        raise UserError(f"not the planned run: {'; '.join(differences[:4])}{more}")
 
 
 def aggregate_runs(
@@ -143,10 +152,13 @@ def aggregate_runs(
     timesteps: int,
     evaluations: int,
     errors: dict[str, str] | None = None,
+    planned: dict[str, Config] | None = None,
 ) -> dict[str, dict[str, Any]]:
     """Per agent (in ``agents`` order) the comparison's numbers, from the run directories of
     ``refs`` (read through :func:`mjgoals.compare.rundata.read_run`). ``errors``: a known
-    error per run name (e.g. from the sweep) reported for runs that are not usable."""
+    error per run name (e.g. from the sweep) reported for runs that are not usable.
+    ``planned``: the planned config per run name; a run that records another is not used."""
+    planned = planned or {}
     errors = errors or {}
     points = nominal_points(timesteps, evaluations)
     out: dict[str, dict[str, Any]] = {}
@@ -156,7 +168,7 @@ def aggregate_runs(
         for ref in sorted((r for r in refs if r.agent == agent), key=lambda r: r.seed_index):
             try:
                 run = read_run(ref.path)
-                _check(run, ref, timesteps, evaluations)
+                _check(run, ref, timesteps, evaluations, planned.get(ref.name))
                 idx = align(run.benchmark["timestep"], points)
             except UserError as exc:
                 status = run_status(ref.path)

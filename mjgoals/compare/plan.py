@@ -174,7 +174,10 @@ def aggregate_compare(sweep_dir: Path, *, errors: dict[str, str] | None = None) 
     except (KeyError, TypeError, ConfigError) as exc:
         raise UserError(f"{sweep_dir}/sweep_spec.json: base_config is not valid ({exc})") from None
     T, E = base.run.timesteps, base.benchmark.evaluations
-    per_agent = aggregate_runs(refs, agents=agents, timesteps=T, evaluations=E, errors=errors)
+    planned = _planned_configs(sweep_dir, base, spec, agents)
+    per_agent = aggregate_runs(
+        refs, agents=agents, timesteps=T, evaluations=E, errors=errors, planned=planned
+    )
     command = spec.get("command")
     return {
         "format": COMPARE_FORMAT,
@@ -190,6 +193,25 @@ def aggregate_compare(sweep_dir: Path, *, errors: dict[str, str] | None = None) 
         "alignment": ALIGNMENT,
         "per_agent": per_agent,
     }
+
+
+def _planned_configs(
+    sweep_dir: Path, base: Config, spec: dict[str, Any], agents: list[str]
+) -> dict[str, Config]:
+    """The config each run of the comparison was planned with, by run name (planned again
+    from the spec, as :func:`plan_compare` planned it); empty if the spec cannot be planned
+    (its runs are then checked by agent, seed, length and evaluations alone)."""
+    try:
+        sweep = plan_sweep(
+            sweep_dir,
+            base,
+            seeds=int(spec["n_seeds"]),
+            base_seed=int(spec["base_seed"]),
+            grid=[("agent.name", list(agents))],
+        )
+    except (KeyError, TypeError, ValueError, UserError):
+        return {}
+    return {r.name: r.cfg for r in sweep.runs}
 
 
 def write_compare(sweep_dir: Path, data: dict[str, Any]) -> dict[str, Path]:

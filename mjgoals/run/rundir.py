@@ -47,7 +47,7 @@ from typing import Any
 import numpy as np
 
 from mjgoals.agents import PAPER_AGENTS
-from mjgoals.config import Config, ConfigError, from_dict
+from mjgoals.config import Config, ConfigError, from_dict, to_dict
 from mjgoals.errors import UserError
 
 #: version of the run-directory layout and of every file in it (docs/rundir.md)
@@ -1012,6 +1012,48 @@ def check_summary(data: dict, where: Path | str) -> None:
     for key, kind in _SUMMARY_TYPES.items():
         if key in data and not _is_type(data[key], kind):
             raise UserError(f"{where} is corrupt ({key} = {str(data[key])[:60]!r})")
+
+
+def _setting_text(v: Any) -> str:
+    return json.dumps(v, default=str)
+
+
+def config_differences(recorded: Config, planned: Config) -> list[str]:
+    """Every setting in which ``recorded`` differs from ``planned``, as
+    ``"section.key = recorded (planned: value)"``, in config order (empty: the same)."""
+    rec, plan = to_dict(recorded), to_dict(planned)
+    out = []
+    for section, keys in plan.items():
+        for key, want in keys.items():
+            have = rec.get(section, {}).get(key)
+            if have != want:
+                out.append(
+                    f"{section}.{key} = {_setting_text(have)} (planned: {_setting_text(want)})"
+                )
+    return out
+
+
+def recorded_differences(path: Path | str, planned: Config) -> list[str]:
+    """How the run recorded in the run directory ``path`` differs from the run ``planned``:
+    its ``config.toml`` setting by setting (:func:`config_differences`), then ``meta.json``'s
+    and ``summary.json``'s ``seed``, ``mode``, ``agent`` and ``random`` where they are
+    recorded (a UserError if ``config.toml`` is missing or corrupt)."""
+    rd = RunDir(Path(path))
+    out = config_differences(rd.config(), planned)
+    want = {
+        "seed": planned.run.seed,
+        "mode": planned.body.mode,
+        "agent": planned.agent.name,
+        "random": planned.run.random,
+    }
+    for name in (META, SUMMARY):
+        data = _json_or_none(rd.path / name) or {}
+        for key, value in want.items():
+            if key in data and data[key] != value:
+                out.append(
+                    f"{name} {key} = {_setting_text(data[key])} (planned: {_setting_text(value)})"
+                )
+    return out
 
 
 # ----------------------------------------------------------------------------- reading

@@ -7,7 +7,8 @@ from typing import Any
 
 import numpy as np
 
-from mjgoals.run.rundir import read_summary, run_status
+from mjgoals.errors import UserError
+from mjgoals.run.rundir import read_summary, recorded_differences, run_status
 from mjgoals.sweep.plan import SPEC_FORMAT, PlannedRun, Sweep
 
 
@@ -40,6 +41,13 @@ def _run_record(sweep: Sweep, run: PlannedRun, result: dict | None) -> dict[str,
     run_dir = sweep.run_dir(run)
     status = run_status(run_dir)
     summary = read_summary(run_dir) if status == "finished" else None
+    if summary is not None:  # aggregated only if it is the run the sweep planned
+        try:
+            differ = recorded_differences(run_dir, run.cfg)
+        except UserError as exc:
+            differ = [str(exc)]
+        if differ:
+            return {**rec, "status": "failed", "error": f"not the planned run: {differ[0]}"}
     if summary is not None:
         comp = summary.get("competence") or []
         rec.update(

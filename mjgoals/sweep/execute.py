@@ -4,6 +4,12 @@ Re-running the same sweep skips finished runs, resumes interrupted ones from the
 repairs finished ones whose derived files are damaged, and restarts (with ``force``) a run
 directory stopped before its first checkpoint. The sweep directory is locked for the sweep's
 life and each run directory by its run (:mod:`mjgoals.run.lock`).
+
+A run directory is used (skipped, resumed or repaired) only if it holds the run the sweep
+planned: its recorded config (``config.toml``, and ``meta.json``'s seed, mode and agent) must
+equal the planned config setting by setting. Otherwise the sweep refuses, before anything
+runs, in one line naming the run and the differing settings; the run directory is left as it
+is (never deleted or replaced: move it away to have the sweep run it again).
 """
 
 from __future__ import annotations
@@ -19,7 +25,7 @@ from typing import Any
 from mjgoals.config import Config
 from mjgoals.errors import UserError
 from mjgoals.run.lock import DirLock
-from mjgoals.run.rundir import clean_stale, run_status, write_json
+from mjgoals.run.rundir import clean_stale, recorded_differences, run_status, write_json
 from mjgoals.sweep.aggregate import aggregate, format_table
 from mjgoals.sweep.plan import SWEEP_JSON, PlannedRun, Sweep, check_spec, write_spec
 
@@ -43,6 +49,8 @@ def execute_run(cfg: Config, out: str, command: list[str] | None = None) -> dict
     t0 = time.perf_counter()
     try:
         status = run_status(out_p)
+        if status in ("finished", "interrupted", "damaged"):
+            check_planned(out_p, cfg)
         if status == "finished":
             from mjgoals.run.rundir import read_summary
 
@@ -70,6 +78,34 @@ def execute_run(cfg: Config, out: str, command: list[str] | None = None) -> dict
         "summary": dict(summary),
         "seconds": time.perf_counter() - t0,
     }
+
+
+def not_planned(run_dir: Path, differences: list[str]) -> str:
+    """The one line that refuses a run directory holding another run than the planned one."""
+    shown = "; ".join(differences[:4]) + (
+        f"; and {len(differences) - 4} more" if len(differences) > 4 else ""
+    )
+    return (
+        f"{run_dir} holds another run than this sweep planned ({shown}): refused, nothing "
+        "was run or deleted; move that directory away to have the sweep run it again"
+    )
+
+
+def check_planned(run_dir: Path, cfg: Config) -> None:
+    """A one-line UserError if the run directory ``run_dir`` (started: it has a config)
+    records another run than ``cfg`` (:func:`mjgoals.run.rundir.recorded_differences`)."""
+    differences = recorded_differences(run_dir, cfg)
+    if differences:
+        raise UserError(not_planned(run_dir, differences))
+
+
+def check_sweep_runs(sweep: Sweep, states: dict[str, str]) -> None:
+    """Refuse (one line, the first run named) a sweep any of whose started run directories
+    holds another run than planned; a run stopped before its first checkpoint (``new``) is
+    restarted with the planned config, as it has no results."""
+    for r in sweep.runs:
+        if states[r.name] in ("finished", "interrupted", "damaged"):
+            check_planned(sweep.run_dir(r), r.cfg)
 
 
 class SweepProgress:
@@ -149,6 +185,7 @@ def run_sweep(
 def _run_locked(sweep, backend, workers, address, progress, echo) -> dict[str, Any]:
     t0 = time.perf_counter()
     states = {r.name: run_status(sweep.run_dir(r)) for r in sweep.runs}
+    check_sweep_runs(sweep, states)  # before anything runs: every started run is the planned one
     todo = [
         (r, sweep.run_dir(r), shlex.split(sweep.command(r)))
         for r in sweep.runs
