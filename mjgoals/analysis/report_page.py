@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import csv
 import html
+import io
 import json
 import math
 import time
@@ -29,7 +30,7 @@ from typing import Any
 from urllib.parse import quote
 
 from mjgoals.errors import UserError
-from mjgoals.run.rundir import atomic_write
+from mjgoals.run.rundir import MAX_JSON_BYTES, atomic_write, read_json, read_text
 
 PAGE = "report.html"
 VERDICT_CLASS = {"holds": "ok", "does not hold": "bad", "not measurable": "na"}
@@ -89,10 +90,10 @@ def _read_json(path: Path) -> tuple[Any, str | None]:
     """(parsed JSON, None) or (None, a one-line reason)."""
     if not path.is_file():
         return None, f"{path.name} is missing"
-    try:
-        return json.loads(path.read_text()), None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        return None, f"{path.name} cannot be read ({type(exc).__name__})"
+    try:  # the run directory's reader layer: a regular file, bounded, standard JSON
+        return read_json(path), None
+    except UserError as exc:
+        return None, f"{path.name} cannot be read ({' '.join(str(exc).split())})"
 
 
 def _fmt(value: Any) -> str:
@@ -247,7 +248,7 @@ def figure_entries(fig_dir: Path) -> list[tuple[str, str, list[str]]]:
     if index.is_file():
         parser = _FigureIndex()
         try:
-            parser.feed(index.read_text(errors="replace"))
+            parser.feed(read_text(index, max_bytes=MAX_JSON_BYTES))
         except Exception:  # a malformed index only loses its captions
             parser.figures = []
         for src, caption, links in parser.figures:
@@ -389,9 +390,8 @@ def _evaluation_section(directory: Path) -> str | None:
     if not path.is_file():
         return None
     try:
-        with path.open(newline="") as fh:
-            rows = list(csv.reader(fh))
-    except (OSError, UnicodeDecodeError, csv.Error) as exc:
+        rows = list(csv.reader(io.StringIO(read_text(path), newline="")))
+    except (UserError, csv.Error) as exc:
         return _section("evaluation", "Recall evaluation", _note(f"evaluation.csv: {exc}"))
     if not rows:
         return _section("evaluation", "Recall evaluation", _note("evaluation.csv is empty"))
@@ -402,8 +402,8 @@ def _evaluation_section(directory: Path) -> str | None:
 def _config_section(directory: Path) -> str:
     path = directory / "config.toml"
     try:
-        text = path.read_text()
-    except (OSError, UnicodeDecodeError) as exc:
+        text = read_text(path, max_bytes=MAX_JSON_BYTES)
+    except UserError as exc:
         return _section("config", "Config", _note(f"config.toml cannot be read ({exc})"))
     return _section("config", "Resolved config (config.toml)", f"<pre>{_e(text)}</pre>")
 

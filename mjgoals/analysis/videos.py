@@ -39,7 +39,6 @@ from __future__ import annotations
 import concurrent.futures as cf
 import dataclasses
 import functools
-import json
 import multiprocessing
 import os
 import time
@@ -60,7 +59,7 @@ from mjgoals.body.model import (
 )
 from mjgoals.errors import UserError
 from mjgoals.run.loader import has_agent, load_agent, make_env
-from mjgoals.run.rundir import CHECKPOINT, RunDir, atomic_output, write_json
+from mjgoals.run.rundir import CHECKPOINT, RunDir, atomic_output, read_json, write_json
 
 FPS = 20
 INTRO_FRAMES = 10  # the rest posture, 0.5 s, before the skill starts
@@ -783,9 +782,9 @@ def _merge_stats(path: Path, stats: dict) -> dict:
     """This invocation's stats over an earlier render.json: per-goal entries are merged (goals
     not rendered now keep theirs), other keys are this invocation's, mosaic/timelapse timings
     are kept when those videos were not remade."""
-    try:
-        old = json.loads(path.read_text())
-    except (OSError, ValueError):
+    try:  # the run directory's reader layer: a regular file, bounded, standard JSON
+        old = read_json(path)
+    except UserError:
         old = {}
     if not isinstance(old, dict):
         old = {}

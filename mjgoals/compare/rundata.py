@@ -17,7 +17,15 @@ import numpy as np
 from mjgoals.body.model import N_SENSORS
 from mjgoals.config import Config
 from mjgoals.errors import UserError
-from mjgoals.run.rundir import BENCHMARK, BENCHMARK_COLUMNS, COVERAGE, RunDir
+from mjgoals.run.rundir import (
+    BENCHMARK,
+    BENCHMARK_COLUMNS,
+    COVERAGE,
+    COVERAGE_SPEC,
+    RunDir,
+    read_npz,
+    read_text,
+)
 
 #: the header of ``benchmark.csv`` (docs/rundir.md)
 _INT_COLUMNS = ("timestep", "n_targets")
@@ -52,14 +60,7 @@ def read_benchmark(path: Path) -> dict[str, np.ndarray]:
     """The columns of a ``benchmark.csv`` file, checked (header, types, ranges, increasing
     timesteps, at least one row); a one-line UserError if anything is off."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise UserError(f"{path.parent}: missing {path.name}") from None
-    except UnicodeDecodeError:
-        raise UserError(f"{path} is corrupt (not UTF-8)") from None
-    except OSError as exc:
-        raise UserError(f"cannot read {path}: {exc.strerror or exc}") from None
+    text = read_text(path)  # the run directory's reader layer: a regular file, bounded
     lines = text.split("\n")
     if tuple(c.strip() for c in lines[0].split(",")) != BENCHMARK_COLUMNS:
         raise UserError(f"{path} is corrupt (header is not {','.join(BENCHMARK_COLUMNS)})")
@@ -100,22 +101,8 @@ def read_benchmark(path: Path) -> dict[str, np.ndarray]:
 def read_coverage(path: Path, *, n_sensors: int) -> np.ndarray:
     """``counts`` of a ``coverage.npz`` file: (2, n_sensors) int64, non-negative."""
     path = Path(path)
-    if not path.is_file():
-        raise UserError(f"{path.parent}: missing {path.name}")
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            if "counts" not in z.files:
-                raise UserError(f"{path} lacks the array 'counts'")
-            counts = np.asarray(z["counts"])
-    except UserError:
-        raise
-    except Exception as exc:  # zip / value / pickle-refused errors all mean corrupt
-        raise UserError(f"{path} is corrupt ({type(exc).__name__})") from None
-    if counts.shape != (2, n_sensors):
-        raise UserError(f"{path}: counts must be (2, {n_sensors}), got {counts.shape}")
-    if counts.dtype.kind not in "iu" or (counts < 0).any():
-        raise UserError(f"{path}: counts must be non-negative integers")
-    return counts.astype(np.int64)
+    # the run directory's reader layer: header, dtype, shape and sign checked (COVERAGE_SPEC)
+    return read_npz(path, COVERAGE_SPEC, dims={"sensors": n_sensors})["counts"]
 
 
 def read_run(path: Path) -> RunData:

@@ -868,7 +868,7 @@ def _npy_array(data: bytes, where: str) -> np.ndarray:
         raise UserError(f"{where} is corrupt ({str(exc).splitlines()[0][:200]})") from None
     shape, fortran, dtype = header
     if dtype.hasobject or dtype.names is not None or dtype.subdtype is not None:
-        raise UserError(f"{where} holds {dtype} data (refused: never unpickled)")
+        raise UserError(f"{where} is corrupt: it holds {dtype} data (refused: never unpickled)")
     if dtype.kind not in _NPY_KINDS:
         raise UserError(f"{where} holds {dtype} data, not numbers or text")
     count = math.prod(shape)
@@ -946,7 +946,8 @@ def check_arrays(
         if spec.finite and v.dtype.kind in "fc" and not np.isfinite(v).all():
             raise UserError(f"{where}: {key} holds NaN or infinite values (the format says finite)")
         if spec.low is not None and v.size and v.min() < spec.low:
-            raise UserError(f"{where}: {key} holds values below {spec.low}")
+            why = " (must be non-negative)" if spec.low == 0 else ""
+            raise UserError(f"{where}: {key} holds values below {spec.low}{why}")
 
 
 def read_npz(
