@@ -171,7 +171,10 @@ def aggregate_runs(
                 _check(run, ref, timesteps, evaluations, planned.get(ref.name))
                 idx = align(run.benchmark["timestep"], points)
             except UserError as exc:
-                status = run_status(ref.path)
+                try:
+                    status = run_status(ref.path)
+                except UserError:  # e.g. a file of the run that is not a regular file
+                    status = "unreadable"
                 error = errors.get(ref.name) if status != "finished" else None
                 failed.append(
                     {

@@ -24,7 +24,14 @@ import numpy as np
 
 from mjgoals.config import Config, ConfigError, load_config, to_dict
 from mjgoals.errors import UserError
-from mjgoals.run.rundir import child_dir, is_empty_dir, marker_kind, write_json, write_marker
+from mjgoals.run.rundir import (
+    child_dir,
+    is_empty_dir,
+    marker_kind,
+    read_json,
+    write_json,
+    write_marker,
+)
 
 SPEC = "sweep_spec.json"
 SWEEP_JSON = "sweep.json"
@@ -250,15 +257,7 @@ def read_spec(sweep_dir: Path) -> dict[str, Any]:
     path = Path(sweep_dir) / SPEC
     if not path.is_file():
         raise UserError(f"{sweep_dir} is not a sweep directory (no {SPEC})")
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise UserError(f"{path} is corrupt ({exc})") from None
-    except OSError as exc:
-        raise UserError(f"cannot read {path}: {exc.strerror or exc}") from None
-    if not isinstance(data, dict):
-        raise UserError(f"{path} is corrupt (not a JSON object)")
-    return data
+    return read_json(path)  # the reader layer: a regular file, bounded, a JSON object
 
 
 def spec_run_dir(sweep_dir: Path, name: Any) -> Path:
