@@ -123,6 +123,8 @@ def test_declared_types_win_over_the_values(tmp_path):
     _check_dtypes(p, ["n"], ["x"])
     with pytest.raises(ValueError, match="declared int"):
         write_table(tmp_path / "u.csv", ["n"], [(0.5,)], types=("int",))
+    write_table(tmp_path / "e.csv", ["a", "b"], [])  # no rows: nothing to infer
+    assert (tmp_path / "e.csv").read_text() == "a,b\n"
 
 
 def test_benchmark_csv_hand_without_targets_reads_as_float():

@@ -366,7 +366,9 @@ def write_table(
     quoted where it holds a comma, quote or newline.
     A value that is not of its column's type is a ValueError."""
     rows = rows if isinstance(rows, np.ndarray) else list(rows)
-    kinds = _check_types(len(header), types if types is not None else infer_types(rows))
+    if types is None:  # inferred; a table without rows has no types to infer (nor needs any)
+        types = infer_types(rows) if len(rows) else ("float",) * len(header)
+    kinds = _check_types(len(header), types)
 
     def w(fh):
         fh.write(",".join(_text_cell(str(h)) for h in header) + "\n")
