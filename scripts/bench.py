@@ -444,7 +444,7 @@ def profile_agent(n: int = 100_000, e2e_rate: float | None = None) -> None:
     from mjgoals.agent.goal_generator import observe_touch, som_learn, som_step
     from mjgoals.agent.motor_controller import readout, reservoir_step, reservoir_step_memo
     from mjgoals.config import load_config
-    from mjgoals.run.runner import make_env
+    from mjgoals.task import make_env
 
     cfg = load_config(sets=["body.mode=kinematic"])
     env = make_env(cfg)

@@ -236,7 +236,7 @@ def _drive(agent, inputs):
 
 
 def test_state_dict_round_trip_continues_identically():
-    from mjgoals.run.runner import make_env
+    from mjgoals.task import make_env
 
     cfg = load_config(sets=["body.mode=kinematic"])
     env = make_env(cfg)

@@ -1,4 +1,4 @@
-"""The generic run loop of the non-paper agents (mjgoals.run.agent_runner), with babbling."""
+"""The runner with the non-paper agents (mjgoals.run.agent_job), with babbling."""
 
 import json
 import os
@@ -12,8 +12,8 @@ import pytest
 from mjgoals.cli import main
 from mjgoals.config import load_config
 from mjgoals.errors import UserError
-from mjgoals.run import agent_runner
-from mjgoals.run.agent_runner import evaluation_points, load_agent_checkpoint
+from mjgoals.run import agent_job
+from mjgoals.run.agent_job import evaluation_timesteps, load_agent_checkpoint
 from mjgoals.run.rundir import BENCHMARK_COLUMNS, RunDir, checkpoint_info, run_status
 from mjgoals.run.runner import repair, run
 
@@ -50,11 +50,11 @@ def _same_learning(a, b):
         assert ja[k] == jb[k], k
 
 
-def test_evaluation_points():
-    assert evaluation_points(_cfg(steps=1000)) == list(range(100, 1001, 100))
-    assert evaluation_points(_cfg("benchmark.evaluations=3", steps=1000)) == [333, 666, 1000]
-    assert evaluation_points(_cfg("benchmark.evaluations=0", steps=1000)) == [1000]
-    assert evaluation_points(_cfg("benchmark.evaluations=10", steps=4)) == [1, 2, 3, 4]
+def test_evaluation_timesteps():
+    assert evaluation_timesteps(_cfg(steps=1000)) == list(range(100, 1001, 100))
+    assert evaluation_timesteps(_cfg("benchmark.evaluations=3", steps=1000)) == [333, 666, 1000]
+    assert evaluation_timesteps(_cfg("benchmark.evaluations=0", steps=1000)) == [1000]
+    assert evaluation_timesteps(_cfg("benchmark.evaluations=10", steps=4)) == [1, 2, 3, 4]
 
 
 def test_babbling_run_writes_every_contract_file(tmp_path):
@@ -148,19 +148,19 @@ def test_resume_from_the_start_equals_uninterrupted(tmp_path):
     # a run stopped right after its checkpoint at timestep 0 (a signal before the first step)
     run(_cfg("run.seed=1"), tmp_path / "whole", progress=False)
     out = tmp_path / "cut"
-    original = agent_runner.save_agent_checkpoint
+    original = agent_job.save_agent_checkpoint
 
     def save_then_signal(*a, **k):
         original(*a, **k)
         if checkpoint_info(out)["timestep"] == 0:
             os.kill(os.getpid(), signal.SIGTERM)
 
-    agent_runner.save_agent_checkpoint = save_then_signal
+    agent_job.save_agent_checkpoint = save_then_signal
     try:
         with pytest.raises(KeyboardInterrupt) as exc:
             run(_cfg("run.seed=1"), out, progress=False)
     finally:
-        agent_runner.save_agent_checkpoint = original
+        agent_job.save_agent_checkpoint = original
     assert exc.value.checkpoint_timestep == 0
     run(None, out, resume=True, progress=False)
     _same_learning(tmp_path / "whole", out)
@@ -249,7 +249,7 @@ class _Lazy:
 
 
 def test_the_runner_checks_the_timesteps_an_agent_learnt(tmp_path, monkeypatch):
-    monkeypatch.setattr(agent_runner, "agent_class", lambda name: _Lazy)
+    monkeypatch.setattr(agent_job, "agent_class", lambda name: _Lazy)
     with pytest.raises(RuntimeError, match="asked for 100 timesteps"):
         run(_cfg(steps=1000), tmp_path / "r", progress=False)
 

@@ -81,7 +81,8 @@ def _both(tmp_path, sets: list[str], monkeypatch, *, compiled: bool = True) -> d
     original = FastLoop.run_trials
 
     def counted(self, left, logs=None, **kw):
-        calls.append(left)
+        if left:  # not the warm-up call, which runs no timestep
+            calls.append(left)
         return original(self, left, logs, **kw)
 
     monkeypatch.setattr(FastLoop, "run_trials", counted)

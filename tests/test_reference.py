@@ -6,7 +6,7 @@ import pytest
 from mjgoals.agent.agent import TRIAL_END, Agent
 from mjgoals.agent.reference import reference_state, reference_step
 from mjgoals.config import load_config
-from mjgoals.run.runner import make_env
+from mjgoals.task import make_env
 
 SCRATCH = {"image", "col_scratch", "drive", "remembered"}
 

@@ -9,10 +9,11 @@
 * ``random`` (:class:`RandomAgent`): the agent's random exploration (``run.random``): no goal,
   no learning. The floor of the benchmark.
 
-Each wraps one :class:`mjgoals.agent.agent.Agent`; ``mjgoals run`` runs them with its own
-compiled trial loop (mjgoals.run.runner), and :meth:`PaperAgent.learn` runs the same loop
-order on a :class:`mjgoals.agents.base.TrainingBody`, so that the interface is honest for
-these agents too (``tests/test_agents_paper.py`` checks that both learn the same weights).
+Each wraps one :class:`mjgoals.agent.agent.Agent`. Their trial loop is :func:`trial_on_body`
+(one agent timestep, then, unless the trial ended, one body step and its self-collision test):
+:meth:`PaperAgent.learn` runs it on a :class:`mjgoals.agents.base.TrainingBody`, and the
+runner (mjgoals.run.runner) runs it, or its compiled form (mjgoals.run.fastloop), with the
+per-trial records (``tests/test_agents_paper.py`` checks that both learn the same weights).
 
 Recall (the benchmark's ``recall(target_touch) -> (T, J)`` joint-angle commands):
 
@@ -34,6 +35,7 @@ Neither recall changes the agent (it runs on a copy).
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from typing import ClassVar
 
 import numpy as np
@@ -55,11 +57,13 @@ __all__ = [
     "AGENT",
     "AGENTS_HERE",
     "IntrinsicGoals",
+    "LoopCarry",
     "PaperAgent",
     "RandomAgent",
     "UniformGoals",
     "behaviour_name",
     "paper_agent",
+    "trial_on_body",
 ]
 
 _LEARN_KEYS = ("learn/touch", "learn/collided", "learn/body_steps")
@@ -72,6 +76,44 @@ def behaviour_name(cfg: Config) -> str:
     if cfg.run.random:
         return "random"
     return "uniform-goals" if cfg.goal_selector.rule == "uniform" else "intrinsic-goals"
+
+
+@dataclasses.dataclass
+class LoopCarry:
+    """What the trial loop carries from one timestep to the next besides the agent and the
+    body: the last body step's touch (n_sensors,) and its self-collision flag."""
+
+    touch: np.ndarray
+    collided: bool = False
+
+
+def trial_on_body(
+    agent: Agent,
+    body: TrainingBody,
+    left: int,
+    carry: LoopCarry,
+    *,
+    on_active: Callable[[np.ndarray], None] | None = None,
+) -> int:
+    """At most ``left`` timesteps of the trial loop (docs/model.md) on ``body``, stopping after
+    a TRIAL_END (or BAD_INPUT): one agent timestep on ``carry``'s touch and flag and the
+    body's posture, then, unless the trial ended, one body step to the agent's action
+    (``body.step``, which counts the step and its coverage; ValueError unless the action is 6
+    finite numbers), its touch into ``carry.touch``, and its self-collision test into
+    ``carry.collided``; ``on_active(touch)`` after each ACTIVE_STEP's body step. Returns the
+    last code (-1 if ``left`` is 0). The Python form of the compiled loop
+    (mjgoals.run.fastloop.trial_loop): same calls, same order."""
+    step, action = agent.stepper, agent.action
+    code = -1
+    for _ in range(left):
+        code = step(carry.touch, body.posture, carry.collided)
+        if code >= TRIAL_END:
+            break
+        carry.touch = body.step(action)
+        carry.collided = body.self_collision()
+        if on_active is not None and code == ACTIVE_STEP:
+            on_active(carry.touch)
+    return code
 
 
 class PaperAgent:
@@ -124,38 +166,29 @@ class PaperAgent:
         return self._body_steps
 
     def learn(self, body: TrainingBody, timesteps: int) -> None:
-        """Exactly ``timesteps`` calls of ``body.step``, in the paper runner's loop order: one
-        agent timestep (docs/model.md, trial loop), then, unless the trial ended, one body step
-        and its self-collision test; at a trial end the body goes back to rest
+        """Exactly ``timesteps`` calls of ``body.step``, through :func:`trial_on_body` (the
+        runner's loop order); at a trial end the body goes back to rest
         (``body.trial_reset = "rest"``; the reset is not a timestep)."""
         n = int(timesteps)
         if n < 0:
             raise ValueError(f"timesteps must be >= 0, got {timesteps}")
         agent = self.agent
-        step = agent.stepper
         rest = self.cfg.body.trial_reset == "rest"
-        touch, collided = self._touch, self._collided
-        posture = body.posture
-        agent.check_inputs(touch, posture)
-        done = 0
+        carry = LoopCarry(self._touch, self._collided)
+        agent.check_inputs(carry.touch, body.posture)
+        start = body.timestep
         try:
-            while done < n:
-                code = step(touch, posture, collided)
+            while body.timestep - start < n:
+                code = trial_on_body(agent, body, n - (body.timestep - start), carry)
                 if code == BAD_INPUT:
                     raise ValueError("the body's touch or posture does not fit the agent")
                 if code == TRIAL_END:
-                    collided = False  # a trial starts at rest
+                    carry.collided = False  # a trial starts at rest
                     if rest:
                         body.reset()  # the touch there is not observed (no body step)
-                        posture = body.posture
-                    continue
-                touch = np.ascontiguousarray(body.step(agent.action), dtype=np.float64)
-                posture = body.posture
-                collided = body.self_collision()
-                done += 1
         finally:
-            self._touch, self._collided = touch, bool(collided)
-            self._body_steps += done
+            self._touch, self._collided = carry.touch, bool(carry.collided)
+            self._body_steps += body.timestep - start
 
     # -- recall --------------------------------------------------------------------------
     def _check_recall(self, target_touch, max_steps) -> tuple[np.ndarray, int]:

@@ -1,20 +1,26 @@
-"""Progress bar of a run: trials, timesteps, mean competence, goals competent, timesteps/s."""
+"""Progress bar of a run: timesteps (or trials), the agent's status line, timesteps/s."""
 
 from __future__ import annotations
 
 import time
 
-import numpy as np
 from tqdm import tqdm
 
-from mjgoals.agent.predictor import COMPETENT
 from mjgoals.config import Config
 
 
 class Progress:
     """A tqdm bar over timesteps (or trials with ``run.trials``), refreshed at most 4 times/s."""
 
-    def __init__(self, cfg: Config, timestep: int, trial: int, enabled: bool = True):
+    def __init__(
+        self,
+        cfg: Config,
+        timestep: int,
+        trial: int,
+        enabled: bool = True,
+        *,
+        desc: str = "learning",
+    ):
         self.by_trials = cfg.run.trials > 0
         total = cfg.run.trials if self.by_trials else cfg.run.timesteps
         self.enabled = enabled
@@ -33,7 +39,7 @@ class Progress:
                 unit_scale=True,
                 dynamic_ncols=True,
                 smoothing=0.1,
-                desc="random" if cfg.run.random else "learning",
+                desc=desc,
             )
 
     def restart_clock(self, timestep: int) -> None:
@@ -41,7 +47,8 @@ class Progress:
         self._rate_t = time.perf_counter()
         self._rate_step = timestep
 
-    def update(self, timestep: int, trial: int, psi: np.ndarray) -> None:
+    def update(self, timestep: int, trial: int, status: str) -> None:
+        """Show ``timestep`` / ``trial`` and ``status`` (the learner's one-line state)."""
         if self.bar is None:
             return
         now = time.perf_counter()
@@ -54,11 +61,7 @@ class Progress:
         if now - self._rate_t >= 1.0:  # timesteps/s over the last second or so
             self._rate = (timestep - self._rate_step) / (now - self._rate_t)
             self._rate_t, self._rate_step = now, timestep
-        self.bar.set_postfix_str(
-            f"trial {trial}, mean psi {psi.mean():.2f}, "
-            f"competent {int((psi >= COMPETENT).sum())}/{len(psi)}, {self._rate:,.0f} ts/s",
-            refresh=False,
-        )
+        self.bar.set_postfix_str(f"{status}, {self._rate:,.0f} ts/s", refresh=False)
 
     def close(self) -> None:
         if self.bar is not None:

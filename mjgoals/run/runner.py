@@ -1,19 +1,20 @@
-"""The main job: run the agent on the body, log every trial, checkpoint, and summarise.
+"""The one runner of every agent: run it on the body, checkpoint, evaluate, summarise.
 
-One timestep is one agent step plus, unless the trial ended, one body step (its touch and
-self-collision test). Where the body has a compiled form (the gaussian touch) whole trials
-and their logs run in one compiled call (:mod:`mjgoals.run.fastloop`), returning to Python for
-snapshots, benchmark points, checkpoints and signals; otherwise the hot loop talks to the
-body through the task's documented fast path (``task.fast_step(physics, action) -> touch``)
-instead of ``dm_env`` time steps. Both loops give byte-identical run directories. Every body
-step also counts the self-touch coverage (``coverage.npz``), and the self-touch benchmark is
-evaluated along learning and at the end (``benchmark.csv``) through the agent interface's
-recall (:mod:`mjgoals.agents.intrinsic_goals`), on copies of the agent and environments of its
-own, so evaluating does not change learning.
+:func:`run` owns everything around the hot loop, once for every agent: a new run directory,
+a resume and a repair, the directory's lock (:mod:`mjgoals.run.lock`), SIGINT/SIGTERM (a
+checkpoint at the next stopping point, then :class:`mjgoals.errors.RunInterrupted`), the
+checkpoint cadence (one at timestep 0, then every ``run.checkpoint_seconds`` and at the end),
+the self-touch benchmark along learning (``benchmark.csv``: due at the first stopping point at
+or after each of ``benchmark.evaluations`` points, and at the end, evaluated on copies of the
+agent and on an environment of its own, so evaluating does not change learning), the progress
+bar and the summary.
 
-A run holds its directory's lock (:mod:`mjgoals.run.lock`) from start to end, writes its first
-checkpoint at timestep 0 and then one every ``run.checkpoint_seconds``; a SIGINT/SIGTERM
-checkpoints at the next trial end and stops. Files and their schema: ``docs/rundir.md``.
+The hot loop is the agent's (:class:`mjgoals.run.job.Learner`): "learn up to the next stopping
+point". The family of agents a run belongs to (:class:`mjgoals.run.job.Job`) supplies it, with
+the run state, the checkpoint format and the derived files: the paper's agents
+(:mod:`mjgoals.run.paper_job`: whole trials and their per-trial records in one call of the
+compiled loop, or of its Python form, byte-identical), every other agent
+(:mod:`mjgoals.run.agent_job`: its own ``learn``). Files and their schema: ``docs/rundir.md``.
 """
 
 from __future__ import annotations
@@ -23,27 +24,15 @@ from pathlib import Path
 
 import numpy as np
 
-from mjgoals.agent.agent import ACTIVE_STEP, BAD_INPUT, TRIAL_END, Agent, change_since
-from mjgoals.agent.predictor import COMPETENT
 from mjgoals.agents import PAPER_AGENTS
-from mjgoals.agents.intrinsic_goals import paper_agent
-from mjgoals.benchmark import COVERAGE_THRESHOLD, evaluate, hand_touch, load_targets
-from mjgoals.body.collision import make_self_collision
-from mjgoals.body.model import N_SENSORS, REST_POSTURE, clip_angles, forward_kinematics
-from mjgoals.body.physics import check_action
-from mjgoals.body.touch import GaussianTouch
+from mjgoals.benchmark import evaluate, load_targets
 from mjgoals.config import Config
 from mjgoals.errors import UserError
-from mjgoals.run.checkpoint import check_physics_state, load_checkpoint, save_checkpoint
-from mjgoals.run.derived import benchmark_row, derived_files, summary
-from mjgoals.run.fastloop import FastLoop
-from mjgoals.run.loader import make_env
+from mjgoals.run.derived import benchmark_row
+from mjgoals.run.job import Job, Learner, evaluation_points
 from mjgoals.run.lock import DirLock
 from mjgoals.run.progress import Progress
-from mjgoals.run.rundir import (
-    RunDir,
-    atomic_write_bytes,
-)
+from mjgoals.run.rundir import RunDir, atomic_write_bytes
 from mjgoals.run.session import (
     StopSignals,
     open_for_resume,
@@ -54,9 +43,11 @@ from mjgoals.run.session import (
     rewrite_changed,
     run_interrupted,
 )
-from mjgoals.run.state import Logs, RunState, take_snapshot
+from mjgoals.task import make_env
 
-__all__ = ["make_env", "package_versions", "repair", "run"]
+__all__ = ["job_for", "package_versions", "repair", "run"]
+
+_BIG = np.iinfo(np.int64).max
 
 
 # ----------------------------------------------------------------------------- public API
@@ -80,383 +71,210 @@ def run(
     has ``"repaired"``: the file names). A second process on the same ``out`` is refused.
     On SIGINT/SIGTERM it checkpoints and raises :class:`RunInterrupted`.
 
-    ``fast_loop`` (default True) runs whole trials with their logs in one compiled call
-    (:mod:`mjgoals.run.fastloop`) where the body and its touch model have a compiled form (the
-    gaussian touch); False, or another touch model, keeps the Python loop. Both give
-    byte-identical run directories (``tests/test_fastloop.py``).
+    ``fast_loop`` (default True) runs a paper agent's whole trials with their logs in one
+    compiled call (:mod:`mjgoals.run.fastloop`) where the body and its touch model have a
+    compiled form (the gaussian touch); False, or another touch model, runs the same loop in
+    Python. Both give byte-identical run directories (``tests/test_fastloop.py``).
     """
     out = Path(out)
-    name = RunDir(out).config().agent.name if resume else cfg.agent.name if cfg else None
-    if name is not None and name not in PAPER_AGENTS:  # the generic loop (docs/agents.md)
-        from mjgoals.run.agent_runner import run_agent
-
-        return run_agent(cfg, out, resume=resume, force=force, progress=progress, command=command)
+    if not resume and cfg is None:
+        raise ValueError("run() needs a config for a new run")
+    job = job_for(RunDir(out).config().agent.name if resume else cfg.agent.name)
     lock = DirLock(out)
-    state: RunState | None = None
+    st = None
     with StopSignals() as stop:
         try:
             if resume:
-                state, cfg, repaired = _open_resume(out, lock)
+                st, cfg, repaired = _open_resume(job, out, lock)
                 if repaired is not None:
-                    return {**summary(cfg, state), "repaired": repaired}
+                    return {**job.summary(cfg, st), "repaired": repaired}
             else:
-                if cfg is None:
-                    raise ValueError("run() needs a config for a new run")
+                job.check_config(cfg)
+                job.agent_class(cfg)  # a missing optional package fails before any file
                 prepare_new_run(out, cfg, force=force, lock=lock, command=command)
-            env = make_env(cfg)
-            if state is None:
-                state = RunState(agent=Agent.for_env(cfg, cfg.run.seed, env), logs=Logs())
-            physics = env.physics
-            physics.set_posture(REST_POSTURE)
-            if state.physics is not None:
-                check_physics_state(state.physics, physics.get_full_state())
-                physics.set_full_state(state.physics)
-            if state.touch is None:
-                state.touch = np.zeros(N_SENSORS)
+            st, learner = job.start(cfg, st, fast_loop=fast_loop)
             if not resume:  # the first checkpoint, at timestep 0: resumable from the start
-                state.physics = physics.get_full_state()
-                _checkpoint(cfg, state, out, stop)
+                _checkpoint(job, cfg, st, learner, out, stop)
                 if stop.requested:
                     raise KeyboardInterrupt
-            bar = Progress(cfg, state.agent.timestep, state.trial, enabled=progress)
-            try:
-                _loop(cfg, state, env, out, stop, bar, fast_loop=fast_loop)
-            finally:
-                bar.close()
+            _loop(job, cfg, st, learner, out, stop, progress=progress)
         except KeyboardInterrupt:
             raise run_interrupted(out, lock) from None
         finally:
             lock.release()
-    return summary(cfg, state)
+    return job.summary(cfg, st)
 
 
 def repair(out: str | Path) -> list[str]:
     """Regenerate a finished run's missing or damaged derived files from its checkpoint,
     byte-identical to the originals; returns the names rewritten (empty: all intact)."""
     out = Path(out)
-    if RunDir(out).config().agent.name not in PAPER_AGENTS:
-        from mjgoals.run.agent_runner import repair_agent
+    job = job_for(RunDir(out).config().agent.name)
+    return repair_finished(out, job.load, job.derived_files)
 
-        return repair_agent(out)
-    return repair_finished(out, load_checkpoint, derived_files)
+
+def job_for(agent_name: str) -> Job:
+    """The family of agents ``agent_name`` belongs to (:class:`mjgoals.run.job.Job`): the
+    paper's (mjgoals.agents.PAPER_AGENTS) or every other agent's."""
+    if agent_name in PAPER_AGENTS:
+        from mjgoals.run.paper_job import PAPER_JOB
+
+        return PAPER_JOB
+    from mjgoals.run.agent_job import AGENT_JOB
+
+    return AGENT_JOB
 
 
 # ----------------------------------------------------------------------------- internals
-def _open_resume(out: Path, lock: DirLock):
+def _open_resume(job: Job, out: Path, lock: DirLock):
     """Lock ``out`` and load its checkpoint. Returns (state, cfg, repaired): ``repaired`` is
     None for a run to continue, else the derived files rewritten for a finished run."""
-    state, cfg = open_for_resume(out, lock, load_checkpoint)
-    if state.finished:
-        repaired = _rewrite_derived(cfg, state, out)
+    st, cfg = open_for_resume(out, lock, job.load)
+    if st.finished:
+        repaired = rewrite_changed(out, job.derived_files(cfg, st))
         if not repaired:
             raise UserError(f"{out}: the run has already finished (its files are intact)")
-        return state, cfg, repaired
-    record_resume(out, timestep=state.agent.timestep, agent=cfg.agent.name)
-    return state, cfg, None
+        return st, cfg, repaired
+    record_resume(out, timestep=job.timestep(st), agent=cfg.agent.name)
+    return st, cfg, None
 
 
-def _rewrite_derived(cfg: Config, st: RunState, out: Path) -> list[str]:
-    return rewrite_changed(out, derived_files(cfg, st))
-
-
-def _checkpoint(cfg: Config, st: RunState, out: Path, stop: StopSignals) -> None:
+def _checkpoint(job: Job, cfg: Config, st, learner: Learner, out: Path, stop) -> None:
     """Save the checkpoint, then the derived files (summary last); a second signal waits."""
+    learner.sync()
     with stop.writing():
-        save_checkpoint(out, cfg, st)
-        for name, data in derived_files(cfg, st).items():
+        job.save(out, cfg, st)
+        for name, data in job.derived_files(cfg, st).items():
             atomic_write_bytes(out / name, data)
 
 
-def _loop(
-    cfg: Config,
-    st: RunState,
-    env,
-    out: Path,
-    stop: StopSignals,
-    bar: Progress,
-    *,
-    fast_loop: bool = True,
-) -> None:
-    agent, logs = st.agent, st.logs
-    task, physics = env.task, env.physics
-    posture = physics.data.qpos[:6]  # a view: always the last body step's joint angles
-    W, W_out = agent.som_weights, agent.readout_weights  # live views
-    psi, xi = agent.competence, agent.improvement
-    if st.som_prev is None:
-        st.som_prev, st.readout_prev = W.copy(), W_out.copy()
-    max_t = cfg.run.timesteps if cfg.run.trials == 0 else np.iinfo(np.int64).max
-    max_trials = cfg.run.trials if cfg.run.trials > 0 else np.iinfo(np.int64).max
-    hold = cfg.run.converged_hold
-    random_mode = cfg.run.random
-    threshold = cfg.goal_generator.touch_threshold
-    rest_between_trials = cfg.body.trial_reset == "rest"
-    rest = agent.body.rest
-    step, fast_step, action = agent.stepper, task.fast_step, agent.action
-    # the body's self-collision after each body step: the exploration restart's trigger
-    # (docs/self_collision.md); a constant False when the switch is off
-    collision_test = (
-        make_self_collision(physics) if cfg.motor_controller.collision_restart else None
+def _loop(job: Job, cfg: Config, st, learner: Learner, out: Path, stop, *, progress: bool) -> None:
+    """Learn to the run's end, stopping point by stopping point: a benchmark evaluation where
+    one is due, a checkpoint where the cadence or a signal asks for one."""
+    by_trials = cfg.run.trials > 0
+    max_t = _BIG if by_trials else cfg.run.timesteps
+    max_trials = cfg.run.trials if by_trials else _BIG
+    every_stop = cfg.run.checkpoint_seconds <= 0  # a checkpoint at every stopping point
+    bench = _Benchmark(job, cfg, st)
+    bar = Progress(
+        cfg,
+        learner.timestep,
+        learner.trials,
+        enabled=progress,
+        desc=_progress_name(cfg),
     )
-    self_collision = collision_test if collision_test is not None else _never
-    touch = st.touch
-    agent.check_inputs(touch, posture)  # the kernel itself refuses wrong shapes (BAD_INPUT)
-    # the compiled loop (one call per trial), where the body has a compiled form
-    fast = FastLoop.build(agent, env, collision_test, threshold=threshold) if fast_loop else None
-    if fast is not None:
-        fast.touch[:] = touch
-        touch = fast.touch
-        rest_clipped = clip_angles(check_action(rest))
-    random_logs = logs if random_mode else None
-    coverage = logs.coverage
-    cover = _coverage_model(cfg, task)  # the reference loop's per-hand touch (coverage)
-    bench = _Benchmark(cfg, st)
-    if fast is not None:
-        # load (or compile) the compiled loop before the clock starts: a call that may run
-        # 0 timesteps does nothing but type-dispatch, so summary.json's speed and the progress
-        # bar's measure the loop, not numba's cache load (docs/rundir.md)
-        fast.warm_up(coverage=coverage, som_prev=st.som_prev, readout_prev=st.readout_prev)
-    bench.warm_up()
-    bar.restart_clock(agent.timestep)
-    t0 = time.perf_counter()
-    wall0 = st.wall_seconds
-    last_ckpt = t0
-    done = agent.timestep >= max_t or st.trial >= max_trials
-    while not done:
-        ended = False
-        code = -1
-        left = max_t - agent.timestep
-        if fast is not None:
-            # ---- whole trials in one compiled call, with their trial-end bookkeeping (the
-            # same as the reference loop's below), up to the next trial end where Python
-            # has work: a snapshot, a benchmark evaluation, the run's end, or a checkpoint
-            chunk = fast.run_trials(
-                left,
-                random_logs,
-                coverage=coverage,
-                trial=st.trial,
+    try:
+        learner.warm_up()
+        bench.warm_up()
+        bar.restart_clock(learner.timestep)
+        t0 = time.perf_counter()
+        wall0, last_ckpt = st.wall_seconds, t0
+        done = learner.timestep >= max_t or learner.trials >= max_trials
+        while not done:
+            outcome = learner.learn(
+                until_timestep=max_t,
                 max_trials=min(
-                    max_trials - st.trial,
-                    cfg.run.snapshot_every - st.trial % cfg.run.snapshot_every,
-                    bench.trials_to_due(),
-                    1 if cfg.run.checkpoint_seconds <= 0 else max_trials,
+                    max_trials - learner.trials, bench.trials_to_due(), 1 if every_stop else _BIG
                 ),
                 stop_timestep=bench.timestep_due(),
-                som_prev=st.som_prev,
-                readout_prev=st.readout_prev,
-                rest=rest_clipped if rest_between_trials else None,
-                convergence=None
-                if random_mode
-                else (st.conv_since, st.conv_since_trial, st.first_converged),
-                hold=hold,
-                stop_when_converged=cfg.run.stop_when_converged,
             )
-            code = chunk.code
-            if chunk.trials:
-                _log_chunk(logs, chunk)
-                st.trial += chunk.trials
-                if not random_mode:
-                    st.conv_since, st.conv_since_trial = chunk.conv_since, chunk.conv_since_trial
-                    st.first_converged = chunk.first_converged
-                    if chunk.stopped_early:
-                        st.stopped_early = True
-                        done = True
-                bar.update(agent.timestep, st.trial, psi)
-            ended = code == TRIAL_END
-        else:  # the reference loop over the task's fast path (any touch model)
-            collided = False  # a trial starts at rest (a rest step's flag is ignored anyway)
-            for _ in range(left):
-                code = step(touch, posture, collided)
-                if code >= TRIAL_END:
-                    break
-                touch = fast_step(physics, action)
-                collided = self_collision()
-                if touch.any():
-                    sens, hands = physics.fast_positions()
-                    coverage += hand_touch(sens, hands, cover) >= COVERAGE_THRESHOLD
-                if random_mode and code == ACTIVE_STEP:
-                    _random_stats(logs, touch, threshold)
-            ended = code == TRIAL_END
-        if code == BAD_INPUT:
-            raise ValueError("the body's touch or posture does not fit the agent's body spec")
-        now_t = agent.timestep
-        if ended and fast is None:
-            # ---- the trial end (trials_loop does the same for the compiled loop)
-            last = agent.last_trial()
-            goal, matched, start = last.goal, last.matched, last.start
-            som_change = change_since(W, st.som_prev)  # and som_prev <- W
-            ro_change = change_since(W_out, st.readout_prev)
-            g_psi = psi[goal] if goal >= 0 else np.nan
-            g_xi = xi[goal] if goal >= 0 else np.nan
-            logs.trials.append(
-                (
-                    st.trial,
-                    start,
-                    now_t,
-                    goal,
-                    int(matched),
-                    now_t - start + 1,
-                    g_psi,
-                    g_xi,
-                    som_change,
-                    ro_change,
-                )
-            )
-            if matched:
-                logs.match_timestep.append(now_t)
-                logs.match_trial.append(st.trial)
-                logs.match_goal.append(goal)
-                logs.match_touch.append(touch.copy())
-                logs.match_posture.append(posture.copy())
-                logs.match_chain.append(forward_kinematics(posture))
-                logs.match_psi.append(agent.competence_before_last_trial.copy())
-            st.trial += 1
-            if rest_between_trials:
-                physics.set_posture(rest)
-            if not random_mode:
-                if psi.min() >= COMPETENT:
-                    if st.conv_since is None:
-                        st.conv_since, st.conv_since_trial = now_t, st.trial
-                    if st.first_converged is None:
-                        st.first_converged = now_t
-                    if cfg.run.stop_when_converged and now_t - st.conv_since >= hold:
-                        st.stopped_early = True
-                        done = True
-                else:
-                    st.conv_since = st.conv_since_trial = None
-            bar.update(now_t, st.trial, psi)
-        if ended:  # the work at a trial end that the compiled loop returns for
-            if st.trial % cfg.run.snapshot_every == 0:
-                take_snapshot(st, now_t)
-            if bench.due(now_t):
+            now_t = learner.timestep
+            if outcome.at_stop and bench.due(learner.trials if by_trials else now_t):
                 bench.evaluate(now_t)
-        if now_t >= max_t or st.trial >= max_trials:
-            done = True
-        if done and bench.last_timestep() != now_t:  # always a row at the end of the run
-            bench.evaluate(now_t)
-        clock = time.perf_counter()
-        if done:
-            st.finished = True
-        if done or stop.requested or clock - last_ckpt >= cfg.run.checkpoint_seconds:
-            st.wall_seconds = wall0 + (clock - t0)
-            st.touch = touch.copy()
-            st.physics = physics.get_full_state()
-            _checkpoint(cfg, st, out, stop)
-            last_ckpt = clock
-            if stop.requested and not done:
-                raise KeyboardInterrupt
+            done = outcome.stopped_early or now_t >= max_t or learner.trials >= max_trials
+            if done and bench.last_timestep() != now_t:  # always a row at the end of the run
+                bench.evaluate(now_t)
+            bar.update(now_t, learner.trials, learner.status())
+            clock = time.perf_counter()
+            if done:
+                st.finished = True
+            if done or stop.requested or clock - last_ckpt >= cfg.run.checkpoint_seconds:
+                st.wall_seconds = wall0 + (clock - t0)
+                _checkpoint(job, cfg, st, learner, out, stop)
+                last_ckpt = clock
+                if stop.requested and not done:
+                    raise KeyboardInterrupt
+    finally:
+        bar.close()
 
 
-def _log_chunk(logs: Logs, chunk) -> None:
-    """Append a compiled chunk's trial rows and matches to ``logs`` (copies of its buffers)."""
-    logs.trials.extend(chunk.rows.copy())
-    if chunk.match_goal.shape[0]:
-        logs.match_timestep.extend(chunk.match_timestep.tolist())
-        logs.match_trial.extend(chunk.match_trial.tolist())
-        logs.match_goal.extend(chunk.match_goal.tolist())
-        logs.match_touch.extend(chunk.match_touch.copy())
-        logs.match_posture.extend(chunk.match_posture.copy())
-        logs.match_chain.extend(chunk.match_chain.copy())
-        logs.match_psi.extend(chunk.match_psi.copy())
+def _progress_name(cfg: Config) -> str:
+    if cfg.agent.name in PAPER_AGENTS:
+        return "random" if cfg.run.random else "learning"
+    return cfg.agent.name
 
 
 class _Benchmark:
     """The self-touch benchmark along learning (docs/rundir.md, benchmark.csv): due at the
-    first trial end at or after each k * T / evaluations (T = run.timesteps, or run.trials
-    counted in trials), and at the end of the run. The recall runs on copies of the agent and
-    on environments of its own, so an evaluation does not change learning."""
+    first stopping point at which the run's measure (timesteps, or trials with
+    ``run.trials``) reaches the next of the job's evaluation points
+    (:func:`mjgoals.run.job.evaluation_points`), and at the end of the run. The recall runs
+    on copies of the agent and on an environment of its own, so an evaluation does not change
+    learning."""
 
-    def __init__(self, cfg: Config, st: RunState) -> None:
-        self.cfg, self.st = cfg, st
-        self.evaluations = cfg.benchmark.evaluations
+    def __init__(self, job: Job, cfg: Config, st) -> None:
+        self.job, self.cfg, self.st = job, cfg, st
         self.by_trials = cfg.run.trials > 0
-        self.total = cfg.run.trials if self.by_trials else cfg.run.timesteps
+        total = cfg.run.trials if self.by_trials else cfg.run.timesteps
+        self.points = evaluation_points(total, cfg.benchmark.evaluations, rounding=job.rounding)
         self._recall = None
         self._env = None
         self._targets = None
 
     def warm_up(self) -> None:
-        """Build the recall agent and its environment, and load the recall's compiled kernels
-        with one recall step of goal 0 (the agent is left unchanged), so that
+        """Build the recall and its environment and load the recall's compiled code, so that
         the first evaluation does not put numba's cache load into the run's speed."""
-        if self.evaluations <= 0 or self._recall is not None:
-            return
-        self._ensure()
-        self.st.agent.recall(0, self._env, max_steps=1)  # leaves the agent unchanged
+        if self.points and self._recall is None:
+            self._ensure()
+            self.job.warm_up_recall(self.st, self._env)
 
     def _ensure(self) -> None:
         if self._recall is None:
-            cfg, st = self.cfg, self.st
-            self._recall = paper_agent(cfg, st.agent, np.random.SeedSequence(cfg.run.seed))
-            self._env = make_env(cfg)
+            self._recall = self.job.recaller(self.cfg, self.st)
+            self._env = make_env(self.cfg)
             self._targets = load_targets()
 
-    def due(self, now_t: int) -> bool:
-        """Whether a trial end at ``now_t`` is an evaluation point (advances past it)."""
-        st = self.st
-        measure = st.trial if self.by_trials else now_t
+    def _next_point(self) -> int | None:
+        k = self.st.bench_next
+        return self.points[k - 1] if k <= len(self.points) else None
+
+    def due(self, measure: int) -> bool:
+        """Whether a stopping point at ``measure`` is an evaluation point (advances past every
+        point it reaches)."""
         due = False
-        while st.bench_next <= self.evaluations and (
-            measure * self.evaluations >= st.bench_next * self.total
-        ):
-            st.bench_next += 1
+        point = self._next_point()
+        while point is not None and measure >= point:
+            self.st.bench_next += 1
             due = True
+            point = self._next_point()
         return due
 
-    def _next_point(self) -> int | None:
-        """The measure (timestep, or trial count) at or after which the next evaluation is due;
-        None when no more are."""
-        if self.st.bench_next > self.evaluations:
-            return None
-        return -(-(self.st.bench_next * self.total) // self.evaluations)  # ceil
-
     def timestep_due(self) -> int:
-        """The timestep at or after which a trial end is the next evaluation point (a very
+        """The timestep at or after which a stopping point is the next evaluation point (a very
         large number if none is: counted in trials, or no more evaluations)."""
         point = None if self.by_trials else self._next_point()
-        return np.iinfo(np.int64).max if point is None else point
+        return _BIG if point is None else point
 
     def trials_to_due(self) -> int:
         """Trials until the next evaluation point, when they are counted in trials (>= 1;
         a very large number otherwise)."""
         point = self._next_point() if self.by_trials else None
-        return np.iinfo(np.int64).max if point is None else max(1, point - self.st.trial)
+        return _BIG if point is None else max(1, point - self.st.trial)
 
     def last_timestep(self) -> int | None:
-        rows = self.st.logs.benchmark
+        rows = self.job.rows(self.st)
         return int(rows[-1][0]) if rows else None
 
     def evaluate(self, now_t: int) -> None:
-        cfg, st = self.cfg, self.st
         self._ensure()
-        k = cfg.benchmark.max_steps
+        k = self.cfg.benchmark.max_steps
         recall = self._recall
+        e0 = time.perf_counter()
         res = evaluate(
-            lambda target: recall.recall(target, max_steps=k),
+            lambda target: recall(target, max_steps=k),
             env=self._env,
             targets=self._targets,
             max_steps=k,
-            rule=cfg.benchmark.rule,
+            rule=self.cfg.benchmark.rule,
         )
-        st.logs.benchmark.append(benchmark_row(now_t, res))
-
-
-def _coverage_model(cfg: Config, task) -> GaussianTouch:
-    """The gaussian touch whose per-hand terms define coverage (docs/benchmark.md): the run's
-    own, or, with the contact touch model, the gaussian one of the run's touch settings."""
-    if type(task.touch_model) is GaussianTouch:
-        return task.touch_model
-    t = cfg.touch
-    return GaussianTouch(sigma=t.sigma, contact_distance=t.contact_distance, gap=t.gap)
-
-
-def _never() -> bool:
-    return False
-
-
-def _random_stats(logs: Logs, touch: np.ndarray, threshold: float) -> None:
-    logs.steps += 1
-    logs.touch_sum += touch
-    if touch.sum() > 0.0:
-        logs.touched_steps += 1
-        logs.touch_sum_touched += touch
-        logs.touched_count += touch > threshold
+        self.job.add_row(self.st, benchmark_row(now_t, res), time.perf_counter() - e0)
