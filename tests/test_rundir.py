@@ -132,6 +132,9 @@ def test_force_refuses_what_is_not_a_run(tmp_path, monkeypatch):
     with pytest.raises(UserError, match="HOME"):
         check_replaceable(run)
     monkeypatch.setenv("HOME", str(tmp_path / "elsewhere"))
+    with pytest.raises(UserError, match=r"does not \(sub/\)"):  # not a run's entry
+        check_replaceable(run)
+    (run / "sub").rmdir()
     check_replaceable(run)  # a run directory: fine
     (tmp_path / "empty").mkdir()
     check_replaceable(tmp_path / "empty")
@@ -153,16 +156,16 @@ def test_status_and_stale_temp_cleaning(tmp_path):
     (d / "notes.txt").unlink()
     write_marker(d, "run")
     assert run_status(d) == "new"
-    (d / ".trials.csv.k2j3.tmp").write_text("partial")
-    (d / ".goal_01.mp4.x9.tmp.mp4").write_text("partial")
+    (d / ".mjgoals-tmp-0123456789ab-trials.csv").write_text("partial")
+    (d / ".mjgoals-tmp-ba9876543210-goal_01.mp4").write_text("partial")
     atomic_write_bytes(d / "checkpoint-3.npz", b"")
     atomic_write_bytes(d / "checkpoint-4.npz", b"")
     write_json(d / "checkpoint.json", {"arrays": "checkpoint-4.npz", "finished": False})
     assert run_status(d) == "interrupted"
     removed = clean_stale(d)
     assert sorted(removed) == [
-        ".goal_01.mp4.x9.tmp.mp4",
-        ".trials.csv.k2j3.tmp",
+        ".mjgoals-tmp-0123456789ab-trials.csv",
+        ".mjgoals-tmp-ba9876543210-goal_01.mp4",
         "checkpoint-3.npz",
     ]
     assert (d / "checkpoint-4.npz").exists()

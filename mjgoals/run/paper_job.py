@@ -31,7 +31,7 @@ from mjgoals.run.job import Outcome
 from mjgoals.run.state import Logs, RunState, take_snapshot
 from mjgoals.task import make_env
 
-__all__ = ["PAPER_JOB", "PaperJob", "PaperLearner", "coverage_model"]
+__all__ = ["PAPER_JOB", "PaperJob", "PaperLearner", "coverage_model", "status_line"]
 
 _BIG = np.iinfo(np.int64).max
 
@@ -96,6 +96,15 @@ def coverage_model(cfg: Config, task) -> GaussianTouch:
         return task.touch_model
     t = cfg.touch
     return GaussianTouch(sigma=t.sigma, contact_distance=t.contact_distance, gap=t.gap)
+
+
+def status_line(trial: int, psi: np.ndarray) -> str:
+    """The progress bar's line of a paper agent's run after ``trial`` trials, competences
+    ``psi`` (N,)."""
+    return (
+        f"trial {trial}, mean psi {psi.mean():.2f}, "
+        f"competent {int((psi >= COMPETENT).sum())}/{len(psi)}"
+    )
 
 
 class PaperLearner:
@@ -192,11 +201,7 @@ class PaperLearner:
         self.st.physics = self.env.physics.get_full_state()
 
     def status(self) -> str:
-        psi = self.st.agent.competence
-        return (
-            f"trial {self.st.trial}, mean psi {psi.mean():.2f}, "
-            f"competent {int((psi >= COMPETENT).sum())}/{len(psi)}"
-        )
+        return status_line(self.st.trial, self.st.agent.competence)
 
     def _prev_weights(self) -> None:
         st = self.st
