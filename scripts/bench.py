@@ -285,7 +285,7 @@ def _run_ctrls(n: int) -> np.ndarray:
     learning run (seed 0): the run's own workload for the floor."""
     from mjgoals.agent.agent import TRIAL_END, Agent
     from mjgoals.config import load_config
-    from mjgoals.run.loader import make_env
+    from mjgoals.task import make_env
 
     cfg = load_config(sets=["body.mode=physics", "run.seed=0"])
     env = make_env(cfg)
@@ -418,8 +418,9 @@ def _evaluate_once(run_dir: str) -> None:
     """One self-touch benchmark evaluation of a finished run's agent (its own mode)."""
     from mjgoals.agents.intrinsic_goals import paper_agent
     from mjgoals.benchmark import evaluate
-    from mjgoals.run.loader import load_agent, make_env
+    from mjgoals.run.checkpoint import load_agent
     from mjgoals.run.rundir import RunDir
+    from mjgoals.task import make_env
 
     cfg = RunDir(run_dir).config()
     agent = paper_agent(cfg, load_agent(run_dir), np.random.SeedSequence(cfg.run.seed))

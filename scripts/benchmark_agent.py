@@ -30,7 +30,6 @@ from mjgoals.agent.agent import TRIAL_END, Agent
 from mjgoals.agents.intrinsic_goals import paper_agent
 from mjgoals.benchmark import (
     CoverageCounter,
-    coverage_from_run,
     evaluate,
     hand_touch,
     load_targets,
@@ -38,8 +37,10 @@ from mjgoals.benchmark import (
 from mjgoals.body.collision import make_self_collision
 from mjgoals.body.model import N_SENSORS, REST_POSTURE
 from mjgoals.body.touch import GaussianTouch
-from mjgoals.run.loader import load_agent, make_env
+from mjgoals.compare.rundata import coverage_from_run
+from mjgoals.run.checkpoint import load_agent
 from mjgoals.run.rundir import RunDir
+from mjgoals.task import make_env
 
 
 def make_recall(cfg, agent: Agent, max_steps: int, mode: str | None = None):

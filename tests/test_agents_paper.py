@@ -25,8 +25,8 @@ from mjgoals.body.touch import GaussianTouch
 from mjgoals.config import ConfigError, load_config
 from mjgoals.errors import UserError
 from mjgoals.run.checkpoint import load_checkpoint
-from mjgoals.run.loader import make_env
 from mjgoals.run.runner import run
+from mjgoals.task import make_env
 
 NAMES = sorted(AGENTS_HERE)
 

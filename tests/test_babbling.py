@@ -8,7 +8,7 @@ from mjgoals.agents.babbling import Babbling
 from mjgoals.agents.base import BodyAgent, TrainingBody
 from mjgoals.benchmark import CoverageCounter, cosine_similarity, load_targets
 from mjgoals.config import load_config
-from mjgoals.run.loader import make_env
+from mjgoals.task import make_env
 
 
 def _setup(*sets, seed=0):

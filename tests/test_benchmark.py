@@ -13,7 +13,6 @@ from mjgoals.benchmark import (
     CoverageCounter,
     chain_self_intersects,
     cosine_similarity,
-    coverage_from_run,
     coverage_from_stream,
     evaluate,
     hand_touch,
@@ -27,6 +26,7 @@ from mjgoals.benchmark import (
 from mjgoals.benchmark.geometry import segments_intersect
 from mjgoals.benchmark.targets import sensor_regions
 from mjgoals.body.model import JOINT_RANGES, REST_POSTURE, forward_kinematics
+from mjgoals.compare.rundata import coverage_from_run
 from mjgoals.config import load_config, to_toml
 from mjgoals.errors import UserError
 
@@ -287,7 +287,7 @@ def test_coverage_from_run(targets, tmp_path):
 
 # ----------------------------------------------------------------------------- a learnt agent
 def test_agent_adapter_on_a_short_run(targets, kin_env, tmp_path):
-    from mjgoals.run.loader import load_agent
+    from mjgoals.run.checkpoint import load_agent
     from mjgoals.run.runner import run
 
     cfg = load_config(sets=["body.mode=kinematic", "run.timesteps=20000", "run.seed=1"])

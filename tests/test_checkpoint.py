@@ -99,9 +99,9 @@ def test_checkpoint_holds_the_agent_state_and_body(tmp_path):
     spec, and the loaded agent steps on identically (no environment needed to load)."""
     from mjgoals.agent.agent import Agent
     from mjgoals.config import to_toml
-    from mjgoals.run.loader import make_env
     from mjgoals.run.rundir import CONFIG
     from mjgoals.run.state import Logs, RunState
+    from mjgoals.task import make_env
 
     cfg = _cfg("run.seed=5")
     env = make_env(cfg)

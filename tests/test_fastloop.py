@@ -23,9 +23,9 @@ from mjgoals.body.model import JOINT_RANGES, clip_angles, forward_kinematics
 from mjgoals.body.physics import check_action
 from mjgoals.config import load_config
 from mjgoals.run.fastloop import CHUNK_TIMESTEPS, FastLoop
-from mjgoals.run.loader import make_env
 from mjgoals.run.runner import run
 from mjgoals.run.state import Logs
+from mjgoals.task import make_env
 
 WALL_CLOCK = {"wall_seconds", "timesteps_per_second", "created", "when", "versions", "command"}
 

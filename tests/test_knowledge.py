@@ -9,7 +9,7 @@ from mjgoals.agents.base import BodyAgent, TrainingBody
 from mjgoals.agents.knowledge import ForwardModel, KnowledgeAgent, Regions
 from mjgoals.benchmark import CoverageCounter, evaluate, load_targets
 from mjgoals.config import ConfigError, load_config
-from mjgoals.run.loader import make_env
+from mjgoals.task import make_env
 
 
 def _cfg(*sets):

@@ -50,8 +50,8 @@ def test_two_resumes_of_one_directory_only_one_works(tmp_path):
     from mjgoals.agent.agent import Agent
     from mjgoals.run.checkpoint import save_checkpoint
     from mjgoals.run.derived import derived_files
-    from mjgoals.run.loader import make_env
     from mjgoals.run.state import Logs, RunState
+    from mjgoals.task import make_env
 
     out = tmp_path / "r"
     run(_cfg("run.timesteps=100"), out, progress=False)

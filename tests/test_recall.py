@@ -5,8 +5,9 @@ import pytest
 
 from mjgoals.agent.recall import recall
 from mjgoals.config import load_config
-from mjgoals.run.loader import load_agent, make_env
+from mjgoals.run.checkpoint import load_agent
 from mjgoals.run.runner import run
+from mjgoals.task import make_env
 
 
 @pytest.fixture(scope="module")

@@ -17,7 +17,7 @@ from mjgoals.benchmark import evaluate  # noqa: E402
 from mjgoals.benchmark.coverage import CoverageCounter  # noqa: E402
 from mjgoals.config import ConfigError, load_config  # noqa: E402
 from mjgoals.errors import UserError  # noqa: E402
-from mjgoals.run.loader import make_env  # noqa: E402
+from mjgoals.task import make_env  # noqa: E402
 
 SMALL = ["rl.n_steps=64", "rl.batch_size=32", "rl.n_epochs=2", "rl.net_width=16"]
 

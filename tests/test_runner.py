@@ -12,9 +12,10 @@ import pytest
 
 from mjgoals.cli import main
 from mjgoals.config import load_config
-from mjgoals.run.loader import load_agent, make_env
+from mjgoals.run.checkpoint import load_agent
 from mjgoals.run.rundir import TRIAL_COLUMNS, RunDir, checkpoint_info
 from mjgoals.run.runner import run
+from mjgoals.task import make_env
 
 
 def _cfg(*sets):

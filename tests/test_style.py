@@ -46,27 +46,57 @@ def _package_modules():
 
 
 CLI = ("mjgoals.cli", "mjgoals.__main__")
-RUNNER = ("mjgoals.run.runner", "mjgoals.run.agent_runner", "mjgoals.run.fastloop")
+RUNNER = (
+    "mjgoals.run.runner",
+    "mjgoals.run.job",
+    "mjgoals.run.paper_job",
+    "mjgoals.run.agent_job",
+    "mjgoals.run.fastloop",
+    "mjgoals.run.agent_runner",
+    "mjgoals.run.loader",
+)
+"""The runner and the hot loops it drives: what makes runs (and so never what reads them)."""
+
+
+def _layering_problems(name: str, imports: list[tuple[str, list[str]]]) -> list[str]:
+    """The one-way flow (config -> body + agent -> run -> run directory -> analysis and
+    comparison, the CLI on top) broken by module ``name`` importing ``imports``."""
+    bad = []
+    is_cli = name in CLI or name.endswith(".cli")
+    for module, names in imports:
+        if not is_cli and (module in CLI or module.endswith(".cli")):
+            bad.append(f"{name} imports the CLI module {module}")
+        if name.startswith(("mjgoals.analysis", "mjgoals.compare")) and module in RUNNER:
+            bad.append(f"{name} (analysis/comparison) imports the runner {module}")
+        if name.startswith(
+            ("mjgoals.agent.", "mjgoals.agents", "mjgoals.body", "mjgoals.benchmark")
+        ) and (module == "mjgoals.run" or module.startswith("mjgoals.run.")):
+            bad.append(f"{name} imports {module} (the runner's package)")
+        if module.startswith("mjgoals"):
+            bad += [f"{name} imports the private {module}.{n}" for n in names if n[0] == "_"]
+    return bad
 
 
 @pytest.mark.skipif(not (ROOT / "mjgoals").is_dir(), reason="not in a source checkout")
 def test_module_layering():
     """The dependency rules of the developers' guide: no library module imports a CLI
-    module; the analysis never imports the runner (its CLI, which launches runs, may); the
-    agent, the agents and the body import nothing of the runner's package; no private name is
-    imported across modules."""
+    module; the analysis and the comparison (their CLIs too) never import the runner or its
+    hot loops (a command that launches runs lives with the runs, mjgoals.run.cli); the agent,
+    the agents, the body and the benchmark import nothing of the runner's package; no private
+    name is imported across modules."""
     bad = []
     for name, path in _package_modules():
-        is_cli = name in CLI or name.endswith(".cli")
-        for module, names in _imports(path):
-            if not is_cli and (module in CLI or module.endswith(".cli")):
-                bad.append(f"{name} imports the CLI module {module}")
-            if name.startswith("mjgoals.analysis") and not is_cli and module in RUNNER:
-                bad.append(f"{name} (analysis) imports the runner {module}")
-            if name.startswith(("mjgoals.agent.", "mjgoals.agents", "mjgoals.body")) and (
-                module == "mjgoals.run" or module.startswith("mjgoals.run.")
-            ):
-                bad.append(f"{name} imports {module} (the runner's package)")
-            if module.startswith("mjgoals"):
-                bad += [f"{name} imports the private {module}.{n}" for n in names if n[0] == "_"]
+        bad += _layering_problems(name, _imports(path))
     assert not bad, "\n".join(bad)
+
+
+def test_the_layering_rules_catch_what_they_forbid():
+    assert _layering_problems("mjgoals.benchmark.coverage", [("mjgoals.run.rundir", ["RunDir"])])
+    assert _layering_problems("mjgoals.analysis.cli", [("mjgoals.run.runner", ["run"])])
+    assert _layering_problems("mjgoals.analysis.videos", [("mjgoals.run.loader", ["x"])])
+    assert _layering_problems("mjgoals.compare.plan", [("mjgoals.run.fastloop", ["x"])])
+    assert _layering_problems("mjgoals.agents.base", [("mjgoals.run.state", ["Logs"])])
+    assert _layering_problems("mjgoals.run.runner", [("mjgoals.run.cli", ["x"])])
+    assert _layering_problems("mjgoals.run.rundir", [("mjgoals.body.model", ["_private"])])
+    assert not _layering_problems("mjgoals.analysis.videos", [("mjgoals.run.checkpoint", ["x"])])
+    assert not _layering_problems("mjgoals.run.cli", [("mjgoals.run.runner", ["run"])])

@@ -180,8 +180,9 @@ def test_goal_targets_from_matches():
 # ----------------------------------------------------------------------------- the command
 @pytest.mark.slow
 def test_goal_videos_and_mosaic(learnt, gl):
-    from mjgoals.run.loader import load_agent, make_env
+    from mjgoals.run.checkpoint import load_agent
     from mjgoals.run.rundir import RunDir
+    from mjgoals.task import make_env
 
     targets = RunDir(learnt).snapshots()["targets"][-1]
     learnt_goals = [k for k in range(25) if not np.isnan(targets[k]).any()]

@@ -24,8 +24,9 @@ AGENTS: dict[str, str] = {
 """agent.name -> module. The paper's agent and its two variants share the paper's runner."""
 
 PAPER_AGENTS = ("intrinsic-goals", "uniform-goals", "random")
-"""Agents run by the paper's compiled trial loop (mjgoals.run.runner); the others by the
-generic loop over :class:`mjgoals.agents.base.TrainingBody` (mjgoals.run.agent_runner)."""
+"""Agents whose hot loop is the paper's trial loop with its per-trial records
+(mjgoals.run.paper_job); the others learn through their own ``learn`` on a
+:class:`mjgoals.agents.base.TrainingBody` (mjgoals.run.agent_job); one runner for all."""
 
 
 def agent_class(name: str):

@@ -32,7 +32,7 @@ from scipy import stats
 from mjgoals.agent.predictor import COMPETENT
 from mjgoals.analysis import data
 from mjgoals.errors import UserError
-from mjgoals.run.loader import require_paper_agent
+from mjgoals.run.checkpoint import require_paper_agent
 from mjgoals.run.rundir import RunDir, atomic_write, write_json
 
 FORMAT = 1

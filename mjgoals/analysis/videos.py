@@ -60,8 +60,9 @@ from mjgoals.body.model import (
     site_ids,
 )
 from mjgoals.errors import UserError
-from mjgoals.run.loader import has_agent, load_agent, make_env
+from mjgoals.run.checkpoint import has_agent, load_agent
 from mjgoals.run.rundir import CHECKPOINT, VIDEOS, RunDir, atomic_output, output_dir, write_json
+from mjgoals.task import make_env
 
 FPS = 20
 INTRO_FRAMES = 10  # the rest posture, 0.5 s, before the skill starts

@@ -5,13 +5,12 @@
   ``recall(target_touch) -> (T, 6) joint-angle commands`` produce a touch that matches each
   target (``matches``: cosine similarity >= 0.9) within K steps?
 * Coverage: which sensors each hand touched at least once (``CoverageCounter``,
-  ``coverage_from_stream``, ``coverage_from_run``).
+  ``coverage_from_stream``; a run directory's: ``mjgoals.compare.rundata.coverage_from_run``).
 """
 
 from mjgoals.benchmark.coverage import (
     COVERAGE_THRESHOLD,
     CoverageCounter,
-    coverage_from_run,
     coverage_from_stream,
 )
 from mjgoals.benchmark.criterion import COSINE_THRESHOLD, CRITERION, cosine_similarity, matches
@@ -46,7 +45,6 @@ __all__ = [
     "TargetSet",
     "chain_self_intersects",
     "cosine_similarity",
-    "coverage_from_run",
     "coverage_from_stream",
     "evaluate",
     "generate_targets",

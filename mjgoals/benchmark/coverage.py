@@ -8,12 +8,12 @@ counts as touched by hand ``h`` at a step when that hand's own activation there 
 ``COVERAGE_THRESHOLD`` (0.5: half the peak of a single contact's bump, i.e. the 2-3 sensors
 nearest the contact point, not the bump's tails). In physics mode the sites are rigid on the
 links, so the posture gives the same positions as the simulation; with the contact touch model
-(``touch.model = "contact"``) coverage still uses this geometric definition.
+(``touch.model = "contact"``) coverage still uses this geometric definition. The coverage of a
+run directory: ``mjgoals.compare.rundata.coverage_from_run`` (this package reads no run
+directories).
 """
 
 from __future__ import annotations
-
-from pathlib import Path
 
 import numpy as np
 
@@ -96,39 +96,3 @@ def coverage_from_stream(
     for row in p[keep]:
         counter.update(row)
     return counter.covered()
-
-
-def coverage_from_run(run_dir: str | Path, *, source: str = "auto") -> dict[str, np.ndarray]:
-    """Coverage of a run directory: {"left": (30,) bool, "right": (30,) bool}.
-
-    source ``"coverage"``: the run's ``coverage.npz`` (every body step of learning,
-    docs/rundir.md). ``"matches"``: the postures of ``matches.npz``, i.e. only the touches
-    that matched the selected goal, a lower bound on coverage during learning. ``"auto"``:
-    the first if present, else the second. The run's touch parameters and sensor layout
-    (``config.toml``) are used.
-    """
-    from mjgoals.errors import UserError
-    from mjgoals.run.rundir import RunDir
-
-    if source not in ("auto", "coverage", "matches"):
-        raise ValueError(f"unknown coverage source {source!r}; expected auto|coverage|matches")
-    rd = RunDir(Path(run_dir))
-    cfg = rd.config()
-    if source == "coverage" or (source == "auto" and rd.has(COVERAGE_FILE)):
-        p = rd.path / COVERAGE_FILE
-        if not p.is_file():
-            raise UserError(f"{rd.path}: missing {COVERAGE_FILE}")
-        try:
-            with np.load(p, allow_pickle=False) as z:
-                counts = np.asarray(z["counts"])
-        except Exception as exc:
-            raise UserError(f"{p} is corrupt ({type(exc).__name__})") from None
-        if counts.shape != (2, N_SENSORS):
-            raise UserError(f"{p}: counts must be (2, {N_SENSORS}), got {counts.shape}")
-        return {h: counts[i] > 0 for i, h in enumerate(HANDS)}
-    m = rd.matches()
-    t = cfg.touch
-    tm = GaussianTouch(sigma=t.sigma, contact_distance=t.contact_distance, gap=t.gap)
-    return coverage_from_stream(
-        m["posture"].reshape(-1, 6), touch_model=tm, sensor_layout=cfg.body.sensor_layout
-    )

@@ -14,7 +14,10 @@ from pathlib import Path
 
 import numpy as np
 
+from mjgoals.benchmark.coverage import coverage_from_stream
+from mjgoals.benchmark.geometry import HANDS
 from mjgoals.body.model import N_SENSORS
+from mjgoals.body.touch import GaussianTouch
 from mjgoals.config import Config
 from mjgoals.errors import UserError
 from mjgoals.run.rundir import BENCHMARK, BENCHMARK_COLUMNS, COVERAGE, RunDir
@@ -162,3 +165,36 @@ def read_run(path: Path) -> RunData:
             f"agent.name {cfg.agent.name!r}"
         )
     return RunData(rd.path, cfg, cfg.agent.name, int(cfg.run.seed), t_end, bench, coverage, summary)
+
+
+def coverage_from_run(run_dir: str | Path, *, source: str = "auto") -> dict[str, np.ndarray]:
+    """Coverage of a run directory: {"left": (30,) bool, "right": (30,) bool}.
+
+    source ``"coverage"``: the run's ``coverage.npz`` (every body step of learning,
+    docs/rundir.md). ``"matches"``: the postures of ``matches.npz``, i.e. only the touches
+    that matched the selected goal, a lower bound on coverage during learning. ``"auto"``:
+    the first if present, else the second. The run's touch parameters and sensor layout
+    (``config.toml``) are used.
+    """
+    if source not in ("auto", "coverage", "matches"):
+        raise ValueError(f"unknown coverage source {source!r}; expected auto|coverage|matches")
+    rd = RunDir(Path(run_dir))
+    cfg = rd.config()
+    if source == "coverage" or (source == "auto" and rd.has(COVERAGE)):
+        p = rd.path / COVERAGE
+        if not p.is_file():
+            raise UserError(f"{rd.path}: missing {COVERAGE}")
+        try:
+            with np.load(p, allow_pickle=False) as z:
+                counts = np.asarray(z["counts"])
+        except Exception as exc:
+            raise UserError(f"{p} is corrupt ({type(exc).__name__})") from None
+        if counts.shape != (2, N_SENSORS):
+            raise UserError(f"{p}: counts must be (2, {N_SENSORS}), got {counts.shape}")
+        return {h: counts[i] > 0 for i, h in enumerate(HANDS)}
+    m = rd.matches()
+    t = cfg.touch
+    tm = GaussianTouch(sigma=t.sigma, contact_distance=t.contact_distance, gap=t.gap)
+    return coverage_from_stream(
+        m["posture"].reshape(-1, 6), touch_model=tm, sensor_layout=cfg.body.sensor_layout
+    )

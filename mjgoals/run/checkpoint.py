@@ -6,6 +6,13 @@ state's strings, and the name and SHA-256 of the arrays file. A save writes a ne
 ``checkpoint-<generation>.npz`` first, then ``checkpoint.json`` that names it, then removes the
 previous generation: a kill at any moment leaves a complete, consistent checkpoint.
 
+Reading a run's agent back, for analysis (figures, videos, ``mjgoals evaluate``): everything
+comes from the files of the run directory; nothing is unpickled::
+
+    run = load_run(DIR)           # config, the run state at the latest checkpoint
+    agent = load_agent(DIR)       # the agent alone
+    env = make_env(run.cfg)       # a body environment of the run's (mjgoals.task)
+
 Schema: ``docs/rundir.md``.
 """
 
@@ -14,6 +21,7 @@ from __future__ import annotations
 import hashlib
 import io
 import json
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -342,3 +350,56 @@ def check_physics_state(saved: dict, fresh: dict) -> None:
             or s.dtype != np.asarray(v).dtype
         ):
             raise UserError(f"the checkpoint's physics state {k} does not fit this body")
+
+
+# ============================================================================ for analysis
+@dataclass
+class LoadedRun:
+    """A run directory's config and its run state (agent + logs) at the latest checkpoint."""
+
+    path: Path
+    cfg: Config
+    state: RunState
+
+    @property
+    def agent(self) -> Agent:
+        return self.state.agent
+
+
+def require_paper_agent(path: Path | str, *, command: str | None = None) -> None:
+    """A one-line UserError naming the agent unless the run directory ``path`` holds a run of
+    one of the paper's agents (mjgoals.agents.PAPER_AGENTS): ``command`` (figures, video,
+    report, evaluate) reads files only those runs have (trials, goals, the SOM)."""
+    from mjgoals.agents import PAPER_AGENTS
+
+    name = RunDir(Path(path)).config().agent.name
+    if name not in PAPER_AGENTS:
+        what = f"mjgoals {command}" if command else "load_run"
+        raise UserError(
+            f"{path} is a run of agent {name!r}: {what} reads runs of the paper's agents only "
+            f"({', '.join(PAPER_AGENTS)}); see its benchmark.csv, coverage.npz and "
+            "summary.json, or mjgoals compare"
+        )
+
+
+def load_run(path: Path | str) -> LoadedRun:
+    """Read ``path``'s config and checkpoint; a one-line UserError if either is unusable (or
+    the run is not of one of the paper's agents)."""
+    path = Path(path)
+    require_paper_agent(path)
+    if not (path / CHECKPOINT).is_file():
+        raise UserError(
+            f"{path}: missing {CHECKPOINT} (the learnt agent) - incomplete run directory?"
+        )
+    state, cfg = load_checkpoint(path)
+    return LoadedRun(path, cfg, state)
+
+
+def load_agent(path: Path | str) -> Agent:
+    """The agent as a run directory's latest checkpoint left it (the end of a finished run)."""
+    return load_run(path).agent
+
+
+def has_agent(path: Path | str) -> bool:
+    """Whether ``path`` holds a checkpoint (the learnt agent)."""
+    return (Path(path) / CHECKPOINT).is_file()

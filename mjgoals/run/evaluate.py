@@ -8,9 +8,10 @@ from pathlib import Path
 import numpy as np
 
 from mjgoals.errors import UserError
-from mjgoals.run.loader import load_run, make_env
+from mjgoals.run.checkpoint import load_run
 from mjgoals.run.lock import DirLock
 from mjgoals.run.rundir import write_json, write_table
+from mjgoals.task import make_env
 
 COLUMNS = ("goal", "has_target", "competence", "repeats", "successes", "success_rate", "mean_steps")
 

@@ -703,7 +703,7 @@ def quick_check(path: Path, summary: dict) -> str | None:
     name of the first missing or inconsistent file, or None."""
     path = Path(path)
     agent = summary.get("agent")
-    if isinstance(agent, str) and agent not in PAPER_AGENTS:  # mjgoals.run.agent_runner's files
+    if isinstance(agent, str) and agent not in PAPER_AGENTS:  # mjgoals.run.agent_job's files
         for name in (BENCHMARK, COVERAGE, SUMMARY):
             if not (path / name).is_file():
                 return name

@@ -1,7 +1,6 @@
-"""What every runner does around its loop (the paper's, mjgoals.run.runner, and the generic
-one, mjgoals.run.agent_runner): signals, a new run directory, a resume's record, and the
-repair of derived files. The file names and statuses are mjgoals.run.rundir's
-(docs/rundir.md)."""
+"""What the runner (mjgoals.run.runner) does around its loop, for every agent: signals, a new
+run directory, a resume's record, and the repair of derived files. The file names and statuses
+are mjgoals.run.rundir's (docs/rundir.md)."""
 
 from __future__ import annotations
 
