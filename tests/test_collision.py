@@ -12,8 +12,40 @@ CROSSING = np.array([0.0, 0.0, 0.0, 0.6 * np.pi, 0.5 * np.pi, 0.5 * np.pi])
 FREE = np.array([0.5, 0.3, 0.3, 0.5, 0.3, 0.3])
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> float:
+    return float(a[0] * b[1] - a[1] * b[0])
+
+
+def chain_collides_reference(points, eps: float = C.CHAIN_EPSILON) -> bool:
+    """The test oracle: a plain-numpy statement of the chain test (docs/self_collision.md),
+    independent of the numba kernel: True if the (n, 2) polyline ``points`` collides."""
+    p = np.asarray(points, dtype=np.float64)
+    for i in range(len(p) - 1):
+        a, b = p[i], p[i + 1]
+        r = b - a
+        for j in range(len(p) - 1):
+            c, d = p[j], p[j + 1]
+            if i == j or np.array_equal(a, d) or np.array_equal(c, b):
+                continue
+            s = d - c
+            rxs = _cross(r, s)
+            qpxr = _cross(c - a, r)
+            if abs(rxs) < eps:
+                if abs(qpxr) < eps and r @ r > 0:
+                    t0 = (c - a) @ r / (r @ r)
+                    t1 = t0 + s @ r / (r @ r)
+                    if max(t0, 0.0) < min(t1, 1.0):
+                        return True
+            else:
+                t = _cross(c - a, s) / rxs
+                u = qpxr / rxs
+                if 0 <= t <= 1 and 0 <= u <= 1:
+                    return True
+    return False
+
+
 def _collides(points) -> bool:
-    ref = C.chain_collides_reference(points)
+    ref = chain_collides_reference(points)
     assert C.chain_self_collides(points) == ref
     return ref
 
@@ -27,7 +59,7 @@ def test_kernel_matches_reference_on_random_postures():
         chain = forward_kinematics(a)
         C.body_line_into(a, JOINT_RANGES[:, 0].copy(), HI.copy(), pts)
         np.testing.assert_allclose(pts, chain, atol=1e-12)
-        ref = C.chain_collides_reference(chain)
+        ref = chain_collides_reference(chain)
         assert C.chain_self_collides(chain) == ref
         assert C.posture_self_collides(a) == ref
         hits += ref

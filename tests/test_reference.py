@@ -119,3 +119,26 @@ def test_the_reference_cites_sections_of_docs_model():
     assert len(parts) > 20
     for f in parts:
         assert "docs/model.md#" in (f.__doc__ or ""), f.__name__
+
+
+def _splitmix_oracle(key: int, counter: int) -> float:
+    """The agent's random draw (docs/model.md) in Python integers: an independent statement
+    of SplitMix64 that the one compiled implementation is held to."""
+    m = (1 << 64) - 1
+    z = (key + counter * 0x9E3779B97F4A7C15) & m
+    z = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) & m
+    z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & m
+    z = z ^ (z >> 31)
+    return (z >> 11) / 2.0**53
+
+
+def test_the_random_draw_is_splitmix64():
+    from mjgoals.agent.state import splitmix_draw
+
+    rng = np.random.default_rng(5)
+    keys = [0, 1, (1 << 64) - 1, *(int(k) for k in rng.integers(0, 2**63, 50, dtype=np.int64))]
+    for key in keys:
+        for counter in (1, 2, 3, 1000, (1 << 40) + 7):
+            got = splitmix_draw(np.uint64(key), np.uint64(counter))
+            assert got == _splitmix_oracle(key, counter)
+            assert 0.0 <= got < 1.0

@@ -46,7 +46,7 @@ from mjgoals.agent.state import (
     STREAM_SELECTION,
     TRATE_MATCH_MEAN,
     TRIAL_END,
-    uniform_py,
+    splitmix_draw,
 )
 
 
@@ -406,4 +406,4 @@ def _draw(s: dict, stream: int) -> float:
     """The next number in [0, 1) of random stream ``stream`` (docs/model.md#randomness)."""
     c = int(s["rng_counter"][stream]) + 1
     s["rng_counter"][stream] = c
-    return uniform_py(int(s["rng_key"][stream]), c)
+    return float(splitmix_draw(np.uint64(s["rng_key"][stream]), np.uint64(c)))

@@ -83,28 +83,28 @@ def consumer_seed(root: np.random.SeedSequence, name: str) -> np.random.SeedSequ
 
 
 @njit(cache=True)
-def uniform(s, stream):
-    """Next U[0, 1) draw of counter-based stream ``stream`` (SplitMix64 of key + counter).
-
-    ``s`` is the state record; its ``rng_counter[stream]`` advances by one.
-    """
-    c = s.rng_counter[stream] + ONE
-    s.rng_counter[stream] = c
-    z = s.rng_key[stream] + c * GOLDEN
+def splitmix_draw(key, counter):
+    """Draw number ``counter`` (1-based) of the counter-based stream ``key``, in [0, 1): the
+    top 53 bits of SplitMix64 of ``key + counter * 0x9E3779B97F4A7C15`` (uint64 arithmetic,
+    wrapping). Both arguments np.uint64. The one implementation of the agent's randomness:
+    :func:`uniform` (compiled code) and the plain-numpy reference (``agent/reference.py``,
+    called from Python) draw through it."""
+    z = key + counter * GOLDEN
     z = (z ^ (z >> S30)) * MIX1
     z = (z ^ (z >> S27)) * MIX2
     z = z ^ (z >> S31)
     return float(z >> S11) * INV_2_53
 
 
-def uniform_py(key: int, counter: int) -> float:
-    """Pure-Python twin of :func:`uniform` for draw number ``counter`` (1-based) of ``key``."""
-    m = (1 << 64) - 1
-    z = (key + counter * 0x9E3779B97F4A7C15) & m
-    z = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) & m
-    z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & m
-    z = z ^ (z >> 31)
-    return (z >> 11) * INV_2_53
+@njit(cache=True)
+def uniform(s, stream):
+    """Next U[0, 1) draw of counter-based stream ``stream`` (:func:`splitmix_draw`).
+
+    ``s`` is the state record; its ``rng_counter[stream]`` advances by one.
+    """
+    c = s.rng_counter[stream] + ONE
+    s.rng_counter[stream] = c
+    return splitmix_draw(s.rng_key[stream], c)
 
 
 # ------------------------------------------------------------------ layouts

@@ -122,37 +122,6 @@ def posture_collides(angles, lo, hi, pts, eps):
     return chain_collides(pts, eps)
 
 
-def _cross(a: np.ndarray, b: np.ndarray) -> float:
-    return float(a[0] * b[1] - a[1] * b[0])
-
-
-def chain_collides_reference(points, eps: float = CHAIN_EPSILON) -> bool:
-    """Plain-numpy statement of the chain test (module docstring), for tests: (n, 2) points."""
-    p = np.asarray(points, dtype=np.float64)
-    for i in range(len(p) - 1):
-        a, b = p[i], p[i + 1]
-        r = b - a
-        for j in range(len(p) - 1):
-            c, d = p[j], p[j + 1]
-            if i == j or np.array_equal(a, d) or np.array_equal(c, b):
-                continue
-            s = d - c
-            rxs = _cross(r, s)
-            qpxr = _cross(c - a, r)
-            if abs(rxs) < eps:
-                if abs(qpxr) < eps and r @ r > 0:
-                    t0 = (c - a) @ r / (r @ r)
-                    t1 = t0 + s @ r / (r @ r)
-                    if max(t0, 0.0) < min(t1, 1.0):
-                        return True
-            else:
-                t = _cross(c - a, s) / rxs
-                u = qpxr / rxs
-                if 0 <= t <= 1 and 0 <= u <= 1:
-                    return True
-    return False
-
-
 def _checked_points(points) -> np.ndarray:
     p = np.ascontiguousarray(points, dtype=np.float64)
     if p.ndim != 2 or p.shape[1] != 2 or p.shape[0] < 2:
@@ -205,6 +174,26 @@ class ChainSelfCollision:
         }
 
 
+@njit(cache=True)
+def spheres_apart(a, b, geom_xpos, geom_rbound):
+    """True when geoms ``a`` and ``b``'s bounding spheres (centres geom_xpos (ngeom, 3),
+    radii geom_rbound (ngeom,)) are clearly apart: their distance is then > 0, for which
+    ``mj_geomDistance(m, d, a, b, 0, NULL)`` returns distmax = 0, never < a limit <= 0, so the
+    contact test skips the pair uncalled."""
+    dx = geom_xpos[a, 0] - geom_xpos[b, 0]
+    dy = geom_xpos[a, 1] - geom_xpos[b, 1]
+    dz = geom_xpos[a, 2] - geom_xpos[b, 2]
+    reach = (geom_rbound[a] + geom_rbound[b]) * (1.0 + 1e-9) + 1e-9
+    return dx * dx + dy * dy + dz * dz > reach * reach
+
+
+@njit(cache=True)
+def near_pairs(pairs, geom_xpos, geom_rbound, near):
+    """near[k] = the geoms of pairs[k] (P, 2) are not :func:`spheres_apart` (P,) bool."""
+    for k in range(pairs.shape[0]):
+        near[k] = not spheres_apart(pairs[k, 0], pairs[k, 1], geom_xpos, geom_rbound)
+
+
 def contact_pairs(model: mujoco.MjModel) -> np.ndarray:
     """(P, 2) int32 geom id pairs of non-adjacent body geoms (module docstring), P = 26."""
     seg = {geom_id(model, g): k for k, g in enumerate(LINK_GEOMS)}
@@ -236,6 +225,9 @@ class ContactSelfCollision:
         self.pairs = contact_pairs(self._m)
         self._list = [(int(a), int(b)) for a, b in self.pairs]
         self._limit = -float(tolerance)
+        self._xpos = self._d.geom_xpos  # a view: the current geom centres
+        self._rbound = np.ascontiguousarray(self._m.geom_rbound, dtype=np.float64)
+        self._near = np.zeros(len(self._list), dtype=np.bool_)
 
     def distances(self) -> np.ndarray:
         """(P,) signed distances of ``pairs`` (capped at 0: only overlaps are resolved)."""
@@ -249,9 +241,13 @@ class ContactSelfCollision:
         return {"model": self._m, "data": self._d, "pairs": self.pairs, "limit": self._limit}
 
     def __call__(self) -> bool:
+        """True at the first pair (in order) with ``mj_geomDistance < limit``; pairs whose
+        bounding spheres are clearly apart are skipped uncalled (:func:`spheres_apart`), as
+        the compiled test does."""
         m, d, lim = self._m, self._d, self._limit
-        for a, b in self._list:
-            if mujoco.mj_geomDistance(m, d, a, b, 0.0, None) < lim:
+        near_pairs(self.pairs, self._xpos, self._rbound, self._near)
+        for k, (a, b) in enumerate(self._list):
+            if self._near[k] and mujoco.mj_geomDistance(m, d, a, b, 0.0, None) < lim:
                 return True
         return False
 

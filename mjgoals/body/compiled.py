@@ -2,7 +2,10 @@
 
 :func:`body_step` does exactly what ``BodyTask.fast_step`` (``BodyPhysics.fast_step`` then the
 touch model's ``observe``) and the self-collision test of :mod:`mjgoals.body.collision` do,
-in the same order and with the same kernels, but from numba nopython code: MuJoCo's C
+in the same order and with the same compiled kernels (the command
+:func:`mjgoals.body.physics.apply_command`, the touch ``gaussian_observe_kernel``, the chain
+test ``posture_collides``, the contact test's ``spheres_apart``): the one difference is how
+MuJoCo is called. The Python path calls it through its bindings; here MuJoCo's C
 functions (``mj_kinematics``, ``mj_step``, ``mj_geomDistance``) are called through their
 addresses in the very ``libmujoco`` the ``mujoco`` package has loaded, with the raw pointers of
 the model and data (``MjModel._address``, ``MjData._address``). Addresses are passed as
@@ -28,8 +31,13 @@ from llvmlite import ir
 from numba import njit, types
 from numba.extending import intrinsic
 
-from mjgoals.body.collision import ChainSelfCollision, ContactSelfCollision, posture_collides
-from mjgoals.body.physics import BodyPhysics, kinematic_command, servo_command
+from mjgoals.body.collision import (
+    ChainSelfCollision,
+    ContactSelfCollision,
+    posture_collides,
+    spheres_apart,
+)
+from mjgoals.body.physics import BodyPhysics, apply_command
 from mjgoals.body.touch import GaussianTouch, gaussian_observe_kernel
 
 __all__ = [
@@ -241,16 +249,12 @@ class CompiledBody:
 def contacts_collide(ints, pairs, limit, geom_xpos, geom_rbound):
     """The ``"contacts"`` self-collision test (``ContactSelfCollision``) on the current geom
     poses: True at the first pair (in order) with ``mj_geomDistance(m, d, a, b, 0, NULL) <
-    limit``. A pair whose bounding spheres are clearly apart has a distance > 0, for which
-    mj_geomDistance returns distmax = 0, never < limit (<= 0): it is skipped uncalled."""
+    limit``, skipping the pairs :func:`mjgoals.body.collision.spheres_apart` (as
+    ``ContactSelfCollision`` does: the two differ only in how mj_geomDistance is called)."""
     m, d, fg = ints[I_MODEL], ints[I_DATA], ints[I_GEOM_DISTANCE]
     for k in range(pairs.shape[0]):
         a, b = pairs[k, 0], pairs[k, 1]
-        dx = geom_xpos[a, 0] - geom_xpos[b, 0]
-        dy = geom_xpos[a, 1] - geom_xpos[b, 1]
-        dz = geom_xpos[a, 2] - geom_xpos[b, 2]
-        reach = (geom_rbound[a] + geom_rbound[b]) * (1.0 + 1e-9) + 1e-9
-        if dx * dx + dy * dy + dz * dz > reach * reach:
+        if spheres_apart(a, b, geom_xpos, geom_rbound):
             continue
         if call_geom_distance(fg, m, d, a, b, 0.0) < limit:
             return True
@@ -265,16 +269,13 @@ def body_step(target, touch, b):
     :class:`BodyBuffers` (:attr:`CompiledBody.buffers`)."""
     ints = b.ints
     m, d = ints[I_MODEL], ints[I_DATA]
-    if ints[I_KINEMATIC] == 1:
-        if not kinematic_command(target, b.prm, b.qpos6, b.qvel6):
-            return NON_FINITE
-        call_model_data(ints[I_KINEMATICS], m, d)
-    else:
-        if not servo_command(target, b.prm, b.prev_target, b.qpos6, b.ctrl):
-            return NON_FINITE
+    kinematic = ints[I_KINEMATIC] == 1
+    if not apply_command(target, b.prm, b.prev_target, b.qpos6, b.qvel6, b.ctrl, kinematic):
+        return NON_FINITE
+    if not kinematic:  # mj_step(m, d) substeps times, as BodyPhysics.fast_step's mj_step(nstep)
         for _ in range(ints[I_SUBSTEPS]):
             call_model_data(ints[I_STEP], m, d)
-        call_model_data(ints[I_KINEMATICS], m, d)
+    call_model_data(ints[I_KINEMATICS], m, d)
     gaussian_observe_kernel(
         b.site_xpos,
         b.sensor_ids,

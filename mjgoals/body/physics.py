@@ -38,8 +38,11 @@ __all__ = [
     "MAX_TARGET_SPEED",
     "MODES",
     "BodyPhysics",
+    "apply_command",
     "as_action",
     "check_action",
+    "kinematic_command",
+    "servo_command",
 ]
 
 MODES = ("physics", "kinematic")
@@ -153,6 +156,19 @@ def servo_command(target, prm, prev_target, q, ctrl):
         ctrl[j] = q[j] + e
         prev_target[j] = cmd
     return True
+
+
+@njit(cache=True)
+def apply_command(target, prm, prev_target, qpos6, qvel6, ctrl, kinematic):
+    """The command of one body step to ``target`` (6,) [rad], before MuJoCo runs: kinematic
+    (:func:`kinematic_command`: qpos6, qvel6 written) or the servo (:func:`servo_command`:
+    ctrl and prev_target written). Returns False, writing nothing, if ``target`` holds a NaN
+    or inf. The one command code of every body step: ``BodyPhysics.fast_step`` /
+    ``apply_target`` (then MuJoCo through its Python bindings) and the compiled
+    ``mjgoals.body.compiled.body_step`` (then MuJoCo through its C functions)."""
+    if kinematic:
+        return kinematic_command(target, prm, qpos6, qvel6)
+    return servo_command(target, prm, prev_target, qpos6, ctrl)
 
 
 class BodyPhysics(dm_mujoco.Physics):
@@ -327,11 +343,7 @@ class BodyPhysics(dm_mujoco.Physics):
         physics: ctrl = servo command (see module docstring). Call ``step(substeps)`` (or use
         ``fast_step``) afterwards."""
         target = as_action(target)
-        if self._kinematic:
-            ok = kinematic_command(target, self._prm, self._qpos6, self._qvel6)
-        else:
-            ok = servo_command(target, self._prm, self._prev_target, self._qpos6, self._ctrl)
-        if not ok:
+        if not self._command(target):
             raise _non_finite(target)
 
     def step(self, nstep: int = 1) -> None:
@@ -358,15 +370,23 @@ class BodyPhysics(dm_mujoco.Physics):
         if mode is not None and mode != self.mode:
             self.configure(mode, self.substeps)
         target = as_action(target)
-        if self._kinematic:
-            if not kinematic_command(target, self._prm, self._qpos6, self._qvel6):
-                raise _non_finite(target)
-            mujoco.mj_kinematics(self._m, self._d)
-        else:
-            if not servo_command(target, self._prm, self._prev_target, self._qpos6, self._ctrl):
-                raise _non_finite(target)
+        if not self._command(target):
+            raise _non_finite(target)
+        if not self._kinematic:
             mujoco.mj_step(self._m, self._d, self.substeps)
-            mujoco.mj_kinematics(self._m, self._d)
+        mujoco.mj_kinematics(self._m, self._d)
+
+    def _command(self, target: np.ndarray) -> bool:
+        """:func:`apply_command` on this physics' buffers (False: not finite, nothing done)."""
+        return apply_command(
+            target,
+            self._prm,
+            self._prev_target,
+            self._qpos6,
+            self._qvel6,
+            self._ctrl,
+            self._kinematic,
+        )
 
     def set_posture(self, angles) -> None:
         """Teleport: qpos = clipped angles, qvel = 0, ctrl = angles (servo at rest there),
