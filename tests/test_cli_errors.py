@@ -78,12 +78,12 @@ def test_force_through_the_cli(tmp_path, capsys, monkeypatch):
 
 
 def test_interrupt_before_any_checkpoint_says_nothing_saved(tmp_path, capsys, monkeypatch):
-    from mjgoals.run import runner
+    from mjgoals.run import paper_job
 
     def interrupted_start(*a, **k):
         raise KeyboardInterrupt  # Ctrl-C while the body is being built
 
-    monkeypatch.setattr(runner, "make_env", interrupted_start)
+    monkeypatch.setattr(paper_job, "make_env", interrupted_start)
     out = tmp_path / "r"
     assert main([*RUN, "--timesteps", "100", "--out", str(out)]) == 130
     err = capsys.readouterr().err

@@ -149,45 +149,25 @@ def _checkpoint(job: Job, cfg: Config, st, learner: Learner, out: Path, stop) ->
 
 
 def _loop(job: Job, cfg: Config, st, learner: Learner, out: Path, stop, *, progress: bool) -> None:
-    """Learn to the run's end, stopping point by stopping point: a benchmark evaluation where
-    one is due, a checkpoint where the cadence or a signal asks for one."""
-    by_trials = cfg.run.trials > 0
-    max_t = _BIG if by_trials else cfg.run.timesteps
-    max_trials = cfg.run.trials if by_trials else _BIG
-    every_stop = cfg.run.checkpoint_seconds <= 0  # a checkpoint at every stopping point
+    """Learn to the run's end, stopping point by stopping point (:func:`_advance`), with a
+    checkpoint where the cadence, a signal or the end asks for one."""
+    ends = _Ends(cfg)
     bench = _Benchmark(job, cfg, st)
     bar = Progress(
-        cfg,
-        learner.timestep,
-        learner.trials,
-        enabled=progress,
-        desc=_progress_name(cfg),
+        cfg, learner.timestep, learner.trials, enabled=progress, desc=_progress_name(cfg)
     )
     try:
-        learner.warm_up()
+        learner.warm_up()  # compiled code loaded before the clock starts (docs/rundir.md)
         bench.warm_up()
         bar.restart_clock(learner.timestep)
         t0 = time.perf_counter()
         wall0, last_ckpt = st.wall_seconds, t0
-        done = learner.timestep >= max_t or learner.trials >= max_trials
+        done = ends.reached(learner)
         while not done:
-            outcome = learner.learn(
-                until_timestep=max_t,
-                max_trials=min(
-                    max_trials - learner.trials, bench.trials_to_due(), 1 if every_stop else _BIG
-                ),
-                stop_timestep=bench.timestep_due(),
-            )
-            now_t = learner.timestep
-            if outcome.at_stop and bench.due(learner.trials if by_trials else now_t):
-                bench.evaluate(now_t)
-            done = outcome.stopped_early or now_t >= max_t or learner.trials >= max_trials
-            if done and bench.last_timestep() != now_t:  # always a row at the end of the run
-                bench.evaluate(now_t)
-            bar.update(now_t, learner.trials, learner.status())
+            done = _advance(learner, bench, ends)
+            bar.update(learner.timestep, learner.trials, learner.status())
             clock = time.perf_counter()
-            if done:
-                st.finished = True
+            st.finished = done
             if done or stop.requested or clock - last_ckpt >= cfg.run.checkpoint_seconds:
                 st.wall_seconds = wall0 + (clock - t0)
                 _checkpoint(job, cfg, st, learner, out, stop)
@@ -196,6 +176,38 @@ def _loop(job: Job, cfg: Config, st, learner: Learner, out: Path, stop, *, progr
                     raise KeyboardInterrupt
     finally:
         bar.close()
+
+
+class _Ends:
+    """Where a run ends: ``run.timesteps``, or ``run.trials`` trials when > 0; ``per_call``:
+    the most trials one learn call may end (1 when every stopping point is checkpointed,
+    ``run.checkpoint_seconds`` <= 0)."""
+
+    def __init__(self, cfg: Config) -> None:
+        self.by_trials = cfg.run.trials > 0
+        self.timesteps = _BIG if self.by_trials else cfg.run.timesteps
+        self.trials = cfg.run.trials if self.by_trials else _BIG
+        self.per_call = 1 if cfg.run.checkpoint_seconds <= 0 else _BIG
+
+    def reached(self, learner: Learner) -> bool:
+        return learner.timestep >= self.timesteps or learner.trials >= self.trials
+
+
+def _advance(learner: Learner, bench: _Benchmark, ends: _Ends) -> bool:
+    """One learn call up to the next stopping point, then the benchmark evaluations due
+    there (always one at the run's end). True if the run ends here."""
+    outcome = learner.learn(
+        until_timestep=ends.timesteps,
+        max_trials=min(ends.trials - learner.trials, bench.trials_to_due(), ends.per_call),
+        stop_timestep=bench.timestep_due(),
+    )
+    now_t = learner.timestep
+    if outcome.at_stop and bench.due(learner.trials if ends.by_trials else now_t):
+        bench.evaluate(now_t)
+    done = outcome.stopped_early or ends.reached(learner)
+    if done and bench.last_timestep() != now_t:
+        bench.evaluate(now_t)
+    return done
 
 
 def _progress_name(cfg: Config) -> str:
