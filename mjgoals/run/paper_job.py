@@ -33,8 +33,6 @@ from mjgoals.task import make_env
 
 __all__ = ["PAPER_JOB", "PaperJob", "PaperLearner", "coverage_model", "status_line"]
 
-_BIG = np.iinfo(np.int64).max
-
 
 class PaperJob:
     """The paper agents' side of the runner (see :class:`mjgoals.run.job.Job`)."""
