@@ -30,13 +30,14 @@ from mjgoals.agent.agent import TRIAL_END, Agent
 from mjgoals.agents.intrinsic_goals import paper_agent
 from mjgoals.benchmark import (
     CoverageCounter,
-    coverage_from_run,
     evaluate,
     hand_touch,
     load_targets,
 )
-from mjgoals.run.loader import load_agent, make_env
+from mjgoals.compare.rundata import coverage_from_run
+from mjgoals.run.checkpoint import load_agent
 from mjgoals.run.rundir import RunDir
+from mjgoals.task import make_env
 
 
 def make_recall(cfg, agent: Agent, max_steps: int, mode: str | None = None):

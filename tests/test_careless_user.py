@@ -337,22 +337,22 @@ def test_help_texts_are_plain_and_give_defaults(capsys):
 
 # ---------------------------------------------------------------------- progress bar
 def test_the_progress_bar_ends_on_the_final_state(capsys):
+    from mjgoals.run.paper_job import status_line
     from mjgoals.run.progress import Progress
 
     cfg = load_config(sets=["run.timesteps=20000"])
     bar = Progress(cfg, 0, 0)
-    bar.update(18_000, 240, np.full(25, 0.5))
+    bar.update(18_000, 240, status_line(240, np.full(25, 0.5)))
     psi = np.zeros(25)
     psi[:6] = 0.95
-    bar.update(20_000, 273, psi)  # within the refresh interval: not drawn yet
-    psi[:] = 0.0  # a live view changes after the update: the frame keeps what was given
+    bar.update(20_000, 273, status_line(273, psi))  # within the refresh interval: not drawn yet
     bar.close()
     last = capsys.readouterr().err.replace("\r", "\n").strip().splitlines()[-1]
     assert "100%" in last and "20.0k/20.0k" in last, last
     assert "trial 273" in last and "competent 6/25" in last, last
     # the run's end inside a trial, given to close
     bar = Progress(cfg, 0, 0)
-    bar.update(19_950, 272, psi)
-    bar.close(20_000, 272, psi)
+    bar.update(19_950, 272, status_line(272, psi))
+    bar.close(20_000, 272, status_line(272, psi))
     last = capsys.readouterr().err.replace("\r", "\n").strip().splitlines()[-1]
     assert "20.0k/20.0k" in last and "trial 272" in last, last

@@ -43,8 +43,8 @@ from mjgoals.body.compiled import (
 from mjgoals.config import load_config
 from mjgoals.errors import UserError
 from mjgoals.run.fastloop import FastLoop
-from mjgoals.run.loader import make_env
 from mjgoals.run.runner import run
+from mjgoals.task import make_env
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -23,9 +23,9 @@ from mjgoals.body.model import JOINT_RANGES, clip_angles, forward_kinematics
 from mjgoals.body.physics import check_action
 from mjgoals.config import load_config
 from mjgoals.run.fastloop import CHUNK_TIMESTEPS, FastLoop
-from mjgoals.run.loader import make_env
 from mjgoals.run.runner import run
 from mjgoals.run.state import Logs
+from mjgoals.task import make_env
 
 WALL_CLOCK = {"wall_seconds", "timesteps_per_second", "created", "when", "versions", "command"}
 
@@ -81,7 +81,8 @@ def _both(tmp_path, sets: list[str], monkeypatch, *, compiled: bool = True) -> d
     original = FastLoop.run_trials
 
     def counted(self, left, logs=None, **kw):
-        calls.append(left)
+        if left:  # not the warm-up call, which runs no timestep
+            calls.append(left)
         return original(self, left, logs, **kw)
 
     monkeypatch.setattr(FastLoop, "run_trials", counted)

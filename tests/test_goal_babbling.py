@@ -17,9 +17,9 @@ from mjgoals.agents.goal_babbling import GoalBabbling, GoalRegions, interest
 from mjgoals.benchmark import CoverageCounter, cosine_similarity, load_targets
 from mjgoals.cli import main
 from mjgoals.config import ConfigError, load_config
-from mjgoals.run.loader import make_env
 from mjgoals.run.rundir import checkpoint_info, run_status
 from mjgoals.run.runner import run
+from mjgoals.task import make_env
 
 
 def _cfg(*sets):

@@ -51,7 +51,7 @@ import numpy as np
 from mjgoals.analysis.data import map_cell
 from mjgoals.body import Body, get_body, line_drawing
 from mjgoals.errors import UserError
-from mjgoals.run.loader import has_agent, load_agent, make_env
+from mjgoals.run.checkpoint import has_agent, load_agent
 from mjgoals.run.rundir import (
     CHECKPOINT,
     VIDEOS,
@@ -61,6 +61,7 @@ from mjgoals.run.rundir import (
     read_json,
     write_json,
 )
+from mjgoals.task import make_env
 
 FPS = 20
 INTRO_FRAMES = 10  # the rest posture, 0.5 s, before the skill starts

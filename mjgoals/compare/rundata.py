@@ -9,12 +9,15 @@ nothing is unpickled (``np.load(..., allow_pickle=False)``).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from mjgoals.benchmark.coverage import coverage_from_stream
+from mjgoals.benchmark.geometry import HANDS
 from mjgoals.body import Body
 from mjgoals.config import Config
 from mjgoals.errors import UserError
@@ -154,3 +157,27 @@ def read_run(path: Path) -> RunData:
     return RunData(
         rd.path, cfg, cfg.agent.name, int(cfg.run.seed), t_end, bench, coverage, summary, body
     )
+
+
+def coverage_from_run(run_dir: str | Path, *, source: str = "auto") -> dict[str, np.ndarray]:
+    """Coverage of a run directory: {"left": (n_sensors,) bool, "right": (n_sensors,) bool}.
+
+    source ``"coverage"``: the run's ``coverage.npz`` (every body step of learning,
+    docs/rundir.md). ``"matches"``: the postures of ``matches.npz``, i.e. only the touches
+    that matched the selected goal, a lower bound on coverage during learning. ``"auto"``:
+    the first if present, else the second. The run's body (``RunDir.body``) and touch
+    parameters (``config.toml``) are used.
+    """
+    if source not in ("auto", "coverage", "matches"):
+        raise ValueError(f"unknown coverage source {source!r}; expected auto|coverage|matches")
+    rd = RunDir(Path(run_dir))
+    cfg, body = rd.config(), rd.body()
+    if source == "coverage" or (source == "auto" and rd.has(COVERAGE)):
+        if not rd.has(COVERAGE):
+            raise UserError(f"{rd.path}: missing {COVERAGE}")
+        counts = rd.coverage()  # checked against the format (docs/rundir.md)
+        return {h: counts[i] > 0 for i, h in enumerate(HANDS)}
+    m = rd.matches()
+    tm = body.touch_model(dataclasses.replace(cfg.touch, model="gaussian"))
+    postures = m["posture"].reshape(-1, len(body.joint_names))
+    return coverage_from_stream(postures, touch_model=tm, body=body)
