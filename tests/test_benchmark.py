@@ -277,7 +277,7 @@ def test_coverage_from_run(targets, tmp_path):
     assert logged["right"].sum() == 1 and logged["right"][4] and not logged["left"].any()
     assert np.array_equal(coverage_from_run(run, source="matches")["left"], expected["left"])
     np.savez(run / "coverage.npz", counts=np.zeros(3))
-    with pytest.raises(UserError, match="counts must be"):
+    with pytest.raises(UserError, match="counts is float64, the format says int64"):
         coverage_from_run(run)
     with pytest.raises(UserError, match="not found"):
         coverage_from_run(tmp_path / "nope")

@@ -91,15 +91,16 @@ def test_read_skips_symlinks_fifos_and_stale_arrays(finished_run, tmp_path):
     assert victim.read_text() == "secret"
 
 
-def test_write_replaces_a_symlink_never_its_target(tmp_path):
+def test_write_refuses_a_symlink_and_never_touches_its_target(tmp_path):
     d = tmp_path / "run"
     d.mkdir()
     victim = tmp_path / "victim.txt"
     victim.write_text("secret")
     (d / "summary.json").symlink_to(victim)
-    write_run_files(d, {"summary.json": b"{}\n"})
+    with pytest.raises(UserError, match="symbolic link"):  # docs/rundir.md, "What is ours"
+        write_run_files(d, {"summary.json": b"{}\n"})
     assert victim.read_text() == "secret"
-    assert not (d / "summary.json").is_symlink()
+    assert (d / "summary.json").is_symlink()
     with pytest.raises(UserError, match="file name"):
         write_run_files(d, {"../escape": b"x"})
     with pytest.raises(UserError, match="file name"):

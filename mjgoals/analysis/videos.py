@@ -679,6 +679,7 @@ def render_videos(
         backend=backend,
         mode=mode or cfg.body.mode,
         size=(w, h),
+        tile=_tile(rd.body()),
         workers=workers,
         recall_seconds=recall_seconds,
     )
@@ -822,7 +823,13 @@ def _tile(body: Body) -> tuple[int, int]:
 
 
 def _render_stats(
-    *, backend: str, mode: str, size: tuple[int, int], workers: int, recall_seconds: float
+    *,
+    backend: str,
+    mode: str,
+    size: tuple[int, int],
+    tile: tuple[int, int],
+    workers: int,
+    recall_seconds: float,
 ) -> dict:
     """The settings part of ``render.json`` and the recall time; the other timings are added
     as they are measured."""
@@ -830,7 +837,7 @@ def _render_stats(
         "backend": backend,
         "mode": mode,
         "size": list(size),
-        "tile": list(_tile()),
+        "tile": list(tile),
         "fps": FPS,
         "timing": {
             "intro_frames": INTRO_FRAMES,
