@@ -2,21 +2,30 @@
 ``scripts/bench.py tracking``.
 
 Overshoot of a posture q (6,) [rad]: how far the joint furthest outside its range is outside
-it, ``max_j max(lo_j - q_j, q_j - hi_j, 0)``. The three probes of models/README.md:
+it, ``max_j max(lo_j - q_j, q_j - hi_j, 0)``. The probes of models/README.md:
 
 * ``random_targets``: a new uniformly random target inside the action spec every env step;
+* ``corner_targets``: a new random corner of the action spec every env step (each joint at its
+  lower or upper limit, :func:`corner_targets`): every joint swings its full range toward a
+  limit at once, the hardest case for the limits;
 * ``smooth``: a smooth random trajectory over the full joint ranges (:func:`smooth_trajectory`);
 * ``push``: the left hand lowered onto the right upper link (its shoulder at its lower limit,
   0 rad), pushing the link toward the limit, at three points along the link.
+
+Each probe reads the posture at the end of every env step (what an observation sees) or, with
+``within_step=True``, the worst posture over the step's MuJoCo substeps (physics mode).
 """
 
 from __future__ import annotations
 
+import mujoco
 import numpy as np
 
 from mjgoals.body.model import JOINT_RANGES
 
 __all__ = [
+    "corner_target_probe",
+    "corner_targets",
     "left_hand_ik",
     "overshoot",
     "push_probe",
@@ -49,26 +58,61 @@ def smooth_trajectory(n_steps: int, seed: int = 0) -> np.ndarray:
     return LO + (HI - LO) * np.clip(u, 0.0, 1.0)
 
 
-def _run(env, targets) -> np.ndarray:
+def corner_targets(n_steps: int, seed: int = 0) -> np.ndarray:
+    """(n_steps, 6) random corners of the action spec [rad]: each joint independently at its
+    lower or upper limit, a fresh draw every env step."""
+    rng = np.random.default_rng(seed)
+    return np.where(rng.random((n_steps, 6)) < 0.5, LO, HI)
+
+
+def _run(env, targets, within_step: bool = False) -> np.ndarray:
     task, physics = env.task, env.physics
     out = np.empty(len(targets))
+    if not within_step:
+        for k, a in enumerate(targets):
+            task.fast_step(physics, a)
+            out[k] = overshoot(physics.data.qpos[:6])
+        return out
+    # the same physics as ``fast_step``, one MuJoCo substep at a time (touch is not computed:
+    # it is an observation and does not act on the body)
+    m, d = physics.model.ptr, physics.data.ptr
     for k, a in enumerate(targets):
-        task.fast_step(physics, a)
-        out[k] = overshoot(physics.data.qpos[:6])
+        physics.apply_target(a)
+        worst = 0.0
+        for _ in range(physics.substeps):
+            mujoco.mj_step(m, d)
+            worst = max(worst, overshoot(d.qpos[:6]))
+        mujoco.mj_kinematics(m, d)
+        out[k] = worst
     return out
 
 
-def random_target_probe(env, n: int = 2000, *, seed: int = 0) -> np.ndarray:
+def random_target_probe(
+    env, n: int = 2000, *, seed: int = 0, within_step: bool = False
+) -> np.ndarray:
     """(n,) overshoot [rad] after each of n env steps with a fresh uniformly random target in
-    the joint ranges (the action spec) each step, from rest."""
+    the joint ranges (the action spec) each step, from rest. ``within_step``: the worst over
+    each step's MuJoCo substeps instead (physics mode only)."""
     env.reset()
-    return _run(env, np.random.default_rng(seed).uniform(LO, HI, size=(n, 6)))
+    targets = np.random.default_rng(seed).uniform(LO, HI, size=(n, 6))
+    return _run(env, targets, within_step)
 
 
-def smooth_probe(env, n: int = 5000, *, seed: int = 0) -> np.ndarray:
-    """(n,) overshoot [rad] along :func:`smooth_trajectory` (n steps), from rest."""
+def corner_target_probe(
+    env, n: int = 2000, *, seed: int = 0, within_step: bool = False
+) -> np.ndarray:
+    """(n,) overshoot [rad] after each of n env steps with a fresh random corner of the action
+    spec (:func:`corner_targets`) each step, from rest; ``within_step`` as in
+    :func:`random_target_probe`."""
     env.reset()
-    return _run(env, smooth_trajectory(n, seed))
+    return _run(env, corner_targets(n, seed), within_step)
+
+
+def smooth_probe(env, n: int = 5000, *, seed: int = 0, within_step: bool = False) -> np.ndarray:
+    """(n,) overshoot [rad] along :func:`smooth_trajectory` (n steps), from rest;
+    ``within_step`` as in :func:`random_target_probe`."""
+    env.reset()
+    return _run(env, smooth_trajectory(n, seed), within_step)
 
 
 def left_hand_ik(point, *, n: int = 100_000, seed: int = 0) -> tuple[np.ndarray, float]:
@@ -85,10 +129,13 @@ def left_hand_ik(point, *, n: int = 100_000, seed: int = 0) -> tuple[np.ndarray,
     return th[k], float(err[k])
 
 
-def push_probe(env, xs=(1.2, 1.5, 1.8), *, steps: int = 120) -> np.ndarray:
+def push_probe(
+    env, xs=(1.2, 1.5, 1.8), *, steps: int = 120, within_step: bool = False
+) -> np.ndarray:
     """(len(xs),) worst overshoot [rad] while the left hand, starting 0.35 above the right upper
     link at x, is lowered smoothly (over 40 steps) to a target 0.4 below it and held there:
-    the hand presses the link toward its shoulder's lower limit (right arm at rest, 0 rad)."""
+    the hand presses the link toward its shoulder's lower limit (right arm at rest, 0 rad);
+    ``within_step`` as in :func:`random_target_probe`."""
     worst = []
     for x in xs:
         above, _ = left_hand_ik((x, 0.35))
@@ -98,5 +145,5 @@ def push_probe(env, xs=(1.2, 1.5, 1.8), *, steps: int = 120) -> np.ndarray:
         env.reset()
         env.physics.set_posture(start)
         ramp = np.clip((np.arange(steps) - 10) / 40.0, 0.0, 1.0)[:, None]
-        worst.append(_run(env, start + (end - start) * ramp).max())
+        worst.append(_run(env, start + (end - start) * ramp, within_step).max())
     return np.array(worst)
