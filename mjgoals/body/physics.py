@@ -49,8 +49,10 @@ DEFAULT_SUBSTEPS = 10
 
 MAX_TARGET_SPEED = 12.0
 """rad/s: the fastest the servo's commanded target moves (a target jump is a ramp)."""
-MAX_SERVO_ERROR = 0.6
-"""rad: the servo never pulls a joint toward a point more than this far from where it is."""
+MAX_SERVO_ERROR = 0.25
+"""rad: the servo never pulls a joint toward a point more than this far from where it is.
+This bounds the servo's torque steps (kp x 0.25 rad), hence how fast one joint's torque can
+fling the next joint of its arm into a limit (models/README.md, "Joint limits")."""
 
 SERVO_MEMORY = slice(0, 6)
 """``data.userdata`` slots holding the servo's previous clipped target [rad]."""

@@ -40,9 +40,15 @@
       <default class="sensor">
         <site size="0.09" rgba="0.5 0.5 0.5 0.6" group="2"/>
       </default>
-      <!-- stiff limits (time constant 2 timesteps, like the contacts): a joint never sits more
-           than 0.05 rad outside its range (scripts/bench.py tracking) -->
-      <joint type="hinge" damping="0" armature="0.05" solreflimit="0.004 1"
+      <!-- stiff limits: solreflimit in MuJoCo's direct form (-stiffness -damping), equal to a
+           time constant of 2.5 ms (1.25 timesteps), critically damped: stiffness 1/(2.5 ms)^2,
+           damping 2/(2.5 ms). The usual "0.0025 1" would be raised to 2 timesteps by MuJoCo's
+           refsafe rule; the direct form is not, and leaves refsafe on for everything else.
+           Stiffer than the contacts because the implicit integrator's actuator damping
+           takes about a third of a limit impulse away (models/README.md, "Joint limits").
+           A joint never sits more than 0.05 rad outside its range (the corner probe of
+           mjgoals/body/probes.py stays below 0.03) -->
+      <joint type="hinge" damping="0" armature="0.05" solreflimit="-160000 -800"
              solimplimit="0.95 0.99 0.001"/>
       <default class="shoulder">
         <joint/>
