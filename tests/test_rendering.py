@@ -96,3 +96,60 @@ print("std", float(frame.std()))
     )
     assert out.returncode == 0, out.stderr[-2000:]
     assert float(out.stdout.split("std")[1]) > 2.0
+
+
+DM_CONTROL_PATH = """
+import sys
+first = sys.argv[1]
+if first == "suite":
+    import dm_control.suite  # noqa: F401  (first, with MUJOCO_GL unset: dm_control picks GLFW)
+else:
+    import shimmy  # noqa: F401  (imports dm_control first, the same way)
+import numpy as np
+import mjgoals
+from dm_control.suite.wrappers import pixels
+from shimmy import DmControlCompatibilityV0
+size = {"height": 48, "width": 64, "camera_id": "top"}
+env = mjgoals.load("kinematic")
+env.reset()
+frame = env.physics.render(**size)
+assert frame.shape == (48, 64, 3) and frame.dtype == np.uint8, (frame.shape, frame.dtype)
+print("physics", float(frame.std()))
+wrapped = pixels.Wrapper(mjgoals.load("kinematic"), pixels_only=False, render_kwargs=size)
+obs = wrapped.reset().observation
+assert obs["pixels"].shape == (48, 64, 3) and "touch" in obs
+print("pixels", float(obs["pixels"].std()))
+genv = DmControlCompatibilityV0(mjgoals.load("kinematic"), "rgb_array", size)
+genv.reset(seed=0)
+img = genv.render()
+assert img.shape == (48, 64, 3), img.shape
+print("shimmy", float(img.std()))
+"""
+
+
+@pytest.mark.parametrize("first", ["suite", "shimmy"])
+def test_dm_controls_own_render_path_works_when_dm_control_is_imported_first(tmp_path, first):
+    """``physics.render()``, dm_control's pixels wrapper and Shimmy's ``render()`` in a fresh
+    interpreter that imported dm_control (directly, or through Shimmy) before mjgoals, with
+    MUJOCO_GL unset: dm_control then fixed GLFW, which has no display here. (The module is
+    skipped where no off-screen GL backend exists at all.)"""
+    pytest.importorskip("gymnasium")
+    try:
+        import shimmy  # noqa: F401
+    except ImportError as exc:  # shimmy, or one of its own imports, is missing
+        pytest.skip(f"shimmy unavailable: {exc}")
+    env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "PYOPENGL_PLATFORM")}
+    root = Path(__file__).resolve().parents[1]
+    env["PYTHONPATH"] = os.pathsep.join([str(root), env.get("PYTHONPATH", "")])
+    out = subprocess.run(
+        [sys.executable, "-c", DM_CONTROL_PATH, first],
+        env=env,
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
+    stds = dict(line.split() for line in out.stdout.splitlines())
+    assert set(stds) == {"physics", "pixels", "shimmy"}, out.stdout
+    assert all(float(v) > 2.0 for v in stds.values()), stds  # a picture, not a blank frame

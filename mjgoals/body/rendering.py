@@ -4,7 +4,10 @@ The renderer makes its own off-screen GL context for the backend ``select_gl_bac
 chooses (``MUJOCO_GL`` if set, else egl, else osmesa), so it works whatever was imported
 first: mujoco fixes its own default context type when it is first imported (with
 ``MUJOCO_GL`` unset that is GLFW, which needs a display), but this module does not use it.
-Nothing in this module imports mujoco at import time.
+dm_control does the same (its renderer is fixed when ``dm_control`` is first imported);
+:func:`make_dm_control_context` makes dm_control's own context type for the chosen backend,
+which the body's ``Physics.render`` (and so dm_control's ``pixels`` wrapper and Shimmy's
+``render``) uses. Nothing in this module imports mujoco or dm_control at import time.
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ __all__ = [
     "RenderingError",
     "VideoWriter",
     "gl_available",
+    "make_dm_control_context",
     "make_gl_context",
     "render_posture",
     "select_gl_backend",
@@ -56,6 +60,49 @@ def make_gl_context(width: int, height: int):
         msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise RenderingError(f"cannot create a {backend} GL context ({msg}); {_HINT}") from None
     return ctx
+
+
+def _dm_control_context_class(backend: str | None):
+    """dm_control's OpenGL context class for ``backend`` (imported now, not before)."""
+    import importlib
+
+    from dm_control import _render
+
+    if backend in ("glfw", "glx"):
+        backend = "glfw"
+    if backend == _render.BACKEND:
+        return _render.Renderer  # the class dm_control chose at import: the same backend
+    where = {
+        "egl": ("dm_control._render.pyopengl.egl_renderer", "EGLContext"),
+        "osmesa": ("dm_control._render.pyopengl.osmesa_renderer", "OSMesaContext"),
+        "glfw": ("dm_control._render.glfw_renderer", "GLFWContext"),
+    }.get(backend or "")
+    if where is None:
+        raise RenderingError(
+            f"no off-screen GL backend (MUJOCO_GL={backend!r}; no EGL or OSMesa library "
+            "found: install libegl1 or libosmesa6)"
+        )
+    return getattr(importlib.import_module(where[0]), where[1])
+
+
+def make_dm_control_context(max_width: int, max_height: int):
+    """A dm_control OpenGL context (``dm_control._render``'s context type) with a frame buffer
+    of up to ``max_width`` x ``max_height`` pixels, for the backend :func:`select_gl_backend`
+    chooses. dm_control fixes its renderer when it is first imported: imported before mjgoals
+    with ``MUJOCO_GL`` unset on a headless machine, it fixed GLFW, which needs a display; this
+    context is made for the backend actually available, whatever was imported first.
+    ``RenderingError`` (one line) if none can be made."""
+    backend = select_gl_backend()
+    try:
+        cls = _dm_control_context_class(backend)
+        return cls(max_width=int(max_width), max_height=int(max_height))
+    except RenderingError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - any GL failure becomes one line
+        msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise RenderingError(
+            f"cannot create dm_control's {backend} GL context ({msg}); {_HINT}"
+        ) from None
 
 
 def gl_available() -> tuple[bool, str]:
