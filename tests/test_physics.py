@@ -201,6 +201,34 @@ def test_joint_limits_hold_under_the_three_probes(contacts):
     assert sum(w.number for w in env.physics.data.warning) == 0
 
 
+@pytest.mark.parametrize("contacts", ["hands", "none"])
+def test_joint_limits_hold_with_margin_when_every_joint_swings_to_a_limit(contacts):
+    """Corner targets (each joint to a random one of its limits, every step) are the hardest
+    case: one joint's torque flings the next joint of its arm into a limit. The promise is
+    0.05 rad; observations stay within 0.035 and even the worst MuJoCo substep within 0.05."""
+    env = mjgoals.load("physics", contacts=contacts)
+    observed = np.concatenate([probes.corner_target_probe(env, 3000, seed=s) for s in (0, 4)])
+    within = probes.corner_target_probe(env, 1500, seed=3, within_step=True)
+    assert observed.max() < 0.035, observed.max()
+    assert within.max() < 0.05, within.max()
+    assert sum(w.number for w in env.physics.data.warning) == 0
+
+
+def test_joint_angles_stay_in_their_own_spec_on_corner_targets():
+    env = mjgoals.load("physics")
+    spec = env.observation_spec()["joint_angles"]
+    env.reset()
+    for a in probes.corner_targets(400, seed=1):
+        spec.validate(env.step(a).observation["joint_angles"])
+
+
+def test_within_step_probe_steps_the_same_physics_as_fast_step():
+    env, twin = mjgoals.load("physics"), mjgoals.load("physics")
+    probes.corner_target_probe(env, 30, seed=5)
+    probes.corner_target_probe(twin, 30, seed=5, within_step=True)
+    np.testing.assert_array_equal(env.physics.get_state(), twin.physics.get_state())
+
+
 def test_push_probe_really_pushes_the_link():
     env = mjgoals.load("physics")
     probes.push_probe(env, xs=(1.5,))
