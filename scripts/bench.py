@@ -193,15 +193,22 @@ def reset_error(contacts: str = "hands", seed: int = 2, n: int = 200) -> np.ndar
 
 
 def limit_overshoot(contacts: str) -> dict:
-    """Joint-limit overshoot [rad] (max, p99) under the three probes (mjgoals.body.probes)."""
+    """Joint-limit overshoot [rad] (max, p99 after each env step, max over all substeps) under
+    the probes of mjgoals.body.probes."""
     env = load("physics", contacts=contacts)
+    runs = (
+        ("random", probes.random_target_probe, 3000, (0, 1)),
+        ("corner", probes.corner_target_probe, 20000, (0, 1, 2)),
+        ("smooth", probes.smooth_probe, 20000, (0, 1)),
+    )
     out = {}
-    for name, values in (
-        ("random", np.concatenate([probes.random_target_probe(env, 3000, seed=s) for s in (0, 1)])),
-        ("smooth", np.concatenate([probes.smooth_probe(env, 20000, seed=s) for s in (0, 1)])),
-        ("push", probes.push_probe(env)),
-    ):
-        out[name] = (float(values.max()), float(np.percentile(values, 99)))
+    for name, probe, n, seeds in runs:
+        values = np.concatenate([probe(env, n, seed=s) for s in seeds])
+        within = max(probe(env, n, seed=s, within_step=True).max() for s in seeds)
+        out[name] = (float(values.max()), float(np.percentile(values, 99)), float(within))
+    values = probes.push_probe(env)
+    within = probes.push_probe(env, within_step=True)
+    out["push"] = (float(values.max()), float(np.percentile(values, 99)), float(within.max()))
     return out
 
 
@@ -245,13 +252,15 @@ def bench_tracking() -> None:
         f"  within 0.05 rad after 10 steps: {100 * np.mean(res[:, -1] < 0.05):.0f}%, "
         f"within 0.2 rad: {100 * np.mean(res[:, -1] < 0.2):.0f}%"
     )
-    print("joint-limit overshoot [rad], max / p99 (random: 2 x 3000 steps of a new random")
-    print("target each step; smooth: 2 x 20000 steps full range; push: hand presses a link):")
+    print("joint-limit overshoot [rad], max / p99 after env steps / max within steps (random:")
+    print("2 x 3000 steps of a new random target each step; corner: 3 x 20000 steps of a new")
+    print("random corner of the action spec; smooth: 2 x 20000 steps full range; push: a hand")
+    print("presses a link):")
     for contacts in ("none", "hands", "all"):
         o = limit_overshoot(contacts)
         print(
             f"  contacts={contacts:5s} "
-            + "  ".join(f"{k} {v[0]:.4f} / {v[1]:.4f}" for k, v in o.items())
+            + "  ".join(f"{k} {v[0]:.4f} / {v[1]:.4f} / {v[2]:.4f}" for k, v in o.items())
         )
     warn, worst = raw_model_random_ctrl()
     print(

@@ -153,3 +153,23 @@ def test_dm_controls_own_render_path_works_when_dm_control_is_imported_first(tmp
     stds = dict(line.split() for line in out.stdout.splitlines())
     assert set(stds) == {"physics", "pixels", "shimmy"}, out.stdout
     assert all(float(v) > 2.0 for v in stds.values()), stds  # a picture, not a blank frame
+
+
+@pytest.mark.parametrize(
+    "environ,chosen",
+    [
+        ({"MUJOCO_GL": "osmesa", "PYOPENGL_PLATFORM": "egl"}, "osmesa"),  # the user's choice
+        ({"PYOPENGL_PLATFORM": "osmesa"}, "osmesa"),  # PyOpenGL can use no other
+        ({"PYOPENGL_PLATFORM": "egl"}, "egl"),
+    ],
+)
+def test_the_backend_follows_the_users_settings(monkeypatch, environ, chosen):
+    from mjgoals.gl import select_gl_backend
+
+    for key in ("MUJOCO_GL", "PYOPENGL_PLATFORM"):
+        monkeypatch.delenv(key, raising=False)
+    for key, value in environ.items():
+        monkeypatch.setenv(key, value)
+    assert select_gl_backend() == chosen
+    assert os.environ["MUJOCO_GL"] == chosen
+    assert os.environ["PYOPENGL_PLATFORM"] == environ.get("PYOPENGL_PLATFORM", chosen)
