@@ -262,6 +262,17 @@ def bench_tracking() -> None:
             f"  contacts={contacts:5s} "
             + "  ".join(f"{k} {v[0]:.4f} / {v[1]:.4f} / {v[2]:.4f}" for k, v in o.items())
         )
+    for contacts in ("hands", "all"):
+        env = load("physics", contacts=contacts)
+        smooth = sum(
+            probes.hand_link_crossings(env, probes.smooth_trajectory(3000, s)) for s in range(4)
+        )
+        rng = np.random.default_rng(0)
+        rand = sum(probes.hand_link_crossings(env, rng.uniform(LO, HI, (3000, 6))) for _ in "ab")
+        print(
+            f"hands through links (contacts={contacts}): {smooth} in 4 x 3000 smooth steps, "
+            f"{rand} in 2 x 3000 random-target steps"
+        )
     warn, worst = raw_model_random_ctrl()
     print(
         f"shipped MJCF, 20 s of random ctrl in ctrlrange (no servo bounds): MuJoCo warnings "

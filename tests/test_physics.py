@@ -222,6 +222,18 @@ def test_joint_angles_stay_in_their_own_spec_on_corner_targets():
         spec.validate(env.step(a).observation["joint_angles"])
 
 
+def test_hands_stop_on_links_instead_of_passing_through_them():
+    """Under the default contact policy a hand lands on the other arm or the torso; the
+    servo's error bound keeps the hand slow enough not to tunnel through a 0.08-thick link
+    within a substep (``none``, where nothing collides, shows the probe sees crossings)."""
+    smooth = probes.smooth_trajectory(3000, seed=1)
+    random = np.random.default_rng(1).uniform(probes.LO, probes.HI, (3000, 6))
+    hands = mjgoals.load("physics")
+    assert [probes.hand_link_crossings(hands, t) for t in (smooth, random)] == [0, 0]
+    passing = mjgoals.load("physics", contacts="none")
+    assert probes.hand_link_crossings(passing, smooth[:500]) > 10
+
+
 def test_within_step_probe_steps_the_same_physics_as_fast_step():
     env, twin = mjgoals.load("physics"), mjgoals.load("physics")
     probes.corner_target_probe(env, 30, seed=5)

@@ -21,11 +21,12 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from mjgoals.body.model import JOINT_RANGES
+from mjgoals.body.model import JOINT_RANGES, forward_kinematics
 
 __all__ = [
     "corner_target_probe",
     "corner_targets",
+    "hand_link_crossings",
     "left_hand_ik",
     "overshoot",
     "push_probe",
@@ -147,3 +148,45 @@ def push_probe(
         ramp = np.clip((np.arange(steps) - 10) / 40.0, 0.0, 1.0)[:, None]
         worst.append(_run(env, start + (end - start) * ramp, within_step).max())
     return np.array(worst)
+
+
+# Body-line segments (mjgoals.body.model: 8 points, 7 segments) a hand can pass through: all
+# but its own arm's. (hand point, segments)
+_FOREIGN_SEGMENTS = ((0, np.array([3, 4, 5, 6])), (7, np.array([0, 1, 2, 3])))
+
+
+def _sides(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(projection parameter t, side sign, distance) of each hand to each foreign segment."""
+    t, sign, dist = [], [], []
+    for h, seg in _FOREIGN_SEGMENTS:
+        a, ab = points[seg], points[seg + 1] - points[seg]
+        rel = points[h] - a
+        length2 = (ab * ab).sum(axis=1)
+        cross = ab[:, 0] * rel[:, 1] - ab[:, 1] * rel[:, 0]
+        t.append((rel * ab).sum(axis=1) / length2)
+        sign.append(np.sign(cross))
+        dist.append(np.abs(cross) / np.sqrt(length2))
+    return np.concatenate(t), np.concatenate(sign), np.concatenate(dist)
+
+
+def hand_link_crossings(env, targets) -> int:
+    """How many times a hand passed through a link or the torso not on its own arm while the
+    physics followed ``targets`` (n, 6) [rad] from rest: between two MuJoCo substeps the hand
+    changed sides of the segment while its projection fell on the segment and it was within
+    0.3 link units of it (going round a link's end does not count). Physics mode."""
+    env.reset()
+    physics = env.physics
+    m, d = physics.model.ptr, physics.data.ptr
+    prev = _sides(forward_kinematics(d.qpos[:6]))
+    count = 0
+    for a in targets:
+        physics.apply_target(a)
+        for _ in range(physics.substeps):
+            mujoco.mj_step(m, d)
+            cur = _sides(forward_kinematics(d.qpos[:6]))
+            on = (cur[0] >= 0) & (cur[0] <= 1) & (prev[0] >= 0) & (prev[0] <= 1)
+            near = (cur[2] < 0.3) & (prev[2] < 0.3)
+            count += int((on & near & (cur[1] != prev[1]) & (cur[1] != 0)).sum())
+            prev = cur
+        mujoco.mj_kinematics(m, d)
+    return count
