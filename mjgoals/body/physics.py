@@ -14,9 +14,14 @@ Modes:
   position servo: the commanded target moves toward the action at most ``MAX_TARGET_SPEED``
   and ctrl = commanded target + (kv/kp) * its velocity, but never more than
   ``MAX_SERVO_ERROR`` ahead of the joint. Both bounds keep joint speeds low enough that the
-  stiff joint limits hold (< 0.05 rad overshoot, models/README.md). The commanded target lives
+  stiff joint limits (body.xml) hold: a joint is never more than 0.05 rad outside its range,
+  with margin (models/README.md, "Joint limits"). The commanded target lives
   in ``data.userdata[0:6]``, i.e. in MuJoCo's own state: ``get_state`` / ``set_state``
   (``mjSTATE_INTEGRATION``), copies and pickles carry it.
+
+``BodyPhysics.render`` (dm_control's own rendering: ``Camera``, the ``pixels`` wrapper,
+Shimmy's ``render``) draws on a GL context made for the backend available
+(:func:`mjgoals.body.rendering.make_dm_control_context`), whatever was imported first.
 
 Actions are checked at this edge (:func:`check_action`): anything that is not 6 finite numbers
 raises a ``ValueError``; values outside ``JOINT_RANGES`` are clipped to it.
