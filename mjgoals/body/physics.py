@@ -14,9 +14,14 @@ Modes:
   position servo: the commanded target moves toward the action at most ``MAX_TARGET_SPEED``
   and ctrl = commanded target + (kv/kp) * its velocity, but never more than
   ``MAX_SERVO_ERROR`` ahead of the joint. Both bounds keep joint speeds low enough that the
-  stiff joint limits hold (< 0.05 rad overshoot, models/README.md). The commanded target lives
+  stiff joint limits (body.xml) hold: a joint is never more than 0.05 rad outside its range,
+  with margin (models/README.md, "Joint limits"). The commanded target lives
   in ``data.userdata[0:6]``, i.e. in MuJoCo's own state: ``get_state`` / ``set_state``
   (``mjSTATE_INTEGRATION``), copies and pickles carry it.
+
+``BodyPhysics.render`` (dm_control's own rendering: ``Camera``, the ``pixels`` wrapper,
+Shimmy's ``render``) draws on a GL context made for the backend available
+(:func:`mjgoals.body.rendering.make_dm_control_context`), whatever was imported first.
 
 Actions are checked at this edge (:func:`check_action`): anything that is not 6 finite numbers
 raises a ``ValueError``; values outside ``JOINT_RANGES`` are clipped to it.
@@ -30,6 +35,7 @@ from dm_control import mujoco as dm_mujoco
 from numba import njit
 
 from mjgoals.body import model as body_model
+from mjgoals.body.rendering import RenderingError, make_dm_control_context
 from mjgoals.body.touch import gather_xy
 
 __all__ = [
@@ -52,8 +58,10 @@ DEFAULT_SUBSTEPS = 10
 
 MAX_TARGET_SPEED = 12.0
 """rad/s: the fastest the servo's commanded target moves (a target jump is a ramp)."""
-MAX_SERVO_ERROR = 0.6
-"""rad: the servo never pulls a joint toward a point more than this far from where it is."""
+MAX_SERVO_ERROR = 0.25
+"""rad: the servo never pulls a joint toward a point more than this far from where it is.
+This bounds the servo's torque steps (kp x 0.25 rad), hence how fast one joint's torque can
+fling the next joint of its arm into a limit (models/README.md, "Joint limits")."""
 
 SERVO_MEMORY = slice(0, 6)
 """``data.userdata`` slots holding the servo's previous clipped target [rad]."""
@@ -283,6 +291,23 @@ class BodyPhysics(dm_mujoco.Physics):
         self.sensor_layout = state.get("sensor_layout", type(self).sensor_layout)
         self.contacts = state.get("contacts", type(self).contacts)
         self.configure(state.get("mode", "physics"), state.get("substeps", DEFAULT_SUBSTEPS))
+
+    # ------------------------------------------------------------------ rendering
+    def _make_rendering_contexts(self) -> None:
+        """dm_control's rendering contexts (used by ``render``, ``Camera`` and so by the
+        ``pixels`` wrapper and Shimmy's ``render``) on a GL context made for the backend
+        available (:func:`mjgoals.body.rendering.make_dm_control_context`), not on the one
+        dm_control fixed when it was first imported. ``RenderingError`` (one line) if no
+        context can be made."""
+        m = self.model
+        gl = make_dm_control_context(m.vis.global_.offwidth, m.vis.global_.offheight)
+        try:
+            mjr = dm_mujoco.wrapper.MjrContext(m, gl)
+        except Exception as exc:  # noqa: BLE001 - any GL failure becomes one line
+            gl.free()
+            msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            raise RenderingError(f"cannot make MuJoCo's rendering context ({msg})") from None
+        self._contexts = dm_mujoco.engine.Contexts(gl=gl, mujoco=mjr)
 
     # ------------------------------------------------------------------ readouts (copies)
     def joint_angles(self) -> np.ndarray:
