@@ -236,3 +236,34 @@ def test_learning_shortened_run_competence_rises_and_skills_are_real(tmp_path):
     assert len(table) == 25 and set(table["repeats"]) == {2}
     assert table["success_rate"][competent].mean() >= 0.8
     assert np.allclose(table["competence"], psi, rtol=1e-3, atol=1e-6)
+
+
+def test_a_signal_stops_a_benchmark_evaluation_at_once(tmp_path, monkeypatch):
+    """A SIGTERM during an evaluation (minutes long at the largest settings) stops the run at
+    once, at its last checkpoint, instead of after the evaluation; the resume redoes it and
+    the files equal an uninterrupted run's."""
+    import mjgoals.run.runner as runner
+    from mjgoals.errors import RunInterrupted
+
+    sets = ["run.timesteps=6000", "benchmark.evaluations=2"]
+    run(_cfg(*sets), tmp_path / "whole", progress=False)
+    real = runner.evaluate
+    calls = []
+
+    def slow_evaluate(*args, **kwargs):
+        calls.append(1)
+        if len(calls) == 1:  # the first evaluation: a signal while it runs
+            threading.Timer(0.2, os.kill, (os.getpid(), signal.SIGTERM)).start()
+            time.sleep(30)  # without the immediate stop, the run would wait this out
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(runner, "evaluate", slow_evaluate)
+    t0 = time.monotonic()
+    with pytest.raises(RunInterrupted):
+        run(_cfg(*sets), tmp_path / "cut", progress=False)
+    assert time.monotonic() - t0 < 20
+    monkeypatch.setattr(runner, "evaluate", real)
+    run(None, tmp_path / "cut", resume=True, progress=False)
+    for name in ("trials.csv", "matches.npz", "snapshots.npz", "benchmark.csv", "coverage.npz"):
+        a = (tmp_path / "whole" / name).read_bytes()
+        assert a == (tmp_path / "cut" / name).read_bytes(), name

@@ -30,10 +30,10 @@ argument and record-field view (about 10% of a kinematic timestep, ``scripts/pro
 gone. A kernel that allocates (``np.empty``, ``a @ b``, ``x[:] = y``) fails to compile there:
 write into a preallocated buffer instead (e.g. ``motor_controller.matvec_into``).
 
-Compilation: ~4 s once (numba's disk cache keeps it, ~0.1 s to load). numba keys a cached
-function on its own source file only: after editing a kernel in another module (the agent's or
-the body's), delete the ``__pycache__/*.nbi`` files, or this loop keeps the old code (the Python
-loop would not, and ``tests/test_fastloop.py`` then fails). A fresh install has no stale cache.
+Compilation: about 30 s of CPU once, then loaded from the disk cache in a fraction of a
+second; the cache is keyed on every source file of the package, so an edited kernel anywhere
+(the agent's, the body's) is compiled again on the next run, never run stale
+(docs/compiled_cache.md).
 """
 
 from __future__ import annotations

@@ -165,7 +165,7 @@ def _loop(job: Job, cfg: Config, st, learner: Learner, out: Path, stop, *, progr
         wall0, last_ckpt = st.wall_seconds, t0
         done = ends.reached(learner)
         while not done:
-            done = _advance(learner, bench, ends)
+            done = _advance(learner, bench, ends, stop)
             bar.update(learner.timestep, learner.trials, learner.status())
             clock = time.perf_counter()
             st.finished = done
@@ -194,9 +194,10 @@ class _Ends:
         return learner.timestep >= self.timesteps or learner.trials >= self.trials
 
 
-def _advance(learner: Learner, bench: _Benchmark, ends: _Ends) -> bool:
+def _advance(learner: Learner, bench: _Benchmark, ends: _Ends, stop: StopSignals) -> bool:
     """One learn call up to the next stopping point, then the benchmark evaluations due
-    there (always one at the run's end). True if the run ends here."""
+    there (always one at the run's end), which a signal stops at once (they change no run
+    state: a resume redoes them). True if the run ends here."""
     outcome = learner.learn(
         until_timestep=ends.timesteps,
         max_trials=min(ends.trials - learner.trials, bench.trials_to_due(), ends.per_call),
@@ -204,10 +205,12 @@ def _advance(learner: Learner, bench: _Benchmark, ends: _Ends) -> bool:
     )
     now_t = learner.timestep
     if outcome.at_stop and bench.due(learner.trials if ends.by_trials else now_t):
-        bench.evaluate(now_t)
+        with stop.immediate():
+            bench.evaluate(now_t)
     done = outcome.stopped_early or ends.reached(learner)
     if done and bench.last_timestep() != now_t:
-        bench.evaluate(now_t)
+        with stop.immediate():
+            bench.evaluate(now_t)
     return done
 
 

@@ -69,6 +69,7 @@ class StopSignals:
         self.requested = False
         self._writing = False
         self._deferred = False
+        self._immediate = False
         self._old: dict = {}
 
     def __enter__(self) -> StopSignals:
@@ -80,6 +81,9 @@ class StopSignals:
         return self
 
     def _handle(self, signum, frame) -> None:
+        if self._immediate:  # inside immediate(): nothing to save, stop now
+            self.requested = True
+            raise KeyboardInterrupt
         if self.requested:  # second signal: stop now (after a write in progress)
             if self._writing:
                 self._deferred = True
@@ -96,6 +100,20 @@ class StopSignals:
             self._writing = False
         if self._deferred:
             raise KeyboardInterrupt
+
+    @contextlib.contextmanager
+    def immediate(self):
+        """A block that changes no run state (a benchmark evaluation, which may take minutes
+        at the largest settings): a signal, or one already requested, stops it at once with
+        KeyboardInterrupt; the run then stops at its last checkpoint, and a resume redoes the
+        block identically."""
+        if self.requested:
+            raise KeyboardInterrupt
+        self._immediate = True
+        try:
+            yield
+        finally:
+            self._immediate = False
 
     def __exit__(self, *exc) -> None:
         for sig, old in self._old.items():
