@@ -14,7 +14,6 @@ import collections
 
 import numpy as np
 from dm_control.rl import control
-from dm_control.suite import base
 from dm_env import specs
 
 from mjgoals.body import DEFAULT_CONTACTS, N_SENSORS, PlanarBody, body_from_config
@@ -48,7 +47,7 @@ def observation_bounds(mode: str, n_sensors: int = N_SENSORS, touch_max: float =
     }
 
 
-class BodyTask(base.Task):
+class BodyTask(control.Task):
     """The body task: no reward (returns 0.0), no termination; the agent supplies its own goals.
 
     mode: ``"physics"`` | ``"kinematic"``; touch_model: any object with ``n_sensors`` and
@@ -71,7 +70,11 @@ class BodyTask(base.Task):
     ):
         if mode not in MODES:
             raise ValueError(f"unknown mode {mode!r}; expected one of {MODES}")
-        super().__init__(random=random)
+        # dm_control.suite.base.Task's seeding (its random state), without importing the
+        # suite package (every suite domain: about 1.4 s at each start)
+        self._random = (
+            random if isinstance(random, np.random.RandomState) else (np.random.RandomState(random))
+        )
         if body is None:
             body = PlanarBody.create(contacts=contacts, substeps=substeps, n_sensors=n_sensors)
         n = body.n_sensors
@@ -112,6 +115,14 @@ class BodyTask(base.Task):
     def observation_spec(self, physics):
         """Bounded specs of the observations (see :func:`observation_bounds`)."""
         return self._obs_spec
+
+    @property
+    def random(self) -> np.random.RandomState:
+        """The task's ``numpy.random.RandomState`` (the task itself draws nothing)."""
+        return self._random
+
+    def after_step(self, physics) -> None:
+        """Nothing after a step (no reward colouring)."""
 
     def initialize_episode(self, physics):
         """Rest posture theta = 0, at rest."""
