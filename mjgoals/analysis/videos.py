@@ -14,7 +14,7 @@ off-screen with MuJoCo into ``DIR/videos/goal_KK.mp4``:
   reached it. On the body, the target sensors carry a green halo.
 - **the body** is drawn from a render-only copy of the model (``render_model``): thick limbs,
   blue hands, sensors lit from grey through orange to red by their activation (clipped to 1) and
-  grown with it. The model used by runs (``models/body.xml``) is not changed.
+  grown with it. The model used by runs (``mjgoals/body/mjcf/body.xml``) is not changed.
 - **timing**, the same in every video: the rest posture for ``INTRO_FRAMES`` (0.5 s), then one
   environment step every ``FRAMES_PER_STEP`` frames (10 steps/s, postures interpolated in joint
   space between steps), then the last posture held for ``HOLD_FRAMES`` (1 s). The "match" label

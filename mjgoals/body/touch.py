@@ -27,35 +27,6 @@ class TouchModel(Protocol):
     n_sensors: int
     max_activation: float  # upper bound of every activation (may be inf)
 
-    def hand_terms(self, sensor_xy, hand_xy, out: np.ndarray | None = None) -> np.ndarray:
-        """Each hand's own term of :meth:`compute`, (2, n_sensors) [left, right]: the touch is
-        their sum. Same inputs as :meth:`compute` (finite, else ``ValueError``); returns ``out``
-        (2, n_sensors) float64 if given, else a new array."""
-        sensor_xy = np.ascontiguousarray(sensor_xy, dtype=np.float64)
-        hand_xy = np.ascontiguousarray(hand_xy, dtype=np.float64)
-        if sensor_xy.shape != (self.n_sensors, 2) or hand_xy.shape != (2, 2):
-            raise ValueError(
-                f"expected sensor_xy ({self.n_sensors}, 2) and hand_xy (2, 2), got "
-                f"{sensor_xy.shape} and {hand_xy.shape}"
-            )
-        if not (np.isfinite(sensor_xy).all() and np.isfinite(hand_xy).all()):
-            raise ValueError("non-finite sensor or hand positions")
-        if out is None:
-            out = np.empty((2, self.n_sensors))
-        elif out.shape != (2, self.n_sensors) or out.dtype != np.float64:
-            raise ValueError(f"out must be a (2, {self.n_sensors}) float64 array")
-        hand_touch_kernel(
-            sensor_xy,
-            hand_xy,
-            self.sigma,
-            self.contact_distance,
-            self.gap,
-            out,
-            self._chain_u,
-            self._tp,
-        )
-        return out
-
     def observe(self, physics, out: np.ndarray) -> np.ndarray: ...
 
 
