@@ -175,6 +175,10 @@ def pose_at(rec: Recalled, pos: float) -> tuple[np.ndarray, np.ndarray]:
 
 
 # ----------------------------------------------------------------------------- body view
+VIEW_CAMERA = "mjgoals_view"
+"""The render model's camera (:func:`render_model`)."""
+
+
 def view_box(body: Body | None = None) -> tuple[float, float, float, float]:
     """(x0, x1, y0, y1) body-plane box holding every reachable posture of ``body`` (default:
     the planar body): each arm's reach (the shoulder-to-hand distance at rest, arm straight) in
@@ -239,6 +243,12 @@ def render_model(body: Body, max_size: tuple[int, int] = SIZE):
         spec.delete(light)  # headlight only: even lighting, cheaper on llvmpipe
     x0, x1, y0, y1 = view_box(body)
     spec.visual.global_.fovy = y1 - y0  # orthographic: view height in length units
+    # the view: a fixed orthographic camera straight above the box's centre, image x along the
+    # body's x, fovy its height in length units (MuJoCo's free camera ignores fovy in
+    # orthographic mode from mujoco 4.2 on; a fixed camera's fovy means the same in every version)
+    view = spec.worldbody.add_camera(name=VIEW_CAMERA, pos=[(x0 + x1) / 2, (y0 + y1) / 2, 10.0])
+    view.proj = mujoco.mjtProjection.mjPROJ_ORTHOGRAPHIC
+    view.fovy = y1 - y0
     spec.visual.global_.offwidth = max(int(max_size[0]), 640)
     spec.visual.global_.offheight = max(int(max_size[1]), 480)
     spec.visual.headlight.ambient = [0.55, 0.55, 0.55]
@@ -283,15 +293,7 @@ class BodyView:
         self.n_sensors = body.n_sensors
         self.width, self.height = int(width), int(height)
         self._renderer = mujoco.Renderer(self.model, height=height, width=width)
-        x0, x1, y0, y1 = view_box(body)
-        cam = mujoco.MjvCamera()
-        cam.type = mujoco.mjtCamera.mjCAMERA_FREE
-        cam.orthographic = 1
-        cam.lookat[:] = ((x0 + x1) / 2, (y0 + y1) / 2, 0.0)
-        cam.distance = 10.0
-        cam.elevation = -90.0
-        cam.azimuth = 90.0
-        self._camera = cam
+        self._camera = VIEW_CAMERA
         self._opt = mujoco.MjvOption()
         self._opt.sitegroup[:] = 0
         self._opt.sitegroup[2] = 1
@@ -300,6 +302,7 @@ class BodyView:
         m, d = self.model, self.data
         d.qpos[self._qadr] = np.asarray(angles, dtype=np.float64)
         self._mj.mj_kinematics(m, d)
+        self._mj.mj_camlight(m, d)  # the view camera's pose (mj_kinematics leaves cameras)
         a = np.clip(np.nan_to_num(np.asarray(touch, dtype=np.float64)), 0.0, 1.0)
         m.site_rgba[self._sensor_ids, :3] = _ramp(a)
         m.site_rgba[self._sensor_ids, 3] = 1.0

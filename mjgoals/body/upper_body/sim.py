@@ -28,11 +28,15 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from mjgoals.body.physics import DEFAULT_SUBSTEPS, MAX_SERVO_ERROR, MAX_TARGET_SPEED
+from mjgoals.body.physics import DEFAULT_SUBSTEPS, MAX_TARGET_SPEED
 from mjgoals.body.upper_body import kernels
 from mjgoals.body.upper_body import model as ub_model
 from mjgoals.body.upper_body.collision import SelfCollision
 from mjgoals.body.upper_body.touch import touch_model
+
+MAX_SERVO_ERROR = 0.6
+"""rad: this body's own bound on the servo's error (the planar body's is 0.25 since its
+joint-limit fix; this body holds its limits with 0.6, tests/test_upper_body.py)."""
 
 MODES = ("physics", "kinematic")
 
