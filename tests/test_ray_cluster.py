@@ -215,8 +215,8 @@ def test_shipper_mirrors_only_consistent_checkpoints(tmp_path):
     finally:
         shipper.stopping.set()
         shipper.join()
+    assert shipper.error is None, shipper.error  # (an error interrupts the run: check it first)
     assert result["status"] == "ok", result
-    assert shipper.error is None
     print(f"{len(shipped)} shipments")
     assert len(shipped) >= 3 and shipped == sorted(shipped), shipped
     write_run_files(mirror, read_run_files(local, everything=True), complete=True)

@@ -234,6 +234,13 @@ def consistent_snapshot(path: Path | str) -> Files | None:
     again: unchanged means no later checkpoint started writing meanwhile (its derived files
     come only after its ``checkpoint.json``). The arrays file must match the checksum."""
     path = Path(path)
+    try:
+        return _consistent_files(path)
+    except (OSError, UserError):  # a file replaced or half made between two reads: retry later
+        return None
+
+
+def _consistent_files(path: Path) -> Files | None:
     first = _read_regular(path / CHECKPOINT)
     ckpt = _json_dict(first)
     if ckpt is None:
