@@ -180,13 +180,9 @@ class GaussianTouch:
         self._tp = np.empty(4 * self.n_sensors)
         self._prm = np.array([self.sigma, self.contact_distance])
 
-    def compute(self, sensor_xy, hand_xy, out: np.ndarray | None = None) -> np.ndarray:
-        """Touch activations.
-
-        sensor_xy: (30, 2) float64 sensor positions (body-plane link units); hand_xy: (2, 2)
-        float64 [left, right] hand positions. Returns ``out`` (30,) float64 if given, else a new
-        array. C-contiguous float64 inputs are fastest (~1 us per call).
-        """
+    def _positions(self, sensor_xy, hand_xy) -> tuple[np.ndarray, np.ndarray]:
+        """sensor_xy (n_sensors, 2) and hand_xy (2, 2) as C-contiguous float64 arrays
+        (``ValueError`` naming the shapes otherwise)."""
         sensor_xy = np.ascontiguousarray(sensor_xy, dtype=np.float64)
         hand_xy = np.ascontiguousarray(hand_xy, dtype=np.float64)
         if sensor_xy.shape != (self.n_sensors, 2) or hand_xy.shape != (2, 2):
@@ -194,6 +190,16 @@ class GaussianTouch:
                 f"expected sensor_xy ({self.n_sensors}, 2) and hand_xy (2, 2), got "
                 f"{sensor_xy.shape} and {hand_xy.shape}"
             )
+        return sensor_xy, hand_xy
+
+    def compute(self, sensor_xy, hand_xy, out: np.ndarray | None = None) -> np.ndarray:
+        """Touch activations.
+
+        sensor_xy: (30, 2) float64 sensor positions (body-plane link units); hand_xy: (2, 2)
+        float64 [left, right] hand positions. Returns ``out`` (30,) float64 if given, else a new
+        array. C-contiguous float64 inputs are fastest (~1 us per call).
+        """
+        sensor_xy, hand_xy = self._positions(sensor_xy, hand_xy)
         if out is None:
             out = np.empty(self.n_sensors)
         elif out.shape != (self.n_sensors,) or out.dtype != np.float64:
@@ -214,13 +220,7 @@ class GaussianTouch:
         """Each hand's own term of :meth:`compute`, (2, n_sensors) [left, right]: the touch is
         their sum. Same inputs as :meth:`compute` (finite, else ``ValueError``); returns ``out``
         (2, n_sensors) float64 if given, else a new array."""
-        sensor_xy = np.ascontiguousarray(sensor_xy, dtype=np.float64)
-        hand_xy = np.ascontiguousarray(hand_xy, dtype=np.float64)
-        if sensor_xy.shape != (self.n_sensors, 2) or hand_xy.shape != (2, 2):
-            raise ValueError(
-                f"expected sensor_xy ({self.n_sensors}, 2) and hand_xy (2, 2), got "
-                f"{sensor_xy.shape} and {hand_xy.shape}"
-            )
+        sensor_xy, hand_xy = self._positions(sensor_xy, hand_xy)
         if not (np.isfinite(sensor_xy).all() and np.isfinite(hand_xy).all()):
             raise ValueError("non-finite sensor or hand positions")
         if out is None:
