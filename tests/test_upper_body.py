@@ -6,6 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from mjgoals.body.physics import servo_command
 from mjgoals.body.upper_body import kernels, reference
 from mjgoals.body.upper_body import model as ub
 from mjgoals.body.upper_body.collision import BodyGeometry, can_collide
@@ -401,11 +402,11 @@ def test_servo_kernel_matches_its_reference(phy):
         target = rng.uniform(-4, 4, n)
         prev, q = rng.uniform(-2, 2, n), rng.uniform(-2, 2, n)
         ctrl, memory = np.zeros(n), prev.copy()
-        assert kernels.servo_command(target, prm, memory, q, ctrl)
+        assert servo_command(target, prm, memory, q, ctrl)
         ref_ctrl, ref_memory = reference.servo_command_ref(target, prm, prev, q)
         np.testing.assert_allclose(ctrl, ref_ctrl, atol=1e-14)
         np.testing.assert_allclose(memory, ref_memory, atol=1e-14)
-    assert not kernels.servo_command(np.full(n, np.nan), prm, memory, q, ctrl)
+    assert not servo_command(np.full(n, np.nan), prm, memory, q, ctrl)
 
 
 def test_geometry_rejects_a_model_without_skin():

@@ -136,9 +136,10 @@ def kinematic_command(target, prm, qpos6, qvel6):
 @njit(cache=True)
 def servo_command(target, prm, prev_target, q, ctrl):
     """Rate- and error-limited position servo with velocity feed-forward, in one pass (no
-    allocation). Returns False, writing nothing, if ``target`` (6,) holds a NaN or inf.
+    allocation), for any number of joints n (the planar body's 6, the upper body's). Returns
+    False, writing nothing, if ``target`` (n,) holds a NaN or inf.
 
-    prm (4, 6): rows lo, hi [rad], ff_gain = kv/kp [s], and (inv_dt [1/s], max_v [rad/s],
+    prm (4, n): rows lo, hi [rad], ff_gain = kv/kp [s], and (inv_dt [1/s], max_v [rad/s],
     max_err [rad], ...). Per joint j, with dt = 1 / inv_dt the env step [s]:
     clipped = clip(target, lo, hi); the commanded target moves toward it by at most
     max_v * dt: cmd = prev_target + clip(clipped - prev_target, +-max_v * dt); feed-forward
@@ -147,12 +148,12 @@ def servo_command(target, prm, prev_target, q, ctrl):
     and joint speeds stay bounded; prev_target = cmd. MuJoCo then clamps ctrl to the
     actuators' ctrlrange (= the joint range).
     """
-    for j in range(6):
+    for j in range(target.shape[0]):
         if not np.isfinite(target[j]):
             return False
     inv_dt, max_v, max_err = prm[3, 0], prm[3, 1], prm[3, 2]
     max_d = max_v / inv_dt
-    for j in range(6):
+    for j in range(target.shape[0]):
         v = target[j]
         lo, hi = prm[0, j], prm[1, j]
         v = lo if v < lo else (hi if v > hi else v)

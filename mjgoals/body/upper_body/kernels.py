@@ -1,4 +1,5 @@
-"""Compiled kernels of the upper body: geom distances, touch in both modes, the servo.
+"""Compiled kernels of the upper body: geom distances, touch in both modes (its servo is the
+planar body's, :func:`mjgoals.body.physics.servo_command`, for any number of joints).
 
 All in one file on purpose: numba's cache is keyed on the file a kernel lives in, so keeping
 every kernel a kernel calls here means an edit anywhere in them recompiles them all. Each
@@ -257,33 +258,3 @@ def contact_touch(
     for t in range(out.shape[0]):
         if out[t] > max_activation:
             out[t] = max_activation
-
-
-@njit(cache=True, nogil=True, _nrt=False)
-def servo_command(target, prm, prev_target, q, ctrl):
-    """The planar body's rate- and error-limited position servo (mjgoals.body.physics), for any
-    number of joints n. Returns False, writing nothing, if ``target`` (n,) holds a NaN or inf.
-
-    prm (4, n): rows lo, hi [rad], ff_gain = kv/kp [s], and (inv_dt [1/s], max_v [rad/s],
-    max_err [rad], ...). Per joint: the clipped target; the commanded target moves toward it
-    by at most max_v / inv_dt per env step; ctrl = q + clip(cmd + ff_gain * v - q, +-max_err)
-    (v the commanded target's velocity); prev_target = cmd.
-    """
-    n = target.shape[0]
-    for j in range(n):
-        if not np.isfinite(target[j]):
-            return False
-    inv_dt, max_v, max_err = prm[3, 0], prm[3, 1], prm[3, 2]
-    max_d = max_v / inv_dt
-    for j in range(n):
-        v = target[j]
-        lo, hi = prm[0, j], prm[1, j]
-        v = lo if v < lo else (hi if v > hi else v)
-        d = v - prev_target[j]
-        d = -max_d if d < -max_d else (max_d if d > max_d else d)
-        cmd = prev_target[j] + d
-        e = cmd + prm[2, j] * (d * inv_dt) - q[j]
-        e = -max_err if e < -max_err else (max_err if e > max_err else e)
-        ctrl[j] = q[j] + e
-        prev_target[j] = cmd
-    return True

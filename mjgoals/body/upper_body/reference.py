@@ -125,7 +125,8 @@ def contact_touch_ref(
 
 
 def servo_command_ref(target, prm, prev_target, q) -> tuple[np.ndarray, np.ndarray]:
-    """(ctrl (n,), new prev_target (n,)) of the servo (see ``kernels.servo_command``)."""
+    """(ctrl (n,), new prev_target (n,)) of the servo
+    (see ``mjgoals.body.physics.servo_command``)."""
     inv_dt, max_v, max_err = prm[3, 0], prm[3, 1], prm[3, 2]
     clipped = np.clip(target, prm[0], prm[1])
     step = np.clip(clipped - prev_target, -max_v / inv_dt, max_v / inv_dt)

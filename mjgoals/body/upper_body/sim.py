@@ -28,8 +28,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from mjgoals.body.physics import DEFAULT_SUBSTEPS, MAX_TARGET_SPEED
-from mjgoals.body.upper_body import kernels
+from mjgoals.body.physics import DEFAULT_SUBSTEPS, MAX_TARGET_SPEED, servo_command
 from mjgoals.body.upper_body import model as ub_model
 from mjgoals.body.upper_body.collision import SelfCollision
 from mjgoals.body.upper_body.touch import touch_model
@@ -138,7 +137,7 @@ class UpperBody:
         else:
             self._q[:] = d.qpos[self.qpos_ids]
             self._memory[:] = d.userdata[: m.nu]
-            kernels.servo_command(t, self._prm, self._memory, self._q, self._ctrl)
+            servo_command(t, self._prm, self._memory, self._q, self._ctrl)
             d.userdata[: m.nu] = self._memory
             d.ctrl[:] = self._ctrl
             mujoco.mj_step(m, d, self.substeps)
