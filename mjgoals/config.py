@@ -249,8 +249,11 @@ class AgentConfig:
 
 @dataclass(frozen=True)
 class BenchmarkConfig:
-    # the self-touch benchmark (docs/benchmark.md) evaluated along learning: at every
-    # run.timesteps / evaluations timesteps and at the end (0: only at the end)
+    # the self-touch benchmark (docs/benchmark.md) evaluated along learning, and at the end:
+    # schedule "log": 1-2-5 per decade from 1,000 timesteps (1k, 2k, 5k, 10k, ...; from 10
+    # trials with run.trials); "linear": at every run.timesteps / evaluations timesteps
+    # (evaluations 0: only at the end; it applies to "linear" only)
+    schedule: str = "log"
     evaluations: int = 10
     max_steps: int = 100  # K: commands a recall may return
     rule: str = "final"  # "final" | "any" (docs/benchmark.md)
@@ -324,6 +327,7 @@ CHOICES: dict[tuple[str, str], tuple[str, ...]] = {
         "goal-babbling",
     ),
     ("benchmark", "rule"): ("final", "any"),
+    ("benchmark", "schedule"): ("log", "linear"),  # mjgoals.run.job.SCHEDULES
     ("rl", "novelty"): ("pattern", "peak"),
     ("knowledge", "interest"): ("progress", "decrease", "error"),
 }

@@ -5,8 +5,8 @@ What the runner (:mod:`mjgoals.run.runner`) delegates to this family: its run st
 on), its checkpoint format, its derived files (``benchmark.csv``, ``coverage.npz``,
 ``summary.json``) and summary, and its hot loop, :class:`AgentLearner`: the agent's own
 ``learn(body, n)`` (:class:`mjgoals.agents.base.BodyAgent`), asked for exactly the timesteps
-up to the next stop: an evaluation point ``floor(k * run.timesteps / benchmark.evaluations)``,
-the next multiple of :data:`CHUNK`, or the run's end. Chunk boundaries depend on the timestep
+up to the next stop: an evaluation point (:func:`evaluation_timesteps`), the next multiple of
+:data:`CHUNK`, or the run's end. Chunk boundaries depend on the timestep
 alone, so an interrupted and resumed run makes the same ``learn`` calls as an uninterrupted
 one.
 
@@ -32,7 +32,7 @@ from mjgoals.body import body_from_config
 from mjgoals.config import Config, to_dict
 from mjgoals.errors import UserError
 from mjgoals.run.checkpoint import check_physics_state, read_checkpoint, write_checkpoint
-from mjgoals.run.job import Outcome, evaluation_points
+from mjgoals.run.job import Outcome, benchmark_points
 from mjgoals.run.rundir import (
     BENCHMARK,
     CHECKPOINT,
@@ -85,13 +85,12 @@ class AgentRunState:
 
 # ----------------------------------------------------------------------------- files
 def evaluation_timesteps(cfg: Config) -> list[int]:
-    """The timesteps at which the benchmark is evaluated: ``floor(k * T / E)`` for k = 1..E
-    (T = run.timesteps, E = benchmark.evaluations; duplicates and 0 dropped), and always T."""
-    t_end, e = cfg.run.timesteps, cfg.benchmark.evaluations
-    points = sorted({k * t_end // e for k in range(1, e + 1)} - {0}) if e else []
-    if not points or points[-1] != t_end:
-        points.append(t_end)
-    return points
+    """The timesteps at which the benchmark is evaluated, exactly: the run's evaluation points
+    (:func:`mjgoals.run.job.benchmark_points`, the paper's agents' too): with
+    ``benchmark.schedule`` "log" 1,000, 2,000, 5,000, 10,000, ... below T, then T; with
+    "linear" ``floor(k * T / E)`` for k = 1..E (T = run.timesteps, E = benchmark.evaluations;
+    duplicates and 0 dropped), and always T."""
+    return benchmark_points(cfg)
 
 
 def derived_files(cfg: Config, st: AgentRunState) -> dict[str, bytes]:
@@ -293,10 +292,7 @@ def _state_from(cfg: Config, cls, info: dict, arrays: dict) -> AgentRunState:
     st.finished = bool(_number(info["finished"], bool))
     if st.finished != (timestep >= cfg.run.timesteps):
         raise ValueError("finished flag does not match the timestep")
-    points = evaluation_points(
-        cfg.run.timesteps, cfg.benchmark.evaluations, rounding=AgentJob.rounding
-    )
-    st.bench_next = 1 + sum(p <= timestep for p in points)
+    st.bench_next = 1 + sum(p <= timestep for p in evaluation_timesteps(cfg))
     return st
 
 
@@ -343,8 +339,6 @@ class AgentLearner:
 
 class AgentJob:
     """The (non-paper) agents' side of the runner (see :class:`mjgoals.run.job.Job`)."""
-
-    rounding = "floor"  # learn stops exactly at each point floor(k * T / E)
 
     def check_config(self, cfg: Config) -> None:
         _check_config(cfg)

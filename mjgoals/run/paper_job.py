@@ -37,8 +37,6 @@ __all__ = ["PAPER_JOB", "PaperJob", "PaperLearner", "coverage_model", "status_li
 class PaperJob:
     """The paper agents' side of the runner (see :class:`mjgoals.run.job.Job`)."""
 
-    rounding = "ceil"  # the benchmark at the first trial end at or after k * T / E
-
     def check_config(self, cfg: Config) -> None:
         """Nothing to refuse: every run option is the paper agents'."""
 

@@ -5,9 +5,9 @@ a resume and a repair, the directory's lock (:mod:`mjgoals.run.lock`), SIGINT/SI
 checkpoint at the next stopping point, then :class:`mjgoals.errors.RunInterrupted`), the
 checkpoint cadence (one at timestep 0, then every ``run.checkpoint_seconds`` and at the end),
 the self-touch benchmark along learning (``benchmark.csv``: due at the first stopping point at
-or after each of ``benchmark.evaluations`` points, and at the end, evaluated on copies of the
-agent and on an environment of its own, so evaluating does not change learning), the progress
-bar and the summary.
+or after each point of ``benchmark.schedule``, log-spaced 1-2-5 per decade from 1,000 timesteps
+or linear, and at the end, evaluated on copies of the agent and on an environment of its own,
+so evaluating does not change learning), the progress bar and the summary.
 
 The hot loop is the agent's (:class:`mjgoals.run.job.Learner`): "learn up to the next stopping
 point". The family of agents a run belongs to (:class:`mjgoals.run.job.Job`) supplies it, with
@@ -30,7 +30,7 @@ from mjgoals.body.compiled import quiet_timers
 from mjgoals.config import Config
 from mjgoals.errors import UserError
 from mjgoals.run.derived import benchmark_row
-from mjgoals.run.job import Job, Learner, evaluation_points
+from mjgoals.run.job import Job, Learner, benchmark_points
 from mjgoals.run.lock import DirLock
 from mjgoals.run.progress import Progress
 from mjgoals.run.rundir import RunDir, atomic_write_bytes
@@ -223,16 +223,15 @@ def _progress_name(cfg: Config) -> str:
 class _Benchmark:
     """The self-touch benchmark along learning (docs/rundir.md, benchmark.csv): due at the
     first stopping point at which the run's measure (timesteps, or trials with
-    ``run.trials``) reaches the next of the job's evaluation points
-    (:func:`mjgoals.run.job.evaluation_points`), and at the end of the run. The recall runs
-    on copies of the agent and on an environment of its own, so an evaluation does not change
-    learning."""
+    ``run.trials``) reaches the next of the run's evaluation points, the same for every
+    family of agents (:func:`mjgoals.run.job.benchmark_points`), and at the end of the run.
+    The recall runs on copies of the agent and on an environment of its own, so an evaluation
+    does not change learning."""
 
     def __init__(self, job: Job, cfg: Config, st) -> None:
         self.job, self.cfg, self.st = job, cfg, st
         self.by_trials = cfg.run.trials > 0
-        total = cfg.run.trials if self.by_trials else cfg.run.timesteps
-        self.points = evaluation_points(total, cfg.benchmark.evaluations, rounding=job.rounding)
+        self.points = benchmark_points(cfg)
         self._recall = None
         self._env = None
         self._targets = None

@@ -67,7 +67,7 @@ class RunState:
     readout_prev: np.ndarray | None = None  # (6, R) readout weights at the last trial end
     touch: np.ndarray | None = None  # (S,) touch of the last body step
     physics: dict | None = None  # physics.get_full_state() at the checkpoint
-    bench_next: int = 1  # k of the next benchmark evaluation point k * T / evaluations
+    bench_next: int = 1  # k of the next benchmark evaluation point (mjgoals.run.job)
 
 
 def take_snapshot(st: RunState, timestep: int) -> None:
