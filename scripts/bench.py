@@ -356,8 +356,9 @@ def bench_agent(timesteps: int = 200_000, repeats: int = 3) -> None:
     ``mj_step`` floor, measured between the runs, and the ratio. "loop" is the run's own
     rate (``timesteps_per_second`` of its summary: the trial loop and its logs, without the
     run's setup). The benchmark evaluations along learning are off here
-    (``benchmark.evaluations=0``: only the final one, after the clock stops for "loop"): this
-    measures learning; an evaluation's own cost is printed after."""
+    (``benchmark.schedule=linear``, ``benchmark.evaluations=0``: only the final one, after the
+    clock stops for "loop"): this measures learning; an evaluation's own cost is printed
+    after."""
     import tempfile
 
     from mjgoals.config import load_config
@@ -374,6 +375,7 @@ def bench_agent(timesteps: int = 200_000, repeats: int = 3) -> None:
                 f"body.mode={mode}",
                 "run.stop_when_converged=false",
                 "run.seed=0",
+                "benchmark.schedule=linear",
                 "benchmark.evaluations=0",
             ]
             n = timesteps if mode == "kinematic" else timesteps // 2

@@ -114,7 +114,8 @@ def main(argv: list[str] | None = None) -> int:
         args.timesteps = QUICK["timesteps"]
     # the battery measures convergence; the self-touch benchmark along learning is the
     # compare's job (mjgoals compare), so only the final evaluation runs here
-    sets = ["body.mode=kinematic", "benchmark.evaluations=0", *args.set]
+    sets = ["body.mode=kinematic", "benchmark.schedule=linear", "benchmark.evaluations=0"]
+    sets += args.set
     if args.timesteps is not None:
         sets += [f"run.timesteps={args.timesteps}", "run.trials=0"]
     try:

@@ -100,6 +100,7 @@ def _profile(mode: str, timesteps: int) -> int:
         f"body.mode={mode}",
         "run.seed=0",
         "run.stop_when_converged=false",
+        "benchmark.schedule=linear",
         "benchmark.evaluations=0",
     ]
     with tempfile.TemporaryDirectory() as tmp:

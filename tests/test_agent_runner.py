@@ -51,10 +51,23 @@ def _same_learning(a, b):
 
 
 def test_evaluation_timesteps():
-    assert evaluation_timesteps(_cfg(steps=1000)) == list(range(100, 1001, 100))
-    assert evaluation_timesteps(_cfg("benchmark.evaluations=3", steps=1000)) == [333, 666, 1000]
-    assert evaluation_timesteps(_cfg("benchmark.evaluations=0", steps=1000)) == [1000]
-    assert evaluation_timesteps(_cfg("benchmark.evaluations=10", steps=4)) == [1, 2, 3, 4]
+    # the default, log: 1-2-5 per decade from 1,000, then the end
+    assert evaluation_timesteps(_cfg(steps=1_000_000)) == [
+        *(m * 10**d for d in (3, 4, 5) for m in (1, 2, 5)),
+        1_000_000,
+    ]
+    assert evaluation_timesteps(_cfg(steps=30_000)) == [1000, 2000, 5000, 10_000, 20_000, 30_000]
+    assert evaluation_timesteps(_cfg("benchmark.evaluations=0", steps=2000)) == [1000, 2000]
+    assert evaluation_timesteps(_cfg(steps=800)) == [800]
+    lin = "benchmark.schedule=linear"
+    assert evaluation_timesteps(_cfg(lin, steps=1000)) == list(range(100, 1001, 100))
+    assert evaluation_timesteps(_cfg(lin, "benchmark.evaluations=3", steps=1000)) == [
+        333,
+        666,
+        1000,
+    ]
+    assert evaluation_timesteps(_cfg(lin, "benchmark.evaluations=0", steps=1000)) == [1000]
+    assert evaluation_timesteps(_cfg(lin, "benchmark.evaluations=10", steps=4)) == [1, 2, 3, 4]
 
 
 def test_babbling_run_writes_every_contract_file(tmp_path):
@@ -78,7 +91,7 @@ def test_babbling_run_writes_every_contract_file(tmp_path):
     assert meta["agent"] == "babbling" and meta["seed"] == 4 and meta["mode"] == "kinematic"
     assert meta["command"] == ["x"] and "mujoco" in meta["versions"] and meta["format_version"]
     rows = _rows(out)
-    assert [r[0] for r in rows] == list(range(10_000, 100_001, 10_000))
+    assert [r[0] for r in rows] == [1000, 2000, 5000, 10_000, 20_000, 50_000, 100_000]
     assert all(r[3] == 100 and 0 <= r[1] <= 1 and r[2] >= r[1] for r in rows)
     with np.load(out / "coverage.npz", allow_pickle=False) as z:
         counts = z["counts"]
@@ -95,16 +108,17 @@ def test_babbling_run_writes_every_contract_file(tmp_path):
 
 
 def test_babbling_learns_something_measurable(tmp_path):
-    run(_cfg(steps=1000), tmp_path / "r", progress=False)
+    run(_cfg("benchmark.schedule=linear", steps=1000), tmp_path / "r", progress=False)
     rows = _rows(tmp_path / "r")
     assert rows[0][0] == 100 and rows[-1][0] == 1000
     assert rows[-1][1] > rows[0][1]
 
 
 def test_evaluation_does_not_perturb_learning(tmp_path):
-    run(_cfg("benchmark.evaluations=10"), tmp_path / "a", progress=False)
-    run(_cfg("benchmark.evaluations=0"), tmp_path / "b", progress=False)
-    assert len(_rows(tmp_path / "a")) == 10 and len(_rows(tmp_path / "b")) == 1
+    run(_cfg(), tmp_path / "a", progress=False)  # log: 1k, 2k, 5k, 10k, 20k
+    once = ["benchmark.schedule=linear", "benchmark.evaluations=0"]  # only at the end
+    run(_cfg(*once), tmp_path / "b", progress=False)
+    assert len(_rows(tmp_path / "a")) == 5 and len(_rows(tmp_path / "b")) == 1
     assert _rows(tmp_path / "a")[-1] == _rows(tmp_path / "b")[-1]
     assert (tmp_path / "a/coverage.npz").read_bytes() == (tmp_path / "b/coverage.npz").read_bytes()
     sa, _ = _agent_arrays(tmp_path / "a")
@@ -250,8 +264,8 @@ class _Lazy:
 
 def test_the_runner_checks_the_timesteps_an_agent_learnt(tmp_path, monkeypatch):
     monkeypatch.setattr(agent_job, "agent_class", lambda name: _Lazy)
-    with pytest.raises(RuntimeError, match="asked for 100 timesteps"):
-        run(_cfg(steps=1000), tmp_path / "r", progress=False)
+    with pytest.raises(RuntimeError, match="asked for 1000 timesteps"):
+        run(_cfg(steps=3000), tmp_path / "r", progress=False)  # the first point: 1,000
 
 
 def test_cli_agent_option_and_one_line_errors(tmp_path, capsys):

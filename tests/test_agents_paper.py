@@ -208,20 +208,21 @@ def _trial_ends(path) -> np.ndarray:
 def test_evaluations_do_not_perturb_learning_and_fall_at_trial_ends(tmp_path):
     t = 20000
     sets = [f"run.timesteps={t}", "run.seed=2"]
-    run(
-        _cfg("intrinsic-goals", *sets, "benchmark.evaluations=10"), tmp_path / "e10", progress=False
-    )
-    run(_cfg("intrinsic-goals", *sets, "benchmark.evaluations=0"), tmp_path / "e0", progress=False)
+    run(_cfg("intrinsic-goals", *sets), tmp_path / "e10", progress=False)  # log schedule
+    once = ["benchmark.schedule=linear", "benchmark.evaluations=0"]  # only at the end
+    run(_cfg("intrinsic-goals", *sets, *once), tmp_path / "e0", progress=False)
     for name in ("trials.csv", "matches.npz", "snapshots.npz", "coverage.npz"):
         assert (tmp_path / "e10" / name).read_bytes() == (tmp_path / "e0" / name).read_bytes()
     a, _ = load_checkpoint(tmp_path / "e10")
     b, _ = load_checkpoint(tmp_path / "e0")
     assert _same_state(a.agent.state_dict(), b.agent.state_dict())
     rows10, rows0 = _rows(tmp_path / "e10"), _rows(tmp_path / "e0")
-    assert rows0.shape == (1, 6) and rows10.shape == (10, 6)
+    assert rows0.shape == (1, 6) and rows10.shape == (5, 6)
     assert np.array_equal(rows10[-1], rows0[0])  # the same agent, the same evaluation
     ends = _trial_ends(tmp_path / "e10")
-    want = [int(ends[ends >= k * t / 10].min()) for k in range(1, 10)] + [t]
+    # the same points as every other agent's (1k, 2k, 5k, 10k, then the end), each at the
+    # first trial end at or after it
+    want = [int(ends[ends >= p].min()) for p in (1000, 2000, 5000, 10_000)] + [t]
     assert rows10[:, 0].astype(int).tolist() == want
     assert (rows10[:, 3] == 100).all() and ((rows10[:, 1:3] >= 0) & (rows10[:, 1:3] <= 1)).all()
     summary = json.loads((tmp_path / "e10" / "summary.json").read_text())
@@ -230,11 +231,27 @@ def test_evaluations_do_not_perturb_learning_and_fall_at_trial_ends(tmp_path):
 
 
 def test_evaluation_points_in_trials(tmp_path):
-    cfg = _cfg("uniform-goals", "run.trials=60", "run.timesteps=0", "benchmark.evaluations=4")
+    cfg = _cfg("uniform-goals", "run.trials=60", "run.timesteps=0")
     run(cfg, tmp_path / "r", progress=False)
     ends = _trial_ends(tmp_path / "r")
     assert len(ends) == 60
+    # the log schedule counted in trials: from 10 trials, 1-2-5 per decade, then the end
     assert _rows(tmp_path / "r")[:, 0].astype(int).tolist() == [
+        ends[9],
+        ends[19],
+        ends[49],
+        ends[59],
+    ]
+    cfg = _cfg(
+        "uniform-goals",
+        "run.trials=60",
+        "run.timesteps=0",
+        "benchmark.schedule=linear",
+        "benchmark.evaluations=4",
+    )
+    run(cfg, tmp_path / "lin", progress=False)
+    ends = _trial_ends(tmp_path / "lin")
+    assert _rows(tmp_path / "lin")[:, 0].astype(int).tolist() == [
         ends[14],
         ends[29],
         ends[44],
@@ -276,7 +293,7 @@ def test_intrinsic_goals_learns_something_measurable(tmp_path):
     cfg = _cfg("intrinsic-goals", "run.timesteps=200000", "run.seed=1")
     summary = run(cfg, out, progress=False)
     rows = _rows(out)
-    assert len(rows) == 10 and rows[-1, 0] == 200000
+    assert len(rows) == 8 and rows[-1, 0] == 200000  # 1k, 2k, 5k, ..., 100k, 200k
     assert rows[-1, 1] > rows[0, 1] + 0.05, rows[:, 1]
     assert summary["coverage"]["left"] > 10 and summary["coverage"]["right"] > 10
 
@@ -286,7 +303,7 @@ def test_random_learns_nothing(tmp_path):
     cfg = _cfg("random", "run.timesteps=20000", "benchmark.evaluations=4")
     summary = run(cfg, out, progress=False)
     rows = _rows(out)
-    assert len(rows) == 4 and (rows[:, 1] <= 0.03).all(), rows[:, 1]  # the floor
+    assert len(rows) == 5 and (rows[:, 1] <= 0.03).all(), rows[:, 1]  # the floor
     st, _ = load_checkpoint(out)
     fresh = RandomAgent.create(cfg, st.agent.body, np.random.SeedSequence(cfg.run.seed))
     assert np.array_equal(st.agent.som_weights, fresh.agent.som_weights)

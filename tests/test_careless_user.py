@@ -147,7 +147,7 @@ def test_sigterm_is_prompt_at_the_longest_trials_the_bounds_allow(tmp_path):
     for key, value in lo_hi.items():
         cmd += ["--set", f"run.{key}={value}"]
     cmd += ["--set", "run.stop_when_converged=false", "--set", "run.checkpoint_seconds=0.5"]
-    cmd += ["--set", "benchmark.evaluations=0"]
+    cmd += ["--set", "benchmark.schedule=linear", "--set", "benchmark.evaluations=0"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         deadline = time.monotonic() + 240  # imports and (cold cache) compilation

@@ -23,6 +23,7 @@ from mjgoals.body.model import JOINT_RANGES, clip_angles, forward_kinematics
 from mjgoals.body.physics import check_action
 from mjgoals.config import load_config
 from mjgoals.run.fastloop import CHUNK_TIMESTEPS, FastLoop
+from mjgoals.run.job import benchmark_points
 from mjgoals.run.runner import run
 from mjgoals.run.state import Logs
 from mjgoals.task import make_env
@@ -97,7 +98,7 @@ def _both(tmp_path, sets: list[str], monkeypatch, *, compiled: bool = True) -> d
         else:
             most = (
                 new["trials"] // cfg.run.snapshot_every
-                + cfg.benchmark.evaluations
+                + len(benchmark_points(cfg))
                 + new["timesteps"] // CHUNK_TIMESTEPS
                 + 2
             )

@@ -1,13 +1,14 @@
 """Aggregating a comparison from its run directories alone (docs/compare.md).
 
-Per agent: the benchmark success at the nominal evaluation points ``k * T // E`` (mean, sd, min,
-max and every seed's values), the timesteps to 50 % and 90 % success, and each hand's coverage
-at the end of learning (sensors covered per seed, and per sensor the fraction of seeds whose
-hand covered it).
+Per agent: the benchmark success at the nominal evaluation points, the runs' own
+(:func:`mjgoals.run.job.evaluation_points`: with ``benchmark.schedule`` "log" 1,000, 2,000,
+5,000, 10,000, ... then T; "linear" ``k * T // E``), as mean, sd, min, max and every seed's
+values, the timesteps to 50 % and 90 % success, and each hand's coverage at the end of learning
+(sensors covered per seed, and per sensor the fraction of seeds whose hand covered it).
 
 Alignment: ``benchmark.csv`` holds one row per evaluation at the agent's own timestep. The
-generic runner evaluates exactly at ``k * T // E``; the paper's runner evaluates at the first
-trial end at or after ``k * T / E``, so its timesteps differ slightly from seed to seed. Each
+generic runner evaluates exactly at each point; the paper's runner evaluates at the first
+trial end at or after it, so its timesteps differ slightly from seed to seed. Each
 nominal point ``t_k`` takes, in order, the first row at or after it not already taken by
 ``t_(k-1)``; the timesteps actually used are kept (``evaluated_at``). A run without a row at
 or after some ``t_k`` is reported as failed, never padded.
@@ -23,8 +24,10 @@ from typing import Any
 import numpy as np
 
 from mjgoals.compare.rundata import RunData, read_run
+from mjgoals.compare.stats import BUDGETS, auc_log_timesteps, budget_points
 from mjgoals.config import Config
 from mjgoals.errors import UserError
+from mjgoals.run.job import LOG_FIRST_TIMESTEPS, evaluation_points
 from mjgoals.run.rundir import recorded_differences, run_status
 
 COMPARE_FORMAT = "mjgoals-compare/1"
@@ -36,9 +39,11 @@ FIG_COVERAGE = "coverage.png"
 THRESHOLDS = (0.5, 0.9)  # success levels of the "timesteps to" columns
 HANDS = ("left", "right")
 ALIGNMENT = (
-    "nominal points t_k = k*T//E (k = 1..E; E = 0: only T); each takes the first "
-    "evaluation at or after it not taken by t_(k-1) (the paper's agent evaluates at the "
-    "first trial end at or after k*T/E); 'evaluated_at' has the timesteps used"
+    "nominal points t_k, the runs' own: schedule log, 1-2-5 per decade from 1,000 timesteps "
+    "(1,000, 2,000, 5,000, 10,000, ...) then T; schedule linear, k*T//E (k = 1..E; E = 0: "
+    "only T); each takes the first evaluation at or after it not taken by t_(k-1) (the "
+    "paper's agent evaluates at the first trial end at or after t_k); 'evaluated_at' has the "
+    "timesteps used"
 )
 
 TABLE_COLUMNS = (
@@ -48,6 +53,8 @@ TABLE_COLUMNS = (
     "final_success_sd",
     "timesteps_to_50",
     "timesteps_to_90",
+    "auc_log_timesteps_mean",
+    *(f"success_at_{b}_mean" for b in BUDGETS),
     "coverage_left_mean",
     "coverage_right_mean",
 )
@@ -64,21 +71,28 @@ class RunRef:
     seed: int
 
 
-def nominal_points(timesteps: int, evaluations: int) -> list[int]:
-    """The evaluation points of a run of ``timesteps`` with ``evaluations`` along learning:
-    ``[k * timesteps // evaluations for k = 1..evaluations]``, or ``[timesteps]`` if 0."""
+def nominal_points(timesteps: int, evaluations: int, *, schedule: str = "log") -> list[int]:
+    """The evaluation points of a run of ``timesteps``, the runner's own
+    (:func:`mjgoals.run.job.evaluation_points`): ``schedule`` "log" (the default of
+    ``benchmark.schedule``): 1,000, 2,000, 5,000, ... below ``timesteps``, then
+    ``timesteps`` (``evaluations`` does not apply); "linear": ``[k * timesteps //
+    evaluations for k = 1..evaluations]``, or ``[timesteps]`` if 0 (a UserError if
+    ``timesteps`` < ``evaluations``: two evaluations would share a timestep)."""
     if timesteps < 1:
         raise UserError(f"timesteps must be >= 1, got {timesteps}")
     if evaluations < 0:
         raise UserError(f"evaluations must be >= 0, got {evaluations}")
-    if evaluations == 0:
-        return [timesteps]
-    if timesteps < evaluations:
+    if schedule == "linear" and timesteps < evaluations:
         raise UserError(
             f"--timesteps {timesteps} is fewer than --evaluations {evaluations}: "
             "two evaluations would share a timestep"
         )
-    return [k * timesteps // evaluations for k in range(1, evaluations + 1)]
+    try:
+        return evaluation_points(
+            timesteps, schedule=schedule, evaluations=evaluations, first=LOG_FIRST_TIMESTEPS
+        )
+    except ValueError as exc:
+        raise UserError(f"benchmark.schedule: {exc}") from None
 
 
 def align(evaluated: np.ndarray, points: list[int]) -> np.ndarray:
@@ -120,10 +134,17 @@ def first_reaching(points: list[int], mean: list[float] | None, level: float) ->
 
 
 def _check(
-    run: RunData, ref: RunRef, timesteps: int, evaluations: int, planned: Config | None
+    run: RunData,
+    ref: RunRef,
+    timesteps: int,
+    evaluations: int,
+    planned: Config | None,
+    *,
+    schedule: str,
 ) -> None:
-    """A one-line UserError if ``run`` is not the run ``ref`` planned: its agent, seed, length
-    and evaluations, then (``planned``: the planned config) every recorded setting."""
+    """A one-line UserError if ``run`` is not the run ``ref`` planned: its agent, seed, length,
+    evaluation schedule and evaluations, then (``planned``: the planned config) every
+    recorded setting."""
     cfg = run.cfg
     if run.agent != ref.agent:
         raise UserError(f"config.toml has agent.name {run.agent!r}, expected {ref.agent!r}")
@@ -133,6 +154,10 @@ def _check(
         raise UserError(
             f"the run learnt for {run.timesteps} timesteps (run.timesteps "
             f"{cfg.run.timesteps}, run.trials {cfg.run.trials}), expected {timesteps}"
+        )
+    if cfg.benchmark.schedule != schedule:
+        raise UserError(
+            f"config.toml has benchmark.schedule {cfg.benchmark.schedule!r}, expected {schedule!r}"
         )
     if cfg.benchmark.evaluations != evaluations:
         raise UserError(
@@ -153,14 +178,16 @@ def aggregate_runs(
     evaluations: int,
     errors: dict[str, str] | None = None,
     planned: dict[str, Config] | None = None,
+    schedule: str = "log",
 ) -> dict[str, dict[str, Any]]:
     """Per agent (in ``agents`` order) the comparison's numbers, from the run directories of
     ``refs`` (read through :func:`mjgoals.compare.rundata.read_run`). ``errors``: a known
     error per run name (e.g. from the sweep) reported for runs that are not usable.
-    ``planned``: the planned config per run name; a run that records another is not used."""
+    ``planned``: the planned config per run name; a run that records another is not used.
+    ``schedule``: the comparison's ``benchmark.schedule`` (:func:`nominal_points`)."""
     planned = planned or {}
     errors = errors or {}
-    points = nominal_points(timesteps, evaluations)
+    points = nominal_points(timesteps, evaluations, schedule=schedule)
     out: dict[str, dict[str, Any]] = {}
     for agent in agents:
         used: list[tuple[RunRef, RunData, np.ndarray]] = []
@@ -168,7 +195,7 @@ def aggregate_runs(
         for ref in sorted((r for r in refs if r.agent == agent), key=lambda r: r.seed_index):
             try:
                 run = read_run(ref.path)
-                _check(run, ref, timesteps, evaluations, planned.get(ref.name))
+                _check(run, ref, timesteps, evaluations, planned.get(ref.name), schedule=schedule)
                 idx = align(run.benchmark["timestep"], points)
             except UserError as exc:
                 try:
@@ -295,13 +322,35 @@ def _number(v: Any) -> float | None:
     return float(v)
 
 
+def log_axis_numbers(a: dict[str, Any]) -> dict[str, float | None]:
+    """One agent's (``per_agent`` entry's) seed-mean AUC on the log-timestep axis
+    (:func:`mjgoals.compare.stats.auc_log_timesteps`) and seed-mean success at each budget of
+    :data:`mjgoals.compare.stats.BUDGETS` below the end (at the last point at or below it,
+    :func:`mjgoals.compare.stats.budget_points`: the budget itself with the log schedule):
+    ``{"auc_log_timesteps_mean": ..., "success_at_<budget>_mean": ...}``, None where there is
+    none."""
+    per_seed = a["benchmark_success"]["per_seed"]
+    points = a["timesteps"]
+    aucs = [auc_log_timesteps(points, curve) for curve in per_seed.values()]
+    out: dict[str, float | None] = {"auc_log_timesteps_mean": _mean_if_all(aucs) if aucs else None}
+    at = {bp["budget"]: bp["timestep"] for bp in budget_points(points, BUDGETS)}
+    for b in BUDGETS:
+        t = at.get(b)
+        values = [curve[points.index(t)] for curve in per_seed.values()] if t else []
+        out[f"success_at_{b}_mean"] = float(np.mean(values)) if values else None
+    return out
+
+
 def table_rows(per_agent: dict[str, dict[str, Any]], *, planned: dict[str, int]) -> list[list]:
     """The comparison table, one row per agent (TABLE_COLUMNS): numbers, ``"never"`` for a
-    success level the seed-mean never reached, None where there is no finished run."""
+    success level the seed-mean never reached, None where there is no finished run (or no
+    such point: the log axis' AUC needs two points from 1,000 timesteps on, a budget column
+    an evaluation point at that budget before the end)."""
     rows = []
     for agent, a in per_agent.items():
         s = a["summary"]
         have = s["seeds"] > 0
+        log_axis = log_axis_numbers(a)
         rows.append(
             [
                 agent,
@@ -312,6 +361,7 @@ def table_rows(per_agent: dict[str, dict[str, Any]], *, planned: dict[str, int])
                     (s[f"timesteps_to_{round(lv * 100)}"] or "never") if have else None
                     for lv in THRESHOLDS
                 ),
+                *(log_axis[c] for c in TABLE_COLUMNS if c in log_axis),
                 s["coverage_left_mean"],
                 s["coverage_right_mean"],
             ]

@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 from mjgoals.compare.plan import DEFAULT_EVALUATIONS, CompareOptions, parse_agents, run_compare
+from mjgoals.compare.stats import MIN_SEEDS, seeds_warning
 from mjgoals.sweep.cli import add_backend_options, check_counts
 
 
@@ -27,7 +28,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="A,B,...",
         help="comma-separated agent names (docs/agents.md)",
     )
-    p.add_argument("--seeds", required=True, type=int, metavar="N", help="seeds per agent")
+    p.add_argument(
+        "--seeds",
+        type=int,
+        default=MIN_SEEDS,
+        metavar="N",
+        help=f"paired seeds per agent (default {MIN_SEEDS}; fewer are too few for the tests)",
+    )
     p.add_argument(
         "--base-seed",
         type=int,
@@ -42,7 +49,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         type=int,
         default=DEFAULT_EVALUATIONS,
         metavar="E",
-        help=f"benchmark evaluations along learning, at k*T/E (default {DEFAULT_EVALUATIONS})",
+        help=(
+            "benchmark evaluations along learning with --set benchmark.schedule=linear, at "
+            f"k*T/E (default {DEFAULT_EVALUATIONS}; the default log schedule evaluates at "
+            "1k, 2k, 5k, 10k, ... and T)"
+        ),
     )
     p.add_argument("--out", required=True, metavar="DIR", help="comparison directory")
     p.add_argument(
@@ -60,6 +71,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def _cmd_compare(args: argparse.Namespace) -> int:
     agents = parse_agents(args.agents)
     check_counts(args, points=len(agents))
+    warning = seeds_warning(args.seeds)
+    if warning:
+        print(f"mjgoals compare: warning: {warning}", file=sys.stderr)
     opts = CompareOptions(
         agents=agents,
         seeds=args.seeds,

@@ -122,7 +122,7 @@ def base_config(opts: CompareOptions) -> Config:
         *opts.sets,
     ]
     cfg = load_config(sets=sets)
-    nominal_points(cfg.run.timesteps, cfg.benchmark.evaluations)  # T >= E
+    nominal_points(cfg.run.timesteps, cfg.benchmark.evaluations, schedule=cfg.benchmark.schedule)
     return cfg
 
 
@@ -178,7 +178,13 @@ def aggregate_compare(sweep_dir: Path, *, errors: dict[str, str] | None = None) 
     T, E = base.run.timesteps, base.benchmark.evaluations
     planned = _planned_configs(sweep_dir, base, spec, agents)
     per_agent = aggregate_runs(
-        refs, agents=agents, timesteps=T, evaluations=E, errors=errors, planned=planned
+        refs,
+        agents=agents,
+        timesteps=T,
+        evaluations=E,
+        errors=errors,
+        planned=planned,
+        schedule=base.benchmark.schedule,
     )
     command = spec.get("command")
     return {
@@ -188,6 +194,7 @@ def aggregate_compare(sweep_dir: Path, *, errors: dict[str, str] | None = None) 
         "mode": base.body.mode,
         "timesteps": T,
         "evaluations": E,
+        "schedule": base.benchmark.schedule,
         "base_seed": spec.get("base_seed"),
         "seeds": spec.get("seeds"),
         "sensor_layout": base.body.sensor_layout,

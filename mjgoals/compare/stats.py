@@ -12,10 +12,20 @@ on the per-seed differences ``d = a - b`` of two agents over the seeds both fini
 * **Sign-flip permutation test** on the mean difference (two-sided): exact over all ``2**n``
   sign patterns for ``n <= EXACT_MAX``, else a seeded Monte Carlo of :data:`PERMUTATIONS`
   patterns, ``p = (1 + #{|mean*| >= |mean|}) / (1 + PERMUTATIONS)``.
-* **Holm's step-down correction** over the family of the pairs of one metric (the Wilcoxon p
-  values; the permutation p values are corrected separately as a check).
+* **The test of the verdict** is the one that is exact for the n: the Wilcoxon test up to
+  :data:`EXACT_RANKS_MAX` non-zero differences (exact, or exact conditional on ties), beyond
+  that the sign-flip test (its Monte Carlo p is a valid permutation p, not an approximation).
+* **Holm's step-down correction** over the family of the pairs of one metric (the verdict's
+  p values; the permutation p values are corrected separately as a check).
 * **Paired bootstrap** 95 % percentile interval of the mean difference, :data:`RESAMPLES`
   resamples of the seeds from a fixed seed.
+* **Verdict**: ``"a > b"`` only where the Holm-adjusted p is below α *and* the bootstrap
+  interval of the paired difference excludes 0 (on the same side as the rank statistic);
+  otherwise ``"not separated"``.
+
+Metrics (each its own family of pairs): the success at the end, the area under success on a
+log10-timestep axis from :data:`AUC_START` (1,000) to the end (:func:`auc_log_timesteps`), and
+the success at each matched small budget of :data:`BUDGETS` below the run's length.
 
 Differences are rounded to 12 decimals before testing, so that two differences that are equal
 fractions of the benchmark's targets are equal (ties and zeros) whatever the float rounding of
@@ -31,6 +41,8 @@ from typing import Any
 
 import numpy as np
 
+from mjgoals.run.job import LOG_FIRST_TIMESTEPS
+
 ALPHA = 0.05
 RESAMPLES = 10_000  # paired bootstrap resamples
 PERMUTATIONS = 100_000  # Monte Carlo sign-flip patterns when n > EXACT_MAX
@@ -38,8 +50,11 @@ EXACT_MAX = 16  # sign-flip test: exact enumeration of the 2**n patterns up to t
 EXACT_RANKS_MAX = 50  # Wilcoxon: exact (conditional on ties) null up to this many differences
 SEED = 0  # the bootstrap / Monte Carlo generator's seed (numpy default_rng)
 DECIMALS = 12  # differences are rounded to this many decimals (ties, zeros)
-BUDGETS = (10_000, 30_000, 100_000)  # matched small budgets (timesteps)
-METRICS = ("final_success", "auc_log_timesteps")
+BUDGETS = (10_000, 100_000)  # matched small budgets (timesteps): points of the log schedule
+AUC_START = LOG_FIRST_TIMESTEPS  # the log-timestep axis starts here (the log schedule's first)
+MIN_SEEDS = 10  # paired seeds a comparison should have (mjgoals compare's default)
+NOT_SEPARATED = "not separated"
+METRICS = ("final_success", "auc_log_timesteps")  # and "success_at_<budget>" per budget
 
 
 def _as_1d(x: Any, name: str) -> np.ndarray:
@@ -63,6 +78,18 @@ def smallest_p(n: int) -> float:
     """The smallest two-sided p an exact paired test (Wilcoxon or sign-flip) can give on ``n``
     non-zero paired differences: ``2 / 2**n`` (1 for n <= 1). E.g. 0.0625 for n = 5."""
     return 1.0 if n <= 1 else min(1.0, 2.0 ** (1 - n))
+
+
+def seeds_warning(n: int) -> str | None:
+    """One line saying that ``n`` paired seeds are too few for the paired tests (with the
+    smallest p they allow), or None for ``n`` >= :data:`MIN_SEEDS`."""
+    if n >= MIN_SEEDS:
+        return None
+    return (
+        f"{n} paired seed(s) are too few for the paired tests: the smallest two-sided p "
+        f"{n} seed(s) allow is {smallest_p(n):.3g} (before Holm's correction; "
+        f"α = {ALPHA}); use --seeds {MIN_SEEDS} or more"
+    )
 
 
 def wilcoxon_test(d: Any) -> dict[str, Any]:
@@ -181,34 +208,53 @@ def bootstrap_mean_ci(
     return low, high
 
 
-def auc_log_timesteps(timesteps: Any, success: Any) -> float | None:
-    """Area under success (P,) against log10 of ``timesteps`` (P,) (increasing, > 0), by the
-    trapezoid rule between the first and last point, divided by the log range: a number in
-    [0, 1] for success in [0, 1] (a constant curve gives that constant). None with fewer than
-    two points."""
+def auc_log_timesteps(timesteps: Any, success: Any, *, start: float = AUC_START) -> float | None:
+    """Area under success (P,) against log10 of ``timesteps`` (P,) (increasing, > 0) over the
+    points at or after ``start`` (timesteps; 0: every point), by the trapezoid rule between
+    the first and the last of them, divided by the decades they span (their log10 range): a
+    number in [0, 1] for success in [0, 1] (a constant curve gives that constant). None with
+    fewer than two such points. Nothing is extrapolated: a first point after ``start`` starts
+    the area there (:func:`auc_span` gives the span)."""
     t = _as_1d(timesteps, "timesteps")
     s = _as_1d(success, "success")
     if t.shape != s.shape:
         raise ValueError("timesteps and success differ in length")
-    if t.size < 2:
-        return None
     if (t <= 0).any() or (np.diff(t) <= 0).any():
         raise ValueError("timesteps must be positive and increasing")
+    keep = t >= start
+    t, s = t[keep], s[keep]
+    if t.size < 2:
+        return None
     x = np.log10(t)
     area = float(np.sum(np.diff(x) * (s[1:] + s[:-1]) / 2.0))
     return area / float(x[-1] - x[0])
 
 
+def auc_span(timesteps: list[int], *, start: float = AUC_START) -> dict[str, Any] | None:
+    """The span of :func:`auc_log_timesteps` on the points ``timesteps``: ``{"from", "to",
+    "decades"}`` (timesteps, timesteps, log10 of their ratio), None if it has no area."""
+    kept = [t for t in timesteps if t >= start]
+    if len(kept) < 2:
+        return None
+    return {"from": kept[0], "to": kept[-1], "decades": math.log10(kept[-1] / kept[0])}
+
+
 def compare_pair(a: Any, b: Any, *, seed: int = SEED) -> dict[str, Any]:
     """The paired tests of two agents' per-seed values ``a``, ``b`` (n,) (same seed order):
     n, zero differences, mean difference ``a - b`` and its bootstrap 95 % interval, the
-    Wilcoxon and the sign-flip p values, and the smallest p ``n`` seeds allow."""
+    Wilcoxon and the sign-flip p values, the smallest p ``n`` seeds allow, and ``test`` /
+    ``p``: the test exact for this n (``"wilcoxon"`` up to :data:`EXACT_RANKS_MAX` non-zero
+    differences, else ``"sign-flip"``) and its p, the one the verdict uses."""
     d = paired_differences(a, b)
     w = wilcoxon_test(d) if d.size else None
     perm = sign_flip_test(d, seed=seed)
     ci = bootstrap_mean_ci(d, seed=seed)
+    exact_ranks = w is not None and w["n_nonzero"] <= EXACT_RANKS_MAX
+    test = "wilcoxon" if exact_ranks or w is None else "sign-flip"
     return {
         "n": int(d.size),
+        "test": test,
+        "p": (w["p"] if test == "wilcoxon" else perm["p"]) if w else None,
         "n_zero": int(np.sum(d == 0.0)),
         "mean_difference": float(d.mean()) if d.size else None,
         "ci95": list(ci) if ci else None,
@@ -222,17 +268,19 @@ def compare_pair(a: Any, b: Any, *, seed: int = SEED) -> dict[str, Any]:
 
 
 def _verdict(pair: dict[str, Any], a: str, b: str, alpha: float) -> str:
-    """``"a > b"`` / ``"a < b"`` when the Holm-adjusted Wilcoxon p is below ``alpha`` and the
-    rank statistic and the mean difference agree on the direction; else no difference."""
-    p = pair["holm_p"]
-    if p is None or p >= alpha:
-        return "no difference supported"
+    """``"a > b"`` / ``"a < b"`` when the Holm-adjusted p of the pair's test is below
+    ``alpha``, the bootstrap 95 % interval of the paired difference excludes 0, and it, the
+    rank statistic and the mean difference agree on the direction; else
+    :data:`NOT_SEPARATED`."""
+    p, ci = pair["holm_p"], pair["ci95"]
+    if p is None or p >= alpha or ci is None:
+        return NOT_SEPARATED
     r, m = pair["rank_statistic"], pair["mean_difference"]
-    if r > 0 and m > 0:
+    if r > 0 and m > 0 and ci[0] > 0:
         return f"{a} > {b}"
-    if r < 0 and m < 0:
+    if r < 0 and m < 0 and ci[1] < 0:
         return f"{a} < {b}"
-    return "no difference supported"
+    return NOT_SEPARATED
 
 
 def pairwise_tests(
@@ -240,10 +288,11 @@ def pairwise_tests(
 ) -> dict[str, Any]:
     """Every pair of ``agents`` (in order: (agents[i], agents[j]), i < j) tested on the
     per-seed ``values`` ({agent: {seed: value}}, paired by seed key), with Holm's correction
-    over the pairs that have at least one paired seed. Returns ``{"family_size", "pairs"}``;
-    each pair as :func:`compare_pair` plus ``a``, ``b``, ``holm_p``,
-    ``holm_p_permutation``, ``smallest_holm_p`` (the smallest Holm p ``n`` seeds allow in
-    this family), ``can_reach_alpha`` and ``verdict``."""
+    over the pairs that have at least one paired seed (of the verdict's p, ``holm_p``, and of
+    the permutation p as a check). Returns ``{"family_size", "pairs"}``; each pair as
+    :func:`compare_pair` plus ``a``, ``b``, ``holm_p``, ``holm_p_permutation``,
+    ``smallest_holm_p`` (the smallest Holm p ``n`` seeds allow in this family),
+    ``can_reach_alpha`` and ``verdict`` (:func:`_verdict`)."""
     pairs: list[dict[str, Any]] = []
     for i, a in enumerate(agents):
         for b in agents[i + 1 :]:
@@ -254,7 +303,7 @@ def pairwise_tests(
     tested = [p for p in pairs if p["n"] > 0]
     m = len(tested)
     if m:
-        for key, src in (("holm_p", "wilcoxon_p"), ("holm_p_permutation", "permutation_p")):
+        for key, src in (("holm_p", "p"), ("holm_p_permutation", "permutation_p")):
             for p, adj in zip(tested, holm([p[src] for p in tested]), strict=True):
                 p[key] = float(adj)
     for p in pairs:
@@ -266,10 +315,10 @@ def pairwise_tests(
     return {"family_size": m, "pairs": pairs}
 
 
-def _budget_points(timesteps: list[int], budgets: tuple[int, ...]) -> list[dict[str, Any]]:
+def budget_points(timesteps: list[int], budgets: tuple[int, ...]) -> list[dict[str, Any]]:
     """For each budget below the run's length (the last of ``timesteps``), the last evaluation
-    point at or below it (None: there is none); a budget whose point an earlier budget already
-    has is left out."""
+    point at or below it (None: there is none; with the log schedule it is the budget itself);
+    a budget whose point an earlier budget already has is left out."""
     out: list[dict[str, Any]] = []
     if not timesteps:
         return out
@@ -283,6 +332,11 @@ def _budget_points(timesteps: list[int], budgets: tuple[int, ...]) -> list[dict[
     return out
 
 
+def budget_metric(budget: int) -> str:
+    """The name of the metric "success at the matched budget of ``budget`` timesteps"."""
+    return f"success_at_{budget}"
+
+
 def comparison_statistics(
     agents: list[str], per_agent: dict[str, dict[str, Any]], *, alpha: float = ALPHA
 ) -> dict[str, Any]:
@@ -290,24 +344,28 @@ def comparison_statistics(
     (nominal ``timesteps`` (P,), ``benchmark_success.per_seed`` {seed: (P,)}).
 
     Per agent: the bootstrap 95 % band of the seed-mean success at every point, each seed's
-    area under success against log10(timestep) (:func:`auc_log_timesteps`) with its mean and
-    interval, and the success at the matched small budgets :data:`BUDGETS`. Per metric of
-    :data:`METRICS`: the pairwise tests of :func:`pairwise_tests`."""
+    area under success against log10(timestep) from :data:`AUC_START` to the end
+    (:func:`auc_log_timesteps`) with its mean and interval, and the success at the matched
+    small budgets :data:`BUDGETS`. Per metric (the final success, the AUC, the success at
+    each budget): the pairwise tests of :func:`pairwise_tests`, Holm over that metric's
+    pairs."""
     done = [a for a in agents if per_agent[a]["summary"]["seeds"] > 0]
     timesteps = per_agent[done[0]]["timesteps"] if done else []
-    budgets = _budget_points(timesteps, BUDGETS)
-    finals: dict[str, dict[str, float]] = {}
-    aucs: dict[str, dict[str, float]] = {}
+    budgets = budget_points(timesteps, BUDGETS)
+    metrics: dict[str, dict[str, dict[str, float]]] = {m: {} for m in METRICS}
+    for bp in budgets:
+        if bp["timestep"] is not None:
+            metrics[budget_metric(bp["budget"])] = {}
     agent_stats: dict[str, Any] = {}
     for agent in agents:
         a = per_agent[agent]
         per_seed = a["benchmark_success"]["per_seed"]
         seeds = list(per_seed)
-        finals[agent] = {s: per_seed[s][-1] for s in seeds}
+        metrics["final_success"][agent] = {s: per_seed[s][-1] for s in seeds}
         auc = {s: auc_log_timesteps(a["timesteps"], per_seed[s]) for s in seeds}
         if any(v is None for v in auc.values()):
             auc = {}
-        aucs[agent] = auc
+        metrics["auc_log_timesteps"][agent] = auc
         rows = np.array([per_seed[s] for s in seeds], dtype=np.float64)
         band = bootstrap_mean_ci(rows) if rows.ndim == 2 else None
         auc_values = np.array(list(auc.values()), dtype=np.float64)
@@ -321,6 +379,7 @@ def comparison_statistics(
             col = rows[:, k]
             ci = bootstrap_mean_ci(col)
             at_budget.append({**bp, "mean": float(col.mean()), "ci95": list(ci) if ci else None})
+            metrics[budget_metric(bp["budget"])][agent] = {s: per_seed[s][k] for s in seeds}
         agent_stats[agent] = {
             "success_ci95": (
                 {"low": band[0].tolist(), "high": band[1].tolist()} if band is not None else None
@@ -335,22 +394,26 @@ def comparison_statistics(
     return {
         "alpha": alpha,
         "tests": (
-            "paired by seed; Wilcoxon signed-rank (two-sided, zero differences dropped; exact, "
-            f"exact conditional on ties for n <= {EXACT_RANKS_MAX}, else normal approximation) "
-            "with Holm's "
-            "correction over each metric's pairs; sign-flip permutation test of the mean "
-            f"difference (exact for n <= {EXACT_MAX}, else {PERMUTATIONS} seeded Monte Carlo "
-            f"patterns); paired percentile bootstrap 95% interval ({RESAMPLES} resamples, "
-            f"seed {SEED}); verdict from the Holm-adjusted Wilcoxon p at alpha"
+            "paired by seed; the test exact for the n: Wilcoxon signed-rank (two-sided, zero "
+            "differences dropped; exact, or exact conditional on ties, for up to "
+            f"{EXACT_RANKS_MAX} non-zero differences), beyond that the sign-flip permutation "
+            f"test of the mean difference (exact for n <= {EXACT_MAX}, else {PERMUTATIONS} "
+            "seeded Monte Carlo patterns); Holm's correction over each metric's pairs; "
+            f"paired percentile bootstrap 95% interval ({RESAMPLES} resamples, seed {SEED}); "
+            "a difference is claimed only where the Holm-adjusted p is below alpha and the "
+            "interval of the paired difference excludes 0"
         ),
         "auc": (
-            "area under success against log10(timestep) between the first and last "
-            "evaluation points (trapezoid), divided by the log10 range: in [0, 1]"
+            "area under success against log10(timestep) from the first evaluation point at "
+            f"or after {AUC_START:,} timesteps to the last (trapezoid), divided by the decades "
+            "spanned: in [0, 1]"
         ),
+        "auc_span": auc_span(timesteps),
+        "min_seeds": MIN_SEEDS,
         "budgets": budgets,
         "per_agent": agent_stats,
         "comparisons": {
-            "final_success": pairwise_tests(finals, agents, alpha=alpha),
-            "auc_log_timesteps": pairwise_tests(aucs, agents, alpha=alpha),
+            metric: pairwise_tests(values, agents, alpha=alpha)
+            for metric, values in metrics.items()
         },
     }
