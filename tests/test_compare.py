@@ -71,7 +71,12 @@ def write_run(
 
 
 OPTS = CompareOptions(
-    agents=("intrinsic-goals", "random"), seeds=3, mode="kinematic", timesteps=1000, evaluations=4
+    agents=("intrinsic-goals", "random"),
+    seeds=3,
+    mode="kinematic",
+    timesteps=1000,
+    evaluations=4,
+    sets=("benchmark.schedule=linear",),
 )
 
 
@@ -81,7 +86,9 @@ def fake_compare(out: Path, opts: CompareOptions = OPTS, *, seed: int = 0):
     rng = np.random.default_rng(seed)
     sweep = plan_compare(out, opts)
     write_or_check_spec(sweep, ["mjgoals", "compare", "--fake"])
-    points = nominal_points(opts.timesteps, opts.evaluations)
+    points = nominal_points(
+        opts.timesteps, opts.evaluations, schedule=sweep.base.benchmark.schedule
+    )
     for run in sweep.runs:
         paper = run.cfg.agent.name == "intrinsic-goals"
         ts = [min(p + int(rng.integers(0, 40)), opts.timesteps) if paper else p for p in points]
@@ -97,7 +104,10 @@ def recompute(sweep_dir: Path) -> dict:
     spec = json.loads((sweep_dir / "sweep_spec.json").read_text())
     base = spec["base_config"]
     T, E = base["run"]["timesteps"], base["benchmark"]["evaluations"]
-    points = [k * T // E for k in range(1, E + 1)] if E else [T]
+    if base["benchmark"]["schedule"] == "log":  # 1-2-5 per decade from 1,000, then T
+        points = [m * 10**d for d in range(3, 10) for m in (1, 2, 5) if m * 10**d < T] + [T]
+    else:
+        points = [k * T // E for k in range(1, E + 1)] if E else [T]
     out: dict = {}
     for r in spec["runs"]:
         agent = spec["points"][r["point"]]["values"]["agent.name"]
@@ -156,11 +166,15 @@ def check_against_recomputation(data: dict, sweep_dir: Path) -> None:
 
 # ----------------------------------------------------------------------------- alignment
 def test_nominal_points_and_alignment():
-    assert nominal_points(1000, 4) == [250, 500, 750, 1000]
-    assert nominal_points(1000, 0) == [1000]
-    assert nominal_points(1001, 2) == [500, 1001]
+    assert nominal_points(1000, 4, schedule="linear") == [250, 500, 750, 1000]
+    assert nominal_points(1000, 0, schedule="linear") == [1000]
+    assert nominal_points(1001, 2, schedule="linear") == [500, 1001]
     with pytest.raises(UserError, match="fewer than --evaluations"):
-        nominal_points(3, 4)
+        nominal_points(3, 4, schedule="linear")
+    assert nominal_points(1000, 4) == [1000]  # the default, log: from 1,000, then T
+    assert nominal_points(3, 4) == [3]
+    log = [1000, 2000, 5000, 10_000, 20_000, 50_000, 100_000, 200_000, 250_000]
+    assert nominal_points(250_000, 4) == nominal_points(250_000, 0) == log
     # exact evaluations, and a paper-like trial end a little after each point
     assert align(np.array([250, 500, 750, 1000]), [250, 500, 750, 1000]).tolist() == [0, 1, 2, 3]
     assert align(np.array([263, 541, 799, 1000]), [250, 500, 750, 1000]).tolist() == [0, 1, 2, 3]
@@ -248,8 +262,11 @@ def test_thresholds_and_never(tmp_path):
     text = paths["csv"].read_text()
     assert "random,3/3," in text and ",never,never," in text
     md = paths["md"].read_text()
-    assert "intrinsic-goals is above random on 3 of 3 paired seeds" in md
-    assert "intrinsic-goals is above it on every paired seed" in md
+    # above on every seed, but 3 seeds cannot separate them: no claim, the numbers instead
+    assert "Only n = 3 paired seed(s), too few for the paired tests" in md
+    assert "smallest two-sided p 3 seed(s) allow is 0.250" in md
+    assert "not separated at n = 3 (intrinsic-goals − random +" in md
+    assert "intrinsic-goals > random" not in md
 
 
 def test_unusable_runs_are_reported_not_used(tmp_path):
@@ -387,7 +404,11 @@ CLI = ["compare", "--mode", "kinematic", "--timesteps", "2000", "--evaluations",
         (["--agents", "random", "--seeds", "2", "--set", "agent.name=rl"], "set by --agents"),
         (["--agents", "random", "--seeds", "2", "--set", "run.seed=3"], "--set run.seed"),
         (["--agents", "random", "--seeds", "2", "--set", "nope.x=1"], "nope"),
-        (["--agents", "random", "--seeds", "2", "--evaluations", "5000"], "evaluations"),
+        (
+            ["--agents", "random", "--seeds", "2", "--evaluations", "5000"]
+            + ["--set", "benchmark.schedule=linear"],
+            "evaluations",
+        ),
         (["--agents", "random", "--seeds", "2", "--workers", "0"], "--workers must be >= 1"),
     ],
 )

@@ -16,6 +16,7 @@ from test_compare import OPTS, fake_compare
 from mjgoals.compare import aggregate_compare, write_compare
 from mjgoals.compare.markdown import findings, markdown
 from mjgoals.compare.stats import (
+    NOT_SEPARATED,
     auc_log_timesteps,
     bootstrap_mean_ci,
     compare_pair,
@@ -181,14 +182,14 @@ def test_family_holm_verdicts_and_reachability():
     )
     assert ab["verdict"] == "A > B"
     assert ab["smallest_holm_p"] == 3 * 2.0**-11 and ab["can_reach_alpha"]
-    assert pairs[("B", "C")]["verdict"] == "no difference supported"
+    assert pairs[("B", "C")]["verdict"] == NOT_SEPARATED
     # five seeds, two pairs: 2 * 0.0625 cannot reach 0.05 even if every seed agrees
     five = {a: dict(list(v.items())[:5]) for a, v in values.items() if a != "C"}
     five["C"] = {s: v - 0.5 for s, v in five["B"].items()}
     fam5 = pairwise_tests(five, ["A", "B", "C"])
     for p in fam5["pairs"]:
         assert p["wilcoxon_p"] == 0.0625
-        assert not p["can_reach_alpha"] and p["verdict"] == "no difference supported"
+        assert not p["can_reach_alpha"] and p["verdict"] == NOT_SEPARATED
 
 
 def test_unpaired_seeds_are_left_out_of_the_family():
@@ -197,7 +198,7 @@ def test_unpaired_seeds_are_left_out_of_the_family():
     pairs = {(p["a"], p["b"]): p for p in fam["pairs"]}
     assert fam["family_size"] == 1
     assert pairs[("A", "B")]["n"] == 0 and pairs[("A", "B")]["holm_p"] is None
-    assert pairs[("A", "B")]["verdict"] == "no difference supported"
+    assert pairs[("A", "B")]["verdict"] == NOT_SEPARATED
     assert pairs[("A", "C")]["n"] == 2
 
 
@@ -217,7 +218,7 @@ def _with_finals(data: dict, finals: dict[str, list[float]]) -> dict:
 
 
 def test_compare_json_has_a_deterministic_statistics_block(tmp_path):
-    opts = dataclasses.replace(OPTS, seeds=5)
+    opts = dataclasses.replace(OPTS, seeds=5, timesteps=200_000, sets=())  # the log schedule
     fake_compare(tmp_path / "c", opts)
     data = aggregate_compare(tmp_path / "c")
     again = aggregate_compare(tmp_path / "c")
@@ -226,6 +227,23 @@ def test_compare_json_has_a_deterministic_statistics_block(tmp_path):
     fam = st["comparisons"]["final_success"]
     (pair,) = fam["pairs"]
     assert (pair["a"], pair["b"]) == ("intrinsic-goals", "random")
+    assert data["schedule"] == "log"
+    assert data["per_agent"]["random"]["timesteps"] == [
+        *(m * 10**d for d in (3, 4) for m in (1, 2, 5)),
+        100_000,
+        200_000,
+    ]
+    assert st["auc_span"] == {"from": 1000, "to": 200_000, "decades": pytest.approx(np.log10(200))}
+    assert st["budgets"] == [
+        {"budget": 10_000, "timestep": 10_000},
+        {"budget": 100_000, "timestep": 100_000},
+    ]
+    assert set(st["comparisons"]) == {
+        "final_success",
+        "auc_log_timesteps",
+        "success_at_10000",
+        "success_at_100000",
+    }
     a = data["per_agent"]["intrinsic-goals"]["benchmark_success"]["per_seed"]
     b = data["per_agent"]["random"]["benchmark_success"]["per_seed"]
     d = np.round([a[s][-1] - b[s][-1] for s in a], 12)
@@ -259,11 +277,12 @@ def test_compare_md_claims_no_difference_when_p_is_not_below_alpha(tmp_path):
         {"intrinsic-goals": [0.9, 0.8, 0.95, 0.85, 0.7], "random": [0.1, 0.2, 0.3, 0.15, 0.05]},
     )
     pair = data["statistics"]["comparisons"]["final_success"]["pairs"][0]
-    assert pair["wilcoxon_p"] == 0.0625 and pair["verdict"] == "no difference supported"
+    assert pair["wilcoxon_p"] == 0.0625 and pair["verdict"] == NOT_SEPARATED
     text = findings(data)
     assert "intrinsic-goals > random" not in text
-    assert "no difference is supported with 5 paired seeds" in text
-    assert "the smallest Holm p they allow is 0.062" in text
+    assert "not separated at n = 5 (intrinsic-goals − random +" in text
+    assert "the smallest Holm p the seeds allow is 0.062" in text
+    assert "Only n = 5 paired seed(s), too few for the paired tests" in text
     md = markdown(data)
     assert "| final success | intrinsic-goals − random | 5 |" in md
     assert "intrinsic-goals > random" not in md
@@ -280,8 +299,11 @@ def test_compare_md_claims_a_difference_the_tests_support(tmp_path):
     assert pair["wilcoxon_p"] == 2.0**-7 and pair["holm_p"] == 2.0**-7
     assert pair["verdict"] == "intrinsic-goals < random"
     text = findings(data)
-    assert "intrinsic-goals < random (Holm p = 0.008" in text
-    assert "no difference is supported" not in text.split("AUC")[0]
+    diff = 100 * (np.mean(lo) - np.mean(hi))
+    assert f"intrinsic-goals < random (intrinsic-goals − random {diff:+.1f} pp [" in text
+    assert ", Holm p = 0.008)" in text
+    final = text.split("On the final success")[1].split("On the ")[0]
+    assert "not separated" not in final
 
 
 def test_wilcoxon_exact_conditional_for_many_tied_differences():

@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 from mjgoals.compare.plan import DEFAULT_EVALUATIONS, CompareOptions, parse_agents, run_compare
-from mjgoals.compare.stats import MIN_SEEDS, seeds_warning
+from mjgoals.compare.stats import MIN_SEEDS
 from mjgoals.sweep.cli import add_backend_options, check_counts
 
 
@@ -71,9 +71,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def _cmd_compare(args: argparse.Namespace) -> int:
     agents = parse_agents(args.agents)
     check_counts(args, points=len(agents))
-    warning = seeds_warning(args.seeds)
-    if warning:
-        print(f"mjgoals compare: warning: {warning}", file=sys.stderr)
     opts = CompareOptions(
         agents=agents,
         seeds=args.seeds,

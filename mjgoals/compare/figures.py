@@ -2,7 +2,8 @@
 
 * ``success_vs_timesteps.png``: benchmark success against timesteps (log axis) per agent, the
   mean over seeds as a line and its bootstrap 95 % interval (``statistics.per_agent``) as a
-  band (no band with one seed).
+  band (no band with one seed); the legend gives each agent's seeds and mean AUC on the log
+  axis, dotted vertical lines mark the matched small budgets.
 * ``coverage.png``: one panel per agent, the body line at the rest posture (both arms straight
   out, so every sensor is visible) with each of the 30 sensors drawn twice, above the line for
   the left hand and below it for the right hand, coloured by the fraction of seeds whose hand
@@ -50,8 +51,9 @@ def _plain_log_ticks(ax, data: dict[str, Any]) -> None:
 
 def fig_success(data: dict[str, Any], path: Path) -> None:
     """Benchmark success (0-1) against timesteps on a log axis, one line + bootstrap 95 % band
-    of the seed-mean per agent."""
-    bands = (data.get("statistics") or {}).get("per_agent", {})
+    of the seed-mean per agent, the mean log-axis AUC in the legend, the budgets marked."""
+    st = data.get("statistics") or {}
+    bands = st.get("per_agent", {})
     with matplotlib.rc_context(STYLE):
         fig = Figure(figsize=(6.4, 4.0), layout="constrained")
         ax = fig.subplots()
@@ -65,13 +67,18 @@ def fig_success(data: dict[str, Any], path: Path) -> None:
             t = np.asarray(a["timesteps"], dtype=float)
             c = colors[i % len(colors)]
             n = a["summary"]["seeds"]
-            ax.plot(t, s["mean"], "-o", color=c, ms=3, lw=1.5, label=f"{agent} (n={n})")
+            auc = ((bands.get(agent) or {}).get("auc_log_timesteps") or {}).get("mean")
+            label = f"{agent} (n={n}" + ("" if auc is None else f", AUC {auc:.2f}") + ")"
+            ax.plot(t, s["mean"], "-o", color=c, ms=3, lw=1.5, label=label)
             band = (bands.get(agent) or {}).get("success_ci95")
             if band is not None:
                 ax.fill_between(t, band["low"], band["high"], color=c, alpha=0.2, lw=0)
             drawn += 1
         for level in (0.5, 0.9):
             ax.axhline(level, color="0.6", lw=0.6, ls="--", zorder=0)
+        for b in st.get("budgets") or []:
+            if b["timestep"] is not None:
+                ax.axvline(b["timestep"], color="0.75", lw=0.6, ls=":", zorder=0)
         ax.set_ylim(-0.02, 1.02)
         ax.set_xscale("log")
         _plain_log_ticks(ax, data)

@@ -1,5 +1,9 @@
 """The comparison's Markdown summary and text table, generated from ``compare.json``'s content:
-every sentence is computed from the numbers, none is written in advance."""
+every sentence is computed from the numbers, none is written in advance. The paragraph claims a
+difference between two agents only where the paired tests support it (a Holm-adjusted p below
+α and a bootstrap interval of the paired difference that excludes 0,
+:mod:`mjgoals.compare.stats`); every other pair is "not separated at n = ..." with its
+numbers."""
 
 from __future__ import annotations
 
@@ -7,6 +11,7 @@ import shlex
 from typing import Any
 
 from mjgoals.compare.aggregate import FIG_COVERAGE, FIG_SUCCESS, THRESHOLDS
+from mjgoals.compare.stats import MIN_SEEDS, NOT_SEPARATED, budget_metric, smallest_p
 from mjgoals.sweep.aggregate import aligned_text
 
 
@@ -64,21 +69,6 @@ def text_table(data: dict[str, Any]) -> str:
     return aligned_text(header, rows)
 
 
-def _paired(a: dict[str, Any], b: dict[str, Any]) -> tuple[int, int, int]:
-    """(seeds where a's final success > b's, ==, <) over the seeds both finished."""
-    pa = a["benchmark_success"]["per_seed"]
-    pb = b["benchmark_success"]["per_seed"]
-    common = [s for s in pa if s in pb]
-    wins = sum(pa[s][-1] > pb[s][-1] for s in common)
-    ties = sum(pa[s][-1] == pb[s][-1] for s in common)
-    return wins, ties, len(common) - wins - ties
-
-
-def _above_every_seed(a: dict[str, Any], b: dict[str, Any]) -> bool:
-    wins, ties, losses = _paired(a, b)
-    return wins > 0 and ties == 0 and losses == 0
-
-
 def findings(data: dict[str, Any]) -> str:
     """One paragraph of what the numbers say, computed from them."""
     per = data["per_agent"]
@@ -90,8 +80,6 @@ def findings(data: dict[str, Any]) -> str:
         )
     order = sorted(done, key=lambda a: -per[a]["summary"]["final_success_mean"])
     parts = [_success_sentence(data, order)]
-    if len(order) > 1:
-        parts += _paired_sentences(per, order)
     parts += statistics_sentences(data)
     parts += _threshold_sentences(per, order, data["timesteps"])
     parts.append(_coverage_sentence(per, done, best=order[0]))
@@ -132,42 +120,13 @@ def _success_sentence(data: dict[str, Any], order: list[str]) -> str:
         if len(top) == 1
         else f"{', '.join(top)} share the highest benchmark success"
     )
+    highest += " on average"
     return (
         f"{opening}{highest}, {_mean_sd_text(per, best)} of the targets (mean ± sd over "
         f"{per[best]['summary']['seeds']} seeds), and "
         + (worst if len(bottom) == 1 else ", ".join(bottom))
         + f" the lowest, {_mean_sd_text(per, worst)}."
     )
-
-
-def _paired_sentences(per: dict[str, Any], order: list[str]) -> list[str]:
-    """Seed-by-seed comparisons of the best agent (``order[0]``) with each other one, and of
-    every agent with the random floor (if "random" ran and is not the best)."""
-    best = order[0]
-    comparisons = []
-    for other in order[1:]:
-        w, t, lose = _paired(per[best], per[other])
-        if w + t + lose:
-            comparisons.append(
-                f"{best} is above {other} on {w} of {w + t + lose} paired seeds"
-                + (f" (equal on {t})" if t else "")
-            )
-    sentences = ["Seed by seed, " + "; ".join(comparisons) + "."] if comparisons else []
-    if "random" in order and best != "random":
-        sentences.append(_random_floor_sentence(per, order))
-    return sentences
-
-
-def _random_floor_sentence(per: dict[str, Any], order: list[str]) -> str:
-    """Which agents of ``order`` are above the random agent on every paired seed."""
-    floor = per["random"]
-    above = [a for a in order if a != "random" and _above_every_seed(per[a], floor)]
-    if not above:
-        verdict = "no agent is above it on every paired seed."
-    else:
-        verb = "is" if len(above) == 1 else "are"
-        verdict = f"{', '.join(above)} {verb} above it on every paired seed."
-    return f"Against the random floor ({_pct(_final(per, 'random'))}), {verdict}"
 
 
 def _threshold_sentences(per: dict[str, Any], order: list[str], T: int) -> list[str]:
@@ -243,6 +202,15 @@ def _speed_lines(data: dict[str, Any]) -> list[str]:
     ]
 
 
+def _schedule_text(data: dict[str, Any]) -> str:
+    """Where the runs evaluated the benchmark, in words: the schedule and its points."""
+    points = next((a["timesteps"] for a in data["per_agent"].values()), None) or []
+    at = ", ".join(f"{t:,}" for t in points)
+    if data.get("schedule", "linear") == "log":
+        return f"on a log schedule (1-2-5 per decade from 1,000 timesteps) at {at} timesteps"
+    return f"{data['evaluations']} times along learning (linear) at {at} timesteps"
+
+
 def markdown(data: dict[str, Any]) -> str:
     """The whole ``compare.md``."""
     header, rows = table(data)
@@ -258,7 +226,7 @@ def markdown(data: dict[str, Any]) -> str:
         "",
         f"{_seeds_text(len(data.get('seeds') or []))} (base seed {data.get('base_seed')}), "
         f"{data['mode']} mode, {data['timesteps']:,} timesteps per run, benchmark evaluated "
-        f"{data['evaluations']} times along learning. Success is the fraction of the benchmark's "
+        f"{_schedule_text(data)}. Success is the fraction of the benchmark's "
         "targets reached (docs/benchmark.md); coverage is the number of sensors each hand "
         "touched at least once during learning. Evaluation points: "
         f"{data['alignment']}.",
@@ -289,6 +257,23 @@ _METRIC_NAMES = {
 }
 
 
+def _metric_name(metric: str, st: dict[str, Any]) -> str:
+    """A metric in words: the success at a budget names the evaluation point it is read at."""
+    if metric in _METRIC_NAMES:
+        return _METRIC_NAMES[metric]
+    for b in st.get("budgets") or []:
+        if metric == budget_metric(b["budget"]) and b["timestep"] is not None:
+            at = f"{b['timestep']:,}"
+            return f"success at {at} timesteps" + (
+                "" if b["timestep"] == b["budget"] else f" (budget {b['budget']:,})"
+            )
+    return metric
+
+
+def _is_success(metric: str) -> bool:
+    return metric != "auc_log_timesteps"
+
+
 def _p(v: float | None) -> str:
     if v is None:
         return "-"
@@ -299,7 +284,7 @@ def _diff(metric: str, v: float | None) -> str:
     """A difference: percentage points for success, a fraction of [0, 1] for the AUC."""
     if v is None:
         return "-"
-    return f"{100 * v:+.1f} pp" if metric == "final_success" else f"{v:+.3f}"
+    return f"{100 * v:+.1f} pp" if _is_success(metric) else f"{v:+.3f}"
 
 
 def _diff_ci(metric: str, pair: dict[str, Any]) -> str:
@@ -308,13 +293,6 @@ def _diff_ci(metric: str, pair: dict[str, Any]) -> str:
     if ci is None:
         return text
     return f"{text} [{_diff(metric, ci[0])}, {_diff(metric, ci[1])}]"
-
-
-def _n_text(pairs: list[dict[str, Any]]) -> str:
-    ns = sorted({p["n"] for p in pairs})
-    if len(ns) == 1:
-        return _seeds_text(ns[0])
-    return f"{ns[0]} to {ns[-1]} paired seeds"
 
 
 def statistics_table(data: dict[str, Any]) -> list[str]:
@@ -330,6 +308,7 @@ def statistics_table(data: dict[str, Any]) -> list[str]:
         "mean difference [95% CI]",
         "Wilcoxon p",
         "permutation p",
+        "test",
         "Holm p",
         "smallest Holm p",
         "verdict",
@@ -343,12 +322,13 @@ def statistics_table(data: dict[str, Any]) -> list[str]:
     for metric, fam in st["comparisons"].items():
         for p in fam["pairs"]:
             row = [
-                _METRIC_NAMES.get(metric, metric),
+                _metric_name(metric, st),
                 f"{p['a']} − {p['b']}",
                 str(p["n"]),
                 _diff_ci(metric, p),
                 _p(p["wilcoxon_p"]),
                 _p(p["permutation_p"]),
+                p.get("test") or "-",
                 _p(p["holm_p"]),
                 _p(p["smallest_holm_p"]),
                 p["verdict"],
@@ -360,10 +340,17 @@ def statistics_table(data: dict[str, Any]) -> list[str]:
         "AUC on log10 timesteps [95% CI]",
         *(f"success at {b['timestep']:,} (≤ {b['budget']:,})" for b in budgets),
     ]
+    span = st.get("auc_span")
+    span_text = (
+        f" (here {span['from']:,} to {span['to']:,} timesteps, {span['decades']:.2f} decades)"
+        if span
+        else " (here none: fewer than two evaluation points from 1,000 timesteps on)"
+    )
     lines += [
         "",
-        f"Success on a log-timestep axis: {st['auc']}; and at matched small budgets (the last "
-        "evaluation point at or below each budget; mean over seeds [bootstrap 95% CI]).",
+        f"Success on a log-timestep axis: {st['auc']}{span_text}; and at matched small budgets "
+        "(the last evaluation point at or below each budget; mean over seeds [bootstrap 95% "
+        "CI]).",
         "",
         "| " + " | ".join(header) + " |",
         "|" + "|".join("---" if i == 0 else "---:" for i in range(len(header))) + "|",
@@ -388,42 +375,66 @@ def _value_ci(v: float | None, ci: list[float] | None, *, pct: bool) -> str:
     return fmt(v) + ("" if ci is None else f" [{fmt(ci[0])}, {fmt(ci[1])}]")
 
 
+def _pair_numbers(metric: str, p: dict[str, Any]) -> str:
+    """A pair's numbers: its mean paired difference a − b with its interval, and its Holm p."""
+    return f"{p['a']} − {p['b']} {_diff_ci(metric, p)}, Holm p = {_p(p['holm_p'])}"
+
+
+def _few_seeds_sentence(st: dict[str, Any]) -> str | None:
+    """That the comparison has fewer paired seeds than it should, with the smallest p they
+    allow; None with enough."""
+    ns = [p["n"] for fam in st["comparisons"].values() for p in fam["pairs"] if p["n"] > 0]
+    if not ns:
+        return None
+    n = min(ns)
+    if n >= MIN_SEEDS:
+        return None
+    return (
+        f"Only n = {n} paired seed(s), too few for the paired tests (a comparison should have "
+        f"{MIN_SEEDS}): the smallest two-sided p {n} seed(s) allow is {_p(smallest_p(n))}, "
+        "before Holm's correction."
+    )
+
+
 def statistics_sentences(data: dict[str, Any]) -> list[str]:
-    """What the paired tests support, per metric: each difference whose Holm-adjusted Wilcoxon
-    p is below α, with that p; otherwise that no difference is supported with n seeds (and
-    when n seeds cannot reach α at all, the smallest Holm p they allow)."""
+    """What the paired tests support, per metric: each difference the tests support (the
+    pair's verdict: Holm-adjusted p below α and a bootstrap 95 % interval of the paired
+    difference that excludes 0), with its numbers; every other pair "not separated at n =
+    ...", with its numbers; and, when n seeds cannot reach α in the family at all, the
+    smallest Holm p they allow."""
     st = data.get("statistics")
     if not st:
         return []
     sentences = []
+    few = _few_seeds_sentence(st)
+    if few:
+        sentences.append(few)
     alpha = st["alpha"]
     for metric, fam in st["comparisons"].items():
         pairs = [p for p in fam["pairs"] if p["n"] > 0]
         if not pairs:
             continue
-        name = _METRIC_NAMES.get(metric, metric)
+        name = _metric_name(metric, st)
         opening = (
-            f"Paired tests on the {name} (Wilcoxon signed-rank, Holm over {fam['family_size']} "
-            f"pair(s), α = {alpha})"
+            f"On the {name} (paired tests, Holm over {fam['family_size']} pair(s), α = {alpha}; "
+            "a difference needs Holm p < α and a 95% interval that excludes 0)"
         )
-        supported = [p for p in pairs if p["verdict"] != "no difference supported"]
-        claims = [
-            f"{p['verdict']} (Holm p = {_p(p['holm_p'])}, mean difference {_diff_ci(metric, p)})"
-            for p in supported
-        ]
-        if not claims:
-            text = f"{opening}: no difference is supported with {_n_text(pairs)}"
-        else:
-            rest = len(pairs) - len(supported)
-            text = f"{opening}: " + "; ".join(claims)
-            if rest:
-                text += f"; no other difference is supported with {_n_text(pairs)}"
+        supported = [p for p in pairs if p["verdict"] != NOT_SEPARATED]
+        clauses = [f"{p['verdict']} ({_pair_numbers(metric, p)})" for p in supported]
+        by_n: dict[int, list[dict[str, Any]]] = {}
+        for p in pairs:
+            if p["verdict"] == NOT_SEPARATED:
+                by_n.setdefault(p["n"], []).append(p)
+        for n, group in sorted(by_n.items()):
+            numbers = "; ".join(_pair_numbers(metric, p) for p in group)
+            clauses.append(f"not separated at n = {n} ({numbers})")
+        text = f"{opening}: " + "; ".join(clauses)
         unreachable = [p for p in pairs if not p["can_reach_alpha"]]
         if unreachable:
             smallest = min(p["smallest_holm_p"] for p in unreachable)
             text += (
-                f" ({_n_text(unreachable)} cannot reach α = {alpha} in this family: the "
-                f"smallest Holm p they allow is {_p(smallest)})"
+                f" (at n = {min(p['n'] for p in unreachable)} no pair can reach α = {alpha} in "
+                f"this family: the smallest Holm p the seeds allow is {_p(smallest)})"
             )
         sentences.append(text + ".")
     return sentences

@@ -13,6 +13,7 @@ runs. Then the comparison is aggregated from the run directories and written bes
 from __future__ import annotations
 
 import shlex
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -33,7 +34,7 @@ from mjgoals.compare.aggregate import (
     nominal_points,
     table_rows,
 )
-from mjgoals.compare.stats import comparison_statistics
+from mjgoals.compare.stats import comparison_statistics, seeds_warning
 from mjgoals.config import Config, ConfigError, from_dict, load_config, parse_set
 from mjgoals.errors import UserError
 from mjgoals.run.rundir import RunDir, atomic_write_bytes, run_status, write_json, write_table
@@ -270,8 +271,12 @@ def run_compare(
     echo: bool = True,
 ) -> dict[str, Any]:
     """Run (or resume) every agent x seed of the comparison, then aggregate and write it.
-    Returns ``{"sweep": sweep.json's content, "compare": compare.json's content}``."""
+    Returns ``{"sweep": sweep.json's content, "compare": compare.json's content}``. With
+    ``echo``, fewer seeds than the tests need is said in one line on stderr."""
     sweep = plan_compare(Path(out), opts)
+    warning = seeds_warning(opts.seeds)
+    if echo and warning:
+        print(f"mjgoals compare: warning: {warning}", file=sys.stderr)
     agg = run_sweep(
         sweep,
         backend=backend,
