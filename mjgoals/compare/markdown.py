@@ -410,15 +410,20 @@ def statistics_sentences(data: dict[str, Any]) -> list[str]:
     if few:
         sentences.append(few)
     alpha = st["alpha"]
+    families = [fam for fam in st["comparisons"].values() if fam["family_size"]]
+    if families:
+        sizes = sorted({fam["family_size"] for fam in families})
+        sentences.append(
+            f"The paired tests (α = {alpha}, Holm over each metric's "
+            f"{' to '.join(map(str, sizes))} pair(s)) claim a difference only where the Holm "
+            "p is below α and the bootstrap 95% interval of the paired difference excludes 0."
+        )
     for metric, fam in st["comparisons"].items():
         pairs = [p for p in fam["pairs"] if p["n"] > 0]
         if not pairs:
             continue
         name = _metric_name(metric, st)
-        opening = (
-            f"On the {name} (paired tests, Holm over {fam['family_size']} pair(s), α = {alpha}; "
-            "a difference needs Holm p < α and a 95% interval that excludes 0)"
-        )
+        opening = f"On the {name}"
         supported = [p for p in pairs if p["verdict"] != NOT_SEPARATED]
         clauses = [f"{p['verdict']} ({_pair_numbers(metric, p)})" for p in supported]
         by_n: dict[int, list[dict[str, Any]]] = {}
