@@ -774,8 +774,22 @@ def read_toml(path: str | Path) -> dict[str, Any]:
         raise ConfigError(f"{p}: not valid TOML (values nested too deeply)") from None
 
 
+#: settings a recorded config (a run directory's config.toml, a checkpoint's or a sweep
+#: spec's config) may lack because it was recorded before the setting existed, with the value
+#: such a run ran with (not today's default): before ``benchmark.schedule``, every run
+#: evaluated on the linear schedule.
+RECORDED_BEFORE: dict[tuple[str, str], Any] = {("benchmark", "schedule"): "linear"}
+
+
 def from_dict(data: dict[str, Any]) -> Config:
-    """Rebuild a config from :func:`to_dict` output (e.g. a run directory's config.toml)."""
+    """Rebuild a config from :func:`to_dict` output (e.g. a run directory's config.toml); a
+    setting of :data:`RECORDED_BEFORE` it lacks takes the value the run had then."""
+    if isinstance(data, dict):
+        data = dict(data)
+        for (section, key), value in RECORDED_BEFORE.items():
+            values = data.get(section)
+            if isinstance(values, dict) and key not in values:
+                data[section] = {**values, key: value}
     return validate(apply_agent_settings(_apply(Config(), data, "config")))
 
 

@@ -457,7 +457,7 @@ def test_end_to_end_tiny_grid_and_resume(tmp_path, capsys):
     assert rc == 0, capsys.readouterr().err
     data = json.loads((out / "compare.json").read_text())
     assert data["complete"] and data["timesteps"] == 20000 and data["evaluations"] == 2
-    assert data["per_agent"]["random"]["timesteps"] == [10000, 20000]
+    assert data["per_agent"]["random"]["timesteps"] == [1000, 2000, 5000, 10000, 20000]  # log
     check_against_recomputation(data, out)
     for name in ("compare.csv", "compare.md", "success_vs_timesteps.png", "coverage.png"):
         assert (out / name).is_file()

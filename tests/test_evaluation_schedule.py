@@ -23,7 +23,7 @@ from mjgoals.compare.stats import (
     pairwise_tests,
     seeds_warning,
 )
-from mjgoals.config import ConfigError, load_config
+from mjgoals.config import ConfigError, from_dict, load_config, to_dict
 from mjgoals.errors import UserError
 from mjgoals.run.agent_job import evaluation_timesteps
 from mjgoals.run.job import benchmark_points, evaluation_points
@@ -284,3 +284,14 @@ def test_seeds_warning_and_the_compare_default(tmp_path, monkeypatch, capsys):
         "use --seeds 10 or more"
     )
     assert "stopped here by the test" in error
+
+
+def test_a_config_recorded_before_the_schedule_existed_reads_as_linear(tmp_path):
+    """A run directory written before ``benchmark.schedule`` existed ran on the linear
+    schedule: its config.toml (without the key) reads as linear, so it resumes and compares
+    at the points it was evaluated at, not at today's default."""
+    cfg = load_config(sets=["benchmark.schedule=linear", "run.timesteps=1000"])
+    data = to_dict(cfg)
+    del data["benchmark"]["schedule"]
+    assert from_dict(data) == cfg
+    assert from_dict(to_dict(load_config())).benchmark.schedule == "log"  # recorded: kept
