@@ -327,7 +327,7 @@ CHOICES: dict[tuple[str, str], tuple[str, ...]] = {
         "goal-babbling",
     ),
     ("benchmark", "rule"): ("final", "any"),
-    ("benchmark", "schedule"): ("log", "linear"),  # mjgoals.run.job.SCHEDULES
+    ("benchmark", "schedule"): ("log", "linear"),  # mjgoals.run.schedule.SCHEDULES
     ("rl", "novelty"): ("pattern", "peak"),
     ("knowledge", "interest"): ("progress", "decrease", "error"),
 }

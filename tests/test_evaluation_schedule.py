@@ -1,8 +1,8 @@
-"""When runs evaluate the self-touch benchmark (``benchmark.schedule``, mjgoals/run/job.py), and
-how a comparison summarises it on the log-timestep axis (mjgoals/compare/stats.py,
-mjgoals/compare/markdown.py): the schedule's values, the same points for both families of
-agents, the log-AUC of known curves, and the paragraph generator on synthetic comparisons
-(a clear difference, none, too few seeds)."""
+"""When runs evaluate the self-touch benchmark (``benchmark.schedule``,
+mjgoals/run/schedule.py), and how a comparison summarises it on the log-timestep axis
+(mjgoals/compare/stats.py, mjgoals/compare/markdown.py): the schedule's values, the same
+points for both families of agents, the log-AUC of known curves, and the paragraph generator
+on synthetic comparisons (a clear difference, none, too few seeds)."""
 
 from __future__ import annotations
 
@@ -26,8 +26,8 @@ from mjgoals.compare.stats import (
 from mjgoals.config import ConfigError, from_dict, load_config, to_dict
 from mjgoals.errors import UserError
 from mjgoals.run.agent_job import evaluation_timesteps
-from mjgoals.run.job import benchmark_points, evaluation_points
 from mjgoals.run.runner import run
+from mjgoals.run.schedule import benchmark_points, evaluation_points
 
 
 # ----------------------------------------------------------------------------- the schedule

@@ -1,7 +1,7 @@
 """Aggregating a comparison from its run directories alone (docs/compare.md).
 
 Per agent: the benchmark success at the nominal evaluation points, the runs' own
-(:func:`mjgoals.run.job.evaluation_points`: with ``benchmark.schedule`` "log" 1,000, 2,000,
+(:func:`mjgoals.run.schedule.evaluation_points`: with ``benchmark.schedule`` "log" 1,000, 2,000,
 5,000, 10,000, ... then T; "linear" ``k * T // E``), as mean, sd, min, max and every seed's
 values, the timesteps to 50 % and 90 % success, and each hand's coverage at the end of learning
 (sensors covered per seed, and per sensor the fraction of seeds whose hand covered it).
@@ -27,8 +27,8 @@ from mjgoals.compare.rundata import RunData, read_run
 from mjgoals.compare.stats import BUDGETS, auc_log_timesteps, budget_points
 from mjgoals.config import Config
 from mjgoals.errors import UserError
-from mjgoals.run.job import LOG_FIRST_TIMESTEPS, evaluation_points
 from mjgoals.run.rundir import recorded_differences, run_status
+from mjgoals.run.schedule import LOG_FIRST_TIMESTEPS, evaluation_points
 
 COMPARE_FORMAT = "mjgoals-compare/1"
 COMPARE_JSON = "compare.json"
@@ -73,7 +73,7 @@ class RunRef:
 
 def nominal_points(timesteps: int, evaluations: int, *, schedule: str = "log") -> list[int]:
     """The evaluation points of a run of ``timesteps``, the runner's own
-    (:func:`mjgoals.run.job.evaluation_points`): ``schedule`` "log" (the default of
+    (:func:`mjgoals.run.schedule.evaluation_points`): ``schedule`` "log" (the default of
     ``benchmark.schedule``): 1,000, 2,000, 5,000, ... below ``timesteps``, then
     ``timesteps`` (``evaluations`` does not apply); "linear": ``[k * timesteps //
     evaluations for k = 1..evaluations]``, or ``[timesteps]`` if 0 (a UserError if

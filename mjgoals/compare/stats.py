@@ -41,7 +41,7 @@ from typing import Any
 
 import numpy as np
 
-from mjgoals.run.job import LOG_FIRST_TIMESTEPS
+from mjgoals.run.schedule import LOG_FIRST_TIMESTEPS
 
 ALPHA = 0.05
 RESAMPLES = 10_000  # paired bootstrap resamples

@@ -86,7 +86,7 @@ class AgentRunState:
 # ----------------------------------------------------------------------------- files
 def evaluation_timesteps(cfg: Config) -> list[int]:
     """The timesteps at which the benchmark is evaluated, exactly: the run's evaluation points
-    (:func:`mjgoals.run.job.benchmark_points`, the paper's agents' too): with
+    (:func:`mjgoals.run.schedule.benchmark_points`, the paper's agents' too): with
     ``benchmark.schedule`` "log" 1,000, 2,000, 5,000, 10,000, ... below T, then T; with
     "linear" ``floor(k * T / E)`` for k = 1..E (T = run.timesteps, E = benchmark.evaluations;
     duplicates and 0 dropped), and always T."""

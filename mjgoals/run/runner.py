@@ -224,7 +224,7 @@ class _Benchmark:
     """The self-touch benchmark along learning (docs/rundir.md, benchmark.csv): due at the
     first stopping point at which the run's measure (timesteps, or trials with
     ``run.trials``) reaches the next of the run's evaluation points, the same for every
-    family of agents (:func:`mjgoals.run.job.benchmark_points`), and at the end of the run.
+    family of agents (:func:`mjgoals.run.schedule.benchmark_points`), and at the end of the run.
     The recall runs on copies of the agent and on an environment of its own, so an evaluation
     does not change learning."""
 
