@@ -240,6 +240,25 @@ class GoalBabblingConfig:
     recall_margin: float = 0.05
 
 
+# ---- [recall]: how an agent answers a benchmark target (docs/agents.md, "Recall rules") -----
+@dataclass(frozen=True)
+class RecallConfig:
+    # rule: "default" (the agent's own, resolved when the config is loaded, so config.toml
+    # records the rule used) or one of the agent's RECALL_RULES: intrinsic-goals /
+    # uniform-goals "som-winner" | "nearest-match"; random "random-trial"; babbling /
+    # goal-babbling / rl "nearest-touch"; knowledge "model-search".
+    rule: str = "default"
+    # memory agents (babbling, goal-babbling, rl) only: reduce the touch memory to this many
+    # entries before recall (seeded k-means in touch space, each cluster's stored entry nearest
+    # its centre); 0: unbounded, the whole memory
+    capacity: int = 0
+    capacity_seed: int = 0  # the k-means' seed
+    # nearest-match (the paper's agents): the goal's remembered posture is held for
+    # ceil(distance from rest / pace) + settle commands, as the memory agents hold theirs
+    pace: float = 0.24
+    settle: int = 10
+
+
 @dataclass(frozen=True)
 class AgentConfig:
     # which agent learns on the body (docs/agents.md): "intrinsic-goals" (the paper's model)
@@ -271,6 +290,7 @@ class Config:
     rl: RlConfig = field(default_factory=RlConfig)
     knowledge: KnowledgeConfig = field(default_factory=KnowledgeConfig)
     goal_babbling: GoalBabblingConfig = field(default_factory=GoalBabblingConfig)
+    recall: RecallConfig = field(default_factory=RecallConfig)
 
     @property
     def n_goals(self) -> int:
@@ -337,9 +357,42 @@ AGENT_SETTINGS: dict[str, dict[tuple[str, str], Any]] = {
 }
 
 
+#: the recall rules of each agent (docs/agents.md, "Recall rules"); the first is its default
+RECALL_RULES: dict[str, tuple[str, ...]] = {
+    "intrinsic-goals": ("som-winner", "nearest-match"),
+    "uniform-goals": ("som-winner", "nearest-match"),
+    "random": ("random-trial",),
+    "babbling": ("nearest-touch",),
+    "goal-babbling": ("nearest-touch",),
+    "rl": ("nearest-touch",),
+    "knowledge": ("model-search",),
+}
+#: agents whose recall is their touch memory, which ``recall.capacity`` can reduce
+MEMORY_AGENTS = ("babbling", "goal-babbling", "rl")
+
+
+def recall_setting_applies(agent: str, key: str, value: Any) -> str | None:
+    """Why ``recall.<key> = value`` does not apply to ``agent`` (one line), or None if it does
+    (``rule``: one of the agent's RECALL_RULES or "default"; ``capacity``: 0, or > 0 for a
+    memory agent; every other key applies to every agent)."""
+    if key == "rule" and value != "default" and value not in RECALL_RULES.get(agent, ()):
+        rules = ", ".join(RECALL_RULES.get(agent, ()))
+        return f"recall.rule = {value} does not apply to agent {agent} (its rules: {rules})"
+    if key == "capacity" and value != 0 and agent not in MEMORY_AGENTS:
+        return (
+            f"recall.capacity = {value} does not apply to agent {agent} (only to the memory "
+            f"agents {', '.join(MEMORY_AGENTS)})"
+        )
+    return None
+
+
 def apply_agent_settings(cfg: Config) -> Config:
-    """``cfg`` with the settings its agent implies (``AGENT_SETTINGS``); a value the user set
-    to something else is a ConfigError naming both."""
+    """``cfg`` with the settings its agent implies (``AGENT_SETTINGS``) and its recall rule
+    resolved (``recall.rule = "default"`` -> the agent's first RECALL_RULES); a value the user
+    set to something else is a ConfigError naming both."""
+    if cfg.recall.rule == "default" and cfg.agent.name in RECALL_RULES:
+        rule = RECALL_RULES[cfg.agent.name][0]
+        cfg = _apply(cfg, {"recall": {"rule": rule}}, f"agent {cfg.agent.name}")
     implied = AGENT_SETTINGS.get(cfg.agent.name, {})
     defaults = Config()
     changes: dict[str, dict[str, Any]] = {}
@@ -478,6 +531,11 @@ RANGES: dict[tuple[str, str], tuple[float, float]] = {
     ("goal_babbling", "recall_pace"): (1e-6, 10.0),
     ("goal_babbling", "recall_settle"): (0, 10_000),
     ("goal_babbling", "recall_margin"): (0.0, 1.0),
+    # recall.capacity: k-means over the memory, O(memory x capacity) per iteration
+    ("recall", "capacity"): (0, 100_000),
+    ("recall", "capacity_seed"): (0, 2**32 - 1),
+    ("recall", "pace"): (1e-6, 10.0),
+    ("recall", "settle"): (0, 10_000),
 }
 
 #: the longest value an error message quotes (a bad value may be a huge string or list)
@@ -598,7 +656,16 @@ def _apply(cfg: Config, updates: dict[str, Any], origin: str) -> Config:
             raise ConfigError(f"{origin}: [{section}] must be a table of key = value")
         current = new_sections.get(section, getattr(cfg, section))
         new_sections[section] = _apply_section(current, section, values, origin)
-    return dataclasses.replace(cfg, **new_sections)
+    new = dataclasses.replace(cfg, **new_sections)
+    # a new agent without a recall rule of its own: the old agent's default rule (resolved by
+    # apply_agent_settings) goes back to "default", to be resolved for the new agent
+    if (
+        new.agent.name != cfg.agent.name
+        and "rule" not in (updates.get("recall") or {})
+        and cfg.recall.rule == RECALL_RULES.get(cfg.agent.name, ("default",))[0]
+    ):
+        new = dataclasses.replace(new, recall=dataclasses.replace(new.recall, rule="default"))
+    return new
 
 
 def _type_ok(value: Any, default: Any) -> bool:
@@ -685,6 +752,10 @@ def _check_together(cfg: Config) -> None:
             raise ConfigError(
                 f"agent {cfg.agent.name} implies {section}.{key} = {_toml_value(value)}"
             )
+    for key in ("rule", "capacity"):
+        why = recall_setting_applies(cfg.agent.name, key, getattr(cfg.recall, key))
+        if why is not None:
+            raise ConfigError(why)
 
 
 def validate(cfg: Config) -> Config:

@@ -32,7 +32,7 @@ def test_toml_round_trip(tmp_path):
 
 def test_paper_preset_switches_every_discrepancy():
     paper = load_config(preset="paper")
-    base = Config()
+    base = load_config()  # the defaults, resolved (recall.rule: the agent's own)
     changed = {
         (s, k)
         for s, sec in to_dict(paper).items()

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from mjgoals.agents import agent_class
-from mjgoals.agents.babbling import memory_recall
+from mjgoals.agents.memory import TouchMemory
 from mjgoals.agents.base import BodyAgent, TrainingBody
 from mjgoals.agents.goal_babbling import GoalBabbling, GoalRegions, interest
 from mjgoals.benchmark import CoverageCounter, cosine_similarity, load_targets
@@ -165,7 +165,8 @@ def test_recall_is_the_memory_rule_valid_and_changes_nothing():
     before = agent.state_dict()
     touch = before["memory_touch"]
     posture = before["memory_posture"]
-    far = np.abs(posture - body.spec.rest).max(axis=1)
+    memory = TouchMemory(body.spec.n_sensors, body.spec.rest)
+    memory.load(touch, posture)
     s = cfg.goal_babbling
     for k in (1, 5, 100):
         for target in ts.touch[:20]:
@@ -173,16 +174,12 @@ def test_recall_is_the_memory_rule_valid_and_changes_nothing():
             assert c.dtype == np.float64 and c.ndim == 2 and c.shape[1] == 6
             assert 1 <= c.shape[0] <= k and np.isfinite(c).all()
             assert (c >= body.spec.lower).all() and (c <= body.spec.upper).all()
-            same = memory_recall(
+            same = memory.recall(
                 target,
-                touch=touch,
-                posture=posture,
-                far=far,
-                rest=body.spec.rest,
-                margin=s.recall_margin,
+                max_steps=k,
                 pace=s.recall_pace,
                 settle=s.recall_settle,
-                max_steps=k,
+                margin=s.recall_margin,
             )
             assert np.array_equal(c, same)
     # the answer's touch is among the best remembered ones

@@ -99,7 +99,7 @@ def test_short_run_counts_exact_steps_learns_and_recalls_valid_commands():
     assert body.timestep == agent.timestep == 150
     assert agent.updates == 2  # 150 // n_steps = 64
     assert not np.array_equal(w0, agent.model.policy.action_net.weight.detach().numpy())
-    assert agent.memory.n > 0 and body.coverage.counts.sum() > 0
+    assert len(agent.memory) > 0 and body.coverage.counts.sum() > 0
     spec = body.spec
     before = agent.state_dict()
     res = evaluate(lambda t: agent.recall(t, max_steps=100), env=make_env(cfg))
@@ -199,7 +199,7 @@ def test_resume_mid_episode_continues_learning_without_reset():
     resumed.learn(body, 30)  # the body is at rest, not where the episode was: new episode
     assert resumed.timestep == 200 and body.timestep == 30
     assert resumed.updates == ref.updates + 1 == 3  # the partial rollout was kept
-    assert resumed.memory.n >= ref.memory.n
+    assert len(resumed.memory) >= len(ref.memory)
     assert (resumed.novelty.state_dict()["counts"].sum()) >= state["novelty.counts"].sum()
 
 

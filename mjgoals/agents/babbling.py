@@ -8,32 +8,31 @@ target. Every body step whose touch is not zero is remembered: its touch directi
 posture the body reached (a step that repeats the last remembered posture exactly, the body
 holding still, adds nothing and is skipped). Nothing else is learnt.
 
-Recall of a target touch: the remembered touch with the highest cosine similarity to the target
-(the benchmark's own measure, docs/benchmark.md), then the command to go to its posture and
-hold it, repeated long enough for the physics body to get there from rest.
+Recall of a target touch (rule ``nearest-touch``, :meth:`mjgoals.agents.memory.TouchMemory.
+recall`): the remembered touch with the highest cosine similarity to the target (the benchmark's
+own measure, docs/benchmark.md), then the command to go to its posture and hold it, repeated
+long enough for the physics body to get there from rest; with ``recall.capacity`` K > 0, over
+the K entries the memory is reduced to.
 """
 
 from __future__ import annotations
 
-import math
 from typing import ClassVar
 
 import numpy as np
 
 from mjgoals.agents.base import BodySpec, TrainingBody
+from mjgoals.agents.memory import TouchMemory
 from mjgoals.config import Config
 
-__all__ = ["AGENT", "Babbling", "memory_recall"]
-
-_INITIAL_CAPACITY = 4096
+__all__ = ["AGENT", "Babbling"]
 
 
 class Babbling:
     """Random motor babbling plus an episodic (touch, posture) memory.
 
-    Memory: ``touch`` (n, n_sensors) float32, each touch scaled to unit length (only its
-    direction matters for the cosine); ``posture`` (n, n_joints) float64 rad, the joint angles
-    the body reached at that step. Both are preallocated and grow by doubling.
+    Memory: a :class:`mjgoals.agents.memory.TouchMemory` (``touch`` (n, n_sensors) float32
+    unit vectors, ``posture`` (n, n_joints) float64 rad, the joint angles the body reached).
     """
 
     name: ClassVar[str] = "babbling"
@@ -46,18 +45,16 @@ class Babbling:
         self.recall_pace = float(b.recall_pace)
         self.recall_settle = int(b.recall_settle)
         self.recall_margin = float(b.recall_margin)
+        self.recall_capacity = int(cfg.recall.capacity)
+        self.recall_seed = int(cfg.recall.capacity_seed)
         (child,) = seed.spawn(1)  # one consumer: the target postures
         self._rng = np.random.Generator(np.random.PCG64(child))
         self._timestep = 0
-        nj = spec.n_joints
         self._command = spec.rest.copy()  # the last command sent (rad)
         self._start = spec.rest.copy()  # where the current segment started (a command)
         self._target = spec.rest.copy()  # the current segment's target posture
         self._elapsed = self.hold  # steps into the current segment (hold: draw a new target)
-        self._n = 0
-        self._touch = np.zeros((_INITIAL_CAPACITY, spec.n_sensors), dtype=np.float32)
-        self._posture = np.zeros((_INITIAL_CAPACITY, nj), dtype=np.float64)
-        self._far = np.zeros(_INITIAL_CAPACITY)  # max |posture - rest| of each entry [rad]
+        self.touch_memory = TouchMemory(spec.n_sensors, spec.rest)
 
     # ------------------------------------------------------------------ the interface
     @classmethod
@@ -73,16 +70,13 @@ class Babbling:
     @property
     def memory_size(self) -> int:
         """Touch events remembered."""
-        return self._n
+        return len(self.touch_memory)
 
     @property
     def memory(self) -> tuple[np.ndarray, np.ndarray]:
         """(touch (n, n_sensors) float32 unit vectors, posture (n, n_joints) float64 rad),
         read-only views."""
-        t, p = self._touch[: self._n], self._posture[: self._n]
-        t.flags.writeable = False
-        p.flags.writeable = False
-        return t, p
+        return self.touch_memory.touch, self.touch_memory.posture
 
     def learn(self, body: TrainingBody, timesteps: int) -> None:
         """Babble for exactly ``timesteps`` body steps, remembering every touched step."""
@@ -100,7 +94,7 @@ class Babbling:
             for i in range(n):
                 touch = body.step(cmds[i])
                 if touch.any():
-                    self._remember(touch, body.posture)
+                    self.touch_memory.add(touch, body.posture)
             self._command = cmds[-1].copy()
             self._elapsed += n
             self._timestep += n
@@ -108,20 +102,17 @@ class Babbling:
 
     def recall(self, target_touch: np.ndarray, *, max_steps: int) -> np.ndarray:
         """(T, n_joints) rad: the posture of the remembered touch nearest ``target_touch``
-        (cosine similarity), repeated T = min(max_steps, ceil(max joint distance from rest /
-        recall_pace) + recall_settle) times; the rest posture once if nothing was remembered.
-        Changes nothing."""
-        n = self._n
-        return memory_recall(
+        (cosine similarity; among the ``recall.capacity`` entries kept, if > 0), repeated T =
+        min(max_steps, ceil(max joint distance from rest / recall_pace) + recall_settle)
+        times; the rest posture once if nothing was remembered. Changes nothing."""
+        return self.touch_memory.recall(
             target_touch,
-            touch=self._touch[:n],
-            posture=self._posture[:n],
-            far=self._far[:n],
-            rest=self.spec.rest,
-            margin=self.recall_margin,
+            max_steps=max_steps,
             pace=self.recall_pace,
             settle=self.recall_settle,
-            max_steps=max_steps,
+            margin=self.recall_margin,
+            capacity=self.recall_capacity,
+            seed=self.recall_seed,
         )
 
     def state_dict(self) -> dict:
@@ -133,8 +124,8 @@ class Babbling:
             "command": self._command.copy(),
             "start": self._start.copy(),
             "target": self._target.copy(),
-            "memory_touch": self._touch[: self._n].copy(),
-            "memory_posture": self._posture[: self._n].copy(),
+            "memory_touch": self.touch_memory.touch.copy(),
+            "memory_posture": self.touch_memory.posture.copy(),
             "rng_state": str(bg["state"]["state"]),
             "rng_inc": str(bg["state"]["inc"]),
             "rng_has_uint32": int(bg["has_uint32"]),
@@ -165,14 +156,7 @@ class Babbling:
             raise ValueError("babbling state: memory_touch and memory_posture differ in length")
         if not 0 <= elapsed <= self.hold or timestep < 0:
             raise ValueError("babbling state: timestep or segment position out of range")
-        n = touch.shape[0]
-        cap = max(_INITIAL_CAPACITY, 1 << max(0, n - 1).bit_length())
-        self._touch = np.zeros((cap, ns), dtype=np.float32)
-        self._posture = np.zeros((cap, nj), dtype=np.float64)
-        self._touch[:n], self._posture[:n] = touch, posture
-        self._far = np.zeros(cap)
-        self._far[:n] = np.abs(posture - self.spec.rest).max(axis=1) if n else 0.0
-        self._n = n
+        self.touch_memory.load(touch, posture)
         self._rng.bit_generator.state = rng
         self._timestep, self._elapsed = timestep, elapsed
         self._command, self._start, self._target = command.copy(), start.copy(), target.copy()
@@ -185,61 +169,6 @@ class Babbling:
         d = self._target - self._start
         reach = self.speed * np.arange(first, last + 1, dtype=np.float64)[:, None]
         return self._start + np.sign(d) * np.minimum(np.abs(d), reach)
-
-    def _remember(self, touch: np.ndarray, posture: np.ndarray) -> None:
-        n = self._n
-        if n and np.array_equal(posture, self._posture[n - 1]):
-            return  # the body held still (kinematic): the same touch again adds nothing
-        if n == self._touch.shape[0]:
-            self._touch = np.concatenate([self._touch, np.zeros_like(self._touch)])
-            self._posture = np.concatenate([self._posture, np.zeros_like(self._posture)])
-            self._far = np.concatenate([self._far, np.zeros_like(self._far)])
-        self._touch[n] = touch / np.linalg.norm(touch)
-        self._posture[n] = posture
-        self._far[n] = np.abs(posture - self.spec.rest).max()
-        self._n = n + 1
-
-
-def memory_recall(
-    target_touch: np.ndarray,
-    *,
-    touch: np.ndarray,
-    posture: np.ndarray,
-    far: np.ndarray,
-    rest: np.ndarray,
-    margin: float,
-    pace: float,
-    settle: int,
-    max_steps: int,
-) -> np.ndarray:
-    """The memory agents' recall rule (docs/agents.md, babbling): (T, n_joints) rad commands.
-
-    ``touch`` (n, n_sensors) float32 remembered touches scaled to unit length, ``posture``
-    (n, n_joints) rad the postures reached there, ``far`` (n,) rad their max-norm distance
-    from ``rest`` (n_joints,). The remembered touch with the highest cosine similarity to
-    ``target_touch`` (n_sensors,) wins; with ``margin`` > 0, among the touches within
-    ``margin`` of the best, the posture nearest rest. Its posture is repeated T =
-    min(max_steps, ceil(far / pace) + settle) times; the rest posture once if nothing is
-    remembered or the target is zero. A ValueError for a target of the wrong size or not
-    finite, or ``max_steps`` < 1."""
-    n_sensors = touch.shape[1]
-    target = np.asarray(target_touch, dtype=np.float64).ravel()
-    if target.shape != (n_sensors,) or not np.isfinite(target).all():
-        raise ValueError(
-            f"target touch must be {n_sensors} finite numbers, got shape {np.shape(target_touch)}"
-        )
-    if max_steps < 1:
-        raise ValueError(f"max_steps must be >= 1, got {max_steps}")
-    norm = float(np.linalg.norm(target))
-    if len(touch) == 0 or norm == 0.0:
-        return np.asarray(rest, dtype=np.float64)[None, :].copy()
-    cos = touch @ (target / norm).astype(np.float32)
-    best = int(np.argmax(cos))
-    if margin > 0.0:  # among the near-best touches, the posture nearest rest
-        near = cos >= cos[best] - np.float32(margin)
-        best = int(np.argmin(np.where(near, far, np.inf)))
-    steps = math.ceil(float(far[best]) / pace) + settle
-    return np.repeat(posture[best][None, :], max(1, min(int(max_steps), steps)), axis=0)
 
 
 def _int(v) -> int:

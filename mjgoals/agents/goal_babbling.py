@@ -27,7 +27,8 @@ next goals are sampled.
   region is drawn uniformly with probability ``random_goals`` (or when no region has interest),
   otherwise with probability proportional to interest; the goal is uniform in the region.
 
-Recall is the memory agents' rule (:func:`mjgoals.agents.babbling.memory_recall`).
+Recall is the memory agents' rule ``nearest-touch`` (:meth:`mjgoals.agents.memory.TouchMemory.
+recall`), over the whole memory or the ``recall.capacity`` entries it is reduced to.
 """
 
 from __future__ import annotations
@@ -37,13 +38,12 @@ from typing import ClassVar
 
 import numpy as np
 
-from mjgoals.agents.babbling import memory_recall
 from mjgoals.agents.base import BodySpec, TrainingBody
+from mjgoals.agents.memory import TouchMemory
 from mjgoals.config import Config
 
 __all__ = ["AGENT", "GoalBabbling", "GoalRegions", "interest"]
 
-_INITIAL_CAPACITY = 4096
 _QUANTILES = np.arange(1, 8) / 8.0  # candidate cuts of a region: 7 quantiles of its goals
 
 
@@ -209,10 +209,9 @@ class GoalBabbling:
         self._done = 0  # commands of the plan already sent
         self._goal = np.zeros(1)  # the current episode's goal (sensor coordinate)
         self._has_goal = False  # False: a motor-babbling episode
-        self._n = 0
-        self._touch = np.zeros((_INITIAL_CAPACITY, spec.n_sensors), dtype=np.float32)
-        self._posture = np.zeros((_INITIAL_CAPACITY, nj), dtype=np.float64)
-        self._far = np.zeros(_INITIAL_CAPACITY)
+        self.touch_memory = TouchMemory(spec.n_sensors, spec.rest)
+        self.recall_capacity = int(cfg.recall.capacity)
+        self.recall_seed = int(cfg.recall.capacity_seed)
 
     # ------------------------------------------------------------------ the interface
     @classmethod
@@ -233,7 +232,7 @@ class GoalBabbling:
     @property
     def memory_size(self) -> int:
         """Touched steps remembered."""
-        return self._n
+        return len(self.touch_memory)
 
     def goal_touch(self, goal: np.ndarray) -> np.ndarray:
         """(n_sensors,) the touch of a goal (1,) sensor coordinate: a gaussian bump."""
@@ -252,7 +251,7 @@ class GoalBabbling:
             touch = body.step(cmd)
             posture = body.posture
             if touch.any():
-                self._remember(touch, posture)
+                self.touch_memory.add(touch, posture)
             self._command = cmd.copy()
             self._done += 1
             self._timestep += 1
@@ -261,19 +260,17 @@ class GoalBabbling:
                 self._end_episode(body, touch, posture)
 
     def recall(self, target_touch: np.ndarray, *, max_steps: int) -> np.ndarray:
-        """(T, n_joints) rad: the memory agents' rule (:func:`mjgoals.agents.babbling.
-        memory_recall`) on this agent's memory. Changes nothing."""
-        s, n = self.settings, self._n
-        return memory_recall(
+        """(T, n_joints) rad: the memory agents' rule (:meth:`mjgoals.agents.memory.
+        TouchMemory.recall`) on this agent's memory. Changes nothing."""
+        s = self.settings
+        return self.touch_memory.recall(
             target_touch,
-            touch=self._touch[:n],
-            posture=self._posture[:n],
-            far=self._far[:n],
-            rest=self.spec.rest,
-            margin=s.recall_margin,
+            max_steps=max_steps,
             pace=s.recall_pace,
             settle=s.recall_settle,
-            max_steps=max_steps,
+            margin=s.recall_margin,
+            capacity=self.recall_capacity,
+            seed=self.recall_seed,
         )
 
     def state_dict(self) -> dict:
@@ -287,8 +284,8 @@ class GoalBabbling:
             "plan_done": self._done,
             "goal": self._goal.copy(),
             "has_goal": self._has_goal,
-            "memory_touch": self._touch[: self._n].copy(),
-            "memory_posture": self._posture[: self._n].copy(),
+            "memory_touch": self.touch_memory.touch.copy(),
+            "memory_posture": self.touch_memory.posture.copy(),
             **self.regions.state(),
             "rng_state": str(bg["state"]["state"]),
             "rng_inc": str(bg["state"]["inc"]),
@@ -331,14 +328,7 @@ class GoalBabbling:
             raise ValueError("goal-babbling state: memory_touch and memory_posture differ")
         if not 0 <= done <= len(plan) or timestep < 0 or episodes < 0:
             raise ValueError("goal-babbling state: timestep or episode position out of range")
-        n = touch.shape[0]
-        cap = max(_INITIAL_CAPACITY, 1 << max(0, n - 1).bit_length())
-        self._touch = np.zeros((cap, ns), dtype=np.float32)
-        self._posture = np.zeros((cap, nj), dtype=np.float64)
-        self._touch[:n], self._posture[:n] = touch, posture
-        self._far = np.zeros(cap)
-        self._far[:n] = np.abs(posture - self.spec.rest).max(axis=1) if n else 0.0
-        self._n = n
+        self.touch_memory.load(touch, posture)
         self._rng.bit_generator.state = rng
         self.regions = regions
         self._timestep, self._episodes, self._done = timestep, episodes, done
@@ -348,15 +338,16 @@ class GoalBabbling:
     # ------------------------------------------------------------------ internals
     def _start_episode(self) -> None:
         s, lo, hi = self.settings, self.spec.lower, self.spec.upper
-        if self._n == 0 or self._rng.random() < s.motor_babbling:
+        memory = self.touch_memory
+        if len(memory) == 0 or self._rng.random() < s.motor_babbling:
             self._has_goal = False
             target = lo + (hi - lo) * self._rng.random(self.spec.n_joints)
         else:
             self._goal = self.regions.choose(self._rng, epsilon=s.random_goals)
             self._has_goal = True
             g = self.goal_touch(self._goal)
-            cos = self._touch[: self._n] @ (g / np.linalg.norm(g)).astype(np.float32)
-            nearest = self._posture[int(np.argmax(cos))]
+            cos = memory.touch @ (g / np.linalg.norm(g)).astype(np.float32)
+            nearest = memory.posture[int(np.argmax(cos))]
             noise = s.explore_sigma * (hi - lo) * self._rng.standard_normal(self.spec.n_joints)
             target = np.clip(nearest + noise, lo, hi)
         start = self._command
@@ -375,19 +366,6 @@ class GoalBabbling:
         if float(np.abs(posture - self._plan[-1]).max()) > self.settings.stuck_tolerance:
             body.reset()  # a hand caught on the body (physics mode): back to rest
             self._command = self.spec.rest.copy()
-
-    def _remember(self, touch: np.ndarray, posture: np.ndarray) -> None:
-        n = self._n
-        if n and np.array_equal(posture, self._posture[n - 1]):
-            return  # the body held still (kinematic): the same touch again adds nothing
-        if n == self._touch.shape[0]:
-            self._touch = np.concatenate([self._touch, np.zeros_like(self._touch)])
-            self._posture = np.concatenate([self._posture, np.zeros_like(self._posture)])
-            self._far = np.concatenate([self._far, np.zeros_like(self._far)])
-        self._touch[n] = touch / np.linalg.norm(touch)
-        self._posture[n] = posture
-        self._far[n] = np.abs(posture - self.spec.rest).max()
-        self._n = n + 1
 
 
 def _int(v) -> int:

@@ -17,12 +17,21 @@ per-trial records (``tests/test_agents_paper.py`` checks that both learn the sam
 
 Recall (the benchmark's ``recall(target_touch) -> (T, J)`` joint-angle commands):
 
-* intrinsic-goals / uniform-goals: the target touch is drawn on the agent's touch retina (paper
-  Fig. 13) and the goal whose SOM prototype wins on it (paper eq. 4) is recalled from rest
-  (``Agent.recall``: readout only, no exploration noise, no learning) on a private environment
-  of the run's mode; the commands are the joint angles the recalled skill went through (its
-  rest row left out). A target below the retina's threshold everywhere gets the rest posture as
-  its one command. Recalls are cached per goal until the agent learns again.
+* intrinsic-goals / uniform-goals, rule ``som-winner`` (``recall.rule``, the default): the
+  target touch is drawn on the agent's touch retina (paper Fig. 13) and the goal whose SOM
+  prototype wins on it (paper eq. 4) is recalled from rest (``Agent.recall``: readout only, no
+  exploration noise, no learning) on a private environment of the run's mode; the commands are
+  the joint angles the recalled skill went through (its rest row left out). A target below the
+  retina's threshold everywhere gets the rest posture as its one command. Recalls are cached
+  per goal until the agent learns again.
+* intrinsic-goals / uniform-goals, rule ``nearest-match``: the memory agents' rule on the
+  agent's own goal memory. Each discovered goal with a remembered posture (the posture memory
+  of eqs. 15-16, clipped to the joint limits) has a match touch: the touch the body senses at
+  that posture (set there on the private environment; no body step, no dynamics). The goal
+  whose match touch has the highest cosine with the target wins, and its remembered posture is
+  held (``recall.pace``, ``recall.settle``; :func:`mjgoals.agents.memory.hold_commands`). No
+  goal with a posture: the rest posture once. The match touches are cached until the agent
+  learns again.
 * random: the first ``max_steps`` commands of one trial of its random exploration from rest,
   on a private environment (self-collision restarts included), whatever the target. The
   exploration's random streams come from their own child SeedSequence (consumer
@@ -49,6 +58,7 @@ from mjgoals.agent.state import (
     consumer_seed,
 )
 from mjgoals.agents.base import TrainingBody
+from mjgoals.agents.memory import hold_commands
 from mjgoals.body import body_from_config
 from mjgoals.config import AgentConfig, Config, ConfigError, apply_agent_settings
 from mjgoals.task import make_env
@@ -143,6 +153,7 @@ class PaperAgent:
         self._collision = None
         self._cache: dict[int, np.ndarray] = {}
         self._cache_key: tuple | None = None
+        self._matches: tuple[tuple, np.ndarray, np.ndarray] | None = None  # nearest-match
         self._loads = 0  # bumped by load_state_dict (invalidates the recall cache)
 
     # -- construction --------------------------------------------------------------------
@@ -214,10 +225,51 @@ class PaperAgent:
             self._cache, self._cache_key = {}, key
         return self._cache
 
+    def match_memory(self) -> tuple[np.ndarray, np.ndarray]:
+        """The goal memory of the rule ``nearest-match``: (goals (m,) int64, the discovered goals
+        with a remembered posture; match touch (m, n_sensors), the touch the body senses at each
+        one's remembered posture (clipped to the joint limits), on the private environment).
+        Cached until the agent learns or is loaded again."""
+        key = (self.agent.timestep, self._loads)
+        if self._matches is None or self._matches[0] != key:
+            goals = np.flatnonzero(self.agent.has_target & self.agent.discovered).astype(np.int64)
+            postures = self.agent.target_postures()
+            env = self._private_env()
+            touch = np.zeros((len(goals), self.spec.n_sensors))
+            for i, g in enumerate(goals):
+                env.physics.set_posture(np.clip(postures[g], self.spec.lower, self.spec.upper))
+                touch[i] = env.task.observe_touch(env.physics)
+            self._matches = (key, goals, touch)
+        return self._matches[1], self._matches[2]
+
+    def nearest_match_goal(self, target_touch: np.ndarray) -> int:
+        """The goal the rule ``nearest-match`` recalls for ``target_touch`` (n_sensors,): the
+        one whose match touch (:meth:`match_memory`) has the highest cosine with the target
+        (the lowest goal index among ties); -1 if no goal has a posture, the target is zero or
+        no match touch is felt anywhere."""
+        target, _ = self._check_recall(target_touch, 1)
+        goals, touch = self.match_memory()
+        norm = np.linalg.norm(touch, axis=1) * np.linalg.norm(target)
+        if not (norm > 0).any():
+            return -1
+        cos = np.where(norm > 0, touch @ target / np.where(norm > 0, norm, 1.0), -np.inf)
+        return int(goals[int(np.argmax(cos))])
+
     def recall(self, target_touch: np.ndarray, *, max_steps: int) -> np.ndarray:
-        """(T, J) joint angles [rad], 1 <= T <= max_steps, for ``target_touch`` (n_sensors,):
-        the recalled skill of the goal that wins on the target (module docstring)."""
+        """(T, J) joint angles [rad], 1 <= T <= max_steps, for ``target_touch`` (n_sensors,),
+        under ``recall.rule``: ``som-winner``, the recalled skill of the goal that wins on the
+        target; ``nearest-match``, the remembered posture of the goal whose match touch is
+        nearest the target, held (module docstring)."""
         target, k = self._check_recall(target_touch, max_steps)
+        if self.cfg.recall.rule == "nearest-match":
+            goal = self.nearest_match_goal(target)
+            if goal < 0:
+                return self.spec.rest[None, :].copy()
+            posture = np.clip(self.agent.target_postures()[goal], self.spec.lower, self.spec.upper)
+            r = self.cfg.recall
+            return hold_commands(
+                posture, rest=self.spec.rest, pace=r.pace, settle=r.settle, max_steps=k
+            )
         goal = self.agent.goal_for_touch(target)
         if goal < 0:
             return self.spec.rest[None, :].copy()

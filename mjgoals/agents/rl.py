@@ -17,10 +17,14 @@ intrinsic goals. This agent is that alternative, built from a standard library:
   ``mjgoals.gym.BodyEnv``: target = lower + (a + 1) / 2 * (upper - lower) rad.
 * **Episodes**: ``rl.episode_steps`` body steps (100, the paper's trial window), each from the
   rest posture; the time limit is a truncation (bootstrapped with the value, as SB3 does).
-* **Recall**: the policy is not goal-conditioned, so the benchmark asks the agent's memory of
-  its experience: every touch event (touch, reached posture) is remembered unless a remembered
-  touch is already within cosine ``rl.memory_resolution`` of it; a target is answered with the
-  posture of the remembered touch nearest by cosine, held like the babbling agent's.
+* **Recall**: the policy is not goal-conditioned and does not perform the recall. The benchmark
+  asks the agent's touch memory (:class:`mjgoals.agents.memory.TouchMemory`, shared with
+  babbling and goal-babbling), filled by the policy's exploration: every touch event (touch,
+  reached posture) is remembered unless a remembered touch with the same peak sensor is already
+  within cosine ``rl.memory_resolution`` of it; a target is answered with the posture of the
+  remembered touch nearest by cosine (rule ``nearest-touch``, over the ``recall.capacity``
+  entries kept if > 0), held like the babbling agent's. So this row is a touch memory filled by
+  a novelty-seeking PPO policy (docs/agents.md, rl).
 
 The rollout loop is this module's own, not ``PPO.learn``: ``learn(body, n)`` must make exactly
 n body steps, and stopping and continuing anywhere must not change learning (the runner splits
@@ -53,6 +57,7 @@ from gymnasium.envs.registration import EnvSpec
 from stable_baselines3.common.logger import Logger
 
 from mjgoals.agents.base import BodySpec, TrainingBody
+from mjgoals.agents.memory import TouchMemory
 from mjgoals.config import Config
 
 __all__ = [
@@ -114,82 +119,6 @@ class TouchNovelty:
         if keys.shape[0] != counts.shape[0] or (counts < 1).any():
             raise ValueError("novelty state: keys and counts do not match")
         self.counts = {k.tobytes(): int(c) for k, c in zip(keys, counts, strict=True)}
-
-
-class TouchMemory:
-    """The agent's memory of touch events: (touch (n_sensors,), posture (n_joints,) rad) rows.
-
-    :meth:`add` keeps an event unless a remembered touch with the same peak sensor is within
-    cosine ``resolution`` of it (so the memory stays bounded while resolving touch more finely
-    than the benchmark's cosine 0.9); :meth:`nearest` is the row whose touch is nearest a target
-    by cosine. Rows are in the order they were added (the first of near-duplicates is kept).
-    """
-
-    def __init__(self, n_sensors: int, n_joints: int, *, resolution: float) -> None:
-        self.n_sensors, self.n_joints, self.resolution = n_sensors, n_joints, float(resolution)
-        self.n = 0
-        self._touch = np.zeros((64, n_sensors))
-        self._unit = np.zeros((64, n_sensors))
-        self._posture = np.zeros((64, n_joints))
-        self._peak = np.zeros(64, dtype=np.int64)
-        # per peak sensor, the unit touches of its rows (for the duplicate test of add)
-        self._peak_unit: list[np.ndarray] = [np.zeros((8, n_sensors)) for _ in range(n_sensors)]
-        self._peak_n = np.zeros(n_sensors, dtype=np.int64)
-
-    def add(self, touch: np.ndarray, posture: np.ndarray) -> bool:
-        """Remember one touch event (touch > 0 somewhere) unless already represented."""
-        unit = touch / float(np.linalg.norm(touch))
-        p = int(np.argmax(touch))
-        m = self._peak_n[p]
-        if m and float((self._peak_unit[p][:m] @ unit).max()) >= self.resolution:
-            return False
-        self._append(touch, unit, posture, p)
-        return True
-
-    def _append(self, touch, unit, posture, p: int) -> None:
-        if self.n == self._touch.shape[0]:
-            grow = self._touch.shape[0]
-            self._touch = np.concatenate([self._touch, np.zeros_like(self._touch[:grow])])
-            self._unit = np.concatenate([self._unit, np.zeros_like(self._unit[:grow])])
-            self._posture = np.concatenate([self._posture, np.zeros_like(self._posture[:grow])])
-            self._peak = np.concatenate([self._peak, np.zeros_like(self._peak[:grow])])
-        i = self.n
-        self._touch[i], self._unit[i], self._posture[i], self._peak[i] = touch, unit, posture, p
-        self.n += 1
-        rows, m = self._peak_unit[p], self._peak_n[p]
-        if m == rows.shape[0]:
-            rows = self._peak_unit[p] = np.concatenate([rows, np.zeros_like(rows)])
-        rows[m] = unit
-        self._peak_n[p] = m + 1
-
-    def nearest(self, target: np.ndarray) -> int:
-        """Index of the remembered touch nearest ``target`` (n_sensors,) by cosine; -1 if
-        the memory is empty or the target all zero."""
-        norm = float(np.linalg.norm(target))
-        if self.n == 0 or norm == 0.0:
-            return -1
-        return int(np.argmax(self._unit[: self.n] @ (target / norm)))
-
-    def posture(self, i: int) -> np.ndarray:
-        return self._posture[i].copy()
-
-    def state_dict(self) -> dict:
-        return {"touch": self._touch[: self.n].copy(), "posture": self._posture[: self.n].copy()}
-
-    def load_state_dict(self, touch: np.ndarray, posture: np.ndarray) -> None:
-        touch = np.asarray(touch, dtype=np.float64)
-        posture = np.asarray(posture, dtype=np.float64)
-        if (
-            touch.ndim != 2
-            or touch.shape[1] != self.n_sensors
-            or posture.shape != (touch.shape[0], self.n_joints)
-            or not (np.isfinite(touch).all() and np.isfinite(posture).all())
-            or not (touch.max(axis=1, initial=1.0) > 0).all()
-        ):
-            raise ValueError("memory state: touch/posture arrays have the wrong shape or values")
-        self.__init__(self.n_sensors, self.n_joints, resolution=self.resolution)
-        for t, q in zip(touch, posture, strict=True):
-            self._append(t, t / float(np.linalg.norm(t)), q, int(np.argmax(t)))
 
 
 class TouchNoveltyEnv(gymnasium.Env):
@@ -319,7 +248,9 @@ class RlAgent:
         self.cfg, self.spec, self.settings = cfg, spec, r
         s_torch, s_noise, s_batch = seed.spawn(3)
         self.novelty = TouchNovelty(spec.n_sensors, cell=r.novelty)
-        self.memory = TouchMemory(spec.n_sensors, spec.n_joints, resolution=r.memory_resolution)
+        self.memory = TouchMemory(spec.n_sensors, spec.rest, resolution=r.memory_resolution)
+        self.recall_capacity = int(cfg.recall.capacity)
+        self.recall_seed = int(cfg.recall.capacity_seed)
         self.env = TouchNoveltyEnv(spec, self.novelty, episode_steps=r.episode_steps)
         arch = [r.net_width] * r.net_depth
         with torch.random.fork_rng(devices=[]):
@@ -363,7 +294,7 @@ class RlAgent:
     @property
     def memory_size(self) -> int:
         """Touch events in the recall memory."""
-        return int(self.memory.n)
+        return len(self.memory)
 
     # ------------------------------------------------------------------ the policy in numpy
     def _sync_weights(self) -> None:
@@ -482,24 +413,18 @@ class RlAgent:
     # ------------------------------------------------------------------ recall
     def recall(self, target_touch: np.ndarray, *, max_steps: int) -> np.ndarray:
         """(T, n_joints) rad: the posture of the remembered touch nearest ``target_touch``
-        (n_sensors,) by cosine, repeated T = min(max_steps, ceil(max joint distance from rest /
-        rl.recall_pace) + rl.recall_settle) times; the rest posture once if nothing is
-        remembered or the target is all zero. Changes nothing."""
-        target = np.asarray(target_touch, dtype=np.float64)
-        if target.shape != (self.spec.n_sensors,) or not np.isfinite(target).all():
-            raise ValueError(
-                f"target touch must be {self.spec.n_sensors} finite numbers, got shape "
-                f"{np.shape(target_touch)}"
-            )
-        if isinstance(max_steps, bool) or int(max_steps) != max_steps or max_steps < 1:
-            raise ValueError(f"max_steps must be an integer >= 1, got {max_steps!r}")
-        i = self.memory.nearest(target)
-        if i < 0:
-            return self.spec.rest[None, :].copy()
-        posture = self.memory.posture(i)
-        far = float(np.max(np.abs(posture - self.spec.rest)))
-        steps = math.ceil(far / self.settings.recall_pace) + self.settings.recall_settle
-        return np.repeat(posture[None, :], max(1, min(int(max_steps), steps)), axis=0)
+        (n_sensors,) by cosine (among the ``recall.capacity`` entries kept, if > 0), repeated
+        T = min(max_steps, ceil(max joint distance from rest / rl.recall_pace) +
+        rl.recall_settle) times; the rest posture once if nothing is remembered or the target
+        is all zero. The policy takes no part. Changes nothing."""
+        return self.memory.recall(
+            target_touch,
+            max_steps=max_steps,
+            pace=self.settings.recall_pace,
+            settle=self.settings.recall_settle,
+            capacity=self.recall_capacity,
+            seed=self.recall_seed,
+        )
 
     # ------------------------------------------------------------------ state
     def state_dict(self) -> dict:
@@ -524,8 +449,8 @@ class RlAgent:
         d["episode.t"] = int(self.env._t)
         nov = self.novelty.state_dict()
         d["novelty.keys"], d["novelty.counts"] = nov["keys"], nov["counts"]
-        mem = self.memory.state_dict()
-        d["memory.touch"], d["memory.posture"] = mem["touch"], mem["posture"]
+        d["memory.touch"] = self.memory.touch.copy()  # float32 unit touches
+        d["memory.posture"] = self.memory.posture.copy()
         d["rng.noise"] = json.dumps(self._noise.bit_generator.state)
         name, key, pos, has_gauss, gauss = self._batch_rng
         d["rng.batch.key"] = np.asarray(key, dtype=np.uint32).copy()
@@ -570,7 +495,7 @@ class RlAgent:
             self._episode_start = bool(state["episode.start"])
             self.env._t = int(state["episode.t"])
             self.novelty.load_state_dict(state["novelty.keys"], state["novelty.counts"])
-            self.memory.load_state_dict(state["memory.touch"], state["memory.posture"])
+            self.memory.load(state["memory.touch"], state["memory.posture"])
             self._noise.bit_generator.state = json.loads(str(state["rng.noise"]))
             self._batch_rng = (
                 "MT19937",
