@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 from mjgoals.agents import agent_class
-from mjgoals.agents.memory import TouchMemory
 from mjgoals.agents.base import BodyAgent, TrainingBody
 from mjgoals.agents.goal_babbling import GoalBabbling, GoalRegions, interest
+from mjgoals.agents.memory import TouchMemory
 from mjgoals.benchmark import CoverageCounter, cosine_similarity, load_targets
 from mjgoals.cli import main
 from mjgoals.config import ConfigError, load_config

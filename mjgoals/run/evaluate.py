@@ -1,17 +1,33 @@
-"""Goal recall over a whole run: every goal's skill, recalled from the rest posture."""
+"""Evaluating a finished run's agent: goal recall over a whole run (every goal's skill,
+recalled from the rest posture; :func:`evaluate`), and the self-touch benchmark under other
+recall settings (:func:`evaluate_recall`, docs/agents.md "Recall rules", docs/compare.md)."""
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import math
+import re
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
+from mjgoals.agents import PAPER_AGENTS, agent_class
+from mjgoals.agents.intrinsic_goals import paper_agent
+from mjgoals.benchmark import evaluate as benchmark_evaluate
+from mjgoals.benchmark import load_targets
+from mjgoals.config import Config, ConfigError, load_config, parse_set, to_dict
 from mjgoals.errors import UserError
 from mjgoals.run.checkpoint import load_run
 from mjgoals.run.lock import DirLock
-from mjgoals.run.rundir import write_json, write_table
+from mjgoals.run.rundir import RunDir, read_text, run_status, write_json, write_table
 from mjgoals.task import make_env
+
+RECALL_FORMAT = "mjgoals-recall-evaluation/1"
+RECALL_KEYS = ("rule", "capacity", "capacity_seed", "pace", "settle")
+"""The ``recall.*`` settings :func:`evaluate_recall` may change (nothing else: the agent is
+the run's)."""
 
 COLUMNS = ("goal", "has_target", "competence", "repeats", "successes", "success_rate", "mean_steps")
 #: the declared type of each column of evaluation.csv (docs/rundir.md, "CSV files")
@@ -91,3 +107,109 @@ def evaluate(
             {"summary": summary, "rows": [dict(zip(COLUMNS, r, strict=True)) for r in rows]},
         )
     return {"rows": rows, "summary": summary}
+
+
+def recall_label(recall: dict[str, Any]) -> str:
+    """The file stem of a recall evaluation: ``recall-<rule>-k<capacity>`` plus any other
+    setting that differs from its default (e.g. ``recall-nearest-touch-k25``)."""
+    parts = [str(recall["rule"]), f"k{int(recall['capacity'])}"]
+    defaults = to_dict(Config())["recall"]
+    for key in RECALL_KEYS[2:]:
+        if recall[key] != defaults[key]:
+            parts.append(f"{key}{recall[key]}")
+    return "recall-" + re.sub(r"[^A-Za-z0-9_.-]", "_", "-".join(parts))
+
+
+def recall_config(cfg: Config, sets: list[str]) -> Config:
+    """``cfg`` (a run's config) with ``recall.*`` overrides ``sets`` ("recall.KEY=VALUE");
+    a one-line UserError for any other key or a setting that does not apply to the agent."""
+    for section, keys in parse_set(list(sets)).items():
+        for key in keys:
+            if section != "recall" or key not in RECALL_KEYS:
+                raise UserError(
+                    f"--set {section}.{key}: only the recall settings "
+                    f"({', '.join('recall.' + k for k in RECALL_KEYS)}) change at evaluation"
+                )
+    try:
+        return load_config(sets=list(sets), base=cfg)
+    except ConfigError as exc:
+        raise UserError(str(exc)) from None
+
+
+def recall_agent(path: Path, cfg: Config):
+    """The agent of the finished run at ``path`` (its checkpoint: the end of learning) behind
+    :class:`mjgoals.agents.base.BodyAgent`, answering under ``cfg``'s recall settings, and its
+    timestep. ``cfg`` is the run's config with at most its ``recall`` section changed."""
+    if cfg.agent.name in PAPER_AGENTS:
+        loaded = load_run(path)
+        return paper_agent(cfg, loaded.agent, np.random.SeedSequence(cfg.run.seed)), int(
+            loaded.agent.timestep
+        )
+    from mjgoals.run.agent_job import load_agent_checkpoint
+
+    st, _ = load_agent_checkpoint(path)
+    # a fresh agent of the same kind under the new recall settings, with the learnt state
+    agent = agent_class(cfg.agent.name).create(
+        cfg, st.body.spec, np.random.SeedSequence(cfg.run.seed)
+    )
+    agent.load_state_dict(st.agent.state_dict())
+    return agent, int(st.timestep)
+
+
+def evaluate_recall(path: Path | str, sets: list[str], *, reuse: bool = True) -> dict[str, Any]:
+    """The self-touch benchmark (docs/benchmark.md: the shipped targets, ``benchmark.max_steps``
+    and ``benchmark.rule`` of the run) on the finished run at ``path``, its agent answering
+    under the run's recall settings changed by ``sets`` (``recall.KEY=VALUE``; none: the run's
+    own). Written to ``path/<recall_label>.json``: format, agent, timestep, the resolved
+    ``recall`` section, the benchmark's summary (success_rate, per hand) and per-target
+    success. With ``reuse``, an existing file of the same settings and timestep is returned
+    as it is. A one-line UserError for an unfinished or unusable run or a bad setting."""
+    path = Path(path)
+    rd = RunDir(path)
+    base = rd.config()
+    if run_status(path) != "finished":
+        raise UserError(f"{path} has not finished: its recall can be evaluated at the end")
+    cfg = recall_config(base, sets)
+    if dataclasses.replace(cfg, recall=base.recall) != base:
+        raise UserError(f"{path}: only the recall settings may change at evaluation")
+    recall = to_dict(cfg)["recall"]
+    out = path / f"{recall_label(recall)}.json"
+    timestep = int(rd.summary().get("timesteps", -1))
+    if reuse and out.is_file():
+        try:
+            old = json.loads(read_text(out))
+            if (
+                old.get("format") == RECALL_FORMAT
+                and old.get("recall") == recall
+                and old.get("timestep") == timestep
+            ):
+                return old
+        except (OSError, ValueError):
+            pass  # unreadable: evaluated again and replaced
+    agent, at = recall_agent(path, cfg)
+    if at != timestep:
+        raise UserError(f"{path}: checkpoint at timestep {at}, summary.json at {timestep}")
+    k = cfg.benchmark.max_steps
+    res = benchmark_evaluate(
+        lambda target: agent.recall(target, max_steps=k),
+        env=make_env(cfg),
+        targets=load_targets(),
+        max_steps=k,
+        rule=cfg.benchmark.rule,
+    )
+    by_hand = res.by_hand()
+    data = {
+        "format": RECALL_FORMAT,
+        "agent": cfg.agent.name,
+        "seed": int(cfg.run.seed),
+        "timestep": at,
+        "recall": recall,
+        "success_rate": res.success_rate,
+        "success_left": by_hand.get("left"),
+        "success_right": by_hand.get("right"),
+        "n_targets": int(res.success.size),
+        "success": res.success.astype(int).tolist(),
+    }
+    with DirLock(path):  # not while a run writes this directory
+        write_json(out, data)
+    return data
