@@ -6,7 +6,14 @@ import argparse
 import sys
 from pathlib import Path
 
-from mjgoals.compare.plan import DEFAULT_EVALUATIONS, CompareOptions, parse_agents, run_compare
+from mjgoals.compare.plan import (
+    DEFAULT_EVALUATIONS,
+    FACTOR_KEYS,
+    CompareOptions,
+    parse_agents,
+    parse_factors,
+    run_compare,
+)
 from mjgoals.sweep.cli import add_backend_options, check_counts
 
 
@@ -53,12 +60,25 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         dest="sets",
         help="override one config value of every run (repeatable)",
     )
+    p.add_argument(
+        "--factor",
+        metavar="KEY=V1,V2,...",
+        action="append",
+        default=[],
+        dest="factors",
+        help=(
+            f"cross the agents with a recall setting ({', '.join(FACTOR_KEYS)}; repeatable): "
+            "each applicable combination is an arm, evaluated on every run's final agent "
+            "(docs/compare.md, Factorial)"
+        ),
+    )
     add_backend_options(p)
     p.set_defaults(func=_cmd_compare)
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
     agents = parse_agents(args.agents)
+    factors = parse_factors(args.factors)
     check_counts(args, points=len(agents))
     opts = CompareOptions(
         agents=agents,
@@ -68,6 +88,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         timesteps=args.timesteps,
         evaluations=args.evaluations,
         sets=tuple(args.sets),
+        factors=factors,
     )
     result = run_compare(
         Path(args.out),

@@ -8,6 +8,12 @@ timesteps) and ``benchmark.evaluations = E``. It is run by :func:`mjgoals.sweep.
 it has the sweep's semantics: a re-run of the same command skips finished runs and resumes
 interrupted ones, a different command on the same DIR is refused, and DIR is locked while it
 runs. Then the comparison is aggregated from the run directories and written beside them.
+
+Factorial comparisons (``--factor recall.rule=A,B --factor recall.capacity=0,25``): exploration
+(the agent) x recall. The runs are the same (one per agent x seed); each arm is an evaluation of
+every run's final agent under its recall settings (:func:`mjgoals.run.evaluate.evaluate_recall`,
+one ``recall-*.json`` per run and arm in the run's directory), so a factorial costs evaluations,
+not runs, and the arms of one agent are paired by construction (docs/compare.md, "Factorial").
 """
 
 from __future__ import annotations
@@ -34,12 +40,23 @@ from mjgoals.compare.aggregate import (
     table_rows,
 )
 from mjgoals.compare.stats import comparison_statistics
-from mjgoals.config import Config, ConfigError, from_dict, load_config, parse_set
+from mjgoals.config import (
+    RECALL_RULES,
+    Config,
+    ConfigError,
+    from_dict,
+    load_config,
+    parse_set,
+    recall_setting_applies,
+)
 from mjgoals.errors import UserError
 from mjgoals.run.rundir import RunDir, atomic_write_bytes, run_status, write_json, write_table
 from mjgoals.sweep import Sweep, plan_sweep, read_spec, run_sweep, spec_run_dir
 
 DEFAULT_EVALUATIONS = 10
+#: the settings a factorial comparison may cross with the agents (``--factor KEY=V1,V2``)
+FACTOR_KEYS = ("recall.rule", "recall.capacity")
+FACTORIAL_JSON = "factorial.json"
 #: ``--set`` keys a comparison sets itself (key -> the option that sets it)
 RESERVED = {
     "agent.name": "--agents",
@@ -51,6 +68,8 @@ RESERVED = {
     "benchmark.evaluations": "--evaluations",
     "run.random": "the agent (random)",
     "goal_selector.rule": "the agent (uniform-goals)",
+    "recall.rule": "--factor (the comparison's arms)",
+    "recall.capacity": "--factor (the comparison's arms)",
 }
 
 
@@ -65,6 +84,7 @@ class CompareOptions:
     base_seed: int = 0
     evaluations: int = DEFAULT_EVALUATIONS
     sets: tuple[str, ...] = ()
+    factors: tuple[tuple[str, tuple[str, ...]], ...] = ()
 
     def run_options(self) -> list[str]:
         """The ``mjgoals run`` options shared by every run of the comparison."""
@@ -102,6 +122,95 @@ def parse_agents(text: str) -> tuple[str, ...]:
     return names
 
 
+def parse_factors(items: list[str] | tuple[str, ...]) -> tuple[tuple[str, tuple[str, ...]], ...]:
+    """``["recall.rule=A,B", "recall.capacity=0,25"]`` -> ((key, values), ...): keys among
+    FACTOR_KEYS, each once; values non-empty, none twice; rules known to some agent;
+    capacities integers >= 0. A one-line UserError otherwise."""
+    out: list[tuple[str, tuple[str, ...]]] = []
+    known_rules = sorted({r for rules in RECALL_RULES.values() for r in rules})
+    for item in items:
+        key, eq, text = str(item).partition("=")
+        key = key.strip()
+        if not eq or key not in FACTOR_KEYS:
+            raise UserError(
+                f"--factor {item!r}: expected KEY=V1,V2,... with KEY one of "
+                f"{', '.join(FACTOR_KEYS)}"
+            )
+        if any(key == k for k, _ in out):
+            raise UserError(f"--factor {key} given twice")
+        values = tuple(v.strip() for v in text.split(","))
+        if not text.strip() or any(not v for v in values):
+            raise UserError(f"--factor {item!r}: expected a comma-separated list of values")
+        twice = sorted({v for v in values if values.count(v) > 1})
+        if twice:
+            raise UserError(f"--factor {key}: {', '.join(twice)} given twice")
+        for v in values:
+            if key == "recall.rule" and v not in known_rules:
+                raise UserError(
+                    f"--factor recall.rule: unknown rule {v!r}; expected some of "
+                    f"{', '.join(known_rules)}"
+                )
+            if key == "recall.capacity" and not (v.isdigit() and int(v) <= 100_000):
+                raise UserError(f"--factor recall.capacity: {v!r} is not an integer in [0, 100000]")
+        if key == "recall.capacity":
+            values = tuple(str(int(v)) for v in values)
+        out.append((key, values))
+    return tuple(out)
+
+
+@dataclass(frozen=True)
+class Arm:
+    """One cell of a factorial comparison: ``name`` (e.g. ``intrinsic-goals[nearest-match]``,
+    the agent's own recall settings: just the agent), ``agent``, and ``sets`` the
+    ``recall.KEY=VALUE`` settings it evaluates with (every factor's value for this agent)."""
+
+    name: str
+    agent: str
+    sets: tuple[str, ...]
+
+
+def plan_arms(
+    agents: tuple[str, ...], factors: tuple[tuple[str, tuple[str, ...]], ...]
+) -> tuple[list[Arm], list[str]]:
+    """The arms of agents x factors, and one line per arm or factor not made.
+
+    For each agent, a factor none of whose values applies to it (a rule it does not have, a
+    capacity for an agent without a touch memory) is left out, the agent keeping its own
+    setting; otherwise its values that do not apply are left out. The agent's arms are the
+    product of the remaining values; an arm is named by the values that differ from the
+    agent's own (its first rule, capacity 0)."""
+    arms: list[Arm] = []
+    notes: list[str] = []
+    for agent in agents:
+        kept: list[tuple[str, tuple[str, ...]]] = []
+        for key, values in factors:
+            field = key.split(".", 1)[1]
+            typed = [int(v) if field == "capacity" else v for v in values]
+            why = {
+                v: recall_setting_applies(agent, field, t)
+                for v, t in zip(values, typed, strict=True)
+            }
+            ok = tuple(v for v in values if why[v] is None)
+            if not ok:
+                notes.append(f"{key}: no value applies to {agent}; it keeps its own")
+                continue
+            for v in values:
+                if why[v] is not None:
+                    notes.append(f"arm {agent}[{key}={v}] not made: {why[v]}")
+            kept.append((key, ok))
+        own = {"recall.rule": RECALL_RULES[agent][0], "recall.capacity": "0"}
+        combos: list[tuple[tuple[str, str], ...]] = [()]
+        for key, values in kept:
+            combos = [(*c, (key, v)) for c in combos for v in values]
+        for combo in combos:
+            label = [
+                v if key == "recall.rule" else f"capacity={v}" for key, v in combo if v != own[key]
+            ]
+            name = f"{agent}[{','.join(label)}]" if label else agent
+            arms.append(Arm(name, agent, tuple(f"{k}={v}" for k, v in combo)))
+    return arms, notes
+
+
 def base_config(opts: CompareOptions) -> Config:
     """The config every run starts from (before its agent.name and seed)."""
     parsed = parse_set(list(opts.sets))
@@ -127,8 +236,10 @@ def base_config(opts: CompareOptions) -> Config:
 
 
 def plan_compare(out: Path, opts: CompareOptions) -> Sweep:
-    """The comparison's sweep: grid ``agent.name = agents``, paired seeds."""
+    """The comparison's sweep: grid ``agent.name = agents``, paired seeds (the factors'
+    arms are evaluations of these runs, not runs of their own)."""
     parse_agents(",".join(opts.agents))  # unknown, repeated or unavailable: refused here
+    parse_factors([f"{k}={','.join(v)}" for k, v in opts.factors])
     base = base_config(opts)
     return plan_sweep(
         Path(out),
@@ -229,6 +340,88 @@ def _planned_configs(
     return {r.name: r.cfg for r in sweep.runs}
 
 
+def evaluate_arms(
+    sweep_dir: Path, agents: list[str], factors, *, errors: dict[str, str] | None = None
+) -> dict[str, Any]:
+    """``factorial.json``'s content: every arm (:func:`plan_arms`) evaluated on every finished
+    run of its agent (:func:`mjgoals.run.evaluate.evaluate_recall`, reused when already
+    written). Per arm: its settings, each seed's final success (all targets, left, right; None
+    for a run that did not finish), and for an arm that is not its agent's own, the paired
+    differences from the agent's own arm, seed by seed."""
+    from mjgoals.run.evaluate import evaluate_recall
+
+    spec = read_spec(Path(sweep_dir))
+    _, refs = refs_from_spec(Path(sweep_dir), spec)
+    arms, notes = plan_arms(tuple(agents), tuple(factors))
+    errors = errors or {}
+    out_arms: dict[str, Any] = {}
+    for arm in arms:
+        seeds, rows = [], []
+        for ref in sorted((r for r in refs if r.agent == arm.agent), key=lambda r: r.seed_index):
+            row: dict[str, Any] = {"run": ref.name, "seed": ref.seed}
+            if ref.name in errors or run_status(ref.path) != "finished":
+                row["error"] = errors.get(ref.name, "not finished")
+            else:
+                try:
+                    d = evaluate_recall(ref.path, list(arm.sets))
+                    row |= {k: d[k] for k in ("success_rate", "success_left", "success_right")}
+                    row["recall"] = d["recall"]
+                except UserError as exc:
+                    row["error"] = str(exc)
+            seeds.append(ref.seed)
+            rows.append(row)
+        out_arms[arm.name] = {"agent": arm.agent, "sets": list(arm.sets), "runs": rows}
+    for name, a in out_arms.items():
+        own = out_arms.get(a["agent"])
+        vals = [r.get("success_rate") for r in a["runs"]]
+        a["mean"] = _mean(vals)
+        if own is not None and name != a["agent"]:
+            diff = [
+                None if x is None or y.get("success_rate") is None else x - y["success_rate"]
+                for x, y in zip(vals, own["runs"], strict=True)
+            ]
+            a["paired_difference"] = {"vs": a["agent"], "per_seed": diff, "mean": _mean(diff)}
+    return {
+        "factors": [{"key": k, "values": list(v)} for k, v in factors],
+        "what": (
+            "each arm: the benchmark on every run's final agent (timestep T) under the arm's "
+            "recall settings; the arms of one agent share its runs (paired by seed)"
+        ),
+        "not_made": notes,
+        "arms": out_arms,
+    }
+
+
+def _mean(values: list) -> float | None:
+    v = [x for x in values if x is not None]
+    return float(sum(v) / len(v)) if v else None
+
+
+def factorial_markdown(fact: dict[str, Any]) -> str:
+    """The factorial section of compare.md: one row per arm, final success per seed."""
+    lines = [
+        "",
+        "## Factorial: exploration x recall",
+        "",
+        fact["what"] + ".",
+        "",
+        "| arm | recall settings | success at T (mean) | per seed | paired difference "
+        "from the agent's own recall (mean) |",
+        "|---|---|---|---|---|",
+    ]
+    for name, a in fact["arms"].items():
+        per = ", ".join(
+            "-" if r.get("success_rate") is None else f"{r['success_rate']:.2f}" for r in a["runs"]
+        )
+        mean = "-" if a["mean"] is None else f"{a['mean']:.3f}"
+        pd = a.get("paired_difference")
+        diff = "" if pd is None or pd["mean"] is None else f"{pd['mean']:+.3f}"
+        lines.append(f"| {name} | {', '.join(a['sets']) or 'its own'} | {mean} | {per} | {diff} |")
+    for note in fact["not_made"]:
+        lines.append(f"\n- {note}")
+    return "\n".join(lines) + "\n"
+
+
 def write_compare(sweep_dir: Path, data: dict[str, Any]) -> dict[str, Path]:
     """Write compare.json, compare.csv, the two figures and compare.md into ``sweep_dir``."""
     from mjgoals.compare.figures import fig_coverage, fig_success
@@ -247,7 +440,12 @@ def write_compare(sweep_dir: Path, data: dict[str, Any]) -> dict[str, Path]:
     write_table(paths["csv"], TABLE_COLUMNS, table_rows(data["per_agent"], planned=planned))
     fig_success(data, paths["success"])
     fig_coverage(data, paths["coverage"])
-    atomic_write_bytes(paths["md"], markdown(data).encode())
+    text = markdown(data)
+    if data.get("factorial"):
+        paths["factorial"] = sweep_dir / FACTORIAL_JSON
+        write_json(paths["factorial"], data["factorial"])
+        text += factorial_markdown(data["factorial"])
+    atomic_write_bytes(paths["md"], text.encode())
     return paths
 
 
@@ -276,6 +474,8 @@ def run_compare(
     )
     errors = {r["name"]: r["error"] for r in agg["runs"] if r.get("error")}
     data = aggregate_compare(sweep.out, errors=errors)
+    if opts.factors:
+        data["factorial"] = evaluate_arms(sweep.out, data["agents"], opts.factors, errors=errors)
     paths = write_compare(sweep.out, data)
     if echo:
         from mjgoals.compare.markdown import text_table
@@ -286,6 +486,15 @@ def run_compare(
             f"the others already finished ({inv['wall_seconds']:.1f} s)"
         )
         print(text_table(data))
+        if data.get("factorial"):
+            fact = data["factorial"]
+            for note in fact["not_made"]:
+                print(f"compare: {note}")
+            for name, a in fact["arms"].items():
+                mean = "-" if a["mean"] is None else f"{a['mean']:.3f}"
+                pd = a.get("paired_difference")
+                diff = "" if pd is None or pd["mean"] is None else f" ({pd['mean']:+.3f} paired)"
+                print(f"compare: arm {name}: success at T {mean}{diff}")
         for agent, a in data["per_agent"].items():
             for f in a["failed"]:
                 print(f"compare: {agent}: run {f['name']} not used: {f['error']}")
