@@ -26,6 +26,7 @@ from mjgoals.compare import (
     run_compare,
     write_compare,
 )
+from mjgoals.compare.plan import parse_factors, plan_arms
 from mjgoals.config import to_toml
 from mjgoals.errors import UserError
 from mjgoals.run.rundir import write_json, write_marker, write_npz
@@ -467,3 +468,119 @@ def test_end_to_end_tiny_grid_and_resume(tmp_path, capsys):
             assert a["timing"]["timesteps_per_second"]["mean"] > 0
             del a["timing"]
     assert again == first
+
+
+# ----------------------------------------------------------------------------- factorial
+def test_factorial_plan_builds_the_applicable_arms():
+    factors = parse_factors(["recall.rule=som-winner,nearest-match", "recall.capacity=0,25,100"])
+    assert factors == (
+        ("recall.rule", ("som-winner", "nearest-match")),
+        ("recall.capacity", ("0", "25", "100")),
+    )
+    arms, notes = plan_arms(("intrinsic-goals", "babbling", "knowledge"), factors)
+    assert [a.name for a in arms] == [
+        "intrinsic-goals",
+        "intrinsic-goals[nearest-match]",
+        "babbling",
+        "babbling[capacity=25]",
+        "babbling[capacity=100]",
+        "knowledge",
+    ]
+    by = {a.name: a for a in arms}
+    assert by["intrinsic-goals[nearest-match]"].sets == (
+        "recall.rule=nearest-match",
+        "recall.capacity=0",
+    )
+    assert by["babbling[capacity=25]"].sets == ("recall.capacity=25",)
+    assert by["knowledge"].sets == ("recall.capacity=0",)
+    # every arm or factor left out is said, in one line each
+    assert all("\n" not in n for n in notes)
+    assert "arm intrinsic-goals[recall.capacity=25] not made" in notes[0]
+    assert any("no value applies to babbling" in n for n in notes)
+    assert any("no value applies to knowledge" in n and "recall.rule" in n for n in notes)
+    assert any(n.startswith("arm knowledge[recall.capacity=100] not made") for n in notes)
+
+
+@pytest.mark.parametrize(
+    ("factor", "match"),
+    [
+        ("recall.rule", "expected KEY=V1,V2"),
+        ("recall.pace=1,2", "KEY one of recall.rule, recall.capacity"),
+        ("recall.rule=", "comma-separated list"),
+        ("recall.rule=som-winner,,x", "comma-separated list"),
+        ("recall.rule=som-winner,som-winner", "som-winner given twice"),
+        ("recall.rule=bogus", "unknown rule 'bogus'"),
+        ("recall.capacity=-1", "not an integer"),
+        ("recall.capacity=1e3", "not an integer"),
+    ],
+)
+def test_bad_factor_is_one_line_before_anything_runs(tmp_path, capsys, factor, match):
+    out = tmp_path / "cmp"
+    argv = [*CLI, "--out", str(out), "--agents", "random", "--seeds", "1", "--factor", factor]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("mjgoals compare: error: ") and err.count("\n") == 1, err
+    assert match in err
+    assert not out.exists()
+
+
+def test_factor_given_twice_and_reserved_recall_set(tmp_path, capsys):
+    out = tmp_path / "cmp"
+    base = [*CLI, "--out", str(out), "--agents", "random", "--seeds", "1"]
+    f = ["--factor", "recall.capacity=0", "--factor", "recall.capacity=25"]
+    assert main([*base, *f]) == 2
+    assert "recall.capacity given twice" in capsys.readouterr().err
+    assert main([*base, "--set", "recall.rule=nearest-match"]) == 2
+    assert "set by --factor" in capsys.readouterr().err
+    assert not out.exists()
+
+
+@pytest.mark.slow
+def test_end_to_end_factorial(tmp_path, capsys):
+    out = tmp_path / "cmp"
+    opts = CompareOptions(
+        agents=("intrinsic-goals", "babbling"),
+        seeds=2,
+        mode="kinematic",
+        timesteps=3000,
+        evaluations=1,
+        factors=parse_factors(["recall.rule=som-winner,nearest-match", "recall.capacity=0,5"]),
+    )
+    result = run_compare(out, opts, progress=False, echo=False)
+    fact = result["compare"]["factorial"]
+    assert list(fact["arms"]) == [
+        "intrinsic-goals",
+        "intrinsic-goals[nearest-match]",
+        "babbling",
+        "babbling[capacity=5]",
+    ]
+    assert json.loads((out / "factorial.json").read_text()) == fact
+    assert "## Factorial" in (out / "compare.md").read_text()
+    per_agent = result["compare"]["per_agent"]
+    for name, arm in fact["arms"].items():
+        # paired: every arm has the same seeds, in the same order
+        assert [r["seed"] for r in arm["runs"]] == per_agent[arm["agent"]]["seeds"]
+        for r in arm["runs"]:
+            assert 0.0 <= r["success_rate"] <= 1.0
+            # each run's directory records the arm's settings
+            rec = json.loads((out / "runs" / r["run"] / f"{_label(r['recall'])}.json").read_text())
+            assert rec["recall"] == r["recall"]
+        if name == arm["agent"]:  # the agent's own recall reproduces the run's final success
+            per_seed = per_agent[name]["benchmark_success"]["per_seed"]
+            finals = [per_seed[str(s)][-1] for s in per_agent[name]["seeds"]]
+            assert [r["success_rate"] for r in arm["runs"]] == finals
+        else:
+            pd = arm["paired_difference"]
+            own = fact["arms"][arm["agent"]]["runs"]
+            assert pd["per_seed"] == [
+                a["success_rate"] - b["success_rate"] for a, b in zip(arm["runs"], own, strict=True)
+            ]
+    # a re-run evaluates nothing again (the recall files are reused) and gives the same
+    again = run_compare(out, opts, progress=False, echo=False)
+    assert again["compare"]["factorial"] == fact
+
+
+def _label(recall: dict) -> str:
+    from mjgoals.run.evaluate import recall_label
+
+    return recall_label(recall)
