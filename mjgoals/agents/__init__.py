@@ -24,6 +24,15 @@ AGENTS: dict[str, str] = {
 }
 """agent.name -> module. The paper's agent and its two variants share the paper's runner."""
 
+AGENT_NOTES: dict[str, str] = {
+    "rl": (
+        "a touch memory filled by a novelty-seeking PPO policy; the policy does not perform "
+        "the recall"
+    ),
+}
+"""What an agent's benchmark row is, where its name alone would mislead (shown with it in
+comparisons, docs/agents.md)."""
+
 PAPER_AGENTS = ("intrinsic-goals", "uniform-goals", "random")
 """Agents whose hot loop is the paper's trial loop with its per-trial records
 (mjgoals.run.paper_job); the others learn through their own ``learn`` on a

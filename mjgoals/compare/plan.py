@@ -23,7 +23,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from mjgoals.agents import AGENTS, PAPER_AGENTS, agent_class
+from mjgoals.agents import AGENT_NOTES, AGENTS, PAPER_AGENTS, agent_class
 from mjgoals.body import body_record
 from mjgoals.compare.aggregate import (
     ALIGNMENT,
@@ -307,6 +307,7 @@ def aggregate_compare(sweep_dir: Path, *, errors: dict[str, str] | None = None) 
         "alignment": ALIGNMENT,
         "per_agent": per_agent,
         "statistics": comparison_statistics(agents, per_agent),
+        "agent_notes": {a: AGENT_NOTES[a] for a in agents if a in AGENT_NOTES},
     }
 
 
@@ -441,6 +442,10 @@ def write_compare(sweep_dir: Path, data: dict[str, Any]) -> dict[str, Path]:
     fig_success(data, paths["success"])
     fig_coverage(data, paths["coverage"])
     text = markdown(data)
+    notes = data.get("agent_notes") or {}
+    if notes:
+        text += "\n## What the rows are\n\n"
+        text += "".join(f"- `{a}`: {note}.\n" for a, note in notes.items())
     if data.get("factorial"):
         paths["factorial"] = sweep_dir / FACTORIAL_JSON
         write_json(paths["factorial"], data["factorial"])
@@ -486,6 +491,8 @@ def run_compare(
             f"the others already finished ({inv['wall_seconds']:.1f} s)"
         )
         print(text_table(data))
+        for agent, note in (data.get("agent_notes") or {}).items():
+            print(f"compare: {agent} is {note}")
         if data.get("factorial"):
             fact = data["factorial"]
             for note in fact["not_made"]:
