@@ -214,3 +214,30 @@ def test_csv_bytes_formats_every_value_as_its_own_cell_would():
     assert empty == (",".join(cols) + "\n").encode()
     with pytest.raises(ValueError, match="declared int"):
         rundir.csv_bytes(("a",), np.array([[0.5]]), types=("int",))
+
+
+def test_files_the_package_writes_into_its_directories_are_its_own(tmp_path):
+    # every file a command writes into a run or comparison directory must count as ours, or
+    # --force refuses to replace the directory it wrote itself
+    from mjgoals.compare.plan import FACTORIAL_JSON
+    from mjgoals.run.evaluate import recall_label
+    from mjgoals.run.rundir import foreign_entries
+
+    run = tmp_path / "run"
+    run.mkdir()
+    write_marker(run, "run")
+    for name in ("evaluation.csv", "evaluation-physics.json"):
+        (run / name).write_text("{}")
+    label = recall_label(
+        {"rule": "nearest-match", "capacity": 25, "capacity_seed": 0, "pace": 0.24, "settle": 10}
+    )
+    (run / f"{label}.json").write_text("{}")
+    assert foreign_entries(run, "run") == []
+    check_replaceable(run)
+    (run / "recall-notes.txt").write_text("mine")
+    assert foreign_entries(run, "run") == ["recall-notes.txt"]
+    sweep = tmp_path / "sweep"
+    sweep.mkdir()
+    write_marker(sweep, "sweep")
+    (sweep / FACTORIAL_JSON).write_text("{}")
+    assert foreign_entries(sweep, "sweep") == []

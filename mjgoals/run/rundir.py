@@ -87,6 +87,7 @@ COMPARE_FILES = (
     "compare.md",
     "success_vs_timesteps.png",
     "coverage.png",
+    "factorial.json",  # the factorial arms (mjgoals.compare.plan.FACTORIAL_JSON)
 )
 #: the files of a sweep directory (mjgoals.sweep.plan: SPEC, SWEEP_JSON) and its runs folder
 SWEEP_FILES = (MARKER, LOCK, "sweep_spec.json", "sweep.json", *REPORT_FILES, *COMPARE_FILES)
@@ -114,6 +115,8 @@ VIDEO_SUFFIXES = (".mp4", ".json")  # what videos/ holds
 DERIVED = (TRIALS, MATCHES, SNAPSHOTS, RANDOM_TOUCH, BENCHMARK, COVERAGE, SUMMARY)
 _CHECKPOINT_ARRAYS_RE = re.compile(r"^checkpoint-(\d+)\.npz$")
 _EVALUATION_RE = re.compile(r"^evaluation(-[A-Za-z0-9_]+)?\.(csv|json)$")  # mjgoals evaluate
+#: a recall evaluation's file (mjgoals.run.evaluate.recall_label)
+_RECALL_RE = re.compile(r"^recall-[A-Za-z0-9_.-]+-k[0-9]+(-[A-Za-z0-9_.-]+)?\.json$")
 TEMP_PREFIX = ".mjgoals-tmp-"  # atomic_output's temp files: TEMP_PREFIX + 12 hex + "-" + name
 _TEMP_RE = re.compile(r"^\.mjgoals-tmp-[0-9a-f]{12}-.+$")
 
@@ -616,7 +619,9 @@ def _foreign(path: Path, kind: str, prefix: str, depth: int, out: list[str]) -> 
             known = e.name in names or is_temp_name(e.name)
             if kind == "run":
                 known = known or bool(
-                    _CHECKPOINT_ARRAYS_RE.match(e.name) or _EVALUATION_RE.match(e.name)
+                    _CHECKPOINT_ARRAYS_RE.match(e.name)
+                    or _EVALUATION_RE.match(e.name)
+                    or _RECALL_RE.match(e.name)
                 )
             _own_file(e, rel, out, known)
 
