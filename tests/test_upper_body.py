@@ -394,19 +394,13 @@ def test_touch_kernels_match_their_references(kin, phy):
 def test_servo_kernel_matches_its_reference(phy):
     rng = np.random.default_rng(14)
     n = phy.model.nu
-    prm = np.zeros((4, n))
-    prm[0], prm[1] = phy.ranges[:, 0], phy.ranges[:, 1]
-    prm[2] = rng.uniform(0.0, 0.05, n)
-    prm[3, :3] = (50.0, 12.0, 0.6)
+    prm = np.ascontiguousarray(phy.ranges.T)
     for _ in range(200):
         target = rng.uniform(-4, 4, n)
-        prev, q = rng.uniform(-2, 2, n), rng.uniform(-2, 2, n)
-        ctrl, memory = np.zeros(n), prev.copy()
-        assert servo_command(target, prm, memory, q, ctrl)
-        ref_ctrl, ref_memory = reference.servo_command_ref(target, prm, prev, q)
-        np.testing.assert_allclose(ctrl, ref_ctrl, atol=1e-14)
-        np.testing.assert_allclose(memory, ref_memory, atol=1e-14)
-    assert not servo_command(np.full(n, np.nan), prm, memory, q, ctrl)
+        ctrl = np.zeros(n)
+        assert servo_command(target, prm, ctrl)
+        np.testing.assert_array_equal(ctrl, reference.servo_command_ref(target, prm))
+    assert not servo_command(np.full(n, np.nan), prm, ctrl)
 
 
 def test_geometry_rejects_a_model_without_skin():

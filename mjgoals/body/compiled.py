@@ -417,12 +417,12 @@ class BodyBuffers(NamedTuple):
     so a step through them is a step of the physics itself."""
 
     ints: np.ndarray  # (N_INTS,) int64: addresses, flags, substeps, collision code, touch gap
-    prm: np.ndarray  # (4, 6) servo / clip parameters (BodyPhysics)
+    prm: np.ndarray  # (2, 6) joint ranges lo, hi [rad] of the command (BodyPhysics)
     qpos6: np.ndarray  # (6,) view of qpos
     qvel6: np.ndarray  # (6,) view of qvel
     qvel: np.ndarray  # (nv,) for set_posture
     qacc_warmstart: np.ndarray  # (nv,) for set_posture
-    prev_target: np.ndarray  # (6,) the servo's memory
+    servo_state: np.ndarray  # (6,) view of act: the servos' commanded targets
     ctrl: np.ndarray  # (nu,) view of ctrl
     site_xpos: np.ndarray  # (nsite, 3) view
     sensor_ids: np.ndarray
@@ -509,7 +509,7 @@ class CompiledBody:
                 qvel6=pb["qvel6"],
                 qvel=pb["qvel"],
                 qacc_warmstart=pb["qacc_warmstart"],
-                prev_target=pb["prev_target"],
+                servo_state=pb["servo_state"],
                 ctrl=pb["ctrl"],
                 site_xpos=tb["site_xpos"],
                 sensor_ids=tb["sensor_ids"],
@@ -561,7 +561,7 @@ def body_step(target, touch, b):
     ints = b.ints
     m, d = ints[I_MODEL], ints[I_DATA]
     kinematic = ints[I_KINEMATIC] == 1
-    if not apply_command(target, b.prm, b.prev_target, b.qpos6, b.qvel6, b.ctrl, kinematic):
+    if not apply_command(target, b.prm, b.qpos6, b.qvel6, b.ctrl, kinematic):
         return NON_FINITE
     if not kinematic:  # mj_step(m, d) substeps times, as BodyPhysics.fast_step's mj_step(nstep)
         for _ in range(ints[I_SUBSTEPS]):
@@ -593,14 +593,14 @@ def body_step(target, touch, b):
 @njit(cache=True, _nrt=False)
 def set_posture(clipped, b):
     """What ``BodyPhysics.set_posture`` does after checking and clipping its angles: qpos =
-    ``clipped`` (6,) [rad], qvel = 0, warm start = 0, ctrl = servo memory = ``clipped``, then
-    ``mj_forward``. ``b``: the :class:`BodyBuffers`."""
-    qpos6, qvel, qacc_warmstart, ctrl, prev_target = (
+    ``clipped`` (6,) [rad], qvel = 0, warm start = 0, ctrl = the servos' commanded targets
+    (act) = ``clipped``, then ``mj_forward``. ``b``: the :class:`BodyBuffers`."""
+    qpos6, qvel, qacc_warmstart, ctrl, servo_state = (
         b.qpos6,
         b.qvel,
         b.qacc_warmstart,
         b.ctrl,
-        b.prev_target,
+        b.servo_state,
     )
     for j in range(6):
         qpos6[j] = clipped[j]
@@ -610,6 +610,6 @@ def set_posture(clipped, b):
         qacc_warmstart[j] = 0.0
     for j in range(6):
         ctrl[j] = clipped[j]
-        prev_target[j] = clipped[j]
+        servo_state[j] = clipped[j]
     ints = b.ints
     call_model_data(ints[I_FORWARD], ints[I_MODEL], ints[I_DATA])

@@ -47,6 +47,15 @@ JOINT_RANGES.setflags(write=False)
 _LO = np.ascontiguousarray(JOINT_RANGES[:, 0])
 _HI = np.ascontiguousarray(JOINT_RANGES[:, 1])
 
+MAX_TARGET_SPEED = 12.0
+"""rad/s: the fastest the servo's commanded target moves (a target jump is a ramp); the
+``slewmax`` of every servo (:func:`set_servo`)."""
+MAX_SERVO_ERROR = 0.25
+"""rad: the planar body's servo never pulls a joint with more than kp x 0.25 rad (its
+``forcerange``, :func:`set_servo`). This bounds the servo's torque steps, hence how fast one
+joint's torque can fling the next joint of its arm into a limit (models/README.md, "Joint
+limits")."""
+
 REST_POSTURE = np.zeros(N_JOINTS)
 """theta = 0: both arms straight out along the x axis."""
 
@@ -169,6 +178,47 @@ def chain_points_at(points: np.ndarray, arclengths) -> np.ndarray:
 def sensor_positions_fk(angles, layout: str = "uniform", n: int = N_SENSORS) -> np.ndarray:
     """(n, 2) closed-form sensor positions for a posture (see ``forward_kinematics``)."""
     return chain_points_at(forward_kinematics(angles), sensor_arclengths(layout, n))
+
+
+def set_servo(
+    spec: mujoco.MjSpec,
+    joint: str,
+    *,
+    kp: float,
+    kv: float,
+    ctrlrange,
+    max_error: float,
+    max_speed: float = MAX_TARGET_SPEED,
+    force_limit: float = np.inf,
+) -> mujoco.MjsActuator:
+    """Make the actuator named ``joint`` (on the joint of that name) the body's position servo,
+    in MuJoCo itself, so that ``mj_step`` with the target angles as ``ctrl`` is the body's
+    physics step (models/README.md, "The servo"):
+
+    * MuJoCo's ``pid`` actuator with one input, the target angle [rad] (``input="pos"``),
+      clamped to ``ctrlrange`` (2,) [rad], integral off;
+    * ``slewmax = max_speed`` [rad/s]: the commanded target (the actuator's one activation,
+      ``data.act``) moves toward the target at most ``max_speed``, so a target jump is a ramp;
+    * force = kp [N m/rad] x (commanded target - joint angle), ``forcerange`` +-kp x
+      ``max_error`` [rad]: the servo never pulls toward a point more than ``max_error`` from
+      the joint (and never with more than ``force_limit`` [N m], a motor's torque limit);
+    * damping ``kv`` [N m s/rad] on the joint itself (outside the force bound, integrated
+      implicitly by the ``implicitfast`` integrator), none in the actuator.
+
+    Returns the actuator (added if the spec has none of that name)."""
+    act = spec.actuator(joint)
+    if act is None:
+        act = spec.add_actuator(name=joint, target=joint)
+    act.trntype = mujoco.mjtTrn.mjTRN_JOINT
+    act.target = joint
+    act.set_to_pid(kp=kp, kv=0.0, slewmax=max_speed, ctrlspec=int(mujoco.mjtCtrlInput.mjINPUT_POS))
+    act.ctrlrange = np.asarray(ctrlrange, dtype=np.float64)
+    act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+    bound = min(kp * max_error, force_limit)
+    act.forcerange = np.array([-bound, bound])
+    act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
+    spec.joint(joint).damping = np.array([kv, 0.0, 0.0])  # linear viscous damping only
+    return act
 
 
 def _apply_contact_policy(spec: mujoco.MjSpec, contacts: str) -> None:

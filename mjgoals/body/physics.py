@@ -7,16 +7,18 @@ Modes:
 
 * ``"kinematic"``: a step sets qpos to the clipped target and runs ``mj_kinematics`` only (no
   dynamics); hand positions then equal the closed-form forward kinematics (to ~1e-15).
-* ``"physics"``: a step sets the 6 position-servo controls and runs ``substeps`` MuJoCo steps
-  (``mj_step(model, data, nstep=substeps)``), then ``mj_kinematics`` so that site positions
-  match the new qpos. The servo (:func:`servo_command`) is a PD position servo with velocity
-  feed-forward, so the arms follow smoothly changing targets without the lag of a plain
-  position servo: the commanded target moves toward the action at most ``MAX_TARGET_SPEED``
-  and ctrl = commanded target + (kv/kp) * its velocity, but never more than
-  ``MAX_SERVO_ERROR`` ahead of the joint. Both bounds keep joint speeds low enough that the
-  stiff joint limits (body.xml) hold: a joint is never more than 0.05 rad outside its range,
-  with margin (models/README.md, "Joint limits"). The commanded target lives
-  in ``data.userdata[0:6]``, i.e. in MuJoCo's own state: ``get_state`` / ``set_state``
+* ``"physics"``: a step sets ``ctrl`` to the clipped target (:func:`servo_command`) and runs
+  ``substeps`` MuJoCo steps (``mj_step(model, data, nstep=substeps)``), then ``mj_kinematics``
+  so that site positions match the new qpos. The position servo is in the model itself
+  (body.xml, :func:`mjgoals.body.model.set_servo`): MuJoCo ``pid`` actuators whose commanded
+  target moves toward ``ctrl`` at most ``MAX_TARGET_SPEED`` (``slewmax``), pulling with
+  kp x (commanded target - joint) but never more than kp x ``MAX_SERVO_ERROR``
+  (``forcerange``), with the damping on the joints. So ``mj_step`` with the action as
+  ``ctrl``, ``mujoco.rollout`` and the viewer drive exactly this body: the package's step is
+  that ``mj_step``. Both bounds keep joint speeds low enough that the stiff joint limits
+  (body.xml) hold: a joint is never more than 0.05 rad outside its range, with margin
+  (models/README.md, "Joint limits"). The commanded target is the actuators' activation
+  ``data.act[0:6]``, part of MuJoCo's own state: ``get_state`` / ``set_state``
   (``mjSTATE_INTEGRATION``), copies and pickles carry it.
 
 ``BodyPhysics.render`` (dm_control's own rendering: ``Camera``, the ``pixels`` wrapper,
@@ -35,6 +37,7 @@ from dm_control import mujoco as dm_mujoco
 from numba import njit
 
 from mjgoals.body import model as body_model
+from mjgoals.body.model import MAX_SERVO_ERROR, MAX_TARGET_SPEED
 from mjgoals.body.rendering import RenderingError, make_dm_control_context
 from mjgoals.body.touch import gather_xy
 
@@ -55,20 +58,12 @@ MODES = ("physics", "kinematic")
 DEFAULT_SUBSTEPS = 10
 """MuJoCo steps (timestep 2 ms) per environment step in physics mode: one env step = 20 ms."""
 
-
-MAX_TARGET_SPEED = 12.0
-"""rad/s: the fastest the servo's commanded target moves (a target jump is a ramp)."""
-MAX_SERVO_ERROR = 0.25
-"""rad: the servo never pulls a joint toward a point more than this far from where it is.
-This bounds the servo's torque steps (kp x 0.25 rad), hence how fast one joint's torque can
-fling the next joint of its arm into a limit (models/README.md, "Joint limits")."""
-
-SERVO_MEMORY = slice(0, 6)
-"""``data.userdata`` slots holding the servo's previous clipped target [rad]."""
+SERVO_STATE = slice(0, 6)
+"""``data.act`` slots holding the servos' commanded targets [rad] (one per actuator)."""
 
 STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
-"""What ``get_state`` saves: qpos, qvel, act, ctrl, userdata (servo memory), warm start,
-time, ... everything the next ``mj_step`` reads."""
+"""What ``get_state`` saves: qpos, qvel, act (the servos' commanded targets), ctrl, warm
+start, time, ... everything the next ``mj_step`` reads."""
 
 
 def _describe(action) -> str:
@@ -134,50 +129,32 @@ def kinematic_command(target, prm, qpos6, qvel6):
 
 
 @njit(cache=True)
-def servo_command(target, prm, prev_target, q, ctrl):
-    """Rate- and error-limited position servo with velocity feed-forward, in one pass (no
-    allocation), for any number of joints n (the planar body's 6, the upper body's). Returns
-    False, writing nothing, if ``target`` (n,) holds a NaN or inf.
-
-    prm (4, n): rows lo, hi [rad], ff_gain = kv/kp [s], and (inv_dt [1/s], max_v [rad/s],
-    max_err [rad], ...). Per joint j, with dt = 1 / inv_dt the env step [s]:
-    clipped = clip(target, lo, hi); the commanded target moves toward it by at most
-    max_v * dt: cmd = prev_target + clip(clipped - prev_target, +-max_v * dt); feed-forward
-    v = (cmd - prev_target) / dt [rad/s]; ctrl = q + clip(cmd + ff_gain * v - q, +-max_err)
-    (q the joint angle now), so the servo never pulls more than max_err ahead of the joint
-    and joint speeds stay bounded; prev_target = cmd. MuJoCo then clamps ctrl to the
-    actuators' ctrlrange (= the joint range).
-    """
+def servo_command(target, prm, ctrl):
+    """ctrl = clip(target, prm[0], prm[1]) [rad], for any number of joints n (the planar
+    body's 6, the upper body's): the input of the model's own servo (its ``pid`` actuators,
+    :func:`mjgoals.body.model.set_servo`), which MuJoCo runs in every ``mj_step``. Returns
+    False, writing nothing, if ``target`` (n,) holds a NaN or inf. prm (2, n): rows lo, hi."""
     for j in range(target.shape[0]):
         if not np.isfinite(target[j]):
             return False
-    inv_dt, max_v, max_err = prm[3, 0], prm[3, 1], prm[3, 2]
-    max_d = max_v / inv_dt
     for j in range(target.shape[0]):
         v = target[j]
         lo, hi = prm[0, j], prm[1, j]
-        v = lo if v < lo else (hi if v > hi else v)
-        d = v - prev_target[j]
-        d = -max_d if d < -max_d else (max_d if d > max_d else d)
-        cmd = prev_target[j] + d
-        e = cmd + prm[2, j] * (d * inv_dt) - q[j]
-        e = -max_err if e < -max_err else (max_err if e > max_err else e)
-        ctrl[j] = q[j] + e
-        prev_target[j] = cmd
+        ctrl[j] = lo if v < lo else (hi if v > hi else v)
     return True
 
 
 @njit(cache=True)
-def apply_command(target, prm, prev_target, qpos6, qvel6, ctrl, kinematic):
+def apply_command(target, prm, qpos6, qvel6, ctrl, kinematic):
     """The command of one body step to ``target`` (6,) [rad], before MuJoCo runs: kinematic
-    (:func:`kinematic_command`: qpos6, qvel6 written) or the servo (:func:`servo_command`:
-    ctrl and prev_target written). Returns False, writing nothing, if ``target`` holds a NaN
-    or inf. The one command code of every body step: ``BodyPhysics.fast_step`` /
+    (:func:`kinematic_command`: qpos6, qvel6 written) or the servo's input
+    (:func:`servo_command`: ctrl written). Returns False, writing nothing, if ``target`` holds
+    a NaN or inf. The one command code of every body step: ``BodyPhysics.fast_step`` /
     ``apply_target`` (then MuJoCo through its Python bindings) and the compiled
     ``mjgoals.body.compiled.body_step`` (then MuJoCo through its C functions)."""
     if kinematic:
         return kinematic_command(target, prm, qpos6, qvel6)
-    return servo_command(target, prm, prev_target, qpos6, ctrl)
+    return servo_command(target, prm, ctrl)
 
 
 class BodyPhysics(dm_mujoco.Physics):
@@ -185,7 +162,7 @@ class BodyPhysics(dm_mujoco.Physics):
 
     A normal dm_control ``Physics``: ``copy()``, pickling and ``copy.deepcopy`` keep the mode,
     substeps and layout; ``get_state()`` / ``set_state()`` save and restore everything the
-    next step depends on (MuJoCo's ``mjSTATE_INTEGRATION``, servo memory included), so a
+    next step depends on (MuJoCo's ``mjSTATE_INTEGRATION``, the servos' state included), so a
     replay from a saved state is bit-identical in both modes.
 
     Fast path (used by the agent's runner, bypassing dm_env): ``fast_step(target)`` then
@@ -240,14 +217,21 @@ class BodyPhysics(dm_mujoco.Physics):
         qadr = body_model.joint_qpos_ids(m)
         if not np.array_equal(qadr, np.arange(6)):
             raise ValueError("expected the 6 joints to occupy qpos[0:6] in JOINT_NAMES order")
-        if m.nuserdata < SERVO_MEMORY.stop:
-            raise ValueError(f"the model needs nuserdata >= {SERVO_MEMORY.stop} (servo memory)")
+        if not (
+            m.nu == 6
+            and np.array_equal(m.actuator_actadr, np.arange(6))
+            and np.array_equal(m.actuator_actnum, np.ones(6))
+            and (m.actuator_dyntype == mujoco.mjtDyn.mjDYN_PID).all()
+        ):
+            raise ValueError(
+                "expected 6 pid servo actuators holding their commanded targets in act[0:6]"
+            )
         self._qpos = d.qpos  # numpy views on MuJoCo memory
         self._qpos6 = d.qpos[:6]
         self._qvel = d.qvel
         self._ctrl = d.ctrl
         self._site_xpos = d.site_xpos
-        self._prev_target = d.userdata[SERVO_MEMORY]
+        self._servo_state = d.act[SERVO_STATE]
         self._touch_data = d.sensordata[body_model.touch_sensordata_slice(m)]
         self._qvel6 = d.qvel[:6]
         self._sensor_buf = np.zeros((self.n_sensors, 2))
@@ -259,14 +243,8 @@ class BodyPhysics(dm_mujoco.Physics):
             self._sensor_buf,
             self._hand_buf,
         )
-        gp = m.actuator_gainprm[:6, 0]
-        bp = m.actuator_biasprm[:6, 2]
-        self._dt_step = m.opt.timestep * self.substeps
         self._kinematic = self.mode == "kinematic"
-        self._prm = np.zeros((4, 6))  # servo_command's parameters
-        self._prm[0], self._prm[1] = body_model.JOINT_RANGES[:, 0], body_model.JOINT_RANGES[:, 1]
-        self._prm[2] = -bp / gp  # kv / kp  [s]
-        self._prm[3, :3] = 1.0 / self._dt_step, MAX_TARGET_SPEED, MAX_SERVO_ERROR
+        self._prm = np.ascontiguousarray(body_model.JOINT_RANGES.T)  # (2, 6) lo, hi [rad]
 
     # ------------------------------------------------------------------ copy / pickle
     def copy(self, share_model: bool = False) -> BodyPhysics:
@@ -344,10 +322,10 @@ class BodyPhysics(dm_mujoco.Physics):
 
     def fast_buffers(self) -> dict:
         """What ``fast_step`` reads and writes, for compiled loops that do the same step
-        (``mjgoals.body.compiled``): ``kinematic`` (bool), ``substeps`` (int), ``prm`` (4, 6)
-        the parameters of :func:`kinematic_command` / :func:`servo_command`, and views of
-        MuJoCo's memory ``qpos6``, ``qvel6``, ``ctrl``, ``prev_target`` (the servo memory) and,
-        for ``set_posture``, ``qvel`` and ``qacc_warmstart`` (nv,).
+        (``mjgoals.body.compiled``): ``kinematic`` (bool), ``substeps`` (int), ``prm`` (2, 6)
+        the joint ranges of :func:`kinematic_command` / :func:`servo_command`, and views of
+        MuJoCo's memory ``qpos6``, ``qvel6``, ``ctrl``, ``servo_state`` (act[0:6], the servos'
+        commanded targets) and, for ``set_posture``, ``qvel`` and ``qacc_warmstart`` (nv,).
         Rebuilt by ``configure``: fetch them again after a mode change."""
         return {
             "kinematic": self._kinematic,
@@ -356,7 +334,7 @@ class BodyPhysics(dm_mujoco.Physics):
             "qpos6": self._qpos6,
             "qvel6": self._qvel6,
             "ctrl": self._ctrl,
-            "prev_target": self._prev_target,
+            "servo_state": self._servo_state,
             "qvel": self._qvel,
             "qacc_warmstart": self.data.ptr.qacc_warmstart,
         }
@@ -366,7 +344,7 @@ class BodyPhysics(dm_mujoco.Physics):
 
         ``target`` must be 6 finite numbers (else ``ValueError``, see :func:`check_action`);
         it is clipped to ``JOINT_RANGES``. kinematic: qpos = clipped target, qvel = 0.
-        physics: ctrl = servo command (see module docstring). Call ``step(substeps)`` (or use
+        physics: ctrl = clipped target, the model's servo's input (see module docstring). Call ``step(substeps)`` (or use
         ``fast_step``) afterwards."""
         target = as_action(target)
         if not self._command(target):
@@ -407,7 +385,6 @@ class BodyPhysics(dm_mujoco.Physics):
         return apply_command(
             target,
             self._prm,
-            self._prev_target,
             self._qpos6,
             self._qvel6,
             self._ctrl,
@@ -415,8 +392,8 @@ class BodyPhysics(dm_mujoco.Physics):
         )
 
     def set_posture(self, angles) -> None:
-        """Teleport: qpos = clipped angles, qvel = 0, ctrl = angles (servo at rest there),
-        kinematics computed. Also resets the feed-forward memory. ``angles``: 6 finite
+        """Teleport: qpos = clipped angles, qvel = 0, ctrl = the servos' commanded targets
+        (act) = angles (servo at rest there), kinematics computed. ``angles``: 6 finite
         numbers [rad] (else ``ValueError``)."""
         t = body_model.clip_angles(check_action(angles))
         d = self._d
@@ -424,13 +401,13 @@ class BodyPhysics(dm_mujoco.Physics):
         d.qvel[:] = 0.0
         d.qacc_warmstart[:] = 0.0
         d.ctrl[:6] = t
-        self._prev_target[:] = t
+        self._servo_state[:] = t
         mujoco.mj_forward(self._m, d)
 
     # ------------------------------------------------------------------ state
     def get_state(self, sig=None) -> np.ndarray:
         """(mj_stateSize,) float64: MuJoCo's ``mjSTATE_INTEGRATION`` state by default
-        (qpos, qvel, act, ctrl, userdata = servo memory, warm start, time, ...), i.e.
+        (qpos, qvel, act = the servos' commanded targets, ctrl, warm start, time, ...), i.e.
         everything the next step reads. ``sig``: another ``mjtState`` signature."""
         return super().get_state(STATE_SPEC if sig is None else sig)
 

@@ -4,10 +4,11 @@
      and gravity are along z, so gravity loads no joint. Sensor sites: uniform layout,
      arc length 8*i/29 from the left hand tip (mjgoals.body.model.build_model can
      re-place them). This file, loaded as it is, is the model the default environment runs:
-     contact policy "hands" (contype/conaffinity below), actuator ctrlrange = joint range,
-     stiff joint limits, 6 userdata slots holding the servo's previous target (the
-     feed-forward memory, part of MuJoCo's state) and 30 "user" sensors touch_NN that the
-     touch layer fills after every environment step. Model card: models/README.md. -->
+     contact policy "hands" (contype/conaffinity below), the body's position servo as MuJoCo
+     pid actuators (ctrl = target joint angles, ctrlrange = joint range; mj_step with the
+     environment's action as ctrl is the environment's physics), stiff joint limits and 30
+     "user" sensors touch_NN that the touch layer fills after every environment step.
+     Model card: models/README.md. -->
 <mujoco model="mjgoals_body">
   <compiler angle="radian" autolimits="true"/>
   <!-- sensor="disable": MuJoCo computes no sensor; the touch_NN user sensors below hold what
@@ -15,9 +16,6 @@
   <option timestep="0.002" integrator="implicitfast">
     <flag sensor="disable"/>
   </option>
-  <!-- userdata[0:6]: the servo's previous (clipped) target, rad (mjgoals.body.physics) -->
-  <size nuserdata="6"/>
-
   <default>
     <default class="body">
       <geom type="capsule" size="0.04" rgba="0.85 0.65 0.5 1" contype="1" conaffinity="2"
@@ -50,17 +48,26 @@
            mjgoals/body/probes.py stays below 0.03) -->
       <joint type="hinge" damping="0" armature="0.05" solreflimit="-160000 -800"
              solimplimit="0.95 0.99 0.001"/>
+      <!-- The servo (models/README.md, "The servo"; mjgoals.body.model.set_servo writes the
+           same): ctrl is the target angle (input="pos"), clamped to ctrlrange; the commanded
+           target (data.act, one per actuator) moves toward it at most slewmax = 12 rad/s;
+           force = kp (commanded target - joint angle), at most kp x 0.25 rad (forcerange);
+           damping on the joint, outside that bound: kv = critical damping (dampratio 1) of
+           each arm at rest, as MuJoCo computes it for a position actuator -->
       <default class="shoulder">
-        <joint/>
-        <position kp="6000" dampratio="1" ctrlrange="0 4.3982297150257104"/>
+        <joint damping="79.291"/>
+        <pid kp="6000" kv="0" slewmax="12" input="pos" ctrlrange="0 4.3982297150257104"
+             forcerange="-1500 1500"/>
       </default>
       <default class="elbow">
-        <joint/>
-        <position kp="2500" dampratio="1" ctrlrange="0 3.7699111843077517"/>
+        <joint damping="29.019"/>
+        <pid kp="2500" kv="0" slewmax="12" input="pos" ctrlrange="0 3.7699111843077517"
+             forcerange="-625 625"/>
       </default>
       <default class="wrist">
-        <joint/>
-        <position kp="1000" dampratio="1" ctrlrange="0 3.7699111843077517"/>
+        <joint damping="15.943"/>
+        <pid kp="1000" kv="0" slewmax="12" input="pos" ctrlrange="0 3.7699111843077517"
+             forcerange="-250 250"/>
       </default>
     </default>
   </default>
@@ -141,12 +148,12 @@
   </contact>
 
   <actuator>
-    <position name="left_shoulder" class="shoulder" joint="left_shoulder"/>
-    <position name="left_elbow" class="elbow" joint="left_elbow"/>
-    <position name="left_wrist" class="wrist" joint="left_wrist"/>
-    <position name="right_shoulder" class="shoulder" joint="right_shoulder"/>
-    <position name="right_elbow" class="elbow" joint="right_elbow"/>
-    <position name="right_wrist" class="wrist" joint="right_wrist"/>
+    <pid name="left_shoulder" class="shoulder" joint="left_shoulder"/>
+    <pid name="left_elbow" class="elbow" joint="left_elbow"/>
+    <pid name="left_wrist" class="wrist" joint="left_wrist"/>
+    <pid name="right_shoulder" class="shoulder" joint="right_shoulder"/>
+    <pid name="right_elbow" class="elbow" joint="right_elbow"/>
+    <pid name="right_wrist" class="wrist" joint="right_wrist"/>
   </actuator>
 
   <!-- touch: filled by the touch layer (mjgoals.body.touch) after each env step -->

@@ -1,5 +1,5 @@
 """Compiled kernels of the upper body: geom distances, touch in both modes (its servo is the
-planar body's, :func:`mjgoals.body.physics.servo_command`, for any number of joints).
+planar body's, in the model itself: :func:`mjgoals.body.model.set_servo`).
 
 All in one file on purpose: numba's cache is keyed on the file a kernel lives in, so keeping
 every kernel a kernel calls here means an edit anywhere in them recompiles them all. Each

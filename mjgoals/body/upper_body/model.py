@@ -27,6 +27,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from mjgoals.body.model import set_servo
 from mjgoals.body.upper_body.skin import (
     Skin,
     capsule_points,
@@ -39,6 +40,10 @@ from mjgoals.body.upper_body.skin import (
 MJCF_DIR = Path(__file__).resolve().parent / "mjcf"
 UPPER_BODY_XML = MJCF_DIR / "upper_body.xml"
 """The default build (``build_spec()``) as MJCF, shipped in the package."""
+
+MAX_SERVO_ERROR = 0.6
+"""rad: this body's own bound on the servo's error (the planar body's is 0.25 since its
+joint-limit fix; this body holds its limits with 0.6, tests/test_upper_body.py)."""
 
 TIMESTEP = 0.002
 """MuJoCo timestep [s], as the planar body's."""
@@ -275,14 +280,24 @@ def _build_bodies(spec: mujoco.MjSpec, *, neck: bool, thighs: bool) -> list[tupl
 
 
 def _add_actuators(spec: mujoco.MjSpec, actuated) -> None:
+    """The planar body's servo (:func:`mjgoals.body.model.set_servo`) on every actuated
+    joint, its damping critical (dampratio 1) at the rest pose as MuJoCo computes it for a
+    position actuator, its force bounded by the joint's torque limit and MAX_SERVO_ERROR."""
     for name, j in actuated:
         act = spec.add_actuator(name=name, target=name)
         act.trntype = mujoco.mjtTrn.mjTRN_JOINT
         act.set_to_position(kp=j.kp, dampratio=1.0)
-        act.ctrlrange = np.array(j.range)
-        act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
-        act.forcerange = np.array([-j.torque, j.torque])
-        act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
+    kv = -spec.copy().compile().actuator_biasprm[:, 2]
+    for (name, j), kv_j in zip(actuated, kv, strict=True):
+        set_servo(
+            spec,
+            name,
+            kp=j.kp,
+            kv=float(kv_j),
+            ctrlrange=j.range,
+            max_error=MAX_SERVO_ERROR,
+            force_limit=j.torque,
+        )
 
 
 def _add_scene(spec: mujoco.MjSpec) -> None:
@@ -459,7 +474,6 @@ def build_spec(
     actuated = _build_bodies(spec, neck=neck, thighs=thighs)
     _set_contact_params(spec)
     _add_actuators(spec, actuated)
-    spec.nuserdata = len(actuated)  # the servo's previous targets (sim.UpperBody)
     _add_scene(spec)
     if skin:
         layout = layout_taxels(spec.copy().compile(), skin_scale=skin_scale)

@@ -124,12 +124,7 @@ def contact_touch_ref(
     return np.minimum(out, max_activation)
 
 
-def servo_command_ref(target, prm, prev_target, q) -> tuple[np.ndarray, np.ndarray]:
-    """(ctrl (n,), new prev_target (n,)) of the servo
+def servo_command_ref(target, prm) -> np.ndarray:
+    """ctrl (n,) of the servo's input: ``target`` clipped to rows lo, hi of ``prm`` (2, n)
     (see ``mjgoals.body.physics.servo_command``)."""
-    inv_dt, max_v, max_err = prm[3, 0], prm[3, 1], prm[3, 2]
-    clipped = np.clip(target, prm[0], prm[1])
-    step = np.clip(clipped - prev_target, -max_v / inv_dt, max_v / inv_dt)
-    cmd = prev_target + step
-    ctrl = q + np.clip(cmd + prm[2] * step * inv_dt - q, -max_err, max_err)
-    return ctrl, cmd
+    return np.clip(target, prm[0], prm[1])

@@ -5,11 +5,13 @@ test, and steps in either mode, as the planar body's physics does (mjgoals/body/
 
 * ``"kinematic"``: qpos = the target clipped to the joint ranges, ``mj_kinematics``; touch
   from :class:`~.touch.KinematicTouch`.
-* ``"physics"``: the planar body's servo (the commanded target moves toward the clipped
-  target at most ``MAX_TARGET_SPEED``, ctrl = commanded target + (kv/kp) x its velocity, never
-  more than ``MAX_SERVO_ERROR`` from the joint), ``substeps`` ``mj_step`` calls (2 ms each),
-  then ``mj_kinematics``; touch from :class:`~.touch.PhysicsTouch`. The commanded target
-  lives in ``data.userdata`` (MuJoCo's state).
+* ``"physics"``: ctrl = the clipped target, ``substeps`` ``mj_step`` calls (2 ms each),
+  then ``mj_kinematics``; touch from :class:`~.touch.PhysicsTouch`. The servo is the planar
+  body's, in the model itself (:func:`mjgoals.body.model.set_servo`: its commanded target
+  moves toward ctrl at most ``MAX_TARGET_SPEED``, its pull is bounded by
+  ``MAX_SERVO_ERROR`` and the joint's torque limit), so ``mj_step`` with the target as ctrl
+  is this body's physics. The commanded target is the actuators' activation ``data.act``
+  (MuJoCo's state).
 
 After each :meth:`UpperBody.step`, ``touch`` (n_taxels,) holds the touch and ``collision`` the
 first colliding pair of parts, or -1.
@@ -31,11 +33,10 @@ import numpy as np
 from mjgoals.body.physics import DEFAULT_SUBSTEPS, MAX_TARGET_SPEED, servo_command
 from mjgoals.body.upper_body import model as ub_model
 from mjgoals.body.upper_body.collision import SelfCollision
+from mjgoals.body.upper_body.model import MAX_SERVO_ERROR
 from mjgoals.body.upper_body.touch import touch_model
 
-MAX_SERVO_ERROR = 0.6
-"""rad: this body's own bound on the servo's error (the planar body's is 0.25 since its
-joint-limit fix; this body holds its limits with 0.6, tests/test_upper_body.py)."""
+__all__ = ["MAX_SERVO_ERROR", "MAX_TARGET_SPEED", "MODES", "UpperBody"]
 
 MODES = ("physics", "kinematic")
 
@@ -84,14 +85,9 @@ class UpperBody:
             if mode == "kinematic"
             else SelfCollision(self.skin_model, geometry=self.touch_model.geometry)
         )
-        kp = m.actuator_gainprm[:, 0]
-        kv = -m.actuator_biasprm[:, 2]
-        self._prm = np.zeros((4, m.nu))
-        self._prm[0], self._prm[1], self._prm[2] = self.ranges[:, 0], self.ranges[:, 1], kv / kp
-        self._prm[3, :3] = (1.0 / (substeps * m.opt.timestep), MAX_TARGET_SPEED, MAX_SERVO_ERROR)
-        self._q = np.zeros(m.nu)
-        self._ctrl = np.zeros(m.nu)
-        self._memory = np.zeros(m.nu)
+        if not np.array_equal(m.actuator_actadr, np.arange(m.nu)):
+            raise ValueError("expected one servo state per actuator, in act[0:nu]")
+        self._prm = np.ascontiguousarray(self.ranges.T)  # (2, nu) lo, hi [rad]
         self.touch = np.zeros(self.touch_model.n_taxels)
         self.collision = -1
         self.reset()
@@ -110,7 +106,7 @@ class UpperBody:
         q = np.clip(q, self.ranges[:, 0], self.ranges[:, 1])
         d.qpos[self.qpos_ids] = q
         d.ctrl[:] = q
-        d.userdata[: m.nu] = q
+        d.act[: m.nu] = q  # the servos' commanded targets
         if self.mode == "physics":
             mujoco.mj_forward(m, d)
         else:
@@ -135,11 +131,7 @@ class UpperBody:
             d.qpos[self.qpos_ids] = np.clip(t, self.ranges[:, 0], self.ranges[:, 1])
             mujoco.mj_kinematics(m, d)
         else:
-            self._q[:] = d.qpos[self.qpos_ids]
-            self._memory[:] = d.userdata[: m.nu]
-            servo_command(t, self._prm, self._memory, self._q, self._ctrl)
-            d.userdata[: m.nu] = self._memory
-            d.ctrl[:] = self._ctrl
+            servo_command(t, self._prm, d.ctrl)
             mujoco.mj_step(m, d, self.substeps)
             mujoco.mj_kinematics(m, d)
         self._observe()
