@@ -277,12 +277,15 @@ def test_the_shipped_mjcf_is_the_model_the_default_env_runs():
         "actuator_ctrlrange",
         "actuator_gainprm",
         "actuator_biasprm",
+        "actuator_dynprm",
+        "actuator_forcerange",
+        "dof_damping",
         "sensor_type",
         "sensor_objid",
         "body_mass",
     ):
         np.testing.assert_array_equal(getattr(disk, field), getattr(run, field), err_msg=field)
-    assert disk.nuserdata == run.nuserdata == 6
+    assert disk.na == run.na == 6  # the servos' commanded targets
     assert disk.opt.timestep == run.opt.timestep
 
 
