@@ -10,7 +10,7 @@ from mjgoals.body.physics import servo_command
 from mjgoals.body.upper_body import kernels, reference
 from mjgoals.body.upper_body import model as ub
 from mjgoals.body.upper_body.collision import BodyGeometry, can_collide
-from mjgoals.body.upper_body.sim import UpperBody
+from mjgoals.body.upper_body.sim import MAX_SERVO_ERROR, UpperBody
 from mjgoals.body.upper_body.skin import capsule_signed_distance
 from mjgoals.body.upper_body.touch import KinematicTouch, PhysicsTouch
 
@@ -96,7 +96,9 @@ def test_joints_ranges_actuators_and_gravity(model):
         assert model.joint(j).name == name
         np.testing.assert_allclose(model.jnt_range[j], ub.joint_ranges()[a])
         np.testing.assert_allclose(model.actuator_ctrlrange[a], ub.joint_ranges()[a])
-        assert model.actuator_gainprm[a, 0] > 0 and model.actuator_biasprm[a, 2] < 0  # kp, kv
+        assert -model.actuator_biasprm[a, 1] > 0 and model.actuator_biasprm[a, 2] < 0  # kp, kv
+        # the torque limit bounds the pull more tightly than the servo's error bound would
+        assert model.actuator_forcerange[a, 1] <= -model.actuator_biasprm[a, 1] * MAX_SERVO_ERROR
     # both arms: a 3-axis shoulder (three orthogonal hinges), an elbow, a wrist
     for side in ub.SIDES:
         axes = [model.joint(f"{side}_shoulder_{k}").axis for k in ("flex", "abd", "rot")]

@@ -187,9 +187,9 @@ def set_servo(
     kp: float,
     kv: float,
     ctrlrange,
-    max_error: float,
+    max_error: float | None = None,
+    force_limit: float | None = None,
     max_speed: float = MAX_TARGET_SPEED,
-    force_limit: float = np.inf,
 ) -> mujoco.MjsActuator:
     """Make the actuator named ``joint`` (on the joint of that name) the body's position servo,
     in MuJoCo itself, so that ``mj_step`` with the target angles as ``ctrl`` is the body's
@@ -199,25 +199,38 @@ def set_servo(
       clamped to ``ctrlrange`` (2,) [rad], integral off;
     * ``slewmax = max_speed`` [rad/s]: the commanded target (the actuator's one activation,
       ``data.act``) moves toward the target at most ``max_speed``, so a target jump is a ramp;
-    * force = kp [N m/rad] x (commanded target - joint angle), ``forcerange`` +-kp x
-      ``max_error`` [rad]: the servo never pulls toward a point more than ``max_error`` from
-      the joint (and never with more than ``force_limit`` [N m], a motor's torque limit);
-    * damping ``kv`` [N m s/rad] on the joint itself (outside the force bound, integrated
-      implicitly by the ``implicitfast`` integrator), none in the actuator.
+    * force = kp [N m/rad] x (commanded target - joint angle) - kv [N m s/rad] x joint speed,
+      bounded in one of two ways (give exactly one):
 
+      - ``max_error`` [rad] (the planar body): the pull is at most kp x ``max_error``
+        (``forcerange``), i.e. the servo never pulls toward a point more than ``max_error``
+        from the joint; the damping kv is on the joint itself, outside that bound;
+      - ``force_limit`` [N m] (the upper body's motors): the whole force, damping included,
+        is at most ``force_limit`` (``forcerange``); kv is the actuator's.
+
+    Either way the damping is integrated implicitly by the ``implicitfast`` integrator.
     Returns the actuator (added if the spec has none of that name)."""
+    if (max_error is None) == (force_limit is None):
+        raise ValueError("give exactly one of max_error and force_limit")
     act = spec.actuator(joint)
     if act is None:
         act = spec.add_actuator(name=joint, target=joint)
     act.trntype = mujoco.mjtTrn.mjTRN_JOINT
     act.target = joint
-    act.set_to_pid(kp=kp, kv=0.0, slewmax=max_speed, ctrlspec=int(mujoco.mjtCtrlInput.mjINPUT_POS))
+    in_actuator = force_limit is not None
+    act.set_to_pid(
+        kp=kp,
+        kv=kv if in_actuator else 0.0,
+        slewmax=max_speed,
+        ctrlspec=int(mujoco.mjtCtrlInput.mjINPUT_POS),
+    )
     act.ctrlrange = np.asarray(ctrlrange, dtype=np.float64)
     act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
-    bound = min(kp * max_error, force_limit)
+    bound = force_limit if in_actuator else kp * max_error
     act.forcerange = np.array([-bound, bound])
     act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
-    spec.joint(joint).damping = np.array([kv, 0.0, 0.0])  # linear viscous damping only
+    # linear viscous damping on the joint (the planar body) or none there (the upper body)
+    spec.joint(joint).damping = np.array([0.0 if in_actuator else kv, 0.0, 0.0])
     return act
 
 

@@ -42,8 +42,10 @@ UPPER_BODY_XML = MJCF_DIR / "upper_body.xml"
 """The default build (``build_spec()``) as MJCF, shipped in the package."""
 
 MAX_SERVO_ERROR = 0.6
-"""rad: this body's own bound on the servo's error (the planar body's is 0.25 since its
-joint-limit fix; this body holds its limits with 0.6, tests/test_upper_body.py)."""
+"""rad: this body's bound on the servo's error. In the model the servo's force is bounded by
+each joint's torque limit instead (MuJoCo's ``forcerange`` bounds the whole force; one bound
+per actuator): kp x 0.6 rad exceeds every joint's torque limit, so the torque limit is the
+tighter bound (tests/test_upper_body.py)."""
 
 TIMESTEP = 0.002
 """MuJoCo timestep [s], as the planar body's."""
@@ -282,7 +284,7 @@ def _build_bodies(spec: mujoco.MjSpec, *, neck: bool, thighs: bool) -> list[tupl
 def _add_actuators(spec: mujoco.MjSpec, actuated) -> None:
     """The planar body's servo (:func:`mjgoals.body.model.set_servo`) on every actuated
     joint, its damping critical (dampratio 1) at the rest pose as MuJoCo computes it for a
-    position actuator, its force bounded by the joint's torque limit and MAX_SERVO_ERROR."""
+    position actuator, its force (damping included) bounded by the joint's torque limit."""
     for name, j in actuated:
         act = spec.add_actuator(name=name, target=name)
         act.trntype = mujoco.mjtTrn.mjTRN_JOINT
@@ -295,7 +297,6 @@ def _add_actuators(spec: mujoco.MjSpec, actuated) -> None:
             kp=j.kp,
             kv=float(kv_j),
             ctrlrange=j.range,
-            max_error=MAX_SERVO_ERROR,
             force_limit=j.torque,
         )
 

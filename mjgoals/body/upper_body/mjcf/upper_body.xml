@@ -247,9 +247,9 @@
         <site name="taxel_face_45" size="0.004" pos="0.0587395 0.0521933 0.0476055" quat="0.617795 -0.574716 0.536685 0" group="3" rgba="0.2 0.3 0.9 0.8"/>
       </body>
       <body name="left_upper_arm" pos="0 0.11 0.235" gravcomp="1">
-        <joint name="left_shoulder_flex" solreflimit="0.004" solimplimit="0.95 0.99" range="-1.0472 3.14159" armature="0.004" damping="1.5997" axis="0 -1 0"/>
-        <joint name="left_shoulder_abd" solreflimit="0.004" solimplimit="0.95 0.99" range="-0.785398 3.14159" armature="0.004" damping="1.86269" axis="1 0 0"/>
-        <joint name="left_shoulder_rot" solreflimit="0.004" solimplimit="0.95 0.99" range="-1.5708 1.22173" armature="0.002" damping="0.414176" axis="0 0 -1"/>
+        <joint name="left_shoulder_flex" solreflimit="0.004" solimplimit="0.95 0.99" range="-1.0472 3.14159" armature="0.004" axis="0 -1 0"/>
+        <joint name="left_shoulder_abd" solreflimit="0.004" solimplimit="0.95 0.99" range="-0.785398 3.14159" armature="0.004" axis="1 0 0"/>
+        <joint name="left_shoulder_rot" solreflimit="0.004" solimplimit="0.95 0.99" range="-1.5708 1.22173" armature="0.002" axis="0 0 -1"/>
         <geom name="left_upper_arm" size="0.024 0.054" pos="0 0 -0.054" type="capsule" solref="0.004" solimp="0.95 0.99" rgba="0.85 0.65 0.52 1" mass="0.27"/>
         <site name="taxel_left_upper_arm_0" size="0.004" pos="0.024 0 -0.09" quat="0.707107 0 0.707107 0" group="3" rgba="0.2 0.3 0.9 0.8"/>
         <site name="taxel_left_upper_arm_1" size="0.004" pos="0 0.024 -0.09" quat="0.707107 -0.707107 0 0" group="3" rgba="0.2 0.3 0.9 0.8"/>
@@ -270,7 +270,7 @@
         <site name="taxel_left_upper_arm_16" size="0.004" pos="-0.00848528 0.0146969 -0.124971" quat="0.382683 -0.800103 -0.46194 0" group="3" rgba="0.2 0.3 0.9 0.8"/>
         <site name="taxel_left_upper_arm_17" size="0.004" pos="-0.00848528 -0.0146969 -0.124971" quat="0.382683 0.800103 -0.46194 0" group="3" rgba="0.2 0.3 0.9 0.8"/>
         <body name="left_forearm" pos="0 0 -0.108" gravcomp="1">
-          <joint name="left_elbow" solreflimit="0.004" solimplimit="0.95 0.99" range="0 2.61799" armature="0.002" damping="0.547707" axis="0 -1 0"/>
+          <joint name="left_elbow" solreflimit="0.004" solimplimit="0.95 0.99" range="0 2.61799" armature="0.002" axis="0 -1 0"/>
           <geom name="left_forearm" size="0.023 0.0375" pos="0 0 -0.0375" type="capsule" solref="0.004" solimp="0.95 0.99" rgba="0.85 0.65 0.52 1" mass="0.185"/>
           <site name="taxel_left_forearm_0" size="0.004" pos="0.023 0 -0.05625" quat="0.707107 0 0.707107 0" group="3" rgba="0.2 0.3 0.9 0.8"/>
           <site name="taxel_left_forearm_1" size="0.004" pos="0.00710739 0.0218743 -0.05625" quat="0.707107 -0.672499 0.218508 0" group="3" rgba="0.2 0.3 0.9 0.8"/>
@@ -289,7 +289,7 @@
           <site name="taxel_left_forearm_14" size="0.004" pos="-0.00813173 0.0140846 -0.0912635" quat="0.382683 -0.800103 -0.46194 0" group="3" rgba="0.2 0.3 0.9 0.8"/>
           <site name="taxel_left_forearm_15" size="0.004" pos="-0.00813173 -0.0140846 -0.0912635" quat="0.382683 0.800103 -0.46194 0" group="3" rgba="0.2 0.3 0.9 0.8"/>
           <body name="left_hand" pos="0 0 -0.087" gravcomp="1">
-            <joint name="left_wrist" solreflimit="0.004" solimplimit="0.95 0.99" range="-1.22173 1.39626" armature="0.001" damping="0.138062" axis="-1 0 0"/>
+            <joint name="left_wrist" solreflimit="0.004" solimplimit="0.95 0.99" range="-1.22173 1.39626" armature="0.001" axis="-1 0 0"/>
             <geom name="left_hand" size="0.022 0.025" pos="0 0 -0.045" type="capsule" solref="0.004" solimp="0.95 0.99" rgba="0.8 0.55 0.45 1" mass="0.107"/>
             <site name="taxel_left_hand_0" size="0.004" pos="0.022 0 -0.0616667" quat="0.707107 0 0.707107 0" group="3" rgba="0.2 0.3 0.9 0.8"/>
             <site name="taxel_left_hand_1" size="0.004" pos="0.016853 0.0141413 -0.0616667" quat="0.707107 -0.454519 0.541675 0" group="3" rgba="0.2 0.3 0.9 0.8"/>
@@ -344,9 +344,9 @@
         </body>
       </body>
       <body name="right_upper_arm" pos="0 -0.11 0.235" gravcomp="1">
-        <joint name="right_shoulder_flex" solreflimit="0.004" solimplimit="0.95 0.99" range="-1.0472 3.14159" armature="0.004" damping="1.5997" axis="0 -1 0"/>
-        <joint name="right_shoulder_abd" solreflimit="0.004" solimplimit="0.95 0.99" range="-0.785398 3.14159" armature="0.004" damping="1.86269" axis="-1 0 0"/>
-        <joint name="right_shoulder_rot" solreflimit="0.004" solimplimit="0.95 0.99" range="-1.5708 1.22173" armature="0.002" damping="0.414176"/>
+        <joint name="right_shoulder_flex" solreflimit="0.004" solimplimit="0.95 0.99" range="-1.0472 3.14159" armature="0.004" axis="0 -1 0"/>
+        <joint name="right_shoulder_abd" solreflimit="0.004" solimplimit="0.95 0.99" range="-0.785398 3.14159" armature="0.004" axis="-1 0 0"/>
+        <joint name="right_shoulder_rot" solreflimit="0.004" solimplimit="0.95 0.99" range="-1.5708 1.22173" armature="0.002"/>
         <geom name="right_upper_arm" size="0.024 0.054" pos="0 0 -0.054" type="capsule" solref="0.004" solimp="0.95 0.99" rgba="0.85 0.65 0.52 1" mass="0.27"/>
         <site name="taxel_right_upper_arm_0" size="0.004" pos="0.024 0 -0.09" quat="0.707107 0 0.707107 0" group="3" rgba="0.2 0.3 0.9 0.8"/>
         <site name="taxel_right_upper_arm_1" size="0.004" pos="0 0.024 -0.09" quat="0.707107 -0.707107 0 0" group="3" rgba="0.2 0.3 0.9 0.8"/>
@@ -367,7 +367,7 @@
         <site name="taxel_right_upper_arm_16" size="0.004" pos="-0.00848528 0.0146969 -0.124971" quat="0.382683 -0.800103 -0.46194 0" group="3" rgba="0.2 0.3 0.9 0.8"/>
         <site name="taxel_right_upper_arm_17" size="0.004" pos="-0.00848528 -0.0146969 -0.124971" quat="0.382683 0.800103 -0.46194 0" group="3" rgba="0.2 0.3 0.9 0.8"/>
         <body name="right_forearm" pos="0 0 -0.108" gravcomp="1">
-          <joint name="right_elbow" solreflimit="0.004" solimplimit="0.95 0.99" range="0 2.61799" armature="0.002" damping="0.547707" axis="0 -1 0"/>
+          <joint name="right_elbow" solreflimit="0.004" solimplimit="0.95 0.99" range="0 2.61799" armature="0.002" axis="0 -1 0"/>
           <geom name="right_forearm" size="0.023 0.0375" pos="0 0 -0.0375" type="capsule" solref="0.004" solimp="0.95 0.99" rgba="0.85 0.65 0.52 1" mass="0.185"/>
           <site name="taxel_right_forearm_0" size="0.004" pos="0.023 0 -0.05625" quat="0.707107 0 0.707107 0" group="3" rgba="0.2 0.3 0.9 0.8"/>
           <site name="taxel_right_forearm_1" size="0.004" pos="0.00710739 0.0218743 -0.05625" quat="0.707107 -0.672499 0.218508 0" group="3" rgba="0.2 0.3 0.9 0.8"/>
@@ -386,7 +386,7 @@
           <site name="taxel_right_forearm_14" size="0.004" pos="-0.00813173 0.0140846 -0.0912635" quat="0.382683 -0.800103 -0.46194 0" group="3" rgba="0.2 0.3 0.9 0.8"/>
           <site name="taxel_right_forearm_15" size="0.004" pos="-0.00813173 -0.0140846 -0.0912635" quat="0.382683 0.800103 -0.46194 0" group="3" rgba="0.2 0.3 0.9 0.8"/>
           <body name="right_hand" pos="0 0 -0.087" gravcomp="1">
-            <joint name="right_wrist" solreflimit="0.004" solimplimit="0.95 0.99" range="-1.22173 1.39626" armature="0.001" damping="0.138062" axis="1 0 0"/>
+            <joint name="right_wrist" solreflimit="0.004" solimplimit="0.95 0.99" range="-1.22173 1.39626" armature="0.001" axis="1 0 0"/>
             <geom name="right_hand" size="0.022 0.025" pos="0 0 -0.045" type="capsule" solref="0.004" solimp="0.95 0.99" rgba="0.8 0.55 0.45 1" mass="0.107"/>
             <site name="taxel_right_hand_0" size="0.004" pos="0.022 0 -0.0616667" quat="0.707107 0 0.707107 0" group="3" rgba="0.2 0.3 0.9 0.8"/>
             <site name="taxel_right_hand_1" size="0.004" pos="0.016853 0.0141413 -0.0616667" quat="0.707107 -0.454519 0.541675 0" group="3" rgba="0.2 0.3 0.9 0.8"/>
@@ -451,16 +451,16 @@
   </contact>
 
   <actuator>
-    <general name="left_shoulder_flex" joint="left_shoulder_flex" ctrlrange="-1.0472 3.14159" ctrllimited="true" forcelimited="true" forcerange="-4 4" dyntype="pid" dynprm="0 12" gaintype="pid" input="pos" biastype="affine" gainprm="0" biasprm="0 -60"/>
-    <general name="left_shoulder_abd" joint="left_shoulder_abd" ctrlrange="-0.785398 3.14159" ctrllimited="true" forcelimited="true" forcerange="-4 4" dyntype="pid" dynprm="0 12" gaintype="pid" input="pos" biastype="affine" gainprm="0" biasprm="0 -60"/>
-    <general name="left_shoulder_rot" joint="left_shoulder_rot" ctrlrange="-1.5708 1.22173" ctrllimited="true" forcelimited="true" forcerange="-2 2" dyntype="pid" dynprm="0 12" gaintype="pid" input="pos" biastype="affine" gainprm="0" biasprm="0 -20"/>
-    <general name="left_elbow" joint="left_elbow" ctrlrange="0 2.61799" ctrllimited="true" forcelimited="true" forcerange="-2 2" dyntype="pid" dynprm="0 12" gaintype="pid" input="pos" biastype="affine" gainprm="0" biasprm="0 -25"/>
-    <general name="left_wrist" joint="left_wrist" ctrlrange="-1.22173 1.39626" ctrllimited="true" forcelimited="true" forcerange="-0.5 0.5" dyntype="pid" dynprm="0 12" gaintype="pid" input="pos" biastype="affine" gainprm="0" biasprm="0 -4"/>
-    <general name="right_shoulder_flex" joint="right_shoulder_flex" ctrlrange="-1.0472 3.14159" ctrllimited="true" forcelimited="true" forcerange="-4 4" dyntype="pid" dynprm="0 12" gaintype="pid" input="pos" biastype="affine" gainprm="0" biasprm="0 -60"/>
-    <general name="right_shoulder_abd" joint="right_shoulder_abd" ctrlrange="-0.785398 3.14159" ctrllimited="true" forcelimited="true" forcerange="-4 4" dyntype="pid" dynprm="0 12" gaintype="pid" input="pos" biastype="affine" gainprm="0" biasprm="0 -60"/>
-    <general name="right_shoulder_rot" joint="right_shoulder_rot" ctrlrange="-1.5708 1.22173" ctrllimited="true" forcelimited="true" forcerange="-2 2" dyntype="pid" dynprm="0 12" gaintype="pid" input="pos" biastype="affine" gainprm="0" biasprm="0 -20"/>
-    <general name="right_elbow" joint="right_elbow" ctrlrange="0 2.61799" ctrllimited="true" forcelimited="true" forcerange="-2 2" dyntype="pid" dynprm="0 12" gaintype="pid" input="pos" biastype="affine" gainprm="0" biasprm="0 -25"/>
-    <general name="right_wrist" joint="right_wrist" ctrlrange="-1.22173 1.39626" ctrllimited="true" forcelimited="true" forcerange="-0.5 0.5" dyntype="pid" dynprm="0 12" gaintype="pid" input="pos" biastype="affine" gainprm="0" biasprm="0 -4"/>
+    <general name="left_shoulder_flex" joint="left_shoulder_flex" ctrlrange="-1.0472 3.14159" ctrllimited="true" forcelimited="true" forcerange="-4 4" dyntype="pid" dynprm="0 12" gaintype="pid" input="pos" biastype="affine" gainprm="0" biasprm="0 -60 -1.5997"/>
+    <general name="left_shoulder_abd" joint="left_shoulder_abd" ctrlrange="-0.785398 3.14159" ctrllimited="true" forcelimited="true" forcerange="-4 4" dyntype="pid" dynprm="0 12" gaintype="pid" input="pos" biastype="affine" gainprm="0" biasprm="0 -60 -1.86269"/>
+    <general name="left_shoulder_rot" joint="left_shoulder_rot" ctrlrange="-1.5708 1.22173" ctrllimited="true" forcelimited="true" forcerange="-2 2" dyntype="pid" dynprm="0 12" gaintype="pid" input="pos" biastype="affine" gainprm="0" biasprm="0 -20 -0.414176"/>
+    <general name="left_elbow" joint="left_elbow" ctrlrange="0 2.61799" ctrllimited="true" forcelimited="true" forcerange="-2 2" dyntype="pid" dynprm="0 12" gaintype="pid" input="pos" biastype="affine" gainprm="0" biasprm="0 -25 -0.547707"/>
+    <general name="left_wrist" joint="left_wrist" ctrlrange="-1.22173 1.39626" ctrllimited="true" forcelimited="true" forcerange="-0.5 0.5" dyntype="pid" dynprm="0 12" gaintype="pid" input="pos" biastype="affine" gainprm="0" biasprm="0 -4 -0.138062"/>
+    <general name="right_shoulder_flex" joint="right_shoulder_flex" ctrlrange="-1.0472 3.14159" ctrllimited="true" forcelimited="true" forcerange="-4 4" dyntype="pid" dynprm="0 12" gaintype="pid" input="pos" biastype="affine" gainprm="0" biasprm="0 -60 -1.5997"/>
+    <general name="right_shoulder_abd" joint="right_shoulder_abd" ctrlrange="-0.785398 3.14159" ctrllimited="true" forcelimited="true" forcerange="-4 4" dyntype="pid" dynprm="0 12" gaintype="pid" input="pos" biastype="affine" gainprm="0" biasprm="0 -60 -1.86269"/>
+    <general name="right_shoulder_rot" joint="right_shoulder_rot" ctrlrange="-1.5708 1.22173" ctrllimited="true" forcelimited="true" forcerange="-2 2" dyntype="pid" dynprm="0 12" gaintype="pid" input="pos" biastype="affine" gainprm="0" biasprm="0 -20 -0.414176"/>
+    <general name="right_elbow" joint="right_elbow" ctrlrange="0 2.61799" ctrllimited="true" forcelimited="true" forcerange="-2 2" dyntype="pid" dynprm="0 12" gaintype="pid" input="pos" biastype="affine" gainprm="0" biasprm="0 -25 -0.547707"/>
+    <general name="right_wrist" joint="right_wrist" ctrlrange="-1.22173 1.39626" ctrllimited="true" forcelimited="true" forcerange="-0.5 0.5" dyntype="pid" dynprm="0 12" gaintype="pid" input="pos" biastype="affine" gainprm="0" biasprm="0 -4 -0.138062"/>
   </actuator>
 
   <sensor>
