@@ -344,8 +344,8 @@ class BodyPhysics(dm_mujoco.Physics):
 
         ``target`` must be 6 finite numbers (else ``ValueError``, see :func:`check_action`);
         it is clipped to ``JOINT_RANGES``. kinematic: qpos = clipped target, qvel = 0.
-        physics: ctrl = clipped target, the model's servo's input (see module docstring). Call ``step(substeps)`` (or use
-        ``fast_step``) afterwards."""
+        physics: ctrl = clipped target, the model's servo's input (see module docstring).
+        Call ``step(substeps)`` (or use ``fast_step``) afterwards."""
         target = as_action(target)
         if not self._command(target):
             raise _non_finite(target)
