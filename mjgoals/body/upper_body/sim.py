@@ -8,8 +8,8 @@ test, and steps in either mode, as the planar body's physics does (mjgoals/body/
 * ``"physics"``: ctrl = the clipped target, ``substeps`` ``mj_step`` calls (2 ms each),
   then ``mj_kinematics``; touch from :class:`~.touch.PhysicsTouch`. The servo is the planar
   body's, in the model itself (:func:`mjgoals.body.model.set_servo`: its commanded target
-  moves toward ctrl at most ``MAX_TARGET_SPEED``, its pull is bounded by
-  ``MAX_SERVO_ERROR`` and the joint's torque limit), so ``mj_step`` with the target as ctrl
+  moves toward ctrl at most ``MAX_TARGET_SPEED``, its whole force is bounded by the joint's
+  torque limit, tighter than kp x ``MAX_SERVO_ERROR``), so ``mj_step`` with the target as ctrl
   is this body's physics. The commanded target is the actuators' activation ``data.act``
   (MuJoCo's state).
 
