@@ -47,6 +47,15 @@ JOINT_RANGES.setflags(write=False)
 _LO = np.ascontiguousarray(JOINT_RANGES[:, 0])
 _HI = np.ascontiguousarray(JOINT_RANGES[:, 1])
 
+MAX_TARGET_SPEED = 12.0
+"""rad/s: the fastest the servo's commanded target moves (a target jump is a ramp); the
+``slewmax`` of every servo (:func:`set_servo`)."""
+MAX_SERVO_ERROR = 0.25
+"""rad: the planar body's servo never pulls a joint with more than kp x 0.25 rad (its
+``forcerange``, :func:`set_servo`). This bounds the servo's torque steps, hence how fast one
+joint's torque can fling the next joint of its arm into a limit (models/README.md, "Joint
+limits")."""
+
 REST_POSTURE = np.zeros(N_JOINTS)
 """theta = 0: both arms straight out along the x axis."""
 
@@ -169,6 +178,60 @@ def chain_points_at(points: np.ndarray, arclengths) -> np.ndarray:
 def sensor_positions_fk(angles, layout: str = "uniform", n: int = N_SENSORS) -> np.ndarray:
     """(n, 2) closed-form sensor positions for a posture (see ``forward_kinematics``)."""
     return chain_points_at(forward_kinematics(angles), sensor_arclengths(layout, n))
+
+
+def set_servo(
+    spec: mujoco.MjSpec,
+    joint: str,
+    *,
+    kp: float,
+    kv: float,
+    ctrlrange,
+    max_error: float | None = None,
+    force_limit: float | None = None,
+    max_speed: float = MAX_TARGET_SPEED,
+) -> mujoco.MjsActuator:
+    """Make the actuator named ``joint`` (on the joint of that name) the body's position servo,
+    in MuJoCo itself, so that ``mj_step`` with the target angles as ``ctrl`` is the body's
+    physics step (models/README.md, "The servo"):
+
+    * MuJoCo's ``pid`` actuator with one input, the target angle [rad] (``input="pos"``),
+      clamped to ``ctrlrange`` (2,) [rad], integral off;
+    * ``slewmax = max_speed`` [rad/s]: the commanded target (the actuator's one activation,
+      ``data.act``) moves toward the target at most ``max_speed``, so a target jump is a ramp;
+    * force = kp [N m/rad] x (commanded target - joint angle) - kv [N m s/rad] x joint speed,
+      bounded in one of two ways (give exactly one):
+
+      - ``max_error`` [rad] (the planar body): the pull is at most kp x ``max_error``
+        (``forcerange``), i.e. the servo never pulls toward a point more than ``max_error``
+        from the joint; the damping kv is on the joint itself, outside that bound;
+      - ``force_limit`` [N m] (the upper body's motors): the whole force, damping included,
+        is at most ``force_limit`` (``forcerange``); kv is the actuator's.
+
+    Either way the damping is integrated implicitly by the ``implicitfast`` integrator.
+    Returns the actuator (added if the spec has none of that name)."""
+    if (max_error is None) == (force_limit is None):
+        raise ValueError("give exactly one of max_error and force_limit")
+    act = spec.actuator(joint)
+    if act is None:
+        act = spec.add_actuator(name=joint, target=joint)
+    act.trntype = mujoco.mjtTrn.mjTRN_JOINT
+    act.target = joint
+    in_actuator = force_limit is not None
+    act.set_to_pid(
+        kp=kp,
+        kv=kv if in_actuator else 0.0,
+        slewmax=max_speed,
+        ctrlspec=int(mujoco.mjtCtrlInput.mjINPUT_POS),
+    )
+    act.ctrlrange = np.asarray(ctrlrange, dtype=np.float64)
+    act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+    bound = force_limit if in_actuator else kp * max_error
+    act.forcerange = np.array([-bound, bound])
+    act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
+    # linear viscous damping on the joint (the planar body) or none there (the upper body)
+    spec.joint(joint).damping = np.array([0.0 if in_actuator else kv, 0.0, 0.0])
+    return act
 
 
 def _apply_contact_policy(spec: mujoco.MjSpec, contacts: str) -> None:

@@ -6,8 +6,6 @@
     <flag sensor="disable"/>
   </option>
 
-  <size nuserdata="10"/>
-
   <statistic extent="0.6" center="0.05 0 0.2"/>
 
   <visual>
@@ -453,16 +451,16 @@
   </contact>
 
   <actuator>
-    <general name="left_shoulder_flex" joint="left_shoulder_flex" ctrlrange="-1.0472 3.14159" ctrllimited="true" forcelimited="true" forcerange="-4 4" input="pos" biastype="affine" gainprm="60" biasprm="0 -60 -1.5997"/>
-    <general name="left_shoulder_abd" joint="left_shoulder_abd" ctrlrange="-0.785398 3.14159" ctrllimited="true" forcelimited="true" forcerange="-4 4" input="pos" biastype="affine" gainprm="60" biasprm="0 -60 -1.86269"/>
-    <general name="left_shoulder_rot" joint="left_shoulder_rot" ctrlrange="-1.5708 1.22173" ctrllimited="true" forcelimited="true" forcerange="-2 2" input="pos" biastype="affine" gainprm="20" biasprm="0 -20 -0.414176"/>
-    <general name="left_elbow" joint="left_elbow" ctrlrange="0 2.61799" ctrllimited="true" forcelimited="true" forcerange="-2 2" input="pos" biastype="affine" gainprm="25" biasprm="0 -25 -0.547707"/>
-    <general name="left_wrist" joint="left_wrist" ctrlrange="-1.22173 1.39626" ctrllimited="true" forcelimited="true" forcerange="-0.5 0.5" input="pos" biastype="affine" gainprm="4" biasprm="0 -4 -0.138062"/>
-    <general name="right_shoulder_flex" joint="right_shoulder_flex" ctrlrange="-1.0472 3.14159" ctrllimited="true" forcelimited="true" forcerange="-4 4" input="pos" biastype="affine" gainprm="60" biasprm="0 -60 -1.5997"/>
-    <general name="right_shoulder_abd" joint="right_shoulder_abd" ctrlrange="-0.785398 3.14159" ctrllimited="true" forcelimited="true" forcerange="-4 4" input="pos" biastype="affine" gainprm="60" biasprm="0 -60 -1.86269"/>
-    <general name="right_shoulder_rot" joint="right_shoulder_rot" ctrlrange="-1.5708 1.22173" ctrllimited="true" forcelimited="true" forcerange="-2 2" input="pos" biastype="affine" gainprm="20" biasprm="0 -20 -0.414176"/>
-    <general name="right_elbow" joint="right_elbow" ctrlrange="0 2.61799" ctrllimited="true" forcelimited="true" forcerange="-2 2" input="pos" biastype="affine" gainprm="25" biasprm="0 -25 -0.547707"/>
-    <general name="right_wrist" joint="right_wrist" ctrlrange="-1.22173 1.39626" ctrllimited="true" forcelimited="true" forcerange="-0.5 0.5" input="pos" biastype="affine" gainprm="4" biasprm="0 -4 -0.138062"/>
+    <general name="left_shoulder_flex" joint="left_shoulder_flex" ctrlrange="-1.0472 3.14159" ctrllimited="true" forcelimited="true" forcerange="-4 4" dyntype="pid" dynprm="0 12" gaintype="pid" input="pos" biastype="affine" gainprm="0" biasprm="0 -60 -1.5997"/>
+    <general name="left_shoulder_abd" joint="left_shoulder_abd" ctrlrange="-0.785398 3.14159" ctrllimited="true" forcelimited="true" forcerange="-4 4" dyntype="pid" dynprm="0 12" gaintype="pid" input="pos" biastype="affine" gainprm="0" biasprm="0 -60 -1.86269"/>
+    <general name="left_shoulder_rot" joint="left_shoulder_rot" ctrlrange="-1.5708 1.22173" ctrllimited="true" forcelimited="true" forcerange="-2 2" dyntype="pid" dynprm="0 12" gaintype="pid" input="pos" biastype="affine" gainprm="0" biasprm="0 -20 -0.414176"/>
+    <general name="left_elbow" joint="left_elbow" ctrlrange="0 2.61799" ctrllimited="true" forcelimited="true" forcerange="-2 2" dyntype="pid" dynprm="0 12" gaintype="pid" input="pos" biastype="affine" gainprm="0" biasprm="0 -25 -0.547707"/>
+    <general name="left_wrist" joint="left_wrist" ctrlrange="-1.22173 1.39626" ctrllimited="true" forcelimited="true" forcerange="-0.5 0.5" dyntype="pid" dynprm="0 12" gaintype="pid" input="pos" biastype="affine" gainprm="0" biasprm="0 -4 -0.138062"/>
+    <general name="right_shoulder_flex" joint="right_shoulder_flex" ctrlrange="-1.0472 3.14159" ctrllimited="true" forcelimited="true" forcerange="-4 4" dyntype="pid" dynprm="0 12" gaintype="pid" input="pos" biastype="affine" gainprm="0" biasprm="0 -60 -1.5997"/>
+    <general name="right_shoulder_abd" joint="right_shoulder_abd" ctrlrange="-0.785398 3.14159" ctrllimited="true" forcelimited="true" forcerange="-4 4" dyntype="pid" dynprm="0 12" gaintype="pid" input="pos" biastype="affine" gainprm="0" biasprm="0 -60 -1.86269"/>
+    <general name="right_shoulder_rot" joint="right_shoulder_rot" ctrlrange="-1.5708 1.22173" ctrllimited="true" forcelimited="true" forcerange="-2 2" dyntype="pid" dynprm="0 12" gaintype="pid" input="pos" biastype="affine" gainprm="0" biasprm="0 -20 -0.414176"/>
+    <general name="right_elbow" joint="right_elbow" ctrlrange="0 2.61799" ctrllimited="true" forcelimited="true" forcerange="-2 2" dyntype="pid" dynprm="0 12" gaintype="pid" input="pos" biastype="affine" gainprm="0" biasprm="0 -25 -0.547707"/>
+    <general name="right_wrist" joint="right_wrist" ctrlrange="-1.22173 1.39626" ctrllimited="true" forcelimited="true" forcerange="-0.5 0.5" dyntype="pid" dynprm="0 12" gaintype="pid" input="pos" biastype="affine" gainprm="0" biasprm="0 -4 -0.138062"/>
   </actuator>
 
   <sensor>
