@@ -254,6 +254,12 @@ class BenchmarkConfig:
     evaluations: int = 10
     max_steps: int = 100  # K: commands a recall may return
     rule: str = "final"  # "final" | "any" (docs/benchmark.md)
+    # which benchmark (docs/benchmark.md): 2 (targets in outcome space, scored per hand) | 1
+    version: int = 2
+    # version 2's target set: "dev" (for choosing settings) | "test" (for reported numbers)
+    set: str = "dev"
+    # version 2's starts: "all" (rest and the set's held-out start postures) | "rest"
+    starts: str = "all"
 
 
 @dataclass(frozen=True)
@@ -324,6 +330,8 @@ CHOICES: dict[tuple[str, str], tuple[str, ...]] = {
         "goal-babbling",
     ),
     ("benchmark", "rule"): ("final", "any"),
+    ("benchmark", "set"): ("dev", "test"),
+    ("benchmark", "starts"): ("all", "rest"),
     ("rl", "novelty"): ("pattern", "peak"),
     ("knowledge", "interest"): ("progress", "decrease", "error"),
 }
@@ -427,6 +435,7 @@ RANGES: dict[tuple[str, str], tuple[float, float]] = {
     ("run", "checkpoint_seconds"): (0.0, math.inf),
     ("benchmark", "evaluations"): (0, 1000),
     ("benchmark", "max_steps"): (1, 10_000),
+    ("benchmark", "version"): (1, 2),
     ("babbling", "hold"): (1, 1_000_000),
     ("babbling", "speed"): (1e-6, 10.0),  # rad per timestep (a joint range is <= 1.4 pi)
     ("babbling", "recall_pace"): (1e-6, 10.0),

@@ -63,6 +63,43 @@ def chain_self_intersects(chain: np.ndarray) -> bool:
     return any(segments_intersect(c[i], c[i + 1], c[j], c[j + 1]) for i, j in _PAIRS)
 
 
+def chains_self_intersect(chains: np.ndarray, *, tol: float = 1e-12) -> np.ndarray:
+    """:func:`chain_self_intersects` of many body lines at once: chains (N, 8, 2) -> (N,)
+    bool (the same tests, vectorised over the chains)."""
+    c = np.asarray(chains, dtype=np.float64)
+    if c.ndim != 3 or c.shape[1:] != (8, 2):
+        raise ValueError(f"body lines must be (N, 8, 2), got {c.shape}")
+
+    def orient(a, b, q):
+        return (b[:, 0] - a[:, 0]) * (q[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (q[:, 0] - a[:, 0])
+
+    def on_seg(a, b, q, d):
+        return (
+            (np.abs(d) <= tol)
+            & (np.minimum(a[:, 0], b[:, 0]) - tol <= q[:, 0])
+            & (q[:, 0] <= np.maximum(a[:, 0], b[:, 0]) + tol)
+            & (np.minimum(a[:, 1], b[:, 1]) - tol <= q[:, 1])
+            & (q[:, 1] <= np.maximum(a[:, 1], b[:, 1]) + tol)
+        )
+
+    out = np.zeros(c.shape[0], dtype=bool)
+    for i, j in _PAIRS:
+        p1, p2, q1, q2 = c[:, i], c[:, i + 1], c[:, j], c[:, j + 1]
+        d1, d2 = orient(q1, q2, p1), orient(q1, q2, p2)
+        d3, d4 = orient(p1, p2, q1), orient(p1, p2, q2)
+        proper = (((d1 > tol) & (d2 < -tol)) | ((d1 < -tol) & (d2 > tol))) & (
+            ((d3 > tol) & (d4 < -tol)) | ((d3 < -tol) & (d4 > tol))
+        )
+        out |= (
+            proper
+            | on_seg(q1, q2, p1, d1)
+            | on_seg(q1, q2, p2, d2)
+            | on_seg(p1, p2, q1, d3)
+            | on_seg(p1, p2, q2, d4)
+        )
+    return out
+
+
 def posture_self_intersects(posture, *, body: Body | None = None) -> bool:
     """``chain_self_intersects`` of the (6,) posture's body line (angles in rad, clipped) on
     ``body`` (default: the planar body)."""
