@@ -237,6 +237,14 @@ def evaluate_v2(
     for oi, (_, start) in enumerate(origins):
         # kinematic mode: the body is at the commanded posture whatever the start (docstring)
         okey = 0 if mode == "kinematic" else oi
+        if okey != oi:
+            success[oi], blind[oi], steps[oi], cosine[oi] = (
+                success[0],
+                blind[0],
+                steps[0],
+                cosine[0],
+            )
+            continue
         for i in range(n):
             cmds = commands[i]
             key = (okey, cmds.tobytes())

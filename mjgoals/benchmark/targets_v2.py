@@ -427,7 +427,7 @@ def generate_targets_v2(
         solved_pairs += attempt(pairs[int(p)], base + PAIR_SEED_OFFSET + tried - 1)
     assert base + PAIR_SEED_OFFSET + max_pair_tries <= top
 
-    n, j, s = len(rows), len(body.joint_names), body.n_sensors
+    n, s = len(rows), body.n_sensors
     if n == 0:
         raise ValueError("no target found")
     posture = np.array([r["theta"] for r in rows], dtype=np.float64)

@@ -84,7 +84,7 @@ def benchmark_row(timestep: int, result) -> tuple:
         int(timestep),
         float(result.success_rate),
         reached,
-        int(result.success.size),
+        int(getattr(result, "n_targets", result.success.size)),
         float(hands["left"]),
         float(hands["right"]),
     )

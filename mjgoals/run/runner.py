@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from mjgoals.agents import PAPER_AGENTS
-from mjgoals.benchmark import evaluate, load_targets
+from mjgoals.benchmark.choose import evaluate_for, targets_for
 from mjgoals.body.compiled import quiet_timers
 from mjgoals.config import Config
 from mjgoals.errors import UserError
@@ -248,7 +248,7 @@ class _Benchmark:
         if self._recall is None:
             self._recall = self.job.recaller(self.cfg, self.st)
             self._env = make_env(self.cfg)
-            self._targets = load_targets()
+            self._targets = targets_for(self.cfg.benchmark)
 
     def _next_point(self) -> int | None:
         k = self.st.bench_next
@@ -286,11 +286,10 @@ class _Benchmark:
         k = self.cfg.benchmark.max_steps
         recall = self._recall
         e0 = time.perf_counter()
-        res = evaluate(
+        res = evaluate_for(
             lambda target: recall(target, max_steps=k),
+            section=self.cfg.benchmark,
             env=self._env,
             targets=self._targets,
-            max_steps=k,
-            rule=self.cfg.benchmark.rule,
         )
         self.job.add_row(self.st, benchmark_row(now_t, res), time.perf_counter() - e0)
