@@ -9,6 +9,7 @@ import time
 import numpy as np
 import pytest
 
+from mjgoals.benchmark.targets_v2 import load_targets_v2
 from mjgoals.cli import main
 from mjgoals.config import load_config
 from mjgoals.errors import UserError
@@ -79,7 +80,8 @@ def test_babbling_run_writes_every_contract_file(tmp_path):
     assert meta["command"] == ["x"] and "mujoco" in meta["versions"] and meta["format_version"]
     rows = _rows(out)
     assert [r[0] for r in rows] == list(range(10_000, 100_001, 10_000))
-    assert all(r[3] == 100 and 0 <= r[1] <= 1 and r[2] >= r[1] for r in rows)
+    n_targets = len(load_targets_v2("dev"))  # the default benchmark: v2, development set
+    assert all(r[3] == n_targets and 0 <= r[1] <= 1 and r[2] >= r[1] for r in rows)
     with np.load(out / "coverage.npz", allow_pickle=False) as z:
         counts = z["counts"]
     assert counts.shape == (2, 30) and counts.dtype == np.int64 and counts.sum() > 0

@@ -20,6 +20,7 @@ from mjgoals.agents.intrinsic_goals import (
     paper_agent,
 )
 from mjgoals.benchmark import CoverageCounter, load_targets
+from mjgoals.benchmark.targets_v2 import load_targets_v2
 from mjgoals.body.collision import make_self_collision
 from mjgoals.body.touch import GaussianTouch
 from mjgoals.config import ConfigError, load_config
@@ -223,7 +224,9 @@ def test_evaluations_do_not_perturb_learning_and_fall_at_trial_ends(tmp_path):
     ends = _trial_ends(tmp_path / "e10")
     want = [int(ends[ends >= k * t / 10].min()) for k in range(1, 10)] + [t]
     assert rows10[:, 0].astype(int).tolist() == want
-    assert (rows10[:, 3] == 100).all() and ((rows10[:, 1:3] >= 0) & (rows10[:, 1:3] <= 1)).all()
+    assert (rows10[:, 3] == len(load_targets_v2("dev"))).all() and (
+        (rows10[:, 1:3] >= 0) & (rows10[:, 1:3] <= 1)
+    ).all()
     summary = json.loads((tmp_path / "e10" / "summary.json").read_text())
     assert summary["agent"] == "intrinsic-goals"
     assert summary["benchmark_success"] == rows10[-1, 1]

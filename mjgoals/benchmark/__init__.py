@@ -1,5 +1,12 @@
 """An agent-independent self-touch benchmark for the body (docs/benchmark.md).
 
+Version 2 (the default of runs and ``mjgoals compare``): targets in outcome space, one per
+(hand, location) cell and per two-hand cell, scored per hand from rest and held-out starts;
+a development and a test set (``load_targets_v2("dev" | "test")``, ``evaluate_v2``,
+``random_memory_curve``; ``mjgoals.benchmark.choose`` picks the benchmark of a config).
+
+Version 1:
+
 * ``load_targets()``: the shipped, seeded set of ~100 target touch patterns (package data).
 * ``evaluate(recall, env=..., targets=..., max_steps=K)``: from the rest posture, can
   ``recall(target_touch) -> (T, 6) joint-angle commands`` produce a touch that matches each
@@ -21,7 +28,19 @@ from mjgoals.benchmark.evaluate import (
     evaluate,
     random_posture_match_rate,
 )
-from mjgoals.benchmark.geometry import chain_self_intersects, hand_touch, posture_hand_touch
+from mjgoals.benchmark.evaluate_v2 import (
+    BenchmarkResultV2,
+    evaluate_v2,
+    nearest_recall,
+    random_memory,
+    random_memory_curve,
+)
+from mjgoals.benchmark.geometry import (
+    chain_self_intersects,
+    chains_self_intersect,
+    hand_touch,
+    posture_hand_touch,
+)
 from mjgoals.benchmark.targets import (
     REGIONS,
     VERSION,
@@ -31,8 +50,28 @@ from mjgoals.benchmark.targets import (
     read_targets,
     save_targets,
 )
+from mjgoals.benchmark.targets_v2 import (
+    SETS,
+    TargetSetV2,
+    generate_targets_v2,
+    load_targets_v2,
+    read_targets_v2,
+    save_targets_v2,
+)
 
 __all__ = [
+    "SETS",
+    "BenchmarkResultV2",
+    "TargetSetV2",
+    "chains_self_intersect",
+    "evaluate_v2",
+    "generate_targets_v2",
+    "load_targets_v2",
+    "nearest_recall",
+    "random_memory",
+    "random_memory_curve",
+    "read_targets_v2",
+    "save_targets_v2",
     "COSINE_THRESHOLD",
     "COVERAGE_THRESHOLD",
     "CRITERION",

@@ -34,8 +34,9 @@ hand(s) there. Generation (``generate_targets_v2``, run by ``scripts/make_benchm
 Seeds: the development set uses ``numpy.random.default_rng(s)`` for s in ``SEED_RANGES["dev"]``
 = [0, 1000), the test set [1000, 2000): cell c's starts s = base + c (single-hand cells, c <
 ``PAIR_SEED_OFFSET``), pair candidate p's base + ``PAIR_SEED_OFFSET`` + p, the pair order
-base + ``ORDER_SEED``, the start postures base + ``STARTS_SEED``, the jitter base +
-``JITTER_SEED``.
+base + ``ORDER_SEED``, the start postures base + ``STARTS_SEED``, the optimiser's pool of starting
+postures base + ``POOL_SEED``. A cell's seed draws its uniform starts and its jitter, so each
+cell can be regenerated alone.
 
 Arrays (:class:`TargetSetV2`; n targets, H hands, S sensors, J joints, P start postures):
 ``posture`` (n, J) rad; ``touch`` (n, S) the touch observation (kinematic mode);
@@ -68,7 +69,6 @@ SEED_RANGES = {"dev": (0, 1000), "test": (1000, 2000)}
 PAIR_SEED_OFFSET = 200
 ORDER_SEED = 900
 STARTS_SEED = 901
-JITTER_SEED = 902
 POOL_SEED = 903
 
 DEFAULT_RESOLUTION = 3
@@ -129,6 +129,13 @@ class TargetSetV2:
 
     def arrays(self) -> dict[str, np.ndarray]:
         return {k: getattr(self, k) for k in ARRAYS}
+
+    def subset(self, index) -> TargetSetV2:
+        """The targets ``index`` (a sequence of ints) with the same start postures and
+        ``meta``."""
+        idx = np.asarray(index, dtype=np.int64)
+        a = {k: (v if k == "starts" else v[idx]) for k, v in self.arrays().items()}
+        return TargetSetV2(**a, meta=dict(self.meta))
 
     @property
     def n_hands_named(self) -> np.ndarray:
@@ -213,7 +220,18 @@ class _Solver:
     there (and from seeded uniform ones), so that the local optimiser reaches rare cells
     without crossing the arms."""
 
-    def __init__(self, body: Body, tm, *, standoff: float, n_starts: int, pool) -> None:
+    def __init__(
+        self,
+        body: Body,
+        tm,
+        *,
+        standoff: float,
+        n_starts: int,
+        pool,
+        perturb_sd: float,
+        n_perturb: int,
+    ) -> None:
+        self.perturb_sd, self.n_perturb = float(perturb_sd), int(n_perturb)
         self.body, self.tm = body, tm
         self.surf = PlanarSurface.of(body, tm)
         self.line = line_drawing(body)
@@ -251,14 +269,16 @@ class _Solver:
         idx = np.argsort(total, kind="stable")[: self.n_starts]
         return idx, np.stack(best_sides, axis=1)[idx]
 
-    def solve(self, cell: list[tuple[int, float]], seed: int, jitter: np.ndarray):
-        """(posture (J,), sides (len(cell),)) of the first start that passes, or None;
-        jitter (n_perturb, J) rad: the stability test's perturbations."""
+    def solve(self, cell: list[tuple[int, float]], seed: int):
+        """(posture (J,), sides (len(cell),)) of the first start that passes, or None. The
+        cell's generator ``default_rng(seed)`` draws its uniform starts, their sides and the
+        stability test's jitter, so a cell's result depends on nothing else."""
         rng = np.random.default_rng(seed)
         idx, near_sides = self._nearest(cell)
         n_rand = max(1, self.n_starts // 2)
         rand = self.lo + (self.hi - self.lo) * rng.random((n_rand, self.lo.size))
         rand_sides = np.where(rng.random((n_rand, len(cell))) < 0.5, 1, -1)
+        jitter = rng.normal(0.0, self.perturb_sd, (self.n_perturb, self.lo.size))
         starts = np.vstack([self.pool[idx], rand])
         sides = np.vstack([near_sides, rand_sides])
         named = [h for h, _ in cell]
@@ -378,9 +398,16 @@ def generate_targets_v2(
     tm = body.touch_model()
     env = body.environment("kinematic")
     env.reset()
-    jitter_rng = np.random.default_rng(base + JITTER_SEED)
     pool = _pool(body, np.random.default_rng(base + POOL_SEED), pool_size)
-    solver = _Solver(body, tm, standoff=standoff, n_starts=n_starts, pool=pool)
+    solver = _Solver(
+        body,
+        tm,
+        standoff=standoff,
+        n_starts=n_starts,
+        pool=pool,
+        perturb_sd=perturb_sd,
+        n_perturb=n_perturb,
+    )
     surf = solver.surf
     n_h = surf.n_hands
     singles = [
@@ -407,8 +434,7 @@ def generate_targets_v2(
     unreachable: list[dict] = []
 
     def attempt(cell, seed):
-        jit = jitter_rng.normal(0.0, perturb_sd, (n_perturb, len(body.joint_names)))
-        found = solver.solve(cell, seed, jit)
+        found = solver.solve(cell, seed)
         if found is not None:
             theta, sides = found
             rows.append({"cell": cell, "theta": theta, "sides": sides, "seed": seed})
@@ -425,7 +451,6 @@ def generate_targets_v2(
             break
         tried += 1
         solved_pairs += attempt(pairs[int(p)], base + PAIR_SEED_OFFSET + tried - 1)
-    assert base + PAIR_SEED_OFFSET + max_pair_tries <= top
 
     n, s = len(rows), body.n_sensors
     if n == 0:

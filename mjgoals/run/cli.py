@@ -188,6 +188,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         help=f"active steps per recall, 1 to {RANGES[('run', 'goal_window')][1]:_} (default: "
         "the run's goal window)",
     )
+    e.add_argument(
+        "--set",
+        dest="benchmark_set",
+        choices=["dev", "test"],
+        help="instead, evaluate the self-touch benchmark v2 on this target set "
+        "(docs/benchmark.md) and write DIR/evaluation-benchmark_SET.csv and .json",
+    )
     e.set_defaults(func=_evaluate)
     register_figures(sub)
 
@@ -297,6 +304,12 @@ def _evaluate(args: argparse.Namespace) -> int:
 
     check_evaluate_options(args)
     require_paper_agent(Path(args.dir), command="evaluate")
+    if args.benchmark_set is not None:
+        from mjgoals.run.evaluate import evaluate_benchmark
+
+        out = evaluate_benchmark(Path(args.dir), set_name=args.benchmark_set, mode=args.mode)
+        print(json.dumps({k: out[k] for k in ("set", "mode", "success", "blind", "ceiling")}))
+        return 0
     table = evaluate(
         Path(args.dir),
         repeats=args.repeats,

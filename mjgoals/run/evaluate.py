@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
@@ -91,3 +92,87 @@ def evaluate(
             {"summary": summary, "rows": [dict(zip(COLUMNS, r, strict=True)) for r in rows]},
         )
     return {"rows": rows, "summary": summary}
+
+
+#: columns of evaluation-benchmark_<set>.csv (``mjgoals evaluate DIR --set SET``): one row per
+#: start of the v2 benchmark (docs/benchmark.md, "Version 2"), then one row "pooled"
+BENCHMARK_COLUMNS = (
+    "start",  # "rest", "start_0".., or "pooled" (every start)
+    "success",  # per-hand success over the set's targets (cells weighted equally), 0-1
+    "blind",  # hand-blind success (the whole touch matches), 0-1
+    "reached_any",  # the per-hand criterion held after some command, 0-1
+    "ceiling",  # share of targets the body reproduces from this start in this mode, 0-1
+    "success_left",  # per-hand success over the targets that name each hand
+    "success_right",
+    "success_one_hand",  # per-hand success over the one-hand / two-hand targets
+    "success_two_hand",
+    "n_targets",
+)
+BENCHMARK_TYPES = ("str", *("float",) * 8, "int")
+
+
+def benchmark_rows(res) -> list[tuple]:
+    """The rows of ``BENCHMARK_COLUMNS`` of a :class:`mjgoals.benchmark.BenchmarkResultV2`."""
+    two = res.hands.sum(axis=1) == 2
+
+    def row(name, sel):
+        s, b, r, c = res.success[sel], res.blind[sel], res.steps[sel] > 0, res.ceiling[sel]
+        by = [
+            float(s[:, res.hands[:, k]].mean()) if res.hands[:, k].any() else float("nan")
+            for k in range(min(2, res.hands.shape[1]))
+        ]
+        kinds = [float(s[:, m].mean()) if m.any() else float("nan") for m in (~two, two)]
+        return (
+            name,
+            float(s.mean()),
+            float(b.mean()),
+            float(r.mean()),
+            float(c.mean()),
+            *by,
+            *kinds,
+            res.n_targets,
+        )
+
+    rows = [row(name, slice(k, k + 1)) for k, name in enumerate(res.origins)]
+    rows.append(row("pooled", slice(None)))
+    return rows
+
+
+def evaluate_benchmark(
+    path: Path, *, set_name: str, mode: str | None = None, starts: str = "all"
+) -> dict:
+    """The self-touch benchmark v2 (set ``set_name``, "dev" | "test") on a finished run's
+    agent, the recall of the runs' evaluations: write ``path/evaluation-benchmark_<set>.csv``
+    (``BENCHMARK_COLUMNS``) and ``.json`` (``..._<set>_<mode>.*`` when ``mode`` is not the
+    run's). Returns the result's ``to_dict()``."""
+    from mjgoals.agents.intrinsic_goals import paper_agent
+    from mjgoals.benchmark.evaluate_v2 import evaluate_v2
+    from mjgoals.benchmark.targets_v2 import SETS, load_targets_v2
+
+    if set_name not in SETS:
+        raise UserError(f"--set must be one of {', '.join(SETS)}, got {set_name!r}")
+    loaded = load_run(path)
+    path, cfg, agent = Path(path), loaded.cfg, loaded.agent
+    run_mode = cfg.body.mode
+    if mode not in (None, run_mode):
+        cfg = dataclasses.replace(cfg, body=dataclasses.replace(cfg.body, mode=mode))
+    k = cfg.benchmark.max_steps
+    wrapped = paper_agent(cfg, agent, np.random.SeedSequence(cfg.run.seed))
+    res = evaluate_v2(
+        lambda target: wrapped.recall(target, max_steps=k),
+        env=make_env(cfg),
+        targets=load_targets_v2(set_name),
+        max_steps=k,
+        rule=cfg.benchmark.rule,
+        starts=starts,
+    )
+    stem = f"evaluation-benchmark_{set_name}"
+    if mode not in (None, run_mode):
+        stem += f"_{mode}"
+    out = res.to_dict()
+    with DirLock(path):
+        write_table(
+            path / f"{stem}.csv", BENCHMARK_COLUMNS, benchmark_rows(res), types=BENCHMARK_TYPES
+        )
+        write_json(path / f"{stem}.json", out)
+    return out
