@@ -36,11 +36,14 @@ import argparse
 import numpy as np
 
 import mjgoals
-from mjgoals.agent.motor_controller import JOINT_SPAN, NOISE_LEAKY_TANH, noise_step
+from mjgoals.agent.motor_controller import NOISE_LEAKY_TANH, noise_step
+from mjgoals.body import get_body
 from mjgoals.body.collision import make_self_collision
 from mjgoals.body.model import REST_POSTURE
 
 RESET, ACTIVE, BETA, THRESHOLD = 10, 100, 50.0, 0.1
+_RANGES = get_body().joint_ranges
+JOINT_SPAN = _RANGES[:, 1] - _RANGES[:, 0]  # rad, hi - lo (lo = 0): scaled units -> angles
 
 
 def simulate(trials: int, *, restart: bool, seed: int, mode: str = "kinematic") -> dict:

@@ -308,3 +308,29 @@ def test_vectorised_self_intersection_matches_the_scalar_one():
     chains = np.array([body.forward_kinematics(x) for x in p])
     want = np.array([chain_self_intersects(c) for c in chains])
     assert np.array_equal(chains_self_intersect(chains), want) and 0 < want.mean() < 1
+
+
+def test_mjgoals_evaluate_set_writes_the_v2_breakdown(tmp_path, test_set, capsys):
+    from mjgoals.cli import main
+    from mjgoals.run.evaluate import BENCHMARK_COLUMNS
+    from mjgoals.run.runner import run
+
+    cfg = load_config(sets=["body.mode=kinematic", "run.timesteps=3000", "benchmark.evaluations=0"])
+    run(cfg, tmp_path / "r", progress=False)
+    rows = (tmp_path / "r" / "benchmark.csv").read_text().splitlines()
+    assert rows[1].split(",")[3] == str(len(load_targets_v2("dev")))  # v2 dev by default
+    assert main(["evaluate", str(tmp_path / "r"), "--set", "test"]) == 0
+    printed = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert printed["set"] == "test" and printed["mode"] == "kinematic"
+    lines = (tmp_path / "r" / "evaluation-benchmark_test.csv").read_text().splitlines()
+    assert tuple(lines[0].split(",")) == BENCHMARK_COLUMNS
+    assert [ln.split(",")[0] for ln in lines[1:]] == [
+        "rest",
+        *(f"start_{k}" for k in range(len(test_set.starts))),
+        "pooled",
+    ]
+    pooled = lines[-1].split(",")
+    assert float(pooled[1]) == printed["success"]["pooled"] and pooled[-1] == str(len(test_set))
+    assert float(pooled[4]) == 1.0  # the kinematic ceiling
+    saved = json.loads((tmp_path / "r" / "evaluation-benchmark_test.json").read_text())
+    assert saved["set"] == "test" and saved["n_targets"] == len(test_set)
