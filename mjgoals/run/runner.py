@@ -25,7 +25,8 @@ from pathlib import Path
 import numpy as np
 
 from mjgoals.agents import PAPER_AGENTS
-from mjgoals.benchmark.choose import evaluate_for, targets_for
+from mjgoals.benchmark.choose import evaluate_for as evaluate  # the config's benchmark
+from mjgoals.benchmark.choose import targets_for
 from mjgoals.body.compiled import quiet_timers
 from mjgoals.config import Config
 from mjgoals.errors import UserError
@@ -286,7 +287,7 @@ class _Benchmark:
         k = self.cfg.benchmark.max_steps
         recall = self._recall
         e0 = time.perf_counter()
-        res = evaluate_for(
+        res = evaluate(
             lambda target: recall(target, max_steps=k),
             section=self.cfg.benchmark,
             env=self._env,
