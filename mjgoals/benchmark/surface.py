@@ -20,14 +20,68 @@ lies on its partial chain (``felt_sensors``: all but the ``gap`` sensors nearest
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from mjgoals.benchmark.geometry import chain_self_intersects, chains_self_intersect
 from mjgoals.body import Body, LineDrawing, line_drawing
 from mjgoals.body.touch import GaussianTouch
 
 FAR = 1.0e6
 """A coordinate far from the body: where a hand is put to compute another hand's touch alone."""
+
+
+@runtime_checkable
+class Surface(Protocol):
+    """What the v2 generator needs of a body's outcome space (``H`` hands, ``n`` sensors,
+    ``D`` coordinates, ``J`` joints; model units, rad). A location is a float naming a place
+    on the skin (the planar body: sensor-index units along the sensor polyline).
+
+    * ``n_hands``; ``locations(hand, *, resolution, phase) -> (L,)`` the grid of places hand
+      ``hand`` can feel; ``part_of(x) -> int`` its index into ``body.body_parts``.
+    * ``positions(angles (J,)) -> (sensors (n, D), hands (H, D))``;
+      ``batch_positions(postures (N, J)) -> ((N, n, D), (N, H, D))``.
+    * ``point(sensors, x) -> (point (D,), normal (D,))``: the place and its outward unit normal
+      on the skin of a posture; ``batch_goal_distance(sensors (N, n, D), hands (N, H, D),
+      hand, x, standoff) -> (distance (2, N), sides (2,))``: each posture's distance from hand
+      ``hand`` to ``standoff`` off the place, on each of two sides.
+    * ``self_intersects(angles) -> bool`` and ``batch_self_intersects(postures (N, J)) ->
+      (N,) bool``: the body through itself.
+    * ``ideal_touch(sensors, hand, x, touch_model) -> (n,)``: the touch of hand ``hand`` alone
+      exactly at the place.
+    """
+
+    n_hands: int
+
+    def locations(self, hand: int, *, resolution: int, phase: float) -> np.ndarray: ...
+
+    def part_of(self, x: float) -> int: ...
+
+    def positions(self, angles: np.ndarray) -> tuple[np.ndarray, np.ndarray]: ...
+
+    def batch_positions(self, postures: np.ndarray) -> tuple[np.ndarray, np.ndarray]: ...
+
+    def point(self, sens: np.ndarray, x: float) -> tuple[np.ndarray, np.ndarray]: ...
+
+    def batch_goal_distance(
+        self, sens: np.ndarray, hands: np.ndarray, hand: int, x: float, standoff: float
+    ) -> tuple[np.ndarray, np.ndarray]: ...
+
+    def self_intersects(self, angles: np.ndarray) -> bool: ...
+
+    def batch_self_intersects(self, postures: np.ndarray) -> np.ndarray: ...
+
+    def ideal_touch(self, sens: np.ndarray, hand: int, x: float, tm: Any) -> np.ndarray: ...
+
+
+def surface_of(body: Body, touch_model: Any) -> Surface:
+    """The outcome space of ``body`` felt through ``touch_model``: :class:`PlanarSurface` for a
+    body drawn as a body line with the gaussian touch; a one-line ValueError otherwise (a body
+    in space provides its own :class:`Surface`)."""
+    if isinstance(body, LineDrawing) and isinstance(touch_model, GaussianTouch):
+        return PlanarSurface.of(body, touch_model)
+    raise ValueError(f"the self-touch benchmark v2 has no outcome space for the {body.name} body")
 
 
 @dataclass(frozen=True)
@@ -74,6 +128,41 @@ class PlanarSurface:
         a = chain[self.seg]
         sens = a + self.frac[:, None] * (chain[self.seg + 1] - a)
         return sens, chain[self.hand_points]
+
+    def batch_positions(self, postures: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(sensors (N, n, 2), hands (N, H, 2)) of (N, J) postures [rad]."""
+        chains = np.array([self.line.forward_kinematics(p) for p in postures])  # (N, K, 2)
+        a = chains[:, self.seg]
+        return a + self.frac[None, :, None] * (chains[:, self.seg + 1] - a), chains[
+            :, self.hand_points
+        ]
+
+    def self_intersects(self, angles: np.ndarray) -> bool:
+        """Whether the posture's body line intersects itself (``chain_self_intersects``)."""
+        return chain_self_intersects(self.line.forward_kinematics(angles))
+
+    def batch_self_intersects(self, postures: np.ndarray) -> np.ndarray:
+        """(N,) bool :meth:`self_intersects` of (N, J) postures."""
+        chains = np.array([self.line.forward_kinematics(p) for p in postures])
+        return chains_self_intersect(chains)
+
+    def batch_goal_distance(
+        self, sens: np.ndarray, hands: np.ndarray, hand: int, x: float, standoff: float
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(distance (2, N), sides (2,) = (+1, -1)): for each of N postures' sensors (N, n, 2)
+        and hands (N, H, 2), the distance from hand ``hand`` to the point ``standoff`` off
+        location ``x`` along the chord's normal on each side."""
+        k = min(int(np.floor(x)), sens.shape[1] - 2)
+        t = x - k
+        a, b = sens[:, k], sens[:, k + 1]
+        d = b - a
+        nrm = np.stack([-d[:, 1], d[:, 0]], axis=1) / np.linalg.norm(d, axis=1)[:, None]
+        p = a + t * d
+        sides = np.array([1, -1])
+        dist = np.stack(
+            [np.linalg.norm(hands[:, hand] - (p + side * standoff * nrm), axis=1) for side in sides]
+        )
+        return dist, sides
 
     def locations(self, hand: int, *, resolution: int, phase: float) -> np.ndarray:
         """(L,) locations ``x`` [sensor-index units] hand ``hand`` can feel, on the grid

@@ -5,7 +5,8 @@ location) for both hands at once, and the touch pattern of a posture that puts t
 hand(s) there. Generation (``generate_targets_v2``, run by ``scripts/make_benchmark.py
 --version 2``):
 
-1. **Cells.** Every location a hand can feel (:class:`mjgoals.benchmark.surface.PlanarSurface`)
+1. **Cells.** Every location a hand can feel (``mjgoals.benchmark.surface``, the planar body's
+   :class:`PlanarSurface`)
    on a grid of ``resolution`` locations per sensor spacing, for each hand; plus two-hand cells:
    pairs (left location, right location) on the sensor grid at least ``min_pair_gap`` sensors
    apart, drawn in a seeded order until ``n_pairs`` are solved (or ``max_pair_tries`` tried).
@@ -18,7 +19,8 @@ hand(s) there. Generation (``generate_targets_v2``, run by ``scripts/make_benchm
    collision geoms, so that the physics body can hold the touch. The first solution that
    passes the checks is the target's posture:
    * the residual is below ``1e-6``;
-   * its body line does not intersect itself (``chain_self_intersects``);
+   * the body does not pass through itself (planar: its body line does not intersect
+     itself, ``chain_self_intersects``);
    * each named hand's own touch term (``hand_terms``) matches the touch of that hand placed
      exactly at the location (cosine >= ``CONTACT_COSINE``), and every other hand touches
      nothing;
@@ -59,9 +61,8 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from mjgoals.benchmark.criterion import COSINE_THRESHOLD, CRITERION, cosine_similarity
-from mjgoals.benchmark.geometry import chain_self_intersects, chains_self_intersect
-from mjgoals.benchmark.surface import PlanarSurface
-from mjgoals.body import Body, get_body, line_drawing
+from mjgoals.benchmark.surface import Surface, surface_of
+from mjgoals.body import Body, get_body
 
 VERSION = 2
 SETS = ("dev", "test")
@@ -204,7 +205,7 @@ def _check_arrays(a: dict[str, np.ndarray]) -> str | None:
 
 
 # ---------------------------------------------------------------------- generation
-def _residual(theta, surf: PlanarSurface, goals) -> np.ndarray:
+def _residual(theta, surf: Surface, goals) -> np.ndarray:
     sens, hands = surf.positions(theta)
     out = []
     for h, x, side, standoff in goals:
@@ -233,15 +234,11 @@ class _Solver:
     ) -> None:
         self.perturb_sd, self.n_perturb = float(perturb_sd), int(n_perturb)
         self.body, self.tm = body, tm
-        self.surf = PlanarSurface.of(body, tm)
-        self.line = line_drawing(body)
+        self.surf = surface_of(body, tm)
         self.lo, self.hi = body.joint_ranges[:, 0].copy(), body.joint_ranges[:, 1].copy()
         self.standoff, self.n_starts = float(standoff), int(n_starts)
         self.pool = pool
-        chains = np.array([self.line.forward_kinematics(p) for p in pool])  # (N, K, 2)
-        a = chains[:, self.surf.seg]
-        self.pool_sens = a + self.surf.frac[None, :, None] * (chains[:, self.surf.seg + 1] - a)
-        self.pool_hands = chains[:, self.surf.hand_points]  # (N, H, 2)
+        self.pool_sens, self.pool_hands = self.surf.batch_positions(pool)
 
     def terms(self, theta) -> np.ndarray:
         sens, hands = self.surf.positions(theta)
@@ -252,19 +249,10 @@ class _Solver:
         total = np.zeros(self.pool.shape[0])
         best_sides = []
         for h, x in cell:
-            k = min(int(np.floor(x)), self.pool_sens.shape[1] - 2)
-            t = x - k
-            a, b = self.pool_sens[:, k], self.pool_sens[:, k + 1]
-            d = b - a
-            nrm = np.stack([-d[:, 1], d[:, 0]], axis=1) / np.linalg.norm(d, axis=1)[:, None]
-            p = a + t * d
-            dist = np.stack(
-                [
-                    np.linalg.norm(self.pool_hands[:, h] - (p + side * self.standoff * nrm), axis=1)
-                    for side in (1, -1)
-                ]
+            dist, sides = self.surf.batch_goal_distance(
+                self.pool_sens, self.pool_hands, h, x, self.standoff
             )
-            best_sides.append(np.where(dist[0] <= dist[1], 1, -1))
+            best_sides.append(np.where(dist[0] <= dist[1], sides[0], sides[1]))
             total += dist.min(axis=0)
         idx = np.argsort(total, kind="stable")[: self.n_starts]
         return idx, np.stack(best_sides, axis=1)[idx]
@@ -306,7 +294,7 @@ class _Solver:
         return None
 
     def accept(self, theta, cell, named) -> bool:
-        if chain_self_intersects(self.line.forward_kinematics(theta)):
+        if self.surf.self_intersects(theta):
             return False
         sens, hands = self.surf.positions(theta)
         terms = self.tm.hand_terms(sens, hands)
@@ -331,20 +319,18 @@ class _Solver:
         return True
 
 
-def _pool(body: Body, rng, n: int) -> np.ndarray:
-    """(n, J) uniform postures inside the joint ranges whose body line does not intersect
-    itself (the optimiser's starting points)."""
-    line = line_drawing(body)
+def _pool(body: Body, surf: Surface, rng, n: int) -> np.ndarray:
+    """(n, J) uniform postures inside the joint ranges that do not pass through the body
+    (the optimiser's starting points)."""
     lo, hi = body.joint_ranges[:, 0], body.joint_ranges[:, 1]
     out = np.zeros((0, lo.size))
     while out.shape[0] < n:
         cand = lo + (hi - lo) * rng.random((n, lo.size))
-        chains = np.array([line.forward_kinematics(p) for p in cand])
-        out = np.vstack([out, cand[~chains_self_intersect(chains)]])
+        out = np.vstack([out, cand[~surf.batch_self_intersects(cand)]])
     return out[:n].copy()
 
 
-def _start_postures(body: Body, env, rng, n: int, line) -> np.ndarray:
+def _start_postures(body: Body, env, rng, n: int, surf: Surface) -> np.ndarray:
     """``n`` uniform postures whose body line does not intersect itself and that touch
     nothing, kinematic and physics (``body.self_collision``) alike."""
     lo, hi = body.joint_ranges[:, 0], body.joint_ranges[:, 1]
@@ -353,7 +339,7 @@ def _start_postures(body: Body, env, rng, n: int, line) -> np.ndarray:
     out = []
     while len(out) < n:
         p = lo + (hi - lo) * rng.random(lo.size)
-        if chain_self_intersects(line.forward_kinematics(p)):
+        if surf.self_intersects(p):
             continue
         if env.task.fast_step(env.physics, p).any():
             continue
@@ -398,7 +384,7 @@ def generate_targets_v2(
     tm = body.touch_model()
     env = body.environment("kinematic")
     env.reset()
-    pool = _pool(body, np.random.default_rng(base + POOL_SEED), pool_size)
+    pool = _pool(body, surface_of(body, tm), np.random.default_rng(base + POOL_SEED), pool_size)
     solver = _Solver(
         body,
         tm,
@@ -474,7 +460,7 @@ def generate_targets_v2(
         # a named hand's term from the simulated sites, the others exactly zero
         hand_touch[i][~hands[i]] = 0.0
     starts = _start_postures(
-        body, env, np.random.default_rng(base + STARTS_SEED), n_start_postures, solver.line
+        body, env, np.random.default_rng(base + STARTS_SEED), n_start_postures, surf
     )
     seeds = np.array([r["seed"] for r in rows], dtype=np.int64)
     reach_arr = np.zeros((n, 1 + starts.shape[0]), dtype=bool)
