@@ -334,3 +334,25 @@ def test_mjgoals_evaluate_set_writes_the_v2_breakdown(tmp_path, test_set, capsys
     assert float(pooled[4]) == 1.0  # the kinematic ceiling
     saved = json.loads((tmp_path / "r" / "evaluation-benchmark_test.json").read_text())
     assert saved["set"] == "test" and saved["n_targets"] == len(test_set)
+
+
+def test_planar_surface_is_a_surface_and_its_batches_agree(dev):
+    from mjgoals.benchmark.surface import Surface, surface_of
+
+    body = get_body()
+    surf = surface_of(body, body.touch_model())
+    assert isinstance(surf, Surface) and isinstance(surf, PlanarSurface) and surf.n_hands == 2
+    p = dev.posture[:20]
+    sens, hands = surf.batch_positions(p)
+    for k in range(p.shape[0]):
+        s1, h1 = surf.positions(p[k])
+        assert np.array_equal(sens[k], s1) and np.array_equal(hands[k], h1)
+    x = 12.5
+    dist, sides = surf.batch_goal_distance(sens, hands, 0, x, 0.1)
+    for k in range(p.shape[0]):
+        pt, nrm = surf.point(sens[k], x)
+        for j, side in enumerate(sides):
+            assert np.isclose(dist[j, k], np.linalg.norm(hands[k, 0] - (pt + side * 0.1 * nrm)))
+    assert not surf.batch_self_intersects(dev.posture).any()
+    assert list(surf.locations(0, resolution=3, phase=0.0))[:3] == [7.0, 7 + 1 / 3, 7 + 2 / 3]
+    assert surf.locations(1, resolution=3, phase=0.0)[-1] == 22.0
