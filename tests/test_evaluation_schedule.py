@@ -295,3 +295,13 @@ def test_a_config_recorded_before_the_schedule_existed_reads_as_linear(tmp_path)
     del data["benchmark"]["schedule"]
     assert from_dict(data) == cfg
     assert from_dict(to_dict(load_config())).benchmark.schedule == "log"  # recorded: kept
+
+
+def test_a_config_recorded_before_benchmark_v2_reads_as_v1():
+    """A run recorded before ``benchmark.version`` existed evaluated the v1 targets: its
+    config.toml reads as version 1, so a resumed run keeps appending v1 rows."""
+    cfg = load_config(sets=["benchmark.version=1"])
+    data = to_dict(cfg)
+    del data["benchmark"]["version"]
+    assert from_dict(data) == cfg
+    assert from_dict(to_dict(load_config())).benchmark.version == 2  # recorded: kept
