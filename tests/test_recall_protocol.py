@@ -126,7 +126,7 @@ def test_evaluate_recall_reproduces_the_run_and_writes_its_file(paper_run):
     near = evaluate_recall(paper_run, ["recall.rule=nearest-match"])
     f = paper_run / "recall-nearest-match-k0.json"
     assert f.is_file() and json.loads(f.read_text())["recall"]["rule"] == "nearest-match"
-    assert near["timestep"] == TIMESTEPS and len(near["success"]) == near["n_targets"]
+    assert near["timestep"] == TIMESTEPS and np.shape(near["success"])[-1] == near["n_targets"]
     assert evaluate_recall(paper_run, ["recall.rule=nearest-match"], reuse=False) == near
 
 

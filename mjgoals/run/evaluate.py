@@ -205,7 +205,7 @@ def evaluate_recall(path: Path | str, sets: list[str], *, reuse: bool = True) ->
         "success_rate": res.success_rate,
         "success_left": by_hand.get("left"),
         "success_right": by_hand.get("right"),
-        "n_targets": int(res.success.size),
+        "n_targets": int(res.success.shape[-1]),  # v2: success is (starts, targets)
         "success": res.success.astype(int).tolist(),
     }
     with DirLock(path):  # not while a run writes this directory
