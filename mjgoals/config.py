@@ -304,7 +304,10 @@ CHOICES: dict[tuple[str, str], tuple[str, ...]] = {
     ("body", "sensor_layout"): ("uniform", "uneven", "uneven_text"),
     ("body", "contacts"): ("none", "hands", "all"),
     ("body", "trial_reset"): ("rest", "move"),
-    ("body", "name"): ("planar",),  # mjgoals.body.BODIES (tests/test_body_interface.py)
+    ("body", "name"): (
+        "planar",
+        "upper-body",
+    ),  # mjgoals.body.BODIES (tests/test_body_interface.py)
     ("touch", "model"): ("gaussian", "contact"),
     ("goal_generator", "input_change"): ("second_difference", "first_difference"),
     ("goal_generator", "learning_rule"): ("code", "paper"),

@@ -56,13 +56,18 @@ class BodySpec:
     """What the agent needs to know about a body.
 
     n_sensors: length of the touch vector; lower, upper (J,) joint limits [rad] (lower need not
-    be 0); rest (J,) the rest posture [rad] the reset window commands.
+    be 0); rest (J,) the rest posture [rad] the reset window commands. sensor_map: None, or
+    (n_sensors, 2) float64 in [0, 1]^2, where each sensor sits on a 2-D map of the body (the
+    touch retina's x and y ranges, docs/bodies.md "The body map"); None: the sensors in index
+    order along one retina row (the planar body, whose sensors are in order along its body
+    line: the paper's retina, Fig. 13).
     """
 
     n_sensors: int
     lower: np.ndarray
     upper: np.ndarray
     rest: np.ndarray
+    sensor_map: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         lo = np.asarray(self.lower, dtype=np.float64).ravel()
@@ -79,6 +84,17 @@ class BodySpec:
             raise ValueError("every joint needs finite limits with lower < upper")
         if not (np.isfinite(rest).all() and (rest >= lo).all() and (rest <= hi).all()):
             raise ValueError("the rest posture lies outside the joint limits")
+        if self.sensor_map is not None:
+            smap = np.array(self.sensor_map, dtype=np.float64)
+            if smap.shape != (int(self.n_sensors), 2) or not (
+                np.isfinite(smap).all() and (smap >= 0).all() and (smap <= 1).all()
+            ):
+                raise ValueError(
+                    f"the sensor map must be ({int(self.n_sensors)}, 2) numbers in [0, 1], "
+                    f"got shape {smap.shape}"
+                )
+            smap.setflags(write=False)
+            object.__setattr__(self, "sensor_map", smap)
         object.__setattr__(self, "n_sensors", int(self.n_sensors))
         object.__setattr__(self, "lower", lo)
         object.__setattr__(self, "upper", hi)

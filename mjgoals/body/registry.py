@@ -13,11 +13,12 @@ from typing import Any
 
 from mjgoals.body.interface import Body
 from mjgoals.body.planar import PlanarBody
+from mjgoals.body.upper_body.body import UpperBodyBody
 from mjgoals.config import ConfigError
 
 __all__ = ["BODIES", "body_from_config", "body_from_record", "body_record", "get_body"]
 
-_CLASSES = MappingProxyType({PlanarBody.name: PlanarBody})
+_CLASSES = MappingProxyType({PlanarBody.name: PlanarBody, UpperBodyBody.name: UpperBodyBody})
 
 BODIES: tuple[str, ...] = tuple(_CLASSES)
 """The names of the bodies :func:`get_body` builds (the choices of ``body.name``)."""
@@ -40,7 +41,7 @@ def get_body(name: str = "planar", **params: Any) -> Body:
 def body_from_config(cfg: Any) -> Body:
     """The body of a run's config (a :class:`mjgoals.config.Config`): ``body.name`` built from
     the ``[body]`` settings it takes (the planar body: ``sensor_layout``, ``contacts``,
-    ``substeps``)."""
+    ``substeps``; the upper body: ``substeps``, ``neck``)."""
     return _body_class(cfg.body.name).from_config(cfg.body)
 
 

@@ -317,6 +317,28 @@ def _add_scene(spec: mujoco.MjSpec) -> None:
         cam.alt.type = mujoco.mjtOrientation.mjORIENTATION_XYAXES
         cam.alt.xyaxes = np.concatenate([x, y])
         cam.fovy = 50.0
+    _add_body_camera(world)
+
+
+BODY_CAMERA = "body"
+"""The fixed camera of the body interface (``UpperBodyBody.camera``): in front, to the
+infant's right and above, looking at the belly, so that both arms, both hands and the skin of
+the front of the body are in view at 1280 x 720."""
+BODY_CAMERA_POS = (0.75, -0.28, 0.52)
+BODY_CAMERA_TARGET = (0.04, 0.0, 0.17)
+
+
+def _add_body_camera(world) -> None:
+    pos = np.array(BODY_CAMERA_POS)
+    z = pos - np.array(BODY_CAMERA_TARGET)  # a camera looks along its -z axis
+    z /= np.linalg.norm(z)
+    x = np.cross([0.0, 0.0, 1.0], z)
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    quat = np.empty(4)
+    mujoco.mju_mat2Quat(quat, np.stack([x, y, z], axis=1).ravel())
+    cam = world.add_camera(name=BODY_CAMERA, pos=pos, quat=quat)
+    cam.fovy = 45.0
 
 
 @dataclass(frozen=True)

@@ -20,6 +20,7 @@
     <geom name="floor" size="1 1 0.05" type="plane" contype="0" conaffinity="0" rgba="0.93 0.93 0.93 1"/>
     <camera name="front" quat="0.574738 0.411917 0.411917 0.574738" pos="0.62 0 0.36" fovy="50"/>
     <camera name="front_left" quat="0.330614 0.222565 0.512171 0.760815" pos="0.5 0.42 0.42" fovy="50"/>
+    <camera name="body" quat="0.695816 0.446402 0.303815 0.473563" pos="0.75 -0.28 0.52"/>
     <light name="key" castshadow="false" pos="0.6 0.3 1.2" dir="-0.436436 -0.218218 -0.872872"/>
     <body name="torso">
       <geom name="neck_visual" size="0.032 0.0225" pos="0 0 0.2625" quat="0 1 0 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.85 0.65 0.52 1" mass="0"/>
