@@ -1,11 +1,14 @@
 """The dm_control task of the body and ``load``, which builds the environment.
 
-One environment step = one timestep of the agent's loop. Action: (6,) target joint angles [rad]
-in ``JOINT_NAMES`` order. Anything that is not 6 finite numbers raises a ``ValueError``; values
-outside ``JOINT_RANGES`` are clipped to it (the action spec's bounds). Observations (float64,
-all copies): ``joint_angles`` (6,) rad, ``touch`` (n_sensors,) >= 0, ``hand_positions`` (2, 2)
-[left, right] and ``sensor_positions`` (n_sensors, 2), in body-plane link units (x right, y up,
-torso (-1,0)-(1,0)). ``observation_spec`` gives their real bounds.
+One environment step = one timestep of the agent's loop, on any body of the registry
+(``load(body=...)``, docs/bodies.md; the planar body by default). Action: (J,) target joint
+angles [rad] in the body's joint order (the planar body: 6, ``JOINT_NAMES``). Anything that is
+not J finite numbers raises a ``ValueError``; values outside the joint ranges are clipped to
+them (the action spec's bounds). Observations (float64, all copies): ``joint_angles`` (J,) rad,
+``touch`` (n_sensors,) >= 0, ``hand_positions`` (2, d) [left, right] and ``sensor_positions``
+(n_sensors, d), d = the body's ``position_dim`` (the planar body: body-plane link units, x
+right, y up, torso (-1,0)-(1,0); the upper body: metres, world frame). ``observation_spec``
+gives their real bounds.
 """
 
 from __future__ import annotations
@@ -16,7 +19,7 @@ import numpy as np
 from dm_control.rl import control
 from dm_env import specs
 
-from mjgoals.body import DEFAULT_CONTACTS, N_SENSORS, PlanarBody, body_from_config
+from mjgoals.body import DEFAULT_CONTACTS, N_SENSORS, Body, PlanarBody, body_from_config, get_body
 from mjgoals.body.physics import DEFAULT_SUBSTEPS, MODES
 
 __all__ = ["LIMIT_TOLERANCE", "REACH", "BodyTask", "load", "make_env", "observation_bounds"]
@@ -30,20 +33,26 @@ REACH = np.array(PlanarBody.camera.frame)
 units around its shoulder at (-1, 0) / (1, 0)."""
 
 
-def observation_bounds(mode: str, n_sensors: int = N_SENSORS, touch_max: float = np.inf) -> dict:
+def observation_bounds(
+    mode: str, n_sensors: int = N_SENSORS, touch_max: float = np.inf, *, body: Body | None = None
+) -> dict:
     """{name: (minimum, maximum)} float64 arrays of each observation's real bounds.
 
-    joint_angles: ``JOINT_RANGES`` (widened by ``LIMIT_TOLERANCE`` in physics mode); touch:
-    [0, touch_max] (the touch model's ``max_activation``); hand_positions (2, 2) and
-    sensor_positions (n_sensors, 2): ``REACH``."""
+    joint_angles: the body's joint ranges (widened by ``LIMIT_TOLERANCE`` in physics mode);
+    touch: [0, touch_max] (the touch model's ``max_activation``); hand_positions (2, d) and
+    sensor_positions (n_sensors, d): the body's ``position_bounds`` ((d,) lo, (d,) hi) if it
+    has them, else ``REACH`` (the planar body). ``body`` None: the planar body."""
     tol = LIMIT_TOLERANCE if mode == "physics" else 0.0
-    ranges = PlanarBody().joint_ranges
+    ranges = (PlanarBody() if body is None else body).joint_ranges
     lo, hi = ranges[:, 0] - tol, ranges[:, 1] + tol
+    reach = getattr(body, "position_bounds", None)
+    reach = REACH if reach is None else np.asarray(reach, dtype=np.float64)
+    hands = 2 if body is None else len(body.hands)
     return {
         "joint_angles": (lo, hi),
         "touch": (np.zeros(n_sensors), np.full(n_sensors, float(touch_max))),
-        "hand_positions": (np.tile(REACH[0], (2, 1)), np.tile(REACH[1], (2, 1))),
-        "sensor_positions": (np.tile(REACH[0], (n_sensors, 1)), np.tile(REACH[1], (n_sensors, 1))),
+        "hand_positions": (np.tile(reach[0], (hands, 1)), np.tile(reach[1], (hands, 1))),
+        "sensor_positions": (np.tile(reach[0], (n_sensors, 1)), np.tile(reach[1], (n_sensors, 1))),
     }
 
 
@@ -53,7 +62,7 @@ class BodyTask(control.Task):
     mode: ``"physics"`` | ``"kinematic"``; touch_model: any object with ``n_sensors`` and
     ``observe(physics, out) -> (n_sensors,)`` (default: the body's, the gaussian touch);
     contacts and substeps are used by ``load`` to build the physics (kept here for reference).
-    ``body``: the :class:`mjgoals.body.PlanarBody` (default: the one of ``contacts``,
+    ``body``: any :class:`mjgoals.body.Body` (default: the planar body of ``contacts``,
     ``substeps`` and ``n_sensors``).
     """
 
@@ -66,7 +75,7 @@ class BodyTask(control.Task):
         random=None,
         *,
         n_sensors: int = N_SENSORS,
-        body: PlanarBody | None = None,
+        body: Body | None = None,
     ):
         if mode not in MODES:
             raise ValueError(f"unknown mode {mode!r}; expected one of {MODES}")
@@ -94,7 +103,7 @@ class BodyTask(control.Task):
         self.n_sensors = n
         self._touch = np.zeros(n)
         self._spec = specs.BoundedArray(
-            shape=(6,),
+            shape=(len(body.joint_names),),
             dtype=np.float64,
             minimum=body.joint_ranges[:, 0].copy(),
             maximum=body.joint_ranges[:, 1].copy(),
@@ -103,13 +112,16 @@ class BodyTask(control.Task):
         self._obs_spec = collections.OrderedDict(
             (name, specs.BoundedArray(lo.shape, np.float64, lo, hi, name=name))
             for name, (lo, hi) in observation_bounds(
-                mode, n, getattr(touch_model, "max_activation", np.inf)
+                mode,
+                n,
+                getattr(touch_model, "max_activation", np.inf),
+                body=None if isinstance(body, PlanarBody) else body,
             ).items()
         )
 
     def action_spec(self, physics):
-        """(6,) float64 target joint angles [rad], bounded by ``JOINT_RANGES``: values outside
-        are clipped to the range; anything that is not 6 finite numbers is a ``ValueError``."""
+        """(J,) float64 target joint angles [rad], bounded by the joint ranges: values outside
+        are clipped to the range; anything that is not J finite numbers is a ``ValueError``."""
         return self._spec
 
     def observation_spec(self, physics):
@@ -124,8 +136,14 @@ class BodyTask(control.Task):
     def after_step(self, physics) -> None:
         """Nothing after a step (no reward colouring)."""
 
+    @property
+    def sensor_map(self):
+        """The body's (n_sensors, 2) body map (``BodySpec.sensor_map``), or None (the planar
+        body: the sensors in order along one retina row)."""
+        return getattr(self.body, "sensor_map", None)
+
     def initialize_episode(self, physics):
-        """Rest posture theta = 0, at rest."""
+        """The body's rest posture, at rest."""
         physics.set_posture(self.body.rest_posture)
 
     def before_step(self, action, physics):
@@ -173,8 +191,13 @@ def load(
     environment_kwargs: dict | None = None,
     *,
     n_sensors: int = N_SENSORS,
+    body: str | Body | None = None,
 ) -> control.Environment:
     """Build the body environment (a ``dm_env.Environment``).
+
+    body: the body, a :class:`mjgoals.body.Body` or a registry name (docs/bodies.md; a name
+    other than ``"planar"`` is built with ``substeps``); None: the planar body of
+    ``sensor_layout``, ``contacts``, ``substeps`` and ``n_sensors`` (which only it takes).
 
     mode: ``"physics"`` | ``"kinematic"``. seed: for the task's RandomState (the task itself
     draws nothing). sensor_layout: ``"uniform"`` | ``"uneven"`` | ``"uneven_text"``;
@@ -185,9 +208,17 @@ def load(
     ``env.task.fast_step(env.physics, action)``. A bad argument is a ``ValueError`` naming it.
     """
     _check_load_arguments(seed, substeps, time_limit, step_limit, environment_kwargs)
-    body = PlanarBody.create(
-        sensor_layout=sensor_layout, contacts=contacts, substeps=substeps, n_sensors=n_sensors
-    )
+    if body is None or body == "planar":
+        body = PlanarBody.create(
+            sensor_layout=sensor_layout, contacts=contacts, substeps=substeps, n_sensors=n_sensors
+        )
+    elif isinstance(body, str):
+        body = get_body(body, substeps=substeps)
+    elif not isinstance(body, Body):
+        raise ValueError(f"body must be a body name or a Body, got {type(body).__name__}")
+    substeps = int(getattr(body, "substeps", substeps))
+    if mode not in MODES:
+        raise ValueError(f"unknown mode {mode!r}; expected one of {MODES}")
     physics = body.physics(mode)
     task = BodyTask(mode, touch_model, contacts, substeps, random=seed, body=body)
     control_timestep = physics.model.opt.timestep * substeps

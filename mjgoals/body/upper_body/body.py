@@ -27,14 +27,17 @@ from mjgoals.body.interface import CameraHints
 from mjgoals.body.upper_body import model as ub_model
 from mjgoals.config import ConfigError
 
-__all__ = ["DEFAULT_GRID_SIDE", "HANDS", "REACH", "UpperBodyBody", "sensor_map"]
+__all__ = ["DEFAULT_GRID_SIDE", "HANDS", "POSITION_BOUNDS", "REACH", "UpperBodyBody", "sensor_map"]
 
 HANDS: tuple[str, ...] = ub_model.HAND_BODIES
 """The hands, [left, right]: their bodies (and collision geoms) in the model."""
 
-REACH = ((-0.35, -0.55), (0.55, 0.55))
-"""((x_min, y_min), (x_max, y_max)) [m]: the horizontal extent every body point stays in
-(each arm, 0.29 m from shoulder to fingertip, reaches around its shoulder at y = +-0.11)."""
+POSITION_BOUNDS = ((-0.35, -0.45, -0.1), (0.35, 0.45, 0.6))
+"""((x, y, z) min, (x, y, z) max) [m]: the box every body point stays in (each arm, 0.29 m
+from shoulder to fingertip with the hand's 22 mm radius, reaches around its shoulder at
+(0, +-0.11, 0.235); the thighs end at x = 0.21; the head's top is at z = 0.40)."""
+REACH = (POSITION_BOUNDS[0][:2], POSITION_BOUNDS[1][:2])
+"""((x_min, y_min), (x_max, y_max)) [m]: the horizontal extent of ``POSITION_BOUNDS``."""
 
 DEFAULT_GRID_SIDE = 7
 """The goal map's side on this body (49 goals), when the config does not set
@@ -152,6 +155,7 @@ class UpperBodyBody:
         camera=ub_model.BODY_CAMERA, frame=REACH, up=(0.0, 0.0, 1.0), width=1280, height=720
     )
     grid_side: ClassVar[int] = DEFAULT_GRID_SIDE
+    position_bounds: ClassVar[tuple] = POSITION_BOUNDS
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -290,7 +294,9 @@ class UpperBodyBody:
         """A new :class:`mjgoals.body.upper_body.physics.UpperBodyPhysics` in ``mode``."""
         from mjgoals.body.upper_body.physics import UpperBodyPhysics
 
-        return UpperBodyPhysics.from_body(mode, substeps=self.substeps, neck=self.neck)
+        return UpperBodyPhysics.from_body(
+            mode, substeps=self.substeps, neck=self.neck, skin_model=self.skin_model
+        )
 
     def environment(self, mode: str, *, touch_model=None, seed=None):
         """A new ``dm_env`` environment of the body (:func:`mjgoals.task.load`) in ``mode``

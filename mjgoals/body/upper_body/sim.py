@@ -84,14 +84,8 @@ class UpperBody:
             if mode == "kinematic"
             else SelfCollision(self.skin_model, geometry=self.touch_model.geometry)
         )
-        kp = m.actuator_gainprm[:, 0]
-        kv = -m.actuator_biasprm[:, 2]
-        self._prm = np.zeros((4, m.nu))
-        self._prm[0], self._prm[1], self._prm[2] = self.ranges[:, 0], self.ranges[:, 1], kv / kp
-        self._prm[3, :3] = (1.0 / (substeps * m.opt.timestep), MAX_TARGET_SPEED, MAX_SERVO_ERROR)
-        self._q = np.zeros(m.nu)
-        self._ctrl = np.zeros(m.nu)
-        self._memory = np.zeros(m.nu)
+        self._prm = servo_parameters(m, substeps)
+        self._scratch = np.zeros((3, m.nu))
         self.touch = np.zeros(self.touch_model.n_taxels)
         self.collision = -1
         self.reset()
@@ -130,18 +124,16 @@ class UpperBody:
         """One environment step toward ``target`` ((nu,) rad, clipped to the joint ranges);
         returns ``self.touch`` (n_taxels,), overwritten by the next step."""
         t = self._target(target)
-        m, d = self.model, self.data
-        if self.mode == "kinematic":
-            d.qpos[self.qpos_ids] = np.clip(t, self.ranges[:, 0], self.ranges[:, 1])
-            mujoco.mj_kinematics(m, d)
-        else:
-            self._q[:] = d.qpos[self.qpos_ids]
-            self._memory[:] = d.userdata[: m.nu]
-            servo_command(t, self._prm, self._memory, self._q, self._ctrl)
-            d.userdata[: m.nu] = self._memory
-            d.ctrl[:] = self._ctrl
-            mujoco.mj_step(m, d, self.substeps)
-            mujoco.mj_kinematics(m, d)
+        step_to(
+            self.model,
+            self.data,
+            t,
+            kinematic=self.mode == "kinematic",
+            substeps=self.substeps,
+            prm=self._prm,
+            qpos_ids=self.qpos_ids,
+            scratch=self._scratch,
+        )
         self._observe()
         return self.touch
 
@@ -168,6 +160,51 @@ class UpperBody:
     def posture(self) -> np.ndarray:
         """(nu,) joint angles now [rad], in actuator order."""
         return self.data.qpos[self.qpos_ids].copy()
+
+
+def servo_parameters(model: mujoco.MjModel, substeps: int) -> np.ndarray:
+    """(4, nu) parameters of :func:`mjgoals.body.physics.servo_command` for this body's
+    actuators (rows lo, hi [rad], kv/kp [s], (1 / env step [1/s], MAX_TARGET_SPEED,
+    MAX_SERVO_ERROR)); the kinematic step uses rows lo, hi."""
+    m = model
+    kp = m.actuator_gainprm[:, 0]
+    kv = -m.actuator_biasprm[:, 2]
+    prm = np.zeros((4, m.nu))
+    prm[0], prm[1], prm[2] = m.actuator_ctrlrange[:, 0], m.actuator_ctrlrange[:, 1], kv / kp
+    prm[3, :3] = (1.0 / (substeps * m.opt.timestep), MAX_TARGET_SPEED, MAX_SERVO_ERROR)
+    return prm
+
+
+def step_to(
+    model: mujoco.MjModel,
+    data: mujoco.MjData,
+    target: np.ndarray,
+    *,
+    kinematic: bool,
+    substeps: int,
+    prm: np.ndarray,
+    qpos_ids: np.ndarray,
+    scratch: np.ndarray,
+) -> None:
+    """One environment step of the body toward ``target`` (nu,) [rad, finite]: kinematic,
+    qpos = the clipped target then ``mj_kinematics``; physics, the servo's command
+    (:func:`mjgoals.body.physics.servo_command`, its memory in ``data.userdata[:nu]``), then
+    ``substeps`` ``mj_step`` and ``mj_kinematics``. ``prm``: :func:`servo_parameters`;
+    ``scratch`` (3, nu) float64. The step of :class:`UpperBody` and of the body interface's
+    physics (:mod:`mjgoals.body.upper_body.physics`)."""
+    m, d = model, data
+    if kinematic:
+        d.qpos[qpos_ids] = np.clip(target, prm[0], prm[1])
+        mujoco.mj_kinematics(m, d)
+        return
+    q, memory, ctrl = scratch[0], scratch[1], scratch[2]
+    q[:] = d.qpos[qpos_ids]
+    memory[:] = d.userdata[: m.nu]
+    servo_command(target, prm, memory, q, ctrl)
+    d.userdata[: m.nu] = memory
+    d.ctrl[:] = ctrl
+    mujoco.mj_step(m, d, substeps)
+    mujoco.mj_kinematics(m, d)
 
 
 def _check_twin(full: mujoco.MjModel, twin: mujoco.MjModel) -> None:

@@ -217,3 +217,82 @@ def touch_model(mode: str, model: mujoco.MjModel, **kwargs) -> KinematicTouch | 
     if mode == "kinematic":
         return KinematicTouch(model, **kwargs)
     raise ValueError(f"unknown mode {mode!r}; expected 'physics' or 'kinematic'")
+
+
+TOUCH_MODES = ("auto", "physics", "kinematic")
+
+
+class BodyTouch:
+    """The upper body's touch as the body interface gives it (:class:`mjgoals.body.Body`'s
+    ``touch_model``): ``n_sensors``, ``max_activation``, ``observe(physics, out)`` and
+    ``hand_terms(sensor_pos, hand_pos)``.
+
+    ``mode``: ``"auto"`` (default) observes with the touch of the physics' own mode, the
+    contact forces (:class:`PhysicsTouch`) in physics mode and the geometric touch
+    (:class:`KinematicTouch`) in kinematic mode; ``"physics"`` / ``"kinematic"`` always use
+    that one. ``physics``: an :class:`mjgoals.body.upper_body.physics.UpperBodyPhysics`.
+
+    :meth:`hand_terms` is each hand's own share of touch from positions alone (the coverage
+    of docs/benchmark.md): taxel i gets from hand h ``exp(-g^2 / (2 sigma_i^2))``, g the
+    distance of the taxel beyond the sphere of radius ``R`` (the hand capsule's half length
+    plus its radius, the sphere that holds the hand) around the hand's centre, if g is within
+    the kinematic touch's gate, else 0 (sigma_i: the touch's, half the taxel's part
+    spacing); a hand's own skin and its own forearm's get 0 from it.
+    """
+
+    def __init__(self, model: mujoco.MjModel, mode: str = "auto", **kwargs) -> None:
+        if mode not in TOUCH_MODES:
+            raise ValueError(f"unknown touch mode {mode!r}; expected one of {TOUCH_MODES}")
+        self.mode = mode
+        self.kinematic = KinematicTouch(model, **kwargs) if mode != "physics" else None
+        self.physics = PhysicsTouch(model, **kwargs) if mode != "kinematic" else None
+        some = self.kinematic or self.physics
+        self.skin = some.skin
+        self.n_sensors = self.skin.n
+        self.max_activation = max(
+            t.max_activation for t in (self.kinematic, self.physics) if t is not None
+        )
+        sigma = some.sigma_scale * self.skin.spacing
+        self._inv2s2 = 1.0 / (2.0 * sigma * sigma)
+        self._gate = self.kinematic.gate if self.kinematic is not None else DEFAULT_GATE
+        g = some.geometry
+        hands = [int(np.flatnonzero(g.is_hand)[k]) for k in range(int(g.is_hand.sum()))]
+        self._reach = np.array([g.radius[i] + g.half[i] for i in hands])
+        self._own = np.zeros((len(hands), self.n_sensors), dtype=np.bool_)
+        for h, i in enumerate(hands):
+            hand_body = int(model.geom_bodyid[g.geoms[i]])
+            parent = int(model.body_parentid[hand_body])
+            self._own[h] = np.isin(self.skin.body, [hand_body, parent])
+
+    @classmethod
+    def create(cls, model: mujoco.MjModel, mode: str = "auto") -> BodyTouch:
+        """The touch of ``mode`` with the default settings (module docstring)."""
+        return cls(model, mode)
+
+    def _for(self, physics):
+        if self.mode == "auto":
+            return self.kinematic if physics.mode == "kinematic" else self.physics
+        return self.kinematic if self.mode == "kinematic" else self.physics
+
+    def observe(self, physics, out: np.ndarray) -> np.ndarray:
+        """The (n_sensors,) touch of ``physics`` as it is now, into ``out``; returns ``out``."""
+        return self._for(physics).observe(physics.model.ptr, physics.data.ptr, out)
+
+    def hand_terms(self, sensor_pos: np.ndarray, hand_pos: np.ndarray) -> np.ndarray:
+        """(H, n) each hand's own touch of taxels at ``sensor_pos`` (n, 3) [m] from hands at
+        ``hand_pos`` (H, 3) [m] (their centres), [left, right] (class docstring)."""
+        s = np.asarray(sensor_pos, dtype=np.float64)
+        h = np.asarray(hand_pos, dtype=np.float64)
+        if s.shape != (self.n_sensors, 3) or h.shape != (len(self._reach), 3):
+            raise ValueError(
+                f"hand_terms: sensor positions must be ({self.n_sensors}, 3) and hand "
+                f"positions ({len(self._reach)}, 3), got {s.shape} and {h.shape}"
+            )
+        d = np.linalg.norm(s[None, :, :] - h[:, None, :], axis=2)
+        gap = np.maximum(d - self._reach[:, None], 0.0)
+        out = np.exp(-gap * gap * self._inv2s2[None, :])
+        out[(gap > self._gate) | self._own] = 0.0
+        return out
+
+    def __repr__(self) -> str:
+        return f"BodyTouch(mode={self.mode!r})"
