@@ -108,7 +108,8 @@ class BodySpec:
     def from_env(cls, env) -> BodySpec:
         """From a ``dm_env`` environment: the action spec's bounds are the joint limits, and
         ``env.reset()``'s observation gives the touch vector's length and the rest posture
-        (observation keys ``touch`` and ``joint_angles``). Resets ``env``."""
+        (observation keys ``touch`` and ``joint_angles``); the body map is the task's
+        ``sensor_map`` if it has one (:class:`mjgoals.task.BodyTask`). Resets ``env``."""
         spec = env.action_spec()
         obs = env.reset().observation
         try:
@@ -122,6 +123,7 @@ class BodySpec:
             lower=np.asarray(spec.minimum, dtype=np.float64) * np.ones(spec.shape),
             upper=np.asarray(spec.maximum, dtype=np.float64) * np.ones(spec.shape),
             rest=np.asarray(angles, dtype=np.float64),
+            sensor_map=getattr(getattr(env, "task", None), "sensor_map", None),
         )
 
 
@@ -194,6 +196,7 @@ class Agent:
             s,
             n_sensors=body.n_sensors,
             rng=np.random.default_rng(consumer_seed(root, "som_init")),
+            sensor_map=body.sensor_map,
         )
         init_motor_controller(
             mc,
@@ -365,7 +368,7 @@ class Agent:
             p["sensor_col_x"],
             p["col_x"],
             p["row_y"],
-            p["retina_sensor_y"],
+            p["sensor_row_y"],
             p["retina_sigma_x"],
             p["retina_sigma_y"],
             p["touch_threshold"],

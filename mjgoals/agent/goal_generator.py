@@ -37,10 +37,12 @@ __all__ = [
 
 
 @njit(cache=True)
-def encode_touch(touch, sensor_col_x, col_x, row_y, sensor_y, sx, sy, threshold, image, ex):
+def encode_touch(touch, sensor_col_x, col_x, row_y, sensor_row_y, sx, sy, threshold, image, ex):
     """Touch retina (paper Fig. 13): a sum of unnormalised 2-D gaussians, one per touched sensor.
 
-    touch (S,); sensor_col_x (S,) retina x of each sensor; col_x (C,), row_y (R,) retina grid;
+    touch (S,); sensor_col_x (S,), sensor_row_y (S,) retina x and y of each sensor (the
+    paper's: all sensors on one row, ``retina_sensor_y``; a body map places them in 2-D,
+    :func:`init_goal_generator`); col_x (C,), row_y (R,) retina grid;
     image (R*C,) output, row major; ex (C,) scratch. A sensor contributes only if
     touch > threshold; its blob exp(-dx^2 / 2 sigma_x^2) exp(-dy^2 / 2 sigma_y^2) has
     sigma_x = 1e-5 + sx*touch, sigma_y = 1e-5 + sy*touch (computed as the product of a row
@@ -58,6 +60,7 @@ def encode_touch(touch, sensor_col_x, col_x, row_y, sensor_y, sx, sy, threshold,
         for c in range(n_cols):
             dx = col_x[c] - sensor_col_x[i]
             ex[c] = np.exp(-dx * dx / (2.0 * gx * gx))
+        sensor_y = sensor_row_y[i]
         for r in range(n_rows):
             dy = row_y[r] - sensor_y
             ey = np.exp(-dy * dy / (2.0 * gy * gy))
@@ -78,7 +81,7 @@ def observe_touch(p, s, touch):
         p.sensor_col_x,
         p.col_x,
         p.row_y,
-        p.retina_sensor_y,
+        p.sensor_row_y,
         p.retina_sigma_x,
         p.retina_sigma_y,
         p.touch_threshold,
@@ -184,12 +187,22 @@ def som_learn(W, xhat, out, grid, psi, rate, rule, win, radius):
 
 
 def init_goal_generator(
-    cfg: GoalGeneratorConfig, p: np.void, s: np.void, *, n_sensors: int, rng: np.random.Generator
+    cfg: GoalGeneratorConfig,
+    p: np.void,
+    s: np.void,
+    *,
+    n_sensors: int,
+    rng: np.random.Generator,
+    sensor_map: np.ndarray | None = None,
 ) -> None:
     """Fill the Goal Generator's fields of the records ``p`` (params) and ``s`` (state).
 
     SOM weights ``init_scale * N(0, 1)`` from ``rng``; unit j sits at map coordinates
-    (j // side, j % side); the n_sensors sensors are spread evenly over the retina's x range.
+    (j // side, j % side). Sensors on the retina: ``sensor_map`` None (the paper's), the
+    n_sensors sensors spread evenly by index over the retina's x range on the row
+    ``retina_sensor_y``; a body map (n_sensors, 2) in [0, 1]^2 (``BodySpec.sensor_map``,
+    docs/bodies.md "The body map"): sensor i at (u, v) goes to x = x_lo + u (x_hi - x_lo),
+    y = y_lo + v (y_hi - y_lo) of the retina's ``retina_x`` and ``retina_y`` ranges.
     """
     side = cfg.grid_side
     n, d = side * side, cfg.retina_rows * cfg.retina_cols
@@ -197,7 +210,13 @@ def init_goal_generator(
     p["grid"] = np.array([[j // side, j % side] for j in range(n)], dtype=np.float64)
     p["col_x"] = np.linspace(*cfg.retina_x, cfg.retina_cols)
     p["row_y"] = np.linspace(*cfg.retina_y, cfg.retina_rows)
-    p["sensor_col_x"] = np.linspace(*cfg.retina_x, n_sensors)
+    if sensor_map is None:
+        p["sensor_col_x"] = np.linspace(*cfg.retina_x, n_sensors)
+        p["sensor_row_y"] = cfg.retina_sensor_y
+    else:
+        (x_lo, x_hi), (y_lo, y_hi) = cfg.retina_x, cfg.retina_y
+        p["sensor_col_x"] = x_lo + sensor_map[:, 0] * (x_hi - x_lo)
+        p["sensor_row_y"] = y_lo + sensor_map[:, 1] * (y_hi - y_lo)
     p["retina_sensor_y"] = cfg.retina_sensor_y
     p["retina_sigma_x"] = cfg.retina_sigma_x
     p["retina_sigma_y"] = cfg.retina_sigma_y

@@ -176,7 +176,7 @@ def encode_touch(p: dict, s: dict, touch: np.ndarray) -> None:
         sx = 1e-5 + p["retina_sigma_x"] * touch[i]
         sy = 1e-5 + p["retina_sigma_y"] * touch[i]
         ex = np.exp(-((p["col_x"] - p["sensor_col_x"][i]) ** 2) / (2 * sx * sx))
-        ey = np.exp(-((p["row_y"] - p["retina_sensor_y"]) ** 2) / (2 * sy * sy))
+        ey = np.exp(-((p["row_y"] - p["sensor_row_y"][i]) ** 2) / (2 * sy * sy))
         image += np.outer(ey, ex)
     image = image.ravel()
     s["delta"] = image - s["image_prev"]

@@ -167,6 +167,7 @@ def param_dtype(d: Dims) -> np.dtype:
             ("col_x", "f8", (d.cols,)),  # retina column x
             ("row_y", "f8", (d.rows,)),  # retina row y
             ("sensor_col_x", "f8", (S,)),  # retina x of each sensor
+            ("sensor_row_y", "f8", (S,)),  # retina y of each sensor (the body map's)
             ("W_rr_T", "f8", (n, n)),  # recurrent weights W_rr (eq. 10), transposed
             ("W_gr", "f8", (N, n)),  # goal-to-reservoir weights, one row per goal
             ("lower", "f8", (J,)),  # theta = lower + u * scale (rad)

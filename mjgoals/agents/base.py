@@ -94,6 +94,9 @@ class TrainingBody:
 
     @property
     def posture(self) -> np.ndarray:
+        view = getattr(self.physics, "posture_view", None)  # a body's own posture buffer
+        if view is not None:
+            return view().copy()
         return self.physics.data.qpos[: self.spec.n_joints].copy()
 
     def positions(self) -> tuple[np.ndarray, np.ndarray]:

@@ -81,10 +81,11 @@ def hand_touch(
     """
     sens = np.ascontiguousarray(sensor_xy, dtype=np.float64)
     hands = np.ascontiguousarray(hand_xy, dtype=np.float64)
-    if sens.shape != (touch_model.n_sensors, 2) or hands.shape != (2, 2):
+    d = sens.shape[-1] if sens.ndim == 2 else 2  # 2 in the plane, 3 in space
+    if sens.shape != (touch_model.n_sensors, d) or hands.shape != (2, d):
         raise ValueError(
-            f"hand_touch: sensor_xy must be ({touch_model.n_sensors}, 2) and hand_xy (2, 2), "
-            f"got {sens.shape} and {hands.shape}"
+            f"hand_touch: sensor_xy must be ({touch_model.n_sensors}, {d}) and hand_xy "
+            f"(2, {d}), got {sens.shape} and {hands.shape}"
         )
     if not (np.isfinite(sens).all() and np.isfinite(hands).all()):
         raise ValueError("hand_touch: non-finite sensor or hand positions")

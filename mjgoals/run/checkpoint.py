@@ -57,7 +57,8 @@ _MATCH_LOGS = {  # log list -> (dtype, trailing shape given N goals and the agen
     "match_goal": (np.int64, lambda n, b: ()),
     "match_touch": (np.float64, lambda n, b: (b.n_sensors,)),
     "match_posture": (np.float64, lambda n, b: (b.n_joints,)),
-    "match_chain": (np.float64, lambda n, b: (8, 2)),
+    # the body line (8, 2) of a body drawn as a line (the planar body); (0, 2) otherwise
+    "match_chain": (np.float64, lambda n, b: (8 if b.sensor_map is None else 0, 2)),
     "match_psi": (np.float64, lambda n, b: (n,)),
 }
 _SNAP_FIELDS = ("trial", "timestep", "som_weights", "targets", "psi", "xi", "discovered", "mm")
@@ -78,13 +79,17 @@ _BODY_KEYS = ("n_sensors", "lower", "upper", "rest")
 
 
 def _body_arrays(body: BodySpec) -> dict[str, np.ndarray]:
-    """The agent's body spec (so that loading needs no environment)."""
-    return {
+    """The agent's body spec (so that loading needs no environment); its body map only if it
+    has one (a planar checkpoint holds none)."""
+    arrays = {
         "body/n_sensors": np.array(body.n_sensors, dtype=np.int64),
         "body/lower": body.lower,
         "body/upper": body.upper,
         "body/rest": body.rest,
     }
+    if body.sensor_map is not None:
+        arrays["body/sensor_map"] = np.asarray(body.sensor_map, dtype=np.float64)
+    return arrays
 
 
 def _body_from(arrays: dict) -> BodySpec:
@@ -94,6 +99,11 @@ def _body_from(arrays: dict) -> BodySpec:
         lower=_arr(arrays, "body/lower", np.float64, (j,)),
         upper=_arr(arrays, "body/upper", np.float64, (j,)),
         rest=_arr(arrays, "body/rest", np.float64, (j,)),
+        sensor_map=(
+            _arr(arrays, "body/sensor_map", np.float64, (None, 2))
+            if "body/sensor_map" in arrays
+            else None
+        ),
     )
 
 

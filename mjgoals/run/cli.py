@@ -12,6 +12,7 @@ from pathlib import Path
 
 from mjgoals.agents import AGENTS, PAPER_AGENTS, agent_class
 from mjgoals.config import (
+    CHOICES,
     PRESETS,
     RANGES,
     Config,
@@ -22,6 +23,8 @@ from mjgoals.config import (
     to_toml,
 )
 from mjgoals.errors import RunInterrupted, UserError
+
+BODIES = CHOICES[("body", "name")]
 
 MAX_REPEATS = 1000
 """``evaluate --repeats`` at most (each repeat recalls every goal once)."""
@@ -69,6 +72,11 @@ def add_config_options(p: argparse.ArgumentParser, *, per_run: bool = True) -> N
         choices=["physics", "kinematic"],
         help=f"body mode (body.mode; default {d.body.mode})",
     )
+    p.add_argument(
+        "--body",
+        metavar="NAME",
+        help=f"the body (body.name; default {d.body.name}): " + ", ".join(BODIES),
+    )
     g = p.add_mutually_exclusive_group()
     g.add_argument(
         "--timesteps",
@@ -102,6 +110,11 @@ def config_from_args(args: argparse.Namespace) -> Config:
         sets.append(f"run.seed={args.seed}")
     if args.mode is not None:
         sets.append(f"body.mode={args.mode}")
+    body = getattr(args, "body", None)
+    if body is not None:
+        if body not in BODIES:
+            raise UserError(f"unknown body {body!r}; expected one of {', '.join(BODIES)}")
+        sets.append(f"body.name={body}")
     if args.timesteps is not None:
         sets += [f"run.timesteps={args.timesteps}", "run.trials=0"]
     if args.trials is not None:

@@ -45,7 +45,10 @@ def match_arrays(cfg: Config, st: RunState) -> dict[str, np.ndarray]:
         "goal": np.array(logs.match_goal, dtype=np.int64),
         "touch": np.array(logs.match_touch, dtype=np.float64).reshape(m, spec.n_sensors),
         "posture": np.array(logs.match_posture, dtype=np.float64).reshape(m, spec.n_joints),
-        "chain": np.array(logs.match_chain, dtype=np.float64).reshape(m, 8, 2),
+        # the body line of a body drawn as a line (the planar body, which has no body map)
+        "chain": np.array(logs.match_chain, dtype=np.float64).reshape(
+            m, 8 if spec.sensor_map is None else 0, 2
+        ),
         "psi": np.array(logs.match_psi, dtype=np.float64).reshape(m, cfg.n_goals),
     }
 

@@ -129,13 +129,13 @@ class TrialRecords(NamedTuple):
     rows: np.ndarray  # (B, 10) float64: trials.csv rows
     match_ints: np.ndarray  # (B, 3) int64: timestep, trial, goal of each match
     match_touch: np.ndarray  # (B, S)
-    match_posture: np.ndarray  # (B, 6) rad
-    match_chain: np.ndarray  # (B, 8, 2) body line
+    match_posture: np.ndarray  # (B, J) rad
+    match_chain: np.ndarray  # (B, 8, 2) body line; (B, 0, 2) for a body that is not a line
     match_psi: np.ndarray  # (B, N) psi before the trial's update
     som_prev: np.ndarray  # (N, D) SOM weights at the last trial end
-    readout_prev: np.ndarray  # (6, R) readout weights at the last trial end
-    rest: np.ndarray  # (6,) rad, checked and clipped
-    lo: np.ndarray  # (6,) joint limits of the body line [rad]
+    readout_prev: np.ndarray  # (J, R) readout weights at the last trial end
+    rest: np.ndarray  # (J,) rad, checked and clipped
+    lo: np.ndarray  # (J,) joint limits of the body line [rad]
     hi: np.ndarray
 
 
@@ -263,7 +263,8 @@ def end_trial(state, limits, chunk, rec, touch, posture, t_begin):
         rec.match_ints[m, 2] = goal
         rec.match_touch[m, :] = touch
         rec.match_posture[m, :] = posture
-        body_line_into(posture, rec.lo, rec.hi, rec.match_chain[m])
+        if rec.match_chain.shape[1] > 0:  # a body drawn as a line (the planar body)
+            body_line_into(posture, rec.lo, rec.hi, rec.match_chain[m])
         rec.match_psi[m, :] = s.psi_before
         c.matches = m + 1
     c.trials += 1
@@ -365,7 +366,9 @@ class TrialLoop:
         self.params, self.state, self.memo = agent.params, agent.state, agent.memo
         self.physics = physics
         self.touch = np.zeros(physics.n_sensors)
-        self.posture = physics.data.qpos[:6]
+        view = getattr(physics, "posture_view", None)  # a body's own (J,) posture buffer
+        self.posture = physics.data.qpos[:6] if view is None else view()
+        self.line_points = 8 if isinstance(physics, BodyPhysics) else 0  # match_chain's
         self.threshold = float(threshold)
         self.stat_counts = np.zeros(2, dtype=np.int64)  # steps, touched steps (one call's)
         self.cov_hand = np.zeros((2, physics.n_sensors))  # scratch of hand_coverage
@@ -544,12 +547,12 @@ class TrialLoop:
                 rows=np.zeros((k, 10)),
                 match_ints=np.zeros((k, 3), dtype=np.int64),
                 match_touch=np.zeros((k, s_n)),
-                match_posture=np.zeros((k, 6)),
-                match_chain=np.zeros((k, 8, 2)),
+                match_posture=np.zeros((k, self.posture.shape[0])),
+                match_chain=np.zeros((k, self.line_points, 2)),
                 match_psi=np.zeros((k, self.state[0]["psi"].shape[0])),
                 som_prev=som_prev,
                 readout_prev=readout_prev,
-                rest=np.zeros(6),
+                rest=np.zeros(self.posture.shape[0]),
                 lo=np.ascontiguousarray(self.ranges[:, 0], dtype=np.float64),
                 hi=np.ascontiguousarray(self.ranges[:, 1], dtype=np.float64),
             )

@@ -21,7 +21,6 @@ from mjgoals.agent.agent import BAD_INPUT, TRIAL_END, Agent
 from mjgoals.agent.predictor import COMPETENT
 from mjgoals.agents.intrinsic_goals import paper_agent
 from mjgoals.body import body_from_config
-from mjgoals.body.physics import check_action
 from mjgoals.body.touch import GaussianTouch
 from mjgoals.config import Config
 from mjgoals.run.checkpoint import check_physics_state, load_checkpoint, save_checkpoint
@@ -139,7 +138,7 @@ class PaperLearner:
         if st.touch is not None:
             loop.touch[:] = st.touch
         agent.check_inputs(loop.touch, loop.posture)  # the kernel refuses wrong shapes too
-        self.rest = body.clip(check_action(agent.body.rest))
+        self.rest = body.clip(agent.body.rest)  # BodySpec checked it: J finite numbers
         self.random_logs = st.logs if cfg.run.random else None
 
     @property

@@ -226,13 +226,16 @@ class _Benchmark:
     ``run.trials``) reaches the next of the job's evaluation points
     (:func:`mjgoals.run.job.evaluation_points`), and at the end of the run. The recall runs
     on copies of the agent and on an environment of its own, so an evaluation does not change
-    learning."""
+    learning. The benchmark's target set (v1) is the planar body's: on another body there
+    is nothing to evaluate and benchmark.csv stays empty (docs/bodies.md)."""
 
     def __init__(self, job: Job, cfg: Config, st) -> None:
         self.job, self.cfg, self.st = job, cfg, st
         self.by_trials = cfg.run.trials > 0
         total = cfg.run.trials if self.by_trials else cfg.run.timesteps
-        self.points = evaluation_points(total, cfg.benchmark.evaluations, rounding=job.rounding)
+        self.enabled = cfg.body.name == "planar"  # the v1 targets: the planar body's sensors
+        evaluations = cfg.benchmark.evaluations if self.enabled else 0
+        self.points = evaluation_points(total, evaluations, rounding=job.rounding)
         self._recall = None
         self._env = None
         self._targets = None
@@ -282,6 +285,8 @@ class _Benchmark:
         return int(rows[-1][0]) if rows else None
 
     def evaluate(self, now_t: int) -> None:
+        if not self.enabled:
+            return
         self._ensure()
         k = self.cfg.benchmark.max_steps
         recall = self._recall
