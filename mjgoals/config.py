@@ -732,22 +732,61 @@ def parse_set(items: list[str]) -> dict[str, dict[str, str]]:
     return out
 
 
+BODY_DEFAULTS: dict[str, dict[tuple[str, str], Any]] = {
+    "upper-body": {("goal_generator", "grid_side"): 7},
+}
+"""Settings whose default depends on the body (``body.name``): applied by
+:func:`load_config` where neither the preset, the config file nor ``--set`` sets the key, so
+the resolved config (a run's config.toml) records the value used. Why these values:
+docs/bodies.md ("The goal map")."""
+
+
+def _keys_of(data: dict[str, Any]) -> set[tuple[str, str]]:
+    return {
+        (section, key)
+        for section, values in data.items()
+        if isinstance(values, dict)
+        for key in values
+    }
+
+
+def apply_body_defaults(cfg: Config, given: set[tuple[str, str]]) -> Config:
+    """``cfg`` with the defaults of its body (:data:`BODY_DEFAULTS`) for every key not in
+    ``given`` (the (section, key) pairs the user set)."""
+    defaults = {k: v for k, v in BODY_DEFAULTS.get(cfg.body.name, {}).items() if k not in given}
+    if not defaults:
+        return cfg
+    data: dict[str, dict[str, Any]] = {}
+    for (section, key), value in defaults.items():
+        data.setdefault(section, {})[key] = value
+    return _apply(cfg, data, f"the {cfg.body.name} body's defaults")
+
+
 def load_config(
     path: str | Path | None = None,
     sets: list[str] | None = None,
     preset: str | None = None,
     base: Config | None = None,
 ) -> Config:
-    """Build a validated config: defaults <- preset <- TOML file <- ``--set`` overrides."""
+    """Build a validated config: defaults <- preset <- TOML file <- ``--set`` overrides; then
+    the body's own defaults (:data:`BODY_DEFAULTS`) for the keys none of them set."""
     cfg = base or Config()
+    given: set[tuple[str, str]] = set()
     if preset is not None:
         if preset not in PRESETS:
             raise ConfigError(f"unknown preset {preset!r} (known: {', '.join(PRESETS)})")
         cfg = _apply(cfg, PRESETS[preset], f"preset {preset}")
+        given |= _keys_of(PRESETS[preset])
     if path is not None:
-        cfg = _apply(cfg, read_toml(path), str(path))
+        data = read_toml(path)
+        cfg = _apply(cfg, data, str(path))
+        given |= _keys_of(data)
     if sets:
-        cfg = _apply(cfg, parse_set(sets), "--set")
+        parsed = parse_set(sets)
+        cfg = _apply(cfg, parsed, "--set")
+        given |= _keys_of(parsed)
+    if base is None:  # a base config (a run's, a sweep's) has its body defaults already
+        cfg = apply_body_defaults(cfg, given)
     return validate(apply_agent_settings(cfg))
 
 

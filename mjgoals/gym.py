@@ -1,7 +1,9 @@
 """A native Gymnasium interface to the body (optional extra: ``pip install 'mjgoals[gym]'``).
 
 Importing this module registers the ids ``mjgoals/Body-v0`` (physics mode) and
-``mjgoals/BodyKinematic-v0`` (kinematic mode)::
+``mjgoals/BodyKinematic-v0`` (kinematic mode) of the planar body, and
+``mjgoals/UpperBody-v0`` / ``mjgoals/UpperBodyKinematic-v0`` of the 3-D upper body
+(``body="upper-body"``: 10 joints, 376 taxels, positions (., 3) in metres; docs/bodies.md)::
 
     import gymnasium
     import mjgoals.gym  # noqa: F401  (registers the ids)
@@ -48,7 +50,7 @@ except ModuleNotFoundError as exc:  # the optional extra is not installed
         name=exc.name,
     ) from None
 
-from mjgoals.body import DEFAULT_CONTACTS, N_SENSORS, PlanarBody
+from mjgoals.body import DEFAULT_CONTACTS, N_SENSORS, PlanarBody, get_body
 from mjgoals.body.physics import as_action
 from mjgoals.task import load, observation_bounds
 
@@ -81,7 +83,9 @@ class BodyEnv(gymnasium.Env):
     "all"), ``sensor_layout`` ("uniform" | "uneven" | "uneven_text"), ``n_sensors`` (30),
     ``touch_model`` ("gaussian" | "contact" | an object), ``substeps`` (10), ``start``
     ("rest" | "random"), ``render_mode`` (None | "rgb_array"), ``width`` / ``height`` of
-    rendered frames.
+    rendered frames; ``body`` ("planar" | "upper-body": the body, docs/bodies.md; the upper
+    body takes ``mode``, ``substeps``, ``start`` and the render options, its touch is its
+    mode's own and ``touch_model`` "gaussian" means that one).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 50}
@@ -99,13 +103,25 @@ class BodyEnv(gymnasium.Env):
         render_mode: str | None = None,
         width: int = 320,
         height: int = 240,
+        body: str = "planar",
     ) -> None:
         if start not in STARTS:
             raise ValueError(f"unknown start {start!r}; expected one of {STARTS}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"unknown render_mode {render_mode!r}; expected None or 'rgb_array'")
-        n = PlanarBody.create(n_sensors=n_sensors).n_sensors
-        touch = make_touch_model(touch_model, n)
+        if body == "planar":
+            the_body = PlanarBody.create(n_sensors=n_sensors)
+            n = the_body.n_sensors
+            touch = make_touch_model(touch_model, n)
+        else:
+            the_body = get_body(body, substeps=substeps)
+            n = the_body.n_sensors
+            if touch_model is None or touch_model == "gaussian":
+                touch = the_body.touch_model()
+            elif isinstance(touch_model, str):
+                raise ValueError(f"the {body} body's touch is its own: touch_model 'gaussian'")
+            else:
+                touch = touch_model
         touch_max = float(getattr(touch, "max_activation", np.inf))
         if not np.isfinite(touch_max):
             raise ValueError("the touch model needs a finite max_activation for a bounded Box")
@@ -116,7 +132,9 @@ class BodyEnv(gymnasium.Env):
             touch_model=touch,
             substeps=substeps,
             n_sensors=n,
+            body=None if body == "planar" else the_body,
         )
+        self.body = the_body
         self.mode, self.start, self.render_mode = mode, start, render_mode
         self.n_sensors = n
         self._size = (int(width), int(height))
@@ -125,10 +143,11 @@ class BodyEnv(gymnasium.Env):
         self.metadata = {**self.metadata, "render_fps": round(1.0 / self._env.control_timestep())}
         lo, hi = self.task.body.joint_ranges[:, 0], self.task.body.joint_ranges[:, 1]
         self._lo, self._half = lo.copy(), (hi - lo) / 2.0
-        self.action_space = spaces.Box(-1.0, 1.0, shape=(6,), dtype=np.float32)
+        self._n_joints = len(the_body.joint_names)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(self._n_joints,), dtype=np.float32)
+        bounds = observation_bounds(mode, n, touch_max, body=None if body == "planar" else the_body)
         self._bounds = {
-            k: (lo_.astype(np.float32), hi_.astype(np.float32))
-            for k, (lo_, hi_) in observation_bounds(mode, n, touch_max).items()
+            k: (lo_.astype(np.float32), hi_.astype(np.float32)) for k, (lo_, hi_) in bounds.items()
         }
         self.observation_space = spaces.Dict(
             {k: spaces.Box(lo_, hi_, dtype=np.float32) for k, (lo_, hi_) in self._bounds.items()}
@@ -148,16 +167,26 @@ class BodyEnv(gymnasium.Env):
     def to_joint_targets(self, action) -> np.ndarray:
         """Normalised action (6,) in [-1, 1] -> (6,) float64 target joint angles [rad]
         (clipped to [-1, 1] first; ``ValueError`` unless 6 finite numbers)."""
-        a = as_action(action)
+        j = self._n_joints
+        if j == 6:
+            a = as_action(action)
+        else:
+            try:
+                a = np.ascontiguousarray(action, dtype=np.float64)
+            except (TypeError, ValueError):
+                raise ValueError(f"action must be {j} finite numbers") from None
+            if a.shape != (j,):
+                raise ValueError(f"action must be {j} finite numbers; got shape {a.shape}")
         if not np.isfinite(a).all():
-            raise ValueError(f"action must be 6 finite numbers; got {a.tolist()}")
+            raise ValueError(f"action must be {j} finite numbers; got {a.tolist()}")
         return self._lo + (np.clip(a, -1.0, 1.0) + 1.0) * self._half
 
     def _observation(self, touch) -> dict:
         p = self.physics
         sens, hands = p.fast_positions()
+        view = getattr(p, "posture_view", None)
         raw = {
-            "joint_angles": p.data.qpos[:6],
+            "joint_angles": p.data.qpos[:6] if view is None else view(),
             "touch": touch,
             "hand_positions": hands,
             "sensor_positions": sens,
@@ -188,6 +217,9 @@ class BodyEnv(gymnasium.Env):
     def render(self):
         if self.render_mode != "rgb_array":
             return None
+        if not isinstance(self.body, PlanarBody):
+            w, h = self._size
+            return self.physics.render(h, w, camera_id=self.body.camera.camera)
         if self._renderer is None:
             from mjgoals.body.rendering import Renderer
 
@@ -221,16 +253,24 @@ class IntrinsicReward(gymnasium.Wrapper):
         return obs, float(self.intrinsic_reward(obs, action, info)), terminated, truncated, info
 
 
+ENV_IDS = {
+    "mjgoals/Body-v0": {"mode": "physics"},
+    "mjgoals/BodyKinematic-v0": {"mode": "kinematic"},
+    "mjgoals/UpperBody-v0": {"mode": "physics", "body": "upper-body"},
+    "mjgoals/UpperBodyKinematic-v0": {"mode": "kinematic", "body": "upper-body"},
+}
+"""The registered ids and their constructor arguments."""
+
+
 def register_envs() -> None:
-    """Register ``mjgoals/Body-v0`` (physics) and ``mjgoals/BodyKinematic-v0`` (kinematic)
-    with Gymnasium (idempotent)."""
-    for env_id, mode in (("mjgoals/Body-v0", "physics"), ("mjgoals/BodyKinematic-v0", "kinematic")):
+    """Register the ids of :data:`ENV_IDS` with Gymnasium (idempotent)."""
+    for env_id, kwargs in ENV_IDS.items():
         if env_id not in gymnasium.registry:
             gymnasium.register(
                 id=env_id,
                 entry_point="mjgoals.gym:BodyEnv",
                 max_episode_steps=DEFAULT_MAX_EPISODE_STEPS,
-                kwargs={"mode": mode},
+                kwargs=dict(kwargs),
             )
 
 

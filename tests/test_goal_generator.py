@@ -25,7 +25,9 @@ def test_encode_touch_places_blob_at_sensor_column_and_centre_row():
     touch = np.zeros(30)
     touch[0] = 1.0  # sensor 0 sits exactly on column 0
     image = np.zeros(400)
-    encode_touch(touch, sensor_x, col_x, row_y, np.full(len(touch), 1.0), 0.2, 0.6, 0.1, image, np.zeros(20))
+    encode_touch(
+        touch, sensor_x, col_x, row_y, np.full(len(touch), 1.0), 0.2, 0.6, 0.1, image, np.zeros(20)
+    )
     img = image.reshape(20, 20)
     r, c = np.unravel_index(img.argmax(), img.shape)
     assert c == 0 and r in (9, 10)  # y = 1 lies between rows 9 and 10
@@ -106,7 +108,9 @@ def test_encode_touch_two_sensors_add_up_and_match_the_direct_formula():
     touch = np.zeros(30)
     touch[[4, 17]] = [0.5, 1.3]
     image = np.zeros(400)
-    encode_touch(touch, sensor_x, col_x, row_y, np.full(len(touch), 1.0), 0.2, 0.6, 0.1, image, np.zeros(20))
+    encode_touch(
+        touch, sensor_x, col_x, row_y, np.full(len(touch), 1.0), 0.2, 0.6, 0.1, image, np.zeros(20)
+    )
     expect = np.zeros((20, 20))
     for i in (4, 17):
         gx, gy = 1e-5 + 0.2 * touch[i], 1e-5 + 0.6 * touch[i]

@@ -26,7 +26,7 @@ from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.ticker import FuncFormatter, NullFormatter  # noqa: E402
 
 from mjgoals.analysis.figures import STYLE, save_figure  # noqa: E402
-from mjgoals.body import body_from_record, get_body, line_drawing  # noqa: E402
+from mjgoals.body import LineDrawing, body_from_record, get_body, line_drawing  # noqa: E402
 from mjgoals.config import ConfigError  # noqa: E402
 from mjgoals.errors import UserError  # noqa: E402
 
@@ -104,6 +104,9 @@ def fig_coverage(data: dict[str, Any], path: Path) -> None:
     """Per agent, the body at rest with each sensor's per-hand coverage fraction."""
     agents = data["agents"]
     body = _body(data)
+    if not isinstance(body, LineDrawing):
+        _fig_part_coverage(data, body, path)
+        return
     line = line_drawing(body)
     chain = line.forward_kinematics(body.rest_posture)
     norm = Normalize(0.0, 1.0)
@@ -161,4 +164,41 @@ def fig_coverage(data: dict[str, Any], path: Path) -> None:
             "(colour: fraction of seeds; left hand above the body, right hand below; "
             "covered: mean over seeds)"
         )
+        save_figure(fig, path)
+
+
+def _fig_part_coverage(data: dict[str, Any], body, path: Path) -> None:
+    """Per agent and hand, the fraction of each body part's sensors that hand touched during
+    learning (mean over seeds), for a body that is not drawn as a line (the upper body)."""
+    agents = data["agents"]
+    parts = np.asarray(body.sensor_parts)
+    names = list(body.body_parts)
+    y = np.arange(len(names))
+    with matplotlib.rc_context(STYLE):
+        fig = Figure(figsize=(7.6, 0.8 + 0.22 * len(names) * len(agents)), layout="constrained")
+        axes = fig.subplots(len(agents), 1, squeeze=False)[:, 0]
+        for ax, agent in zip(axes, agents, strict=True):
+            cov = data["per_agent"][agent]["coverage"]
+            ax.set_yticks(y)
+            ax.set_yticklabels(names, fontsize=7)
+            ax.set_xlim(0.0, 1.0)
+            if cov["left"]["fraction"] is None:
+                ax.set_title(f"{agent}: no finished run", loc="left")
+                continue
+            n = cov["left"]["n_sensors"]
+            if n != body.n_sensors:
+                raise UserError(f"coverage of {n} sensors on the {body.n_sensors} of the body")
+            for hand, dy, color in (("left", -0.2, "tab:blue"), ("right", 0.2, "tab:orange")):
+                frac = np.asarray(cov[hand]["fraction"], dtype=float)
+                per_part = [frac[parts == k].mean() for k in range(len(names))]
+                ax.barh(y + dy, per_part, height=0.4, color=color, label=f"{hand} hand")
+            ax.invert_yaxis()
+            ax.set_title(
+                f"{agent}: covered {cov['left']['mean']:.1f}/{n} (left hand), "
+                f"{cov['right']['mean']:.1f}/{n} (right hand)",
+                loc="left",
+            )
+        axes[0].legend(fontsize=7, loc="lower right")
+        axes[-1].set_xlabel("fraction of the part's sensors touched (mean over seeds)")
+        fig.suptitle("Sensors each hand touched during learning, per body part")
         save_figure(fig, path)

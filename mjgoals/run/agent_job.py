@@ -86,7 +86,10 @@ class AgentRunState:
 # ----------------------------------------------------------------------------- files
 def evaluation_timesteps(cfg: Config) -> list[int]:
     """The timesteps at which the benchmark is evaluated: ``floor(k * T / E)`` for k = 1..E
-    (T = run.timesteps, E = benchmark.evaluations; duplicates and 0 dropped), and always T."""
+    (T = run.timesteps, E = benchmark.evaluations; duplicates and 0 dropped), and always T.
+    None on a body other than the planar one: the benchmark's targets (v1) are its sensors'."""
+    if cfg.body.name != "planar":
+        return []
     t_end, e = cfg.run.timesteps, cfg.benchmark.evaluations
     points = sorted({k * t_end // e for k in range(1, e + 1)} - {0}) if e else []
     if not points or points[-1] != t_end:

@@ -1100,7 +1100,9 @@ def format_dims(cfg: Config, body) -> dict[str, int]:
         "D": g.retina_rows * g.retina_cols,
         "sensors": body.n_sensors,
         "joints": n_joints,
-        "points": n_joints + 2,  # the body line: shoulder, joints and hand of each arm
+        # the body line (shoulder, joints and hand of each arm) of a body drawn as a line;
+        # none for another body (docs/bodies.md)
+        "points": int(body.line_points) if hasattr(body, "line_points") else 0,
     }
 
 

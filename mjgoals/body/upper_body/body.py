@@ -25,7 +25,7 @@ import numpy as np
 
 from mjgoals.body.interface import CameraHints
 from mjgoals.body.upper_body import model as ub_model
-from mjgoals.config import ConfigError
+from mjgoals.config import BODY_DEFAULTS, ConfigError
 
 __all__ = ["DEFAULT_GRID_SIDE", "HANDS", "POSITION_BOUNDS", "REACH", "UpperBodyBody", "sensor_map"]
 
@@ -39,7 +39,7 @@ from shoulder to fingertip with the hand's 22 mm radius, reaches around its shou
 REACH = (POSITION_BOUNDS[0][:2], POSITION_BOUNDS[1][:2])
 """((x_min, y_min), (x_max, y_max)) [m]: the horizontal extent of ``POSITION_BOUNDS``."""
 
-DEFAULT_GRID_SIDE = 7
+DEFAULT_GRID_SIDE: int = BODY_DEFAULTS["upper-body"][("goal_generator", "grid_side")]
 """The goal map's side on this body (49 goals), when the config does not set
 ``goal_generator.grid_side``: measured against 5 and 10 (docs/bodies.md, "The goal map")."""
 

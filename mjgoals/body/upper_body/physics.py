@@ -166,9 +166,7 @@ class UpperBodyPhysics(dm_mujoco.Physics):
         done (taxel sites placed), the last touch in its ``touch_*`` sensors. The same object
         every call (brought up to date by each call)."""
         if self._skin_physics is None:
-            self._skin_physics = SkinPhysics.from_model(
-                dm_mujoco.wrapper.MjModel(self._skin_model)
-            )
+            self._skin_physics = SkinPhysics.from_model(dm_mujoco.wrapper.MjModel(self._skin_model))
         sp = self._skin_physics
         sm, sd = sp.model.ptr, sp.data.ptr
         size = mujoco.mj_stateSize(self._m, STATE_SPEC)
