@@ -733,7 +733,7 @@ def parse_set(items: list[str]) -> dict[str, dict[str, str]]:
 
 
 BODY_DEFAULTS: dict[str, dict[tuple[str, str], Any]] = {
-    "upper-body": {("goal_generator", "grid_side"): 7},
+    "upper-body": {("goal_generator", "grid_side"): 5},
 }
 """Settings whose default depends on the body (``body.name``): applied by
 :func:`load_config` where neither the preset, the config file nor ``--set`` sets the key, so

@@ -12,7 +12,8 @@ run checkpoints). A progress line is printed per run. Then ``DIR/battery.json`` 
 * the paper's agents (intrinsic-goals, uniform-goals): goals discovered and competent over
   time (the run's snapshots and its end), whether and when the map converged (all goals
   competent), and which body parts are learnt first: each goal's body part is the part
-  holding most of its matched touch, and it is learnt at its first match with competence
+  holding most of its matched touch (the touching hand's own skin left out unless a hand is
+  what was touched), and it is learnt at its first match with competence
   psi >= 0.9 (``mjgoals.agent.predictor.COMPETENT``); per part, the median such timestep over
   goals and seeds;
 * every agent: per-hand body-part coverage, BabyBench's measure: the fraction of the body
@@ -121,6 +122,12 @@ def paper_measures(rd: RunDir, body) -> dict:
         rows = np.flatnonzero(m["goal"] == g)
         touch = m["touch"][rows].sum(axis=0)
         per_part = np.bincount(parts, weights=touch, minlength=len(names))
+        # the touched part, not the toucher: a hand's own skin counts only in hand-to-hand
+        # touch (a touching hand feels the contact too)
+        hands = [names.index(h) for h in body.hands]
+        others = per_part.copy()
+        others[hands] = 0.0
+        per_part = others if others.max() > 0 else per_part
         part = names[int(per_part.argmax())] if per_part.max() > 0 else None
         comp = rows[m["psi"][rows, g] >= COMPETENT]
         if part is not None and len(comp):

@@ -19,7 +19,7 @@ from mjgoals.agent.agent import Agent, BodySpec
 from mjgoals.body import Body, get_body
 from mjgoals.body.upper_body.body import UpperBodyBody
 from mjgoals.body.upper_body.physics import UpperBodyPhysics
-from mjgoals.config import ConfigError, load_config
+from mjgoals.config import BODY_DEFAULTS, ConfigError, load_config, to_toml
 from mjgoals.run.rundir import RunDir, checkpoint_info
 from mjgoals.run.runner import run
 from mjgoals.task import load
@@ -106,11 +106,19 @@ def test_the_retina_places_sensors_by_the_body_map(body):
         BodySpec(n_sensors=3, lower=[0.0], upper=[1.0], rest=[0.5], sensor_map=np.ones((2, 2)))
 
 
-def test_the_goal_map_default_is_the_bodys_and_recorded():
+def test_the_goal_map_default_is_the_bodys_and_recorded(monkeypatch, tmp_path):
     cfg = load_config(sets=["body.name=upper-body"])
-    assert cfg.goal_generator.grid_side == UpperBodyBody.grid_side == 7
-    assert load_config(sets=["body.name=upper-body", "goal_generator.grid_side=5"]).n_goals == 25
-    assert load_config().goal_generator.grid_side == 5  # the planar default is untouched
+    assert cfg.goal_generator.grid_side == UpperBodyBody.grid_side == 5
+    # a body default applies where nothing sets the key, and the resolved config records it
+    monkeypatch.setitem(BODY_DEFAULTS, "upper-body", {("goal_generator", "grid_side"): 6})
+    assert load_config(sets=["body.name=upper-body"]).goal_generator.grid_side == 6
+    assert "grid_side = 6" in to_toml(load_config(sets=["body.name=upper-body"]))
+    given = ["body.name=upper-body", "goal_generator.grid_side=4"]
+    assert load_config(sets=given).goal_generator.grid_side == 4
+    toml = tmp_path / "c.toml"
+    toml.write_text('[body]\nname = "upper-body"\n[goal_generator]\ngrid_side = 3\n')
+    assert load_config(toml).goal_generator.grid_side == 3
+    assert load_config().goal_generator.grid_side == 5  # the planar body has none
 
 
 # ---------------------------------------------------------------------------- physics
@@ -226,7 +234,7 @@ def test_same_seed_same_files(tmp_path, mode):
 def test_a_short_run_discovers_goals(tmp_path):
     s = run(_cfg("kinematic", "run.seed=1", "run.timesteps=4000"), tmp_path / "r", progress=False)
     assert s["goals_discovered"] >= 5
-    assert len(s["competence"]) == 49  # the body's 7 x 7 goal map
+    assert len(s["competence"]) == 25  # the body's 5 x 5 goal map
     assert s["coverage"]["left"] > 0 and s["coverage"]["right"] > 0
 
 

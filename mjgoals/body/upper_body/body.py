@@ -40,8 +40,8 @@ REACH = (POSITION_BOUNDS[0][:2], POSITION_BOUNDS[1][:2])
 """((x_min, y_min), (x_max, y_max)) [m]: the horizontal extent of ``POSITION_BOUNDS``."""
 
 DEFAULT_GRID_SIDE: int = BODY_DEFAULTS["upper-body"][("goal_generator", "grid_side")]
-"""The goal map's side on this body (49 goals), when the config does not set
-``goal_generator.grid_side``: measured against 5 and 10 (docs/bodies.md, "The goal map")."""
+"""The goal map's side on this body (25 goals) where the config does not set
+``goal_generator.grid_side``: measured against 7 and 10 (docs/bodies.md, "The goal map")."""
 
 _PARAMS = ("substeps", "neck")
 _MAX_SUBSTEPS = 100
