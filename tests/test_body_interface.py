@@ -37,7 +37,7 @@ def _cfg(*sets: str):
 
 # ----------------------------------------------------------------------------- registry
 def test_registry_names_and_config_choices():
-    assert BODIES == ("planar",)
+    assert BODIES == ("planar", "upper-body")
     assert CHOICES[("body", "name")] == BODIES  # the config accepts exactly the known bodies
     assert load_config().body.name == "planar"
     body = get_body()
@@ -50,8 +50,8 @@ def test_unknown_body_or_parameter_is_one_line():
     with pytest.raises(ConfigError) as err:
         get_body("upper-torso")
     msg = str(err.value)
-    assert "\n" not in msg and "'upper-torso'" in msg and "known bodies: planar" in msg
-    with pytest.raises(ConfigError, match="body.name must be one of planar, got 'nobody'"):
+    assert "\n" not in msg and "'upper-torso'" in msg and "known bodies: planar, upper-body" in msg
+    with pytest.raises(ConfigError, match="body.name must be one of planar, upper-body, got 'nobody'"):
         load_config(sets=["body.name=nobody"])
     with pytest.raises(ConfigError, match="unknown parameter 'arms'.*sensor_layout"):
         get_body("planar", arms=3)

@@ -169,7 +169,10 @@ def aggregate_runs(
             try:
                 run = read_run(ref.path)
                 _check(run, ref, timesteps, evaluations, planned.get(ref.name))
-                idx = align(run.benchmark["timestep"], points)
+                if run.body.name == "planar":
+                    idx = align(run.benchmark["timestep"], points)
+                else:  # no benchmark on another body (v1 targets): coverage and timing only
+                    idx = np.zeros(0, dtype=np.int64)
             except UserError as exc:
                 try:
                     status = run_status(ref.path)
@@ -187,7 +190,8 @@ def aggregate_runs(
                 )
                 continue
             used.append((ref, run, idx))
-        out[agent] = _agent_numbers(used, failed, points)
+        benchmarked = all(run.body.name == "planar" for _, run, _ in used)
+        out[agent] = _agent_numbers(used, failed, points if benchmarked else [])
     return out
 
 
@@ -208,7 +212,8 @@ def _agent_numbers(used, failed, points: list[int]) -> dict[str, Any]:
         "failed": failed,
         "benchmark_success": {
             **stats,
-            "per_seed": {s: success[i].tolist() for i, s in enumerate(seeds)},
+            # none on a body without the benchmark (no points): nothing to test per seed
+            "per_seed": {s: success[i].tolist() for i, s in enumerate(seeds)} if points else {},
             "evaluated_at": {
                 s: run.benchmark["timestep"][idx].tolist()
                 for s, (_, run, idx) in zip(seeds, used, strict=True)
@@ -232,7 +237,10 @@ def _final_success_by_hand(used, seeds: list[str]) -> dict[str, Any]:
     their mean (None if some seed has none)."""
     by_hand: dict[str, Any] = {}
     for hand in HANDS:
-        finals = [float(run.benchmark[f"success_{hand}"][idx[-1]]) for _, run, idx in used]
+        finals = [
+            float(run.benchmark[f"success_{hand}"][idx[-1]]) if len(idx) else None
+            for _, run, idx in used
+        ]
         by_hand[hand] = {
             "mean": _mean_if_all(finals),
             "per_seed": dict(zip(seeds, finals, strict=True)),

@@ -52,6 +52,9 @@ def fig_success(data: dict[str, Any], path: Path) -> None:
     """Benchmark success (0-1) against timesteps on a log axis, one line + bootstrap 95 % band
     of the seed-mean per agent."""
     bands = (data.get("statistics") or {}).get("per_agent", {})
+    if not any(a["timesteps"] for a in data["per_agent"].values()):
+        _fig_no_benchmark(data, path)
+        return
     with matplotlib.rc_context(STYLE):
         fig = Figure(figsize=(6.4, 4.0), layout="constrained")
         ax = fig.subplots()
@@ -98,6 +101,26 @@ def _body(data: dict[str, Any]):
         return body_from_record(record)
     except ConfigError as exc:
         raise UserError(f"compare.json: body: {exc}") from None
+
+
+def _fig_no_benchmark(data: dict[str, Any], path: Path) -> None:
+    """The success figure of a comparison without benchmark evaluations (a body other than
+    the planar one: the v1 targets are its sensors'): a note saying so."""
+    name = (data.get("body") or {}).get("name", "this")
+    with matplotlib.rc_context(STYLE):
+        fig = Figure(figsize=(6.4, 1.2), layout="constrained")
+        ax = fig.subplots()
+        ax.set_axis_off()
+        ax.text(
+            0.5,
+            0.5,
+            f"No benchmark success on the {name} body: the benchmark's targets (v1) are the "
+            "planar body's.\nSee coverage.png for self-touch coverage.",
+            ha="center",
+            va="center",
+            fontsize=9,
+        )
+        save_figure(fig, path)
 
 
 def fig_coverage(data: dict[str, Any], path: Path) -> None:

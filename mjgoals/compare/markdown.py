@@ -88,6 +88,14 @@ def findings(data: dict[str, Any]) -> str:
             "No planned run is usable yet (finished, with its benchmark.csv and coverage.npz), "
             f"so there is nothing to compare (T = {data['timesteps']:,} timesteps)."
         )
+    if all(per[a]["summary"]["final_success_mean"] is None for a in done):
+        # a body without the benchmark (its targets, v1, are the planar body's): coverage only
+        name = (data.get("body") or {}).get("name", "this")
+        return (
+            f"After {data['timesteps']:,} timesteps ({data['mode']} mode), on the {name} body, "
+            "which the benchmark (v1, the planar body's targets) does not cover: "
+            + _coverage_sentence(per, done, best=done[0])
+        )
     order = sorted(done, key=lambda a: -per[a]["summary"]["final_success_mean"])
     parts = [_success_sentence(data, order)]
     if len(order) > 1:

@@ -62,9 +62,10 @@ class RunData:
         return self.coverage > 0
 
 
-def read_benchmark(path: Path) -> dict[str, np.ndarray]:
+def read_benchmark(path: Path, *, allow_empty: bool = False) -> dict[str, np.ndarray]:
     """The columns of a ``benchmark.csv`` file, checked (header, types, ranges, increasing
-    timesteps, at least one row); a one-line UserError if anything is off."""
+    timesteps, at least one row unless ``allow_empty``); a one-line UserError if anything is
+    off."""
     path = Path(path)
     text = read_text(path)  # the run directory's reader layer: a regular file, bounded
     lines = text.split("\n")
@@ -73,7 +74,7 @@ def read_benchmark(path: Path) -> dict[str, np.ndarray]:
     if lines[-1] != "":
         raise UserError(f"{path} is corrupt (truncated last line)")
     body = lines[1:-1]
-    if not body:
+    if not body and not allow_empty:
         raise UserError(f"{path} has no evaluation rows")
     n = len(BENCHMARK_COLUMNS)
     table = np.empty((len(body), n))
@@ -122,15 +123,21 @@ def read_run(path: Path) -> RunData:
     t_end = summary.get("timesteps")
     if not isinstance(t_end, int) or isinstance(t_end, bool) or t_end < 1:
         raise UserError(f"{rd.path}/summary.json: 'timesteps' must be a positive integer")
-    bench = read_benchmark(rd.path / BENCHMARK)
+    # the benchmark's targets (v1) are the planar body's: a run on another body has none
+    planar = body.name == "planar"
+    bench = read_benchmark(rd.path / BENCHMARK, allow_empty=not planar)
     coverage = read_coverage(rd.path / COVERAGE, n_sensors=body.n_sensors)
-    if int(bench["timestep"][-1]) != t_end:
+    if not planar and len(bench["timestep"]):
+        raise UserError(f"{rd.path}/{BENCHMARK}: evaluation rows on the {body.name} body")
+    if planar and int(bench["timestep"][-1]) != t_end:
         raise UserError(
             f"{rd.path}/{BENCHMARK} ends at timestep {int(bench['timestep'][-1])}, the run at "
             f"{t_end} (summary.json)"
         )
     # summary.json repeats the last success rate and the covered counts: they must agree
     last = summary.get("benchmark_success")
+    if last is not None and not planar:
+        raise UserError(f"{rd.path}: summary.json has a benchmark_success on the {body.name} body")
     if last is not None and not (
         isinstance(last, int | float)
         and math.isclose(float(last), float(bench["success_rate"][-1]), abs_tol=1e-12)
