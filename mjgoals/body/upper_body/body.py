@@ -315,10 +315,6 @@ class UpperBodyBody:
 
         return BodyTouch.create(self.skin_model, mode or "kinematic")
 
-    def touch_model_for(self, touch, mode: str):
-        """The touch model of ``mode`` for a ``[touch]`` config section (:meth:`touch_model`)."""
-        return self.touch_model(touch, mode=mode)
-
     def self_collision(self, physics) -> Callable[[], bool]:
         """The self-collision test of ``physics`` (models/upper_body.md, "Self-collision"):
         some non-adjacent pair of parts overlaps, a hand may sink 1 cm into the skin."""
