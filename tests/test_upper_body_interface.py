@@ -241,7 +241,8 @@ def test_a_short_run_discovers_goals(tmp_path):
 @pytest.mark.slow
 @pytest.mark.parametrize("mode", MODES)
 def test_resume_after_sigterm_equals_uninterrupted(tmp_path, mode):
-    steps = 40000 if mode == "kinematic" else 12000
+    # long enough (several checkpoint intervals of 0.5 s) that the SIGTERM lands mid-run
+    steps = 60000 if mode == "kinematic" else 30000
     sets = [f"run.timesteps={steps}", "run.seed=2", "run.stop_when_converged=false"]
     run(_cfg(mode, *sets), tmp_path / "whole", progress=False)
     out = tmp_path / "cut"
