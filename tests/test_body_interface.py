@@ -51,7 +51,8 @@ def test_unknown_body_or_parameter_is_one_line():
         get_body("upper-torso")
     msg = str(err.value)
     assert "\n" not in msg and "'upper-torso'" in msg and "known bodies: planar, upper-body" in msg
-    with pytest.raises(ConfigError, match="body.name must be one of planar, upper-body, got 'nobody'"):
+    expected = "body.name must be one of planar, upper-body, got 'nobody'"
+    with pytest.raises(ConfigError, match=expected):
         load_config(sets=["body.name=nobody"])
     with pytest.raises(ConfigError, match="unknown parameter 'arms'.*sensor_layout"):
         get_body("planar", arms=3)

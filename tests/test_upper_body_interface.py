@@ -286,3 +286,27 @@ def test_gymnasium_check_env_without_warnings(env_id):
     assert not caught, [str(w.message) for w in caught]
     obs, _ = env.reset(seed=0)
     assert obs["touch"].shape == (376,) and env.action_space.shape == (10,)
+
+
+def test_position_and_hand_term_kernels_match_their_references(body):
+    from mjgoals.body.upper_body import kernels, reference
+
+    p = body.physics("kinematic")
+    touch = body.touch_model()
+    rng = np.random.default_rng(2)
+    lo, hi = body.joint_ranges.T
+    for _ in range(20):
+        p.fast_step(rng.uniform(lo, hi))
+        sens, hands = p.fast_positions()
+        d = p.data.ptr
+        ref = reference.taxel_positions_ref(d.xpos, d.xmat, p._taxel_body, p._taxel_pos)
+        assert np.allclose(sens, ref, atol=1e-12)
+        got = touch.hand_terms(sens, hands)
+        want = reference.hand_terms_ref(
+            sens, hands, touch._reach, touch._inv2s2, touch._gate, touch._own
+        )
+        assert np.allclose(got, want, atol=1e-12)
+    out = np.zeros(3)
+    with pytest.raises(ValueError, match="hand_terms"):
+        touch.hand_terms(np.zeros((376, 2)), np.zeros((2, 2)))
+    assert kernels.EPS > 0 and out.sum() == 0

@@ -258,3 +258,34 @@ def contact_touch(
     for t in range(out.shape[0]):
         if out[t] > max_activation:
             out[t] = max_activation
+
+
+@njit(cache=True, nogil=True, _nrt=False)
+def taxel_positions(xpos, xmat, taxel_body, taxel_pos, out):
+    """World positions (n, 3) [m] of every taxel into ``out``: :func:`taxel_world` of each."""
+    for t in range(taxel_body.shape[0]):
+        x0, x1, x2 = taxel_world(xpos, xmat, taxel_body, taxel_pos, t)
+        out[t, 0] = x0
+        out[t, 1] = x1
+        out[t, 2] = x2
+
+
+@njit(cache=True, nogil=True, _nrt=False)
+def hand_terms(sens, hands, reach, inv2s2, gate, own, out):
+    """Each hand's own touch (H, n) into ``out`` from taxel positions ``sens`` (n, 3) and hand
+    centres ``hands`` (H, 3) [m]: with g = max(0, |taxel - hand| - reach[h]), the gap beyond
+    the sphere that holds hand h, ``exp(-g^2 inv2s2[t])`` if g <= ``gate`` and the taxel is
+    not one of the hand's own (``own`` (H, n) bool), else 0
+    (:class:`mjgoals.body.upper_body.touch.BodyTouch`)."""
+    for h in range(hands.shape[0]):
+        hx, hy, hz = hands[h, 0], hands[h, 1], hands[h, 2]
+        r = reach[h]
+        for t in range(sens.shape[0]):
+            if own[h, t]:
+                out[h, t] = 0.0
+                continue
+            dx, dy, dz = sens[t, 0] - hx, sens[t, 1] - hy, sens[t, 2] - hz
+            g = np.sqrt(dx * dx + dy * dy + dz * dz) - r
+            if g < 0.0:
+                g = 0.0
+            out[h, t] = np.exp(-g * g * inv2s2[t]) if g <= gate else 0.0

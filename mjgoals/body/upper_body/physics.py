@@ -30,6 +30,7 @@ from dm_control import mujoco as dm_mujoco
 
 from mjgoals.body.physics import DEFAULT_SUBSTEPS, MODES
 from mjgoals.body.rendering import RenderingError, make_dm_control_context
+from mjgoals.body.upper_body import kernels
 from mjgoals.body.upper_body import model as ub_model
 from mjgoals.body.upper_body.collision import SelfCollision
 from mjgoals.body.upper_body.sim import servo_parameters, step_to
@@ -264,9 +265,7 @@ class UpperBodyPhysics(dm_mujoco.Physics):
         """(sensor positions (n, 3), hand centres (2, 3)) [m] in preallocated buffers
         (overwritten next call)."""
         d = self._d
-        rot = d.xmat[self._taxel_body].reshape(-1, 3, 3)
-        np.einsum("nij,nj->ni", rot, self._taxel_pos, out=self._sensor_buf)
-        self._sensor_buf += d.xpos[self._taxel_body]
+        kernels.taxel_positions(d.xpos, d.xmat, self._taxel_body, self._taxel_pos, self._sensor_buf)
         self._hand_buf[:] = d.geom_xpos[self._hand_geoms]
         return self._sensor_buf, self._hand_buf
 

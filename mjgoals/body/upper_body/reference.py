@@ -133,3 +133,18 @@ def servo_command_ref(target, prm, prev_target, q) -> tuple[np.ndarray, np.ndarr
     cmd = prev_target + step
     ctrl = q + np.clip(cmd + prm[2] * step * inv_dt - q, -max_err, max_err)
     return ctrl, cmd
+
+
+def taxel_positions_ref(xpos, xmat, taxel_body, taxel_pos) -> np.ndarray:
+    """(n, 3) world positions of every taxel."""
+    rot = xmat[taxel_body].reshape(-1, 3, 3)
+    return np.einsum("nij,nj->ni", rot, taxel_pos) + xpos[taxel_body]
+
+
+def hand_terms_ref(sens, hands, reach, inv2s2, gate, own) -> np.ndarray:
+    """(H, n) each hand's own touch (``kernels.hand_terms``)."""
+    d = np.linalg.norm(sens[None, :, :] - hands[:, None, :], axis=2)
+    gap = np.maximum(d - reach[:, None], 0.0)
+    out = np.exp(-gap * gap * inv2s2[None, :])
+    out[(gap > gate) | own] = 0.0
+    return out

@@ -281,17 +281,15 @@ class BodyTouch:
     def hand_terms(self, sensor_pos: np.ndarray, hand_pos: np.ndarray) -> np.ndarray:
         """(H, n) each hand's own touch of taxels at ``sensor_pos`` (n, 3) [m] from hands at
         ``hand_pos`` (H, 3) [m] (their centres), [left, right] (class docstring)."""
-        s = np.asarray(sensor_pos, dtype=np.float64)
-        h = np.asarray(hand_pos, dtype=np.float64)
+        s = np.ascontiguousarray(sensor_pos, dtype=np.float64)
+        h = np.ascontiguousarray(hand_pos, dtype=np.float64)
         if s.shape != (self.n_sensors, 3) or h.shape != (len(self._reach), 3):
             raise ValueError(
                 f"hand_terms: sensor positions must be ({self.n_sensors}, 3) and hand "
                 f"positions ({len(self._reach)}, 3), got {s.shape} and {h.shape}"
             )
-        d = np.linalg.norm(s[None, :, :] - h[:, None, :], axis=2)
-        gap = np.maximum(d - self._reach[:, None], 0.0)
-        out = np.exp(-gap * gap * self._inv2s2[None, :])
-        out[(gap > self._gate) | self._own] = 0.0
+        out = np.empty((len(self._reach), self.n_sensors))
+        kernels.hand_terms(s, h, self._reach, self._inv2s2, self._gate, self._own, out)
         return out
 
     def __repr__(self) -> str:
