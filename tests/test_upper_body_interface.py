@@ -310,3 +310,29 @@ def test_position_and_hand_term_kernels_match_their_references(body):
     with pytest.raises(ValueError, match="hand_terms"):
         touch.hand_terms(np.zeros((376, 2)), np.zeros((2, 2)))
     assert kernels.EPS > 0 and out.sum() == 0
+
+
+@pytest.mark.parametrize("command", ["figures", "video", "report"])
+def test_planar_only_commands_fail_in_one_line(tmp_path, capsys, command):
+    from mjgoals.cli import main
+
+    out = tmp_path / "r"
+    run(_cfg("kinematic", "run.timesteps=300"), out, progress=False)
+    capsys.readouterr()
+    assert main([command, str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith(f"mjgoals {command}: error:") and "\n" not in err
+    assert "upper-body" in err
+
+
+def test_run_and_evaluate_from_the_command_line(tmp_path, capsys):
+    from mjgoals.cli import main
+
+    out = tmp_path / "r"
+    argv = ["run", "--body", "upper-body", "--mode", "kinematic", "--timesteps", "600"]
+    assert main([*argv, "--out", str(out), "--no-progress"]) == 0
+    assert RunDir(out).config().body.name == "upper-body"
+    capsys.readouterr()
+    assert main(["evaluate", str(out)]) == 0
+    assert main(["run", "--body", "nobody", "--out", str(tmp_path / "x")]) == 2
+    assert "unknown body 'nobody'" in capsys.readouterr().err
