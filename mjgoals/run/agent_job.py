@@ -89,7 +89,10 @@ def evaluation_timesteps(cfg: Config) -> list[int]:
     (:func:`mjgoals.run.schedule.benchmark_points`, the paper's agents' too): with
     ``benchmark.schedule`` "log" 1,000, 2,000, 5,000, 10,000, ... below T, then T; with
     "linear" ``floor(k * T / E)`` for k = 1..E (T = run.timesteps, E = benchmark.evaluations;
-    duplicates and 0 dropped), and always T."""
+    duplicates and 0 dropped), and always T. None on a body other than the planar one: the
+    benchmark's target sets are its sensors'."""
+    if cfg.body.name != "planar":
+        return []
     return benchmark_points(cfg)
 
 

@@ -227,12 +227,16 @@ class _Benchmark:
     ``run.trials``) reaches the next of the run's evaluation points, the same for every
     family of agents (:func:`mjgoals.run.schedule.benchmark_points`), and at the end of the run.
     The recall runs on copies of the agent and on an environment of its own, so an evaluation
-    does not change learning."""
+    does not change learning. The benchmark's target sets (v1, v2) are the planar body's so
+    far: on another body there is nothing to evaluate and benchmark.csv stays empty
+    (docs/bodies.md)."""
 
     def __init__(self, job: Job, cfg: Config, st) -> None:
         self.job, self.cfg, self.st = job, cfg, st
         self.by_trials = cfg.run.trials > 0
-        self.points = benchmark_points(cfg)
+        self.enabled = cfg.body.name == "planar"  # the target sets: the planar body's sensors
+        total = cfg.run.trials if self.by_trials else cfg.run.timesteps
+        self.points = benchmark_points(cfg) if self.enabled else [total]
         self._recall = None
         self._env = None
         self._targets = None
@@ -282,6 +286,8 @@ class _Benchmark:
         return int(rows[-1][0]) if rows else None
 
     def evaluate(self, now_t: int) -> None:
+        if not self.enabled:
+            return
         self._ensure()
         k = self.cfg.benchmark.max_steps
         recall = self._recall

@@ -128,3 +128,18 @@ def servo_command_ref(target, prm) -> np.ndarray:
     """ctrl (n,) of the servo's input: ``target`` clipped to rows lo, hi of ``prm`` (2, n)
     (see ``mjgoals.body.physics.servo_command``)."""
     return np.clip(target, prm[0], prm[1])
+
+
+def taxel_positions_ref(xpos, xmat, taxel_body, taxel_pos) -> np.ndarray:
+    """(n, 3) world positions of every taxel."""
+    rot = xmat[taxel_body].reshape(-1, 3, 3)
+    return np.einsum("nij,nj->ni", rot, taxel_pos) + xpos[taxel_body]
+
+
+def hand_terms_ref(sens, hands, reach, inv2s2, gate, own) -> np.ndarray:
+    """(H, n) each hand's own touch (``kernels.hand_terms``)."""
+    d = np.linalg.norm(sens[None, :, :] - hands[:, None, :], axis=2)
+    gap = np.maximum(d - reach[:, None], 0.0)
+    out = np.exp(-gap * gap * inv2s2[None, :])
+    out[(gap > gate) | own] = 0.0
+    return out

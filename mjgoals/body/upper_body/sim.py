@@ -87,7 +87,7 @@ class UpperBody:
         )
         if not np.array_equal(m.actuator_actadr, np.arange(m.nu)):
             raise ValueError("expected one servo state per actuator, in act[0:nu]")
-        self._prm = np.ascontiguousarray(self.ranges.T)  # (2, nu) lo, hi [rad]
+        self._prm = servo_parameters(m)
         self.touch = np.zeros(self.touch_model.n_taxels)
         self.collision = -1
         self.reset()
@@ -126,14 +126,15 @@ class UpperBody:
         """One environment step toward ``target`` ((nu,) rad, clipped to the joint ranges);
         returns ``self.touch`` (n_taxels,), overwritten by the next step."""
         t = self._target(target)
-        m, d = self.model, self.data
-        if self.mode == "kinematic":
-            d.qpos[self.qpos_ids] = np.clip(t, self.ranges[:, 0], self.ranges[:, 1])
-            mujoco.mj_kinematics(m, d)
-        else:
-            servo_command(t, self._prm, d.ctrl)
-            mujoco.mj_step(m, d, self.substeps)
-            mujoco.mj_kinematics(m, d)
+        step_to(
+            self.model,
+            self.data,
+            t,
+            kinematic=self.mode == "kinematic",
+            substeps=self.substeps,
+            prm=self._prm,
+            qpos_ids=self.qpos_ids,
+        )
         self._observe()
         return self.touch
 
@@ -160,6 +161,38 @@ class UpperBody:
     def posture(self) -> np.ndarray:
         """(nu,) joint angles now [rad], in actuator order."""
         return self.data.qpos[self.qpos_ids].copy()
+
+
+def servo_parameters(model: mujoco.MjModel) -> np.ndarray:
+    """(2, nu) rows lo, hi [rad] of the actuators' control ranges (the joint ranges): the
+    parameters of :func:`mjgoals.body.physics.servo_command` and of the kinematic step."""
+    return np.ascontiguousarray(model.actuator_ctrlrange.T)
+
+
+def step_to(
+    model: mujoco.MjModel,
+    data: mujoco.MjData,
+    target: np.ndarray,
+    *,
+    kinematic: bool,
+    substeps: int,
+    prm: np.ndarray,
+    qpos_ids: np.ndarray,
+) -> None:
+    """One environment step of the body toward ``target`` (nu,) [rad, finite]: kinematic,
+    qpos = the clipped target then ``mj_kinematics``; physics, ctrl = the clipped target (the
+    model's own servo, its ``pid`` actuators, takes it from there: the commanded target is
+    ``data.act``), ``substeps`` ``mj_step`` and ``mj_kinematics``. ``prm``:
+    :func:`servo_parameters`. The step of :class:`UpperBody` and of the body interface's
+    physics (:mod:`mjgoals.body.upper_body.physics`)."""
+    m, d = model, data
+    if kinematic:
+        d.qpos[qpos_ids] = np.clip(target, prm[0], prm[1])
+        mujoco.mj_kinematics(m, d)
+        return
+    servo_command(target, prm, d.ctrl)
+    mujoco.mj_step(m, d, substeps)
+    mujoco.mj_kinematics(m, d)
 
 
 def _check_twin(full: mujoco.MjModel, twin: mujoco.MjModel) -> None:
