@@ -270,7 +270,8 @@ class UpperBodyPhysics(dm_mujoco.Physics):
 
     def set_posture(self, angles) -> None:
         """Teleport: qpos = clipped angles, qvel = 0, ctrl and the servos' commanded targets
-        (act) = the clipped angles (at rest there), ``mj_forward``. ValueError unless J finite numbers."""
+        (act) = the clipped angles (at rest there), ``mj_forward``. ValueError unless J
+        finite numbers."""
         t = np.clip(self._target(angles), self._prm[0], self._prm[1])
         m, d = self._m, self._d
         d.qpos[self._qpos_ids] = t
