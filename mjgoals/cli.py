@@ -22,6 +22,7 @@ COMMANDS = (
     "mjgoals.sweep.cli",
     "mjgoals.analysis.report",
     "mjgoals.compare.cli",
+    "mjgoals.compare.tune_cli",
 )
 
 

@@ -15,6 +15,7 @@ from mjgoals.compare.plan import (
     run_compare,
 )
 from mjgoals.compare.stats import MIN_SEEDS
+from mjgoals.errors import UserError
 from mjgoals.sweep.cli import add_backend_options, check_counts
 
 
@@ -31,9 +32,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--agents",
-        required=True,
         metavar="A,B,...",
-        help="comma-separated agent names (docs/agents.md)",
+        help="comma-separated agent names (docs/agents.md); with --tuned, default: its agents",
+    )
+    p.add_argument(
+        "--tuned",
+        metavar="TUNE_JSON",
+        help=(
+            "a tune.json of mjgoals tune: each agent runs with its chosen settings on the test "
+            "set (benchmark.set = test) and test seeds (docs/compare.md, Tuning)"
+        ),
     )
     p.add_argument(
         "--seeds",
@@ -88,7 +96,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
-    agents = parse_agents(args.agents)
+    if args.agents is None and args.tuned is None:
+        raise UserError("--agents is required (or --tuned TUNE_JSON: its agents)")
+    if args.agents is None:
+        from mjgoals.compare.tune import read_tuned
+
+        agents = tuple(read_tuned(args.tuned).chosen)
+    else:
+        agents = parse_agents(args.agents)
     factors = parse_factors(args.factors)
     check_counts(args, points=len(agents))
     opts = CompareOptions(
@@ -100,6 +115,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         evaluations=args.evaluations,
         sets=tuple(args.sets),
         factors=factors,
+        tuned=args.tuned,
     )
     result = run_compare(
         Path(args.out),

@@ -86,6 +86,13 @@ class CompareOptions:
     evaluations: int = DEFAULT_EVALUATIONS
     sets: tuple[str, ...] = ()
     factors: tuple[tuple[str, tuple[str, ...]], ...] = ()
+    #: a tune.json (mjgoals.compare.tune): each agent runs with its chosen settings, on the
+    #: test set (``benchmark.set = "test"``) and test seeds (base seed < DEV_BASE_SEED)
+    tuned: str | None = None
+
+    def all_sets(self) -> tuple[str, ...]:
+        """``sets``, and ``benchmark.set=test`` for a tuned comparison."""
+        return (*self.sets, "benchmark.set=test") if self.tuned else self.sets
 
     def run_options(self) -> list[str]:
         """The ``mjgoals run`` options shared by every run of the comparison."""
@@ -93,7 +100,7 @@ class CompareOptions:
         for item in (
             "run.stop_when_converged=false",
             f"benchmark.evaluations={self.evaluations}",
-            *self.sets,
+            *self.all_sets(),
         ):
             words += ["--set", item]
         return words
@@ -221,6 +228,8 @@ def base_config(opts: CompareOptions) -> Config:
                 raise UserError(
                     f"--set {section}.{key}: set by {RESERVED[f'{section}.{key}']}, not --set"
                 )
+            if opts.tuned and f"{section}.{key}" == "benchmark.set":
+                raise UserError("--set benchmark.set: a --tuned comparison runs the test set")
     if opts.timesteps < 1:
         raise UserError(f"--timesteps must be >= 1, got {opts.timesteps}")
     sets = [
@@ -229,7 +238,7 @@ def base_config(opts: CompareOptions) -> Config:
         "run.trials=0",
         "run.stop_when_converged=false",
         f"benchmark.evaluations={opts.evaluations}",
-        *opts.sets,
+        *opts.all_sets(),
     ]
     cfg = load_config(sets=sets)
     nominal_points(cfg.run.timesteps, cfg.benchmark.evaluations, schedule=cfg.benchmark.schedule)
@@ -242,7 +251,7 @@ def plan_compare(out: Path, opts: CompareOptions) -> Sweep:
     parse_agents(",".join(opts.agents))  # unknown, repeated or unavailable: refused here
     parse_factors([f"{k}={','.join(v)}" for k, v in opts.factors])
     base = base_config(opts)
-    return plan_sweep(
+    sweep = plan_sweep(
         Path(out),
         base,
         seeds=opts.seeds,
@@ -250,6 +259,11 @@ def plan_compare(out: Path, opts: CompareOptions) -> Sweep:
         grid=[("agent.name", list(opts.agents))],
         run_options=opts.run_options(),
     )
+    if opts.tuned:
+        from mjgoals.compare.tune import tuned_sweep
+
+        sweep = tuned_sweep(sweep, opts)
+    return sweep
 
 
 def refs_from_spec(sweep_dir: Path, spec: dict[str, Any]) -> tuple[list[str], list[RunRef]]:
@@ -299,6 +313,8 @@ def aggregate_compare(sweep_dir: Path, *, errors: dict[str, str] | None = None) 
         schedule=base.benchmark.schedule,
     )
     command = spec.get("command")
+    from mjgoals.compare.tune import benchmark_record, spec_point_settings
+
     return {
         "format": COMPARE_FORMAT,
         "command": command if isinstance(command, list) else None,
@@ -312,6 +328,10 @@ def aggregate_compare(sweep_dir: Path, *, errors: dict[str, str] | None = None) 
         "sensor_layout": base.body.sensor_layout,
         "body": body_record(_sweep_body(refs, base)),
         "complete": all(not a["failed"] for a in per_agent.values()),
+        # the target set the runs evaluated: "test" numbers only from a test-set comparison
+        "benchmark": benchmark_record(base),
+        # per agent, the settings its point set besides agent.name (a tuned comparison's)
+        "agent_settings": spec_point_settings(spec),
         "alignment": ALIGNMENT,
         "per_agent": per_agent,
         "statistics": comparison_statistics(agents, per_agent),
@@ -334,8 +354,11 @@ def _planned_configs(
     sweep_dir: Path, base: Config, spec: dict[str, Any], agents: list[str]
 ) -> dict[str, Config]:
     """The config each run of the comparison was planned with, by run name (planned again
-    from the spec, as :func:`plan_compare` planned it); empty if the spec cannot be planned
-    (its runs are then checked by agent, seed, length and evaluations alone)."""
+    from the spec, as :func:`plan_compare` planned it, with each agent's point settings of a
+    tuned comparison); empty if the spec cannot be planned (its runs are then checked by
+    agent, seed, length and evaluations alone)."""
+    from mjgoals.compare.tune import spec_point_settings, with_point_settings
+
     try:
         sweep = plan_sweep(
             sweep_dir,
@@ -344,6 +367,7 @@ def _planned_configs(
             base_seed=int(spec["base_seed"]),
             grid=[("agent.name", list(agents))],
         )
+        sweep = with_point_settings(sweep, spec_point_settings(spec))
     except (KeyError, TypeError, ValueError, UserError):
         return {}
     return {r.name: r.cfg for r in sweep.runs}
@@ -450,6 +474,10 @@ def write_compare(sweep_dir: Path, data: dict[str, Any]) -> dict[str, Path]:
     fig_success(data, paths["success"])
     fig_coverage(data, paths["coverage"])
     text = markdown(data)
+    from mjgoals.compare.tune import set_label_markdown
+
+    title, _, rest = text.partition("\n\n")
+    text = f"{title}\n\n{set_label_markdown(data)}\n\n{rest}"
     notes = data.get("agent_notes") or {}
     if notes:
         text += "\n## What the rows are\n\n"
@@ -477,6 +505,12 @@ def run_compare(
     Returns ``{"sweep": sweep.json's content, "compare": compare.json's content}``. With
     ``echo``, fewer seeds than the tests need is said in one line on stderr."""
     sweep = plan_compare(Path(out), opts)
+    tuned = None
+    if opts.tuned:
+        from mjgoals.compare.tune import check_points, read_tuned
+
+        check_points(sweep)
+        tuned = read_tuned(opts.tuned).record(opts.agents)
     warning = seeds_warning(opts.seeds)
     if echo and warning:
         print(f"mjgoals compare: warning: {warning}", file=sys.stderr)
@@ -491,6 +525,8 @@ def run_compare(
     )
     errors = {r["name"]: r["error"] for r in agg["runs"] if r.get("error")}
     data = aggregate_compare(sweep.out, errors=errors)
+    if tuned is not None:
+        data["tuned"] = tuned
     if opts.factors:
         data["factorial"] = evaluate_arms(sweep.out, data["agents"], opts.factors, errors=errors)
     paths = write_compare(sweep.out, data)
@@ -503,6 +539,9 @@ def run_compare(
             f"the others already finished ({inv['wall_seconds']:.1f} s)"
         )
         print(text_table(data))
+        from mjgoals.compare.tune import set_label
+
+        print(f"compare: {set_label(data)}")
         for agent, note in (data.get("agent_notes") or {}).items():
             print(f"compare: {agent} is {note}")
         if data.get("factorial"):

@@ -88,6 +88,8 @@ COMPARE_FILES = (
     "success_vs_timesteps.png",
     "coverage.png",
     "factorial.json",  # the factorial arms (mjgoals.compare.plan.FACTORIAL_JSON)
+    "tune.json",  # mjgoals tune (mjgoals.compare.tune.TUNE_JSON, TUNE_MD)
+    "tune.md",
 )
 #: the files of a sweep directory (mjgoals.sweep.plan: SPEC, SWEEP_JSON) and its runs folder
 SWEEP_FILES = (MARKER, LOCK, "sweep_spec.json", "sweep.json", *REPORT_FILES, *COMPARE_FILES)
