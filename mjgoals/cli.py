@@ -22,7 +22,6 @@ COMMANDS = (
     "mjgoals.sweep.cli",
     "mjgoals.analysis.report",
     "mjgoals.compare.cli",
-    "mjgoals.compare.tune_cli",
 )
 
 

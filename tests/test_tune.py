@@ -360,7 +360,6 @@ def test_a_dev_set_comparison_is_labelled_not_test_numbers():
 
 
 # --------------------------------------------------------------- end to end
-@pytest.mark.slow
 def test_end_to_end_tune_then_tuned_compare(tmp_path, capsys):
     out = tmp_path / "t"
     argv = ["tune", "--agents", "intrinsic-goals,babbling", "--mode", "kinematic"]

@@ -1,4 +1,4 @@
-"""``mjgoals compare``: the command line of :mod:`mjgoals.compare`."""
+"""``mjgoals compare`` and ``mjgoals tune``: the command lines of :mod:`mjgoals.compare`."""
 
 from __future__ import annotations
 
@@ -15,6 +15,15 @@ from mjgoals.compare.plan import (
     run_compare,
 )
 from mjgoals.compare.stats import MIN_SEEDS
+from mjgoals.compare.tune import (
+    CRITERION_TEXT,
+    DEFAULT_BUDGET,
+    DEFAULT_DEV_SEEDS,
+    DEV_BASE_SEED,
+    MAX_BUDGET,
+    TuneOptions,
+    run_tune,
+)
 from mjgoals.errors import UserError
 from mjgoals.sweep.cli import add_backend_options, check_counts
 
@@ -93,6 +102,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     add_backend_options(p)
     p.set_defaults(func=_cmd_compare)
+    register_tune(subparsers)
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
@@ -127,3 +137,104 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         command=["mjgoals", *sys.argv[1:]],
     )
     return 0 if result["compare"]["complete"] else 1
+
+
+def register_tune(subparsers: argparse._SubParsersAction) -> None:
+    """The ``mjgoals tune`` subcommand (:mod:`mjgoals.compare.tune`)."""
+    p = subparsers.add_parser(
+        "tune",
+        help="tune every agent with the same budget on the development set",
+        description=(
+            "Give every agent the same tuning budget: B configurations drawn by seeded random "
+            "search from its search space (mjgoals/compare/search_spaces.toml), each run on "
+            "the development seeds with benchmark.set = dev (one sweep into DIR/runs/), "
+            f"scored by the {CRITERION_TEXT}. Writes DIR/tune.json and DIR/tune.md; "
+            "mjgoals compare --tuned DIR/tune.json then runs the chosen settings on the test "
+            "set. Re-running the same command skips finished runs (docs/compare.md, Tuning)."
+        ),
+    )
+    p.add_argument("--agents", required=True, metavar="A,B,...", help="comma-separated agents")
+    p.add_argument("--mode", required=True, choices=["physics", "kinematic"], help="body mode")
+    p.add_argument("--timesteps", required=True, type=int, metavar="T", help="timesteps per run")
+    p.add_argument("--out", required=True, metavar="DIR", help="tune directory")
+    p.add_argument(
+        "--budget",
+        type=int,
+        default=DEFAULT_BUDGET,
+        metavar="B",
+        help=f"configurations per agent, the same for all (default {DEFAULT_BUDGET}, "
+        f"at most {MAX_BUDGET})",
+    )
+    p.add_argument(
+        "--seeds",
+        type=int,
+        default=DEFAULT_DEV_SEEDS,
+        metavar="N",
+        help=f"development seeds per configuration (default {DEFAULT_DEV_SEEDS})",
+    )
+    p.add_argument(
+        "--dev-base-seed",
+        type=int,
+        default=DEV_BASE_SEED,
+        metavar="S",
+        help=f"root of SeedSequence(S).spawn(N), >= {DEV_BASE_SEED} (below: test seeds; "
+        f"default {DEV_BASE_SEED})",
+    )
+    p.add_argument(
+        "--search-seed",
+        type=int,
+        default=0,
+        metavar="R",
+        help="seed of the random search (default 0)",
+    )
+    p.add_argument(
+        "--spaces",
+        metavar="FILE",
+        help="a search-space TOML file instead of the shipped one",
+    )
+    p.add_argument(
+        "--evaluations",
+        type=int,
+        default=DEFAULT_EVALUATIONS,
+        metavar="E",
+        help="benchmark evaluations with --set benchmark.schedule=linear (as for compare)",
+    )
+    p.add_argument(
+        "--set",
+        metavar="SECTION.KEY=VALUE",
+        action="append",
+        default=[],
+        dest="sets",
+        help="override one config value of every run (repeatable)",
+    )
+    add_backend_options(p)
+    p.set_defaults(func=_cmd_tune)
+
+
+def _cmd_tune(args: argparse.Namespace) -> int:
+    agents = parse_agents(args.agents)
+    # check_counts reads args.seeds / args.base_seed (the development seeds here)
+    args.base_seed = args.dev_base_seed
+    check_counts(args, points=len(agents) * max(1, min(args.budget, 1000)))
+    opts = TuneOptions(
+        agents=agents,
+        mode=args.mode,
+        timesteps=args.timesteps,
+        budget=args.budget,
+        dev_seeds=args.seeds,
+        dev_base_seed=args.dev_base_seed,
+        search_seed=args.search_seed,
+        evaluations=args.evaluations,
+        sets=tuple(args.sets),
+        spaces=args.spaces,
+    )
+    data = run_tune(
+        Path(args.out),
+        opts,
+        backend=args.backend,
+        workers=args.workers,
+        address=args.address,
+        progress=not args.no_progress,
+        command=["mjgoals", *sys.argv[1:]],
+    )
+    return 0 if data["complete"] else 1
