@@ -360,6 +360,7 @@ def test_a_dev_set_comparison_is_labelled_not_test_numbers():
 
 
 # --------------------------------------------------------------- end to end
+@pytest.mark.slow  # 12 s with the compiled cache warm, ~60 s after a source edit
 def test_end_to_end_tune_then_tuned_compare(tmp_path, capsys):
     out = tmp_path / "t"
     argv = ["tune", "--agents", "intrinsic-goals,babbling", "--mode", "kinematic"]
@@ -387,6 +388,8 @@ def test_end_to_end_tune_then_tuned_compare(tmp_path, capsys):
     cmp = json.loads((cmp_out / "compare.json").read_text())
     tune_bytes = (out / "tune.json").read_bytes()
     assert cmp["tuned"]["sha256"] == hashlib.sha256(tune_bytes).hexdigest()
+    assert cmp["tuned"]["dev_seeds"] == data["dev_seeds"]["seeds"]
+    assert cmp["tuned"]["timesteps"] == 3000
     assert cmp["benchmark"]["set"] == "test" and cmp["benchmark"]["reported_as"] == "test"
     assert cmp["agents"] == ["intrinsic-goals", "babbling"]
     for agent, a in data["agents"].items():

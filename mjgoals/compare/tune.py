@@ -567,6 +567,7 @@ class Tuned:
     mode: str
     dev_seeds: tuple[int, ...]
     chosen: dict[str, dict[str, str]]
+    timesteps: int | None = None  # the tune's run length (the comparison may use another)
 
     def record(self, agents: tuple[str, ...]) -> dict[str, Any]:
         """What compare.json records of it."""
@@ -574,6 +575,7 @@ class Tuned:
             "path": self.path,
             "sha256": self.sha256,
             "mode": self.mode,
+            "timesteps": self.timesteps,
             "dev_seeds": list(self.dev_seeds),
             "chosen": {a: self.chosen[a] for a in agents},
         }
@@ -599,9 +601,11 @@ def read_tuned(path: Path | str) -> Tuned:
             chosen[str(agent)] = {str(k): str(v) for k, v in c["settings"].items()}
         dev = tuple(int(s) for s in data["dev_seeds"]["seeds"])
         mode = str(data["mode"])
+        timesteps = data.get("timesteps")
+        timesteps = int(timesteps) if isinstance(timesteps, int) else None
     except (KeyError, TypeError, ValueError, AttributeError):
         raise UserError(f"--tuned {path}: tune.json is corrupt") from None
-    return Tuned(str(path), sha256(data_bytes), mode, dev, chosen)
+    return Tuned(str(path), sha256(data_bytes), mode, dev, chosen, timesteps)
 
 
 def with_point_settings(sweep: Sweep, settings: dict[str, dict[str, str]]) -> Sweep:
