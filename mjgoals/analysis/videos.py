@@ -49,7 +49,7 @@ from pathlib import Path
 import numpy as np
 
 from mjgoals.analysis.data import map_cell
-from mjgoals.body import Body, get_body, line_drawing
+from mjgoals.body import Body, LineDrawing, get_body, line_drawing
 from mjgoals.errors import UserError
 from mjgoals.run.checkpoint import has_agent, load_agent
 from mjgoals.run.rundir import (
@@ -259,7 +259,7 @@ def render_model(body: Body, max_size: tuple[int, int] = SIZE):
     return spec.compile()
 
 
-def _ramp(a: np.ndarray) -> np.ndarray:
+def activation_rgb(a: np.ndarray) -> np.ndarray:
     """(n, 3) rgb in [0, 1] for activations ``a`` (n,): grey at 0, orange at 0.5, red at 1."""
     a = np.clip(np.nan_to_num(np.asarray(a, dtype=np.float64)), 0.0, 1.0)[:, None]
     lo = SENSOR_OFF + (SENSOR_MID - SENSOR_OFF) * np.minimum(a * 2, 1.0)
@@ -304,7 +304,7 @@ class BodyView:
         self._mj.mj_kinematics(m, d)
         self._mj.mj_camlight(m, d)  # the view camera's pose (mj_kinematics leaves cameras)
         a = np.clip(np.nan_to_num(np.asarray(touch, dtype=np.float64)), 0.0, 1.0)
-        m.site_rgba[self._sensor_ids, :3] = _ramp(a)
+        m.site_rgba[self._sensor_ids, :3] = activation_rgb(a)
         m.site_rgba[self._sensor_ids, 3] = 1.0
         m.site_size[self._sensor_ids, 0] = SENSOR_RADIUS * (1 + SENSOR_GROWTH * a)
         t = np.zeros(self.n_sensors) if target is None else np.asarray(target, dtype=np.float64)
@@ -327,7 +327,7 @@ class BodyView:
 
 # ----------------------------------------------------------------------------- drawing
 @functools.lru_cache(maxsize=16)
-def _font(size: int):
+def text_font(size: int):
     from PIL import ImageFont
 
     try:
@@ -344,7 +344,7 @@ def label(
 
     img = Image.fromarray(frame)
     draw = ImageDraw.Draw(img)
-    font = _font(size)
+    font = text_font(size)
     pad = max(2, size // 4)
     y = pad
     for text, rgb in lines:
@@ -364,7 +364,7 @@ def border(frame: np.ndarray, rgb: tuple[int, int, int], width: int) -> np.ndarr
     return out
 
 
-def _rgb255(rgb: np.ndarray) -> tuple[int, int, int]:
+def rgb255(rgb: np.ndarray) -> tuple[int, int, int]:
     return tuple(int(round(255 * float(v))) for v in rgb)
 
 
@@ -395,9 +395,9 @@ def draw_panel(
     draw = ImageDraw.Draw(img)
     pad = max(4, height // 40)
     big, mid, small = (
-        _font(max(12, height // 14)),
-        _font(max(10, height // 26)),
-        _font(max(8, height // 44)),
+        text_font(max(12, height // 14)),
+        text_font(max(10, height // 26)),
+        text_font(max(8, height // 44)),
     )
     y = pad
     draw.text((pad, y), title, fill=TEXT_RGB, font=big)
@@ -408,7 +408,7 @@ def draw_panel(
         y += line_h
     y += pad // 2
     # the strip
-    note_lines = _wrap(draw, note, small, width - 2 * pad)
+    note_lines = wrap_text(draw, note, small, width - 2 * pad)
     note_h = len(note_lines) * (draw.textbbox((0, 0), "Ag", font=small)[3] + 2) + pad
     head_h = draw.textbbox((0, 0), "Ag", font=small)[3] + 4
     top = y + head_h
@@ -418,22 +418,20 @@ def draw_panel(
     col_w = max(6, (width - 2 * pad - label_w - pad) // 2)
     cx = (pad + label_w, pad + label_w + col_w + pad // 2)
     draw.text((cx[0], y), "target", fill=MATCH_RGB, font=small)
-    draw.text((cx[1], y), "now", fill=_rgb255(SENSOR_MID), font=small)
+    draw.text((cx[1], y), "now", fill=rgb255(SENSOR_MID), font=small)
     t = np.zeros(n_s) if target is None else np.clip(np.nan_to_num(target), 0.0, None)
     if t.max() > 0.0:  # the target's pattern, relative to its peak (a mean of matches is weaker)
         t = t / t.max()
-    now_rgb = _ramp(now)
+    now_rgb = activation_rgb(now)
     names = {0: "0 L hand", n_s - 1: f"{n_s - 1} R hand"}
     for i in range(n_s):
         y0 = top + i * cell_h
         y1 = y0 + cell_h - (1 if cell_h > 3 else 0)
         tr = (
-            PANEL_BG
-            if target is None
-            else _rgb255((1 - t[i]) * SENSOR_OFF * 0.35 + t[i] * HALO_RGB)
+            PANEL_BG if target is None else rgb255((1 - t[i]) * SENSOR_OFF * 0.35 + t[i] * HALO_RGB)
         )
         draw.rectangle((cx[0], y0, cx[0] + col_w, y1), fill=tr)
-        draw.rectangle((cx[1], y0, cx[1] + col_w, y1), fill=_rgb255(now_rgb[i]))
+        draw.rectangle((cx[1], y0, cx[1] + col_w, y1), fill=rgb255(now_rgb[i]))
         if i in names or (i % 5 == 0 and i < n_s - 2):
             draw.text((pad, y0), names.get(i, str(i)), fill=DIM_RGB, font=small)
     if target is None:
@@ -445,7 +443,7 @@ def draw_panel(
     return np.asarray(img)
 
 
-def _wrap(draw, text: str, font, width: int) -> list[str]:
+def wrap_text(draw, text: str, font, width: int) -> list[str]:
     lines, cur = [], ""
     for word in text.split():
         trial = f"{cur} {word}".strip()
@@ -579,11 +577,23 @@ class _Job:
     targets: np.ndarray  # (n_goals, 30)
     n_goals: int
     side: int
+    postures: np.ndarray | None = None  # (n_goals, J): a 3D body's target insets
+
+
+def is_line_body(body: Body) -> bool:
+    """Whether ``body`` is drawn as a body line (the planar video); any other body gets the 3D
+    video of :mod:`mjgoals.analysis.skin_video`."""
+    return isinstance(body, LineDrawing)
 
 
 def _run_job(job: _Job) -> dict:
     """Render one video (in a worker process or inline); returns its stats."""
     t0 = time.perf_counter()
+    if not is_line_body(job.body):
+        from mjgoals.analysis.skin_video import run_skin_job
+
+        count = run_skin_job(job)
+        return {"frames": count, "seconds": time.perf_counter() - t0}
     w, h = job.size
     if job.kind == "goal":
         rec = job.recs[0]
@@ -669,35 +679,47 @@ def render_videos(
     if not learnt:
         log(_no_learnt_note(rd.path, nothing=not (goals or timelapse)))
     make_mosaic = _mosaic_wanted(mosaic, goals=goals, learnt=learnt, log=log)
-    w, h = check_size(size or SIZE)
+    body = rd.body()
+    if is_line_body(body):
+        w, h = check_size(size or SIZE)
+    else:
+        from mjgoals.analysis.skin_video import check_skin_size
+
+        w, h = check_skin_size(size or SIZE)
     workers = _check_workers(workers)
     backend = _check_gl()
 
     out = output_dir(rd.path, VIDEOS)  # a real directory, never a link (docs/rundir.md)
     agent = load_agent(rd.path)
     env = make_env(cfg, mode)
-    targets = goal_targets(rd.matches(), n)
+    matches = rd.matches()
+    targets = goal_targets(matches, n)
     recs, recall_seconds = _recall_goals(agent, goals, env)
     stats = _render_stats(
         backend=backend,
         mode=mode or cfg.body.mode,
         size=(w, h),
-        tile=_tile(rd.body()),
+        tile=_tile(body),
         workers=workers,
         recall_seconds=recall_seconds,
     )
     jobs = _jobs(
         recs,
         out=out,
-        body=rd.body(),
+        body=body,
         size=(w, h),
         targets=targets,
         mosaic_side=cfg.goal_generator.grid_side if make_mosaic else 0,
     )
+    if not is_line_body(body):
+        from mjgoals.analysis.skin_video import goal_target_postures
+
+        postures = goal_target_postures(matches, n)
+        jobs = [dataclasses.replace(j, postures=postures) for j in jobs]
     paths = _render_jobs(jobs, workers, stats=stats, learnt=learnt, log=log)
     stats["videos_seconds"] = time.perf_counter() - t_all
     if timelapse:
-        paths.append(_render_timelapse(rd, rd.body(), size=(w, h), targets=targets, stats=stats))
+        paths.append(_render_timelapse(rd, body, size=(w, h), targets=targets, stats=stats))
     stats["total_seconds"] = time.perf_counter() - t_all
     write_json(out / "render.json", _merge_stats(out / "render.json", stats))
     if goals:
@@ -822,6 +844,10 @@ def _jobs(
 
 def _tile(body: Body) -> tuple[int, int]:
     """(W, H) of a mosaic tile: ``TILE_HEIGHT`` high, as wide as ``body``'s view needs."""
+    if not is_line_body(body):
+        from mjgoals.analysis.skin_video import tile_size
+
+        return tile_size(body)
     return body_width(TILE_HEIGHT, body), TILE_HEIGHT
 
 
@@ -903,8 +929,13 @@ def _render_timelapse(
     t0 = time.perf_counter()
     w, h = size
     p = rd.path / "videos" / "timelapse.mp4"
-    with BodyView(body_width(h, body), h, body) as view:
-        count = write_mp4(p, timelapse_frames(rd, view, (w, h), targets), (h, w))
+    if not is_line_body(body):
+        from mjgoals.analysis.skin_video import write_skin_timelapse
+
+        count = write_skin_timelapse(p, rd, body, size=size, targets=targets)
+    else:
+        with BodyView(body_width(h, body), h, body) as view:
+            count = write_mp4(p, timelapse_frames(rd, view, (w, h), targets), (h, w))
     stats["timelapse_seconds"] = time.perf_counter() - t0
     stats["timelapse_frames"] = count
     return p
