@@ -36,6 +36,8 @@ from mjgoals.errors import UserError
 
 __all__ = [
     "SkinView",
+    "body_map_of",
+    "draw_body_map",
     "check_skin_size",
     "draw_skin_panel",
     "goal_target_postures",
@@ -210,6 +212,16 @@ class SkinView:
 
 
 # ----------------------------------------------------------------------------- the panel
+def body_map_of(body: Body) -> np.ndarray | None:
+    """(n, 2) the taxels' places on ``body``'s 2-D body map in [0, 1]^2 (``body.sensor_map``,
+    u across, v up), or None if the body has none."""
+    m = getattr(body, "sensor_map", None)
+    if m is None:
+        return None
+    m = np.asarray(m, dtype=np.float64)
+    return m if m.ndim == 2 and m.shape[1] == 2 and len(m) == body.n_sensors else None
+
+
 def _legend(draw, box: tuple[int, int, int, int], small) -> None:
     """The activation colour ramp in ``box`` (x0, y0, x1, y1), ticks 0, 0.5, 1 under it."""
     x0, y0, x1, y1 = box
@@ -218,6 +230,27 @@ def _legend(draw, box: tuple[int, int, int, int], small) -> None:
         draw.line((x0 + k, y0, x0 + k, y1), fill=V.rgb255(c))
     for v, anchor in ((0.0, "la"), (0.5, "ma"), (1.0, "ra")):
         draw.text((x0 + v * (x1 - x0), y1 + 2), f"{v:g}", fill=V.DIM_RGB, font=small, anchor=anchor)
+
+
+def draw_body_map(
+    draw, box: tuple[int, int, int, int], sensor_map: np.ndarray, values, *, green: bool
+) -> None:
+    """Taxels as dots at their body-map places (``sensor_map`` (n, 2) in [0, 1]^2, v up) in
+    ``box`` (x0, y0, x1, y1) px, coloured by ``values`` (n,) in [0, 1]: the activation ramp,
+    or (``green``) dim to the target's green; stronger dots are larger and drawn last."""
+    x0, y0, x1, y1 = box
+    draw.rectangle(box, fill=(40, 42, 52))
+    v = np.clip(np.nan_to_num(np.asarray(values, dtype=np.float64)), 0.0, 1.0)
+    xs = x0 + 3 + sensor_map[:, 0] * (x1 - x0 - 6)
+    ys = y1 - 3 - sensor_map[:, 1] * (y1 - y0 - 6)
+    r0 = max(1.0, min(x1 - x0, y1 - y0) / 90)
+    if green:
+        rgb = (1 - v[:, None]) * V.SENSOR_OFF * 0.45 + v[:, None] * V.HALO_RGB
+    else:
+        rgb = V.activation_rgb(v) * (0.55 + 0.45 * (v[:, None] > 0))
+    for i in np.argsort(v, kind="stable"):
+        r = r0 * (1 + 1.5 * v[i])
+        draw.ellipse((xs[i] - r, ys[i] - r, xs[i] + r, ys[i] + r), fill=V.rgb255(rgb[i]))
 
 
 def draw_skin_panel(
@@ -229,13 +262,16 @@ def draw_skin_panel(
     parts: tuple[str, ...],
     target: np.ndarray | None,
     now: np.ndarray,
-    inset: np.ndarray | None,
     note: str,
+    maps: tuple[np.ndarray, np.ndarray | None, np.ndarray] | None = None,
+    inset: np.ndarray | None = None,
 ) -> np.ndarray:
     """(H, W, 3) uint8 side panel of a 3D video: a title, text lines, the touch per body part
     (``target`` and ``now``: (P,) the highest activation on each of the P ``parts``; target
-    bars relative to the target's peak), the colour legend, the ``inset`` (h, w, 3) image of
-    the target on the body (or a "none" note) and a ``note`` at the bottom."""
+    bars relative to the target's peak), the colour legend, then the target against now on
+    the body map (``maps``: (sensor_map (n, 2), target touch (n,) or None, touch now (n,)))
+    or, without a body map, the ``inset`` (h, w, 3) image of the target on the body, and a
+    ``note`` at the bottom."""
     from PIL import Image, ImageDraw
 
     img = Image.new("RGB", (width, height), V.PANEL_BG)
@@ -243,7 +279,7 @@ def draw_skin_panel(
     pad = max(4, height // 40)
     big = V.text_font(max(12, height // 16))
     mid = V.text_font(max(10, height // 30))
-    small = V.text_font(max(8, height // 48))
+    small = V.text_font(max(8, height // 52))
     y = pad
     draw.text((pad, y), title, fill=V.TEXT_RGB, font=big)
     y = draw.textbbox((pad, y), title, font=big)[3] + pad // 2
@@ -255,29 +291,37 @@ def draw_skin_panel(
     small_h = draw.textbbox((0, 0), "Ag", font=small)[3]
     note_lines = V.wrap_text(draw, note, small, width - 2 * pad)
     note_h = len(note_lines) * (small_h + 2) + pad
-    inset_h = 0 if inset is None else min(inset.shape[0], height // 4)
-    # bars: the parts' rows between the header and the legend + inset + note
+    # what goes under the bars: the legend, then the maps (or the inset), then the note
+    legend_h = 2 * small_h + 10
+    if maps is not None:
+        map_w = (width - 3 * pad) // 2
+        below_h = small_h + 4 + map_w
+    elif inset is not None:
+        below_h = small_h + 4 + min(inset.shape[0], height // 4)
+    else:
+        below_h = small_h + 4
+    room = height - y - (small_h + 4) - (small_h + 4) - legend_h - below_h - note_h - pad
+    row_h = max(4, min(small_h + 6, room // max(1, len(parts))))
     draw.text((pad, y), "touch per body part (highest taxel)", fill=V.TEXT_RGB, font=small)
     y += small_h + 4
     label_w = max(draw.textbbox((0, 0), p.replace("_", " "), font=small)[2] for p in parts) + pad
     bar_x0, bar_x1 = pad + label_w, width - pad
-    legend_h = small_h * 2 + 12
-    room = height - y - legend_h - (inset_h + small_h + pad) - note_h - pad
-    row_h = max(6, min(2 * small_h + 4, room // max(1, len(parts))))
     t = None if target is None else np.clip(np.nan_to_num(target), 0.0, None)
     if t is not None and t.max() > 0:
         t = t / t.max()
     now_rgb = V.activation_rgb(now)
-    bar_h = max(2, (row_h - 2) // 2)
+    bar_h = max(1, (row_h - 2) // 2)
+    span = bar_x1 - bar_x0
     for i, p in enumerate(parts):
         y0 = y + i * row_h
-        draw.text((pad, y0), p.replace("_", " "), fill=V.DIM_RGB, font=small)
-        span = bar_x1 - bar_x0
+        if row_h >= small_h:
+            draw.text(
+                (pad, y0 + row_h // 2), p.replace("_", " "), fill=V.DIM_RGB, font=small, anchor="lm"
+            )
         draw.rectangle((bar_x0, y0, bar_x1, y0 + 2 * bar_h), fill=(44, 46, 56))
         if t is not None and t[i] > 0:
-            draw.rectangle(
-                (bar_x0, y0, bar_x0 + int(span * t[i]), y0 + bar_h - 1), fill=V.rgb255(V.HALO_RGB)
-            )
+            green = V.rgb255(V.HALO_RGB)
+            draw.rectangle((bar_x0, y0, bar_x0 + int(span * t[i]), y0 + bar_h - 1), fill=green)
         v = float(np.clip(now[i], 0.0, 1.0))
         if v > 0:
             draw.rectangle(
@@ -287,19 +331,34 @@ def draw_skin_panel(
     y += len(parts) * row_h + pad // 2
     draw.text((pad, y), "target", fill=V.MATCH_RGB, font=small)
     draw.text((pad + width // 4, y), "now", fill=V.rgb255(V.SENSOR_MID), font=small)
-    draw.text((pad + width // 2, y), "activation:", fill=V.DIM_RGB, font=small)
+    draw.text((width - pad, y), "activation", fill=V.DIM_RGB, font=small, anchor="ra")
     y += small_h + 4
     _legend(draw, (pad, y, width - pad, y + small_h), small)
     y += legend_h
-    cap = "target on the body (last match)" if inset is not None else "target: none (no match)"
-    draw.text((pad, y), cap, fill=V.MATCH_RGB if inset is not None else V.DIM_RGB, font=small)
-    y += small_h + 2
-    if inset is not None:
-        ih = inset_h
-        iw = min(width - 2 * pad, int(round(inset.shape[1] * ih / inset.shape[0])))
-        small_img = Image.fromarray(inset).resize((iw, ih))
-        img.paste(small_img, (pad, y))
-        y += ih + pad // 2
+    if maps is not None:
+        sensor_map, t_touch, n_touch = maps
+        draw.text((pad, y), "target (body map)", fill=V.MATCH_RGB, font=small)
+        draw.text((2 * pad + map_w, y), "now (body map)", fill=V.rgb255(V.SENSOR_MID), font=small)
+        y += small_h + 4
+        left = (pad, y, pad + map_w, y + map_w)
+        right = (2 * pad + map_w, y, 2 * pad + 2 * map_w, y + map_w)
+        if t_touch is None:
+            draw.rectangle(left, fill=(40, 42, 52))
+            draw.text((pad + 4, y + 4), "none", fill=V.DIM_RGB, font=small)
+        else:
+            tt = np.clip(np.nan_to_num(t_touch), 0.0, None)
+            draw_body_map(draw, left, sensor_map, tt / tt.max() if tt.max() > 0 else tt, green=True)
+        draw_body_map(draw, right, sensor_map, n_touch, green=False)
+        y += map_w + pad // 2
+    else:
+        cap = "target on the body (last match)" if inset is not None else "target: none"
+        draw.text((pad, y), cap, fill=V.MATCH_RGB if inset is not None else V.DIM_RGB, font=small)
+        y += small_h + 4
+        if inset is not None:
+            ih = min(inset.shape[0], height // 4)
+            iw = min(width - 2 * pad, int(round(inset.shape[1] * ih / inset.shape[0])))
+            img.paste(Image.fromarray(inset).resize((iw, ih)), (pad, y))
+            y += ih + pad // 2
     y = max(y, height - note_h)
     for line in note_lines:
         draw.text((pad, y), line, fill=V.DIM_RGB, font=small)
@@ -326,15 +385,19 @@ def skin_goal_frames(
 ) -> Iterator[np.ndarray]:
     """The frames of one goal's 3D video, (H, W, 3) uint8 each, ``videos.n_frames(len(
     rec.angles))`` of them on the planar video's clock. ``target`` (n,) the goal's target
-    touch (None: no target), ``target_posture`` (J,) its inset's posture, ``inset_view`` the
-    renderer of the inset (None: no inset)."""
+    touch (None: no target). The panel shows the target against the touch now on the body's
+    2-D body map (:func:`body_map_of`) if it has one, else an inset of the target on the body:
+    ``inset_view`` renders it at ``target_posture`` (J,) (None: no inset)."""
     w, h = size
     bw = view.width
     pw = w - bw
     body = view.body
     parts = np.asarray(body.sensor_parts)
     n_parts = len(body.body_parts)
-    inset = None if inset_view is None else _inset(inset_view, target_posture, target)
+    sensor_map = body_map_of(body)
+    inset = None
+    if sensor_map is None and inset_view is not None:
+        inset = _inset(inset_view, target_posture, target)
     tparts = None if target is None else part_maxima(target, parts, n_parts)
     frame = np.empty((h, w, 3), np.uint8)
     note = (
@@ -365,8 +428,9 @@ def skin_goal_frames(
                     parts=tuple(body.body_parts),
                     target=tparts,
                     now=part_maxima(touch, parts, n_parts),
-                    inset=inset,
                     note=note,
+                    maps=None if sensor_map is None else (sensor_map, target, touch),
+                    inset=inset,
                 )
             frame[:, :bw] = img
             frame[:, bw:] = panels[key]
@@ -390,6 +454,7 @@ def skin_timelapse_frames(
     body = view.body
     parts = np.asarray(body.sensor_parts)
     n_parts = len(body.body_parts)
+    sensor_map = body_map_of(body)
     idx = np.unique(np.round(np.linspace(0, matches["timestep"].size - 1, count)).astype(int))
     frame = np.empty((h, w, 3), np.uint8)
     for i in idx:
@@ -407,8 +472,8 @@ def skin_timelapse_frames(
             parts=tuple(body.body_parts),
             target=None if target is None else part_maxima(target, parts, n_parts),
             now=part_maxima(matches["touch"][i], parts, n_parts),
-            inset=None,
             note="time-lapse: the body at match events over the whole run, in order",
+            maps=None if sensor_map is None else (sensor_map, target, matches["touch"][i]),
         )
         yield frame
 
@@ -426,12 +491,13 @@ def run_skin_job(job) -> int:
         target = job.targets[rec.goal]
         target = None if np.isnan(target).any() else target
         posture = None if job.postures is None else job.postures[rec.goal]
-        with (
-            SkinView(view_width(w), h, job.body) as view,
-            SkinView(*INSET_SIZE, job.body) as inset_view,
-        ):
-            frames = skin_goal_frames(view, inset_view, rec, target, posture, job.size)
-            return V.write_mp4(job.path, frames, (h, w))
+        with SkinView(view_width(w), h, job.body) as view:
+            if body_map_of(job.body) is not None:  # the panel's body map shows the target
+                frames = skin_goal_frames(view, None, rec, target, posture, job.size)
+                return V.write_mp4(job.path, frames, (h, w))
+            with SkinView(*INSET_SIZE, job.body) as inset_view:
+                frames = skin_goal_frames(view, inset_view, rec, target, posture, job.size)
+                return V.write_mp4(job.path, frames, (h, w))
     recs = {r.goal: r for r in job.recs}
     with SkinView(w, h, job.body) as view:
         return V.write_mp4(
