@@ -25,6 +25,7 @@ from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.patches import Rectangle  # noqa: E402
 
 from mjgoals.analysis import data as D  # noqa: E402
+from mjgoals.body import LineDrawing  # noqa: E402
 from mjgoals.errors import UserError  # noqa: E402
 from mjgoals.run.rundir import (  # noqa: E402
     FIGURES,
@@ -43,9 +44,13 @@ RANDOM_COLOR = "tab:orange"
 
 @dataclasses.dataclass
 class Drawn:
+    """One drawn figure: its PNG, the numbers it plots, its caption and its label in the
+    index (empty: "Fig. N" from the file name)."""
+
     png: Path
     data: Path
     caption: str
+    title: str = ""
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -707,6 +712,10 @@ def draw_figures(
             f"{rd.path}: a random-behaviour run has no goals to plot; pass it as --random-run"
         )
     run = D.load_run(rd.path)
+    if not isinstance(run.body, LineDrawing):  # a skin, not a sensor line
+        from mjgoals.analysis.skin_figures import draw_skin_figures
+
+        return draw_skin_figures(run, random_run, log=log)
     rnd = random_reference(run, random_run)
     out = output_dir(run.path, FIGURES)  # a real directory, never a link (docs/rundir.md)
     plat = D.plateau(run.matches, run.n_goals, run.last_timestep)
@@ -737,18 +746,25 @@ def draw_figures(
             "seconds": time.perf_counter() - t0,
         },
     )
-    _write_index(run, out, drawn, plat)
+    write_index(run, out, drawn, plat)
     if log:
         log(f"{len(drawn)} figures in {out} ({time.perf_counter() - t0:.1f} s)")
     return [d.png for d in drawn]
 
 
-def _write_index(run: D.RunData, out: Path, drawn: list[Drawn], plat: dict) -> None:
+def write_index(run: D.RunData, out: Path, drawn: list[Drawn], plat: dict) -> None:
+    """``out/index.html``: every drawn figure with its caption and a link to its numbers, under
+    a line on the run (``plat``: the plateau numbers, :func:`mjgoals.analysis.data.plateau`)."""
     s = run.summary or {}
+    where = (
+        f"sensor layout {run.layout}"
+        if isinstance(run.body, LineDrawing)
+        else f"body {html.escape(run.body.name)} ({run.body.n_sensors} taxels)"
+    )
     head = (
         f"run {html.escape(str(run.path))}: {s.get('trials', '?')} trials, "
         f"{s.get('timesteps', run.last_timestep)} timesteps, mode {run.cfg.body.mode}, "
-        f"sensor layout {run.layout}, T_learnt = {plat['t_learnt']}"
+        f"{where}, T_learnt = {plat['t_learnt']}"
     )
     parts = [
         "<!doctype html><meta charset='utf-8'><title>mjgoals figures</title>",
@@ -763,10 +779,10 @@ def _write_index(run: D.RunData, out: Path, drawn: list[Drawn], plat: dict) -> N
             f"figures show it up to timestep {run.last_timestep}.</p>"
         )
     for d in drawn:
-        label = "Fig. " + d.png.stem.split("_", 1)[0].removeprefix("fig").upper()
+        label = d.title or "Fig. " + d.png.stem.split("_", 1)[0].removeprefix("fig").upper()
         parts.append(
             f"<figure><img src='{d.png.name}' alt='{d.png.stem}'><figcaption><b>"
-            f"{label}</b> {html.escape(d.caption)} <a href='{d.data.name}'>data</a>"
+            f"{html.escape(label)}</b> {html.escape(d.caption)} <a href='{d.data.name}'>data</a>"
             "</figcaption></figure>"
         )
     text = "\n".join(parts) + "\n"
