@@ -170,6 +170,33 @@ def _chest_and_arms(layout: str, n: int) -> tuple[np.ndarray, np.ndarray, np.nda
     return chest, left, right
 
 
+def _is_line(run: data.RunData) -> bool:
+    """Whether the run's body has a sensor line (the planar body): the claims about positions
+    along the body (5's peak span, 6, 10, 11) are measured on it only."""
+    from mjgoals.body import LineDrawing
+
+    return isinstance(run.body, LineDrawing)
+
+
+def _no_line(run: data.RunData) -> str:
+    return (
+        f"the {run.body.name} body has no sensor line (the claim is about positions along "
+        "the planar body)"
+    )
+
+
+def _part_means(run: data.RunData, curve: np.ndarray) -> list[tuple[str, float]]:
+    """(part, mean activation of its taxels in ``curve`` (n,)) for every body part, most
+    touched first."""
+    parts = np.asarray(run.body.sensor_parts)
+    means = [
+        (name, float(curve[parts == k].mean()))
+        for k, name in enumerate(run.body.body_parts)
+        if (parts == k).any()
+    ]
+    return sorted(means, key=lambda kv: -kv[1])
+
+
 def _t_learnt(run: data.RunData) -> int:
     return data.plateau(run.matches, run.n_goals, run.last_timestep)["t_learnt"]
 
@@ -352,16 +379,27 @@ def claim5(run: data.RunData, ctx: dict) -> Result:
     best = means[have].max(axis=0)
     covered = float((best > th).mean())
     peaks = np.unique(np.argmax(means[have], axis=1))
-    pos = data.sensor_positions(run.layout, means.shape[1])
     value = {
         "coverage": covered,
         "goals": int(have.sum()),
         "distinct_peak_sensors": int(peaks.size),
-        "leftmost_peak": _f(pos[peaks].min()),
-        "rightmost_peak": _f(pos[peaks].max()),
     }
     uncovered = np.flatnonzero(best <= th)
     ok = covered >= 0.9
+    if not _is_line(run):  # a skin: the parts the goals' peaks fall on, not a span
+        parts = np.asarray(run.body.sensor_parts)
+        peak_parts = sorted({run.body.body_parts[parts[i]] for i in peaks})
+        value["peak_parts"] = len(peak_parts)
+        return Result(
+            value,
+            ok,
+            f"{covered:.0%} of {means.shape[1]} taxels covered by some goal "
+            f"({uncovered.size} uncovered); the goals' peaks on {len(peak_parts)} of "
+            f"{len(run.body.body_parts)} parts: {', '.join(peak_parts)}",
+        )
+    pos = data.sensor_positions(run.layout, means.shape[1])
+    value["leftmost_peak"] = _f(pos[peaks].min())
+    value["rightmost_peak"] = _f(pos[peaks].max())
     return Result(
         value,
         ok,
@@ -406,6 +444,17 @@ def claim6(run: data.RunData, ctx: dict) -> Result:
     curve, n_goals = _final_curve(run)
     if n_goals == 0:
         return Result({}, None, "no touches at matches in the Fig. 3B window")
+    if not _is_line(run):  # the chest-first question, asked of the skin's parts
+        ranked = _part_means(run, curve)
+        names = [p for p, _ in ranked]
+        rank = names.index("chest") + 1 if "chest" in names else None
+        value = {"most_touched_part": names[0], "chest_rank": rank, "parts": len(names)}
+        return Result(
+            value,
+            None,
+            f"{_no_line(run)}; at matches the most touched part is {names[0]}"
+            + (f", the chest ranks {rank} of {len(names)}" if rank else ""),
+        )
     s = profile_shape(curve, run.layout)
     detail = (
         f"at matches: most touched sensor {s['most_touched_sensor']}, arm minima at sensors "
@@ -531,6 +580,8 @@ def claim9(run: data.RunData, ctx: dict) -> Result:
 
 
 def claim10(run: data.RunData, ctx: dict) -> Result:
+    if not _is_line(run):
+        return Result({}, None, _no_line(run))
     if run.layout == "uniform":
         return Result({}, None, "uniform sensor layout (needs body.sensor_layout = uneven)")
     curve, n = _final_curve(run)
@@ -558,6 +609,8 @@ def rf_centres_widths(weights: np.ndarray, rows: int, cols: int) -> tuple[np.nda
 def claim11(run: data.RunData, ctx: dict) -> Result:
     from scipy import stats  # imported here: 0.7 s at CLI start-up
 
+    if not _is_line(run):
+        return Result({}, None, _no_line(run))
     snap = run.snapshots
     if snap["trial"].size == 0:
         return Result({}, None, "no snapshot")
@@ -615,14 +668,21 @@ def _verdict(ok: bool | None) -> str:
     return NA if ok is None else (HOLDS if ok else FAILS)
 
 
-def random_reference(path: Path | None, layout: str | None = None) -> tuple[np.ndarray | None, str]:
-    """The random-behaviour touch profile (30,) of a ``mjgoals run --random`` directory
-    (mean activation per sensor over touched steps, the Fig. 3B reference), and a note."""
+def random_reference(
+    path: Path | None, layout: str | None = None, *, body: Any = None
+) -> tuple[np.ndarray | None, str]:
+    """The random-behaviour touch profile (n,) of a ``mjgoals run --random`` directory
+    (mean activation per sensor over touched steps, the Fig. 3B reference), and a note.
+    ``body``: the run's body (None: not checked); a random run of another body gives None."""
     if path is None:
         return None, "no random-behaviour run given (--random-run)"
     rd = RunDir(Path(path))
     if not rd.has("random_touch.npz"):
         raise UserError(f"{path} is not a random-behaviour run (no random_touch.npz)")
+    if body is not None:
+        rb = rd.body()
+        if rb.name != body.name or rb.n_sensors != body.n_sensors:
+            return None, f"the random run is of the {rb.name} body, not {body.name}"
     cfg = rd.config()
     if layout is not None and cfg.body.sensor_layout != layout:
         return None, f"the random run's sensor layout is {cfg.body.sensor_layout}, not {layout}"
@@ -633,7 +693,7 @@ def random_reference(path: Path | None, layout: str | None = None) -> tuple[np.n
 def report_run(path: Path, *, random_run: Path | None = None) -> dict[str, Any]:
     """The report of one run directory (the JSON document)."""
     run = _load_learning_run(Path(path))
-    prof, note = random_reference(random_run, run.layout)
+    prof, note = random_reference(random_run, run.layout, body=run.body)
     ctx = {"random_profile": prof, "random_note": note}
     claims = []
     for c in CLAIMS:

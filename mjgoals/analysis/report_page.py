@@ -49,6 +49,15 @@ VIDEO_NOTE = (
     "the goal's target touch. Right: the 30 sensors as a strip, target against now. The match "
     "label and a green border appear at the step of the match; the last posture is held 1 s."
 )
+VIDEO_NOTE_3D = (
+    "Each goal's skill is recalled from the rest posture with the learnt readout only (no "
+    "exploration noise, no learning). Left: the body in 3D through its fixed camera; taxels lit "
+    "from grey through orange to red by their activation (and grown with it); green halos mark "
+    "the goal's target touch. Right: the touch per body part (target against now), the colour "
+    "legend and the target against now on the 2-D body map, which shows the taxels the camera "
+    "cannot see. The match label and a green border appear at the step of the match; the last "
+    "posture is held 1 s."
+)
 STYLE = """
 body{font-family:system-ui,sans-serif;max-width:1200px;margin:0 auto;padding:0 1em 3em;
 color:#1d2330;line-height:1.4}
@@ -347,7 +356,8 @@ def _videos_section(directory: Path) -> str:
     stats, _ = _read_json(vid / "render.json")
     stats = stats if isinstance(stats, dict) else {}
     per_goal = stats.get("goals") if isinstance(stats.get("goals"), dict) else {}
-    parts = [f"<p>{_e(VIDEO_NOTE)}"]
+    note = VIDEO_NOTE_3D if stats.get("view") == "3d" else VIDEO_NOTE
+    parts = [f"<p>{_e(note)}"]
     if stats.get("target"):
         parts.append(f" Target touch: {_e(stats['target'])}.")
     parts.append("</p>")

@@ -716,6 +716,7 @@ def render_videos(
 
         postures = goal_target_postures(matches, n)
         jobs = [dataclasses.replace(j, postures=postures) for j in jobs]
+        stats.update(view="3d", body=body.name, camera=body.camera.camera)
     paths = _render_jobs(jobs, workers, stats=stats, learnt=learnt, log=log)
     stats["videos_seconds"] = time.perf_counter() - t_all
     if timelapse:
