@@ -118,6 +118,26 @@ def test_goal_frames_are_timed_like_the_planar_video(gl, body):
     assert _green(frames[0][:, panel]).sum() > 50  # the target bars and map
 
 
+def test_mosaic_tiles_the_3d_view(gl, body):
+    """The planar mosaic's tiling drives the 3D view: goal k's tile at its goal-map cell, the
+    goal without a recall dark."""
+    n = body.n_sensors
+    q = body.rest_posture
+    touch = np.zeros((2, n))
+    touch[1, _part(body, "chest")] = 1.0
+    recs = {0: V.Recalled(0, np.stack([q, q]), touch, True, 2)}
+    tw, th = S.tile_size(body)
+    assert (tw, th) == (456, 256)
+    with S.SkinView(tw, th, body) as view:
+        frames = [f.copy() for f in V.mosaic_frames(view, recs, np.zeros((4, n)), 4, 2)]
+    assert frames[-1].shape == (2 * th, 2 * tw, 3)
+    r0, c0 = (v * s for v, s in zip(V.map_cell(0, 2), (th, tw), strict=True))
+    tile = frames[-1][r0 : r0 + th, c0 : c0 + tw]
+    assert _red(tile).sum() > 20  # the lit chest
+    r1, c1 = (v * s for v, s in zip(V.map_cell(3, 2), (th, tw), strict=True))
+    assert frames[-1][r1 : r1 + th, c1 : c1 + tw].mean() < 40  # no skill: dark
+
+
 def test_skin_size_checks():
     assert S.check_skin_size((1280, 720)) == (1280, 720)
     with pytest.raises(UserError, match="even"):
