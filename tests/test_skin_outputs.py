@@ -200,14 +200,15 @@ def _learnt_goal(path) -> int:
 @pytest.mark.slow
 def test_video_of_an_upper_body_run(gl, ub_run, tmp_path, capsys):
     """``mjgoals video`` on an upper-body run takes the 3D path: 1280x720 H.264 frames, the
-    planar clock, render.json says so, the report page carries the 3D note."""
+    planar clock, the time-lapse one frame per match event, render.json says so, the report
+    page carries the 3D note."""
     import imageio_ffmpeg
     import mediapy
 
     run = tmp_path / "run"
     shutil.copytree(ub_run, run)
     g = _learnt_goal(run)
-    assert main(["video", str(run), "--goal", str(g), "--no-mosaic"]) == 0
+    assert main(["video", str(run), "--goal", str(g), "--no-mosaic", "--timelapse"]) == 0
     mp4 = run / "videos" / f"goal_{g:02d}.mp4"
     mediapy.set_ffmpeg(imageio_ffmpeg.get_ffmpeg_exe())
     frames = mediapy.read_video(str(mp4))
@@ -216,6 +217,9 @@ def test_video_of_an_upper_body_run(gl, ub_run, tmp_path, capsys):
     assert stats["view"] == "3d" and stats["body"] == "upper-body"
     entry = stats["goals"][str(g)]
     assert len(frames) == entry["frames"] == V.n_frames(entry["body_steps"] + 1)
+    lapse = mediapy.read_video(str(run / "videos" / "timelapse.mp4"))
+    events = np.load(run / "matches.npz")["timestep"].size
+    assert lapse.shape == (min(events, V.TIMELAPSE_FRAMES), 720, 1280, 3)
     page = (run / "report.html").read_text()
     assert "through its fixed camera" in page and "from above" not in page
 

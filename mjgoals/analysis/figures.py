@@ -5,7 +5,9 @@ stem), plus ``plateau.json`` (per-goal plateau, T_learnt) and ``index.html`` sho
 The quantities are computed in :mod:`mjgoals.analysis.data` (the paper's definitions).
 Runs with a non-uniform ``body.sensor_layout`` (``"uneven"``, ``"uneven_text"``) get Figs
 11A/11B/12 instead of 3A/3B/10 (same computation, sensors drawn at their true positions along
-the body). A run that has not finished gets a note in ``index.html``.
+the body). A run that has not finished gets a note in ``index.html``. A body that is not a
+sensor line (the upper body's skin) gets the skin figures of
+:mod:`mjgoals.analysis.skin_figures` and Figs 5-9 instead.
 """
 
 from __future__ import annotations

@@ -29,6 +29,11 @@ It is made only when every learnt goal is rendered (not for a ``--goal`` subset)
 ``timelapse.mp4`` (optional) shows the body at match events spread over the whole run, from the
 logs alone.
 
+A body that is not drawn as a body line (not a :class:`mjgoals.body.LineDrawing`: the upper
+body) is recalled and timed the same way and drawn in 3D by :mod:`mjgoals.analysis.skin_video`
+(its fixed camera, taxels lit by activation, the target's halos, a per-part panel and the body
+map; docs/report.md, "Videos of a body in 3D"); the planar drawing above is unchanged.
+
 Files are H.264 mp4 (yuv420p, playable in browsers) written through mediapy with the
 imageio-ffmpeg binary. Rendering runs in up to ``workers`` processes (default 2), one job per
 goal video plus one for the mosaic. At the end ``DIR/report.html`` is refreshed
