@@ -138,6 +138,42 @@ def test_mosaic_tiles_the_3d_view(gl, body):
     assert frames[-1][r1 : r1 + th, c1 : c1 + tw].mean() < 40  # no skill: dark
 
 
+class _NoMap:
+    """The upper body without its body map (a 3D body that has none)."""
+
+    def __init__(self, body):
+        self._body = body
+
+    def __getattr__(self, name):
+        if name == "sensor_map":
+            raise AttributeError(name)
+        return getattr(self._body, name)
+
+
+def test_without_a_body_map(body):
+    """A 3D body without a body map: the panel shows the target inset instead of the maps,
+    and the figures draw the rest posture seen from the front."""
+    nomap = _NoMap(body)
+    assert S.body_map_of(body) is not None and S.body_map_of(nomap) is None
+    inset = np.zeros((180, 320, 3), np.uint8)
+    inset[..., 2] = 255  # pure blue: nothing else in the panel is
+    kw = dict(
+        title="goal 1",
+        lines=[("step 0", V.TEXT_RGB)],
+        parts=body.body_parts,
+        target=np.ones(len(body.body_parts)),
+        now=np.zeros(len(body.body_parts)),
+        note="n",
+    )
+    with_inset = S.draw_skin_panel(320, 720, inset=inset, **kw)
+    blue = (with_inset[..., 2] > 200) & (with_inset[..., 0] < 30) & (with_inset[..., 1] < 30)
+    assert blue.sum() > 0.9 * 180 * (320 - 2 * 18)
+    pts, what = SF.body_map_points(nomap)
+    assert "front" in what and pts.shape == (body.n_sensors, 2)
+    pos = body.sensor_positions(body.rest_posture)
+    assert np.allclose(pts, np.stack([-pos[:, 1], pos[:, 2]], axis=1))
+
+
 def test_skin_size_checks():
     assert S.check_skin_size((1280, 720)) == (1280, 720)
     with pytest.raises(UserError, match="even"):
