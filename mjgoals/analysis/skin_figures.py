@@ -256,6 +256,16 @@ def matplotlib_cmap(name: str):
     return matplotlib.colormaps[name]
 
 
+def _short(t: float) -> str:
+    """A timestep as a short tick label: 800, 1.2k, 250k, 1.5M."""
+    t = float(t)
+    if t < 1000:
+        return f"{t:.0f}"
+    if t < 1e6:
+        return f"{t / 1e3:.3g}k"
+    return f"{t / 1e6:.3g}M"
+
+
 def fig_skin_parts(run: D.RunData, out: Path, rnd: np.ndarray | None) -> Drawn:
     """Touch per body part over time (A) and per goal (B)."""
     body = run.body
@@ -268,18 +278,19 @@ def fig_skin_parts(run: D.RunData, out: Path, rnd: np.ndarray | None) -> Drawn:
     targets, counts = goal_targets(run.matches, run.n_goals)
     per_goal = part_maxima(targets, parts, n_parts).T  # (P, N)
     fig = Figure(figsize=(12, 0.32 * n_parts + 2.4), layout="constrained")
-    ax_t, ax_g = fig.subplots(1, 2, width_ratios=[TIME_WINDOWS + 1.5, max(run.n_goals, 8)])
+    ax_t, ax_g = fig.subplots(1, 2, width_ratios=[1.0, 1.4])
     cols = share
     if rnd is not None:
         rand = part_maxima(np.asarray(rnd)[None, :], parts, n_parts)[0]
         cols = np.concatenate([share, np.full((n_parts, 1), np.nan), rand[:, None]], axis=1)
     im = ax_t.imshow(cols, cmap="viridis", vmin=0, vmax=1, aspect="auto", interpolation="nearest")
     ax_t.set_yticks(range(n_parts), names)
-    labels = [f"{int(edges[w + 1]):,}\n({events[w]})" for w in range(len(events))]
+    labels = [f"{_short(edges[w + 1])}\n({events[w]})" for w in range(len(events))]
     if rnd is not None:
         labels += ["", "random"]
     ax_t.set_xticks(range(len(labels)), labels, fontsize=6)
-    ax_t.set_xlabel("end of each tenth of the run, timesteps (match events)")
+    ax_t.set_facecolor("0.85")
+    ax_t.set_xlabel("end of each tenth of the run, timesteps (match events; grey: none)")
     ax_t.set_title(f"A: share of match events touching the part (highest taxel ≥ {TOUCHED:g})")
     fig.colorbar(im, ax=ax_t, shrink=0.8, label="share")
     im2 = ax_g.imshow(
