@@ -312,19 +312,6 @@ def test_position_and_hand_term_kernels_match_their_references(body):
     assert kernels.EPS > 0 and out.sum() == 0
 
 
-@pytest.mark.parametrize("command", ["figures", "video", "report"])
-def test_planar_only_commands_fail_in_one_line(tmp_path, capsys, command):
-    from mjgoals.cli import main
-
-    out = tmp_path / "r"
-    run(_cfg("kinematic", "run.timesteps=300"), out, progress=False)
-    capsys.readouterr()
-    assert main([command, str(out)]) == 2
-    err = capsys.readouterr().err.strip()
-    assert err.startswith(f"mjgoals {command}: error:") and "\n" not in err
-    assert "upper-body" in err
-
-
 def test_run_and_evaluate_from_the_command_line(tmp_path, capsys):
     from mjgoals.cli import main
 

@@ -692,12 +692,6 @@ def random_reference(
 
 def report_run(path: Path, *, random_run: Path | None = None) -> dict[str, Any]:
     """The report of one run directory (the JSON document)."""
-    body = RunDir(Path(path)).body()
-    if body.name != "planar":  # the claims' statistics are the planar body's (its sensor line)
-        raise UserError(
-            f"{path}: the report's claims are checked on the planar body only, not "
-            f"on the {body.name} body"
-        )
     run = _load_learning_run(Path(path))
     prof, note = random_reference(random_run, run.layout, body=run.body)
     ctx = {"random_profile": prof, "random_note": note}

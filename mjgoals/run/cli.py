@@ -408,9 +408,7 @@ def _figures(args: argparse.Namespace) -> int:
             raise UserError("--random-timesteps must be positive")
         rd = RunDir(d)  # one-line errors for a missing or non-run directory before any work
         require_paper_agent(d, command="figures")
-        from mjgoals.body import line_drawing
-
-        line_drawing(rd.body())  # the figures draw the body line: say so before any work
+        rd.body()  # a run of a body this version does not know: one line before any work
         if rd.config().run.random or rd.has(RANDOM_TOUCH):
             raise UserError(
                 f"{rd.path}: a random-behaviour run has no goals to plot; pass it as --random-run"
