@@ -251,3 +251,15 @@ def test_numpy_policy_is_the_sb3_policy():
     np.testing.assert_allclose(det, mean, atol=1e-5)
     np.testing.assert_allclose([v for _, v, _ in acts], value, atol=1e-5)
     np.testing.assert_allclose([lp for _, _, lp in acts], logp, atol=1e-4)
+
+
+def test_learns_the_upper_body_through_the_runner(tmp_path):
+    """The rl agent learns the 3D upper body with no body-specific code: through the runner,
+    its specs (10 joints, 376 taxels) from the body's environment."""
+    from mjgoals.run.runner import run
+
+    out = tmp_path / "r"
+    s = run(_cfg("body.name=upper-body", "run.timesteps=300"), out, progress=False)
+    assert s["finished"] and s["timesteps"] == 300
+    with np.load(out / "coverage.npz", allow_pickle=False) as z:
+        assert z["counts"].shape[0] == 2 and z["counts"].dtype == np.int64
