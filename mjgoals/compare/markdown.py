@@ -79,11 +79,11 @@ def findings(data: dict[str, Any]) -> str:
             f"so there is nothing to compare (T = {data['timesteps']:,} timesteps)."
         )
     if all(per[a]["summary"]["final_success_mean"] is None for a in done):
-        # a body without the benchmark (its targets, v1, are the planar body's): coverage only
+        # a body without the benchmark (its target sets are the planar body's): coverage only
         name = (data.get("body") or {}).get("name", "this")
         return (
             f"After {data['timesteps']:,} timesteps ({data['mode']} mode), on the {name} body, "
-            "which the benchmark (v1, the planar body's targets) does not cover: "
+            "which the self-touch benchmark's target sets (the planar body's) do not cover yet: "
             + _coverage_sentence(per, done, best=done[0])
         )
     order = sorted(done, key=lambda a: -per[a]["summary"]["final_success_mean"])
