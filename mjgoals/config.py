@@ -356,6 +356,15 @@ CHOICES: dict[tuple[str, str], tuple[str, ...]] = {
         "goal-babbling",
     ),
     ("benchmark", "rule"): ("final", "any"),
+    # every agent's recall rules (RECALL_RULES); which apply is the agent's (check_recall)
+    ("recall", "rule"): (
+        "default",
+        "som-winner",
+        "nearest-match",
+        "random-trial",
+        "nearest-touch",
+        "model-search",
+    ),
     ("benchmark", "schedule"): ("log", "linear"),  # mjgoals.run.schedule.SCHEDULES
     ("benchmark", "set"): ("dev", "test"),
     ("benchmark", "starts"): ("all", "rest"),
@@ -781,6 +790,10 @@ def validate(cfg: Config) -> Config:
     if not isinstance(cfg, Config):
         raise ConfigError(f"expected a mjgoals.config.Config, got {type(cfg).__name__}")
     _check_types(cfg)
+    if cfg.agent.name in RECALL_RULES:  # a bad recall rule names the agent's own rules
+        why = recall_setting_applies(cfg.agent.name, "rule", cfg.recall.rule)
+        if why is not None:
+            raise ConfigError(why)
     _check_choices(cfg)
     _check_ranges(cfg)
     _check_together(cfg)

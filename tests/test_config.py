@@ -119,3 +119,10 @@ def test_config_command_prints_a_valid_config_file(tmp_path, capsys):
     p = tmp_path / "c.toml"
     p.write_text(text)
     assert load_config(p) == load_config(preset="paper", sets=["predictor.tau_xi=1"])
+
+
+def test_the_recall_rule_choices_are_every_agents_rules():
+    from mjgoals.config import CHOICES, RECALL_RULES
+
+    rules = {r for agent_rules in RECALL_RULES.values() for r in agent_rules}
+    assert set(CHOICES[("recall", "rule")]) == rules | {"default"}

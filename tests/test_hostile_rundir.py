@@ -332,6 +332,7 @@ def test_force_replaces_a_sweep_only_with_its_own_runs(tmp_path):
 def test_the_known_names_agree_with_the_sweep_and_compare_layouts():
     from mjgoals.compare import aggregate as c
     from mjgoals.compare.plan import FACTORIAL_JSON
+    from mjgoals.compare.tune import TUNE_JSON, TUNE_MD
     from mjgoals.sweep.plan import RUNS, SPEC, SWEEP_JSON
 
     assert {SPEC, SWEEP_JSON} <= set(rundir.SWEEP_FILES) and RUNS == rundir.SWEEP_RUNS
@@ -342,6 +343,8 @@ def test_the_known_names_agree_with_the_sweep_and_compare_layouts():
         c.FIG_SUCCESS,
         c.FIG_COVERAGE,
         FACTORIAL_JSON,
+        TUNE_JSON,
+        TUNE_MD,
     )
     assert set(names) == set(rundir.COMPARE_FILES)
 
