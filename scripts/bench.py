@@ -16,7 +16,7 @@ Sections (default: all):
   ``mj_step`` floor; then a profile of one
   kinematic timestep: the agent kernel alone (replaying recorded real inputs), the body's fast
   step alone, the rest (the runner's loop), and the kernel's parts. For a sampling profile of
-  a whole run, function by function, see ``scripts/profile.py``.
+  a whole run, function by function, see ``scripts/perf_profile.py``.
 """
 
 from __future__ import annotations

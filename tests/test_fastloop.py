@@ -402,7 +402,7 @@ def test_the_per_timestep_loop_is_compiled_without_reference_counting():
     assert trial_loop.targetoptions.get("_nrt") is False
     assert body_step.targetoptions.get("_nrt") is False
     # the body's touch kernels are compiled on their own (their own flags): without the flag
-    # they made ~20 refcount pairs per timestep (3.6% of it in scripts/profile.py)
+    # they made ~20 refcount pairs per timestep (3.6% of it in scripts/perf_profile.py)
     for kernel in (
         touch.gaussian_observe_kernel,
         touch.gaussian_touch_kernel,

@@ -26,7 +26,7 @@ Two forms of the same loop, with the same :meth:`TrialLoop.run_trials` and the s
 :func:`trial_loop`, and every kernel it calls (the agent's timestep, the body step), is compiled
 without numba's runtime (``_nrt=False``): nothing under it allocates, so no array needs
 reference counting, and the incref/decref pair that numba otherwise makes for each array
-argument and record-field view (about 10% of a kinematic timestep, ``scripts/profile.py``) is
+argument and record-field view (about 10% of a kinematic timestep, ``scripts/perf_profile.py``) is
 gone. A kernel that allocates (``np.empty``, ``a @ b``, ``x[:] = y``) fails to compile there:
 write into a preallocated buffer instead (e.g. ``motor_controller.matvec_into``).
 

@@ -1,7 +1,7 @@
 """Where a learning run's time goes, function by function: a sampling profile of ``mjgoals run``.
 
-    python scripts/profile.py                        # kinematic, 300,000 timesteps
-    python scripts/profile.py --mode physics --timesteps 100000
+    python scripts/perf_profile.py                        # kinematic, 300,000 timesteps
+    python scripts/perf_profile.py --mode physics --timesteps 100000
 
 Linux with ``perf`` only (Debian's ``linux-perf``); it samples the CPU clock, so it works where
 hardware counters are not available. The run is the runner's own (the compiled trial loop,
@@ -166,7 +166,7 @@ def main(argv=None) -> int:
     p.add_argument("--timesteps", type=int, default=300_000)
     args = p.parse_args(argv)
     if shutil.which("perf") is None:
-        print("profile.py needs perf (Debian: apt-get install linux-perf)")
+        print("perf_profile.py needs perf (Debian: apt-get install linux-perf)")
         return 2
     if os.environ.get("MJGOALS_PROFILE_CHILD") != "1":
         # numba must compile here (not load its disk cache) for the functions' addresses
