@@ -87,15 +87,19 @@ class BenchmarkResult:
         }
 
 
-def _commands(out, i: int, max_steps: int) -> np.ndarray:
+def recall_commands(out, i: int, max_steps: int, *, n_joints: int = 6) -> np.ndarray:
+    """A recall's answer to target ``i`` as (T, n_joints) float64 commands [rad], 1 <= T <=
+    ``max_steps`` (one (n_joints,) posture is T = 1); a ValueError naming the target for
+    anything else (not numbers, a wrong shape, too many or no commands, NaN or inf)."""
+    j = n_joints
     try:
         c = np.asarray(out, dtype=np.float64)
     except (TypeError, ValueError):
         raise ValueError(f"recall for target {i} did not return an array of numbers") from None
-    if c.ndim == 1 and c.shape == (6,):
+    if c.ndim == 1 and c.shape == (j,):
         c = c[None, :]
-    if c.ndim != 2 or c.shape[1] != 6:
-        raise ValueError(f"recall for target {i} returned shape {c.shape}; expected (T, 6)")
+    if c.ndim != 2 or c.shape[1] != j:
+        raise ValueError(f"recall for target {i} returned shape {c.shape}; expected (T, {j})")
     if not 1 <= c.shape[0] <= max_steps:
         raise ValueError(
             f"recall for target {i} returned {c.shape[0]} commands; expected 1..{max_steps}"
@@ -141,7 +145,7 @@ def evaluate(
     replayed: dict[bytes, np.ndarray] = {}
     for i in range(n):
         target = ts.touch[i]
-        cmds = _commands(recall(target.copy()), i, max_steps)
+        cmds = recall_commands(recall(target.copy()), i, max_steps)
         n_cmd[i] = cmds.shape[0]
         key = cmds.tobytes()
         touches = replayed.get(key)

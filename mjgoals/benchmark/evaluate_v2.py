@@ -31,6 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mjgoals.benchmark.criterion import COSINE_THRESHOLD, cosine_similarity
+from mjgoals.benchmark.evaluate import recall_commands
 from mjgoals.benchmark.targets_v2 import TargetSetV2, load_targets_v2
 
 DEFAULT_MAX_STEPS = 100
@@ -147,24 +148,6 @@ class BenchmarkResultV2:
         }
 
 
-def _commands(out, i: int, max_steps: int, j: int) -> np.ndarray:
-    try:
-        c = np.asarray(out, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ValueError(f"recall for target {i} did not return an array of numbers") from None
-    if c.ndim == 1 and c.shape == (j,):
-        c = c[None, :]
-    if c.ndim != 2 or c.shape[1] != j:
-        raise ValueError(f"recall for target {i} returned shape {c.shape}; expected (T, {j})")
-    if not 1 <= c.shape[0] <= max_steps:
-        raise ValueError(
-            f"recall for target {i} returned {c.shape[0]} commands; expected 1..{max_steps}"
-        )
-    if not np.isfinite(c).all():
-        raise ValueError(f"recall for target {i} returned non-finite joint angles")
-    return c
-
-
 def _mode(env) -> str:
     mode = getattr(env.physics, "mode", None)
     if mode not in ("kinematic", "physics"):
@@ -226,7 +209,7 @@ def evaluate_v2(
     commands = []
     for i in range(n):
         q = ts.touch[i].copy() if query == "touch" else ts.hand_touch[i].copy()
-        commands.append(_commands(recall(q), i, max_steps, j))
+        commands.append(recall_commands(recall(q), i, max_steps, n_joints=j))
 
     success = np.zeros((o_n, n), dtype=bool)
     blind = np.zeros((o_n, n), dtype=bool)

@@ -50,6 +50,7 @@ __all__ = [
     "apply_command",
     "as_action",
     "check_action",
+    "check_mode",
     "kinematic_command",
     "servo_command",
 ]
@@ -111,6 +112,18 @@ def check_action(action) -> np.ndarray:
 
 def _non_finite(a: np.ndarray) -> ValueError:
     return ValueError(f"{_EXPECTED}; got non-finite values {a.tolist()}")
+
+
+def check_mode(mode, substeps) -> tuple[str, int]:
+    """(mode, substeps) of a body's physics, checked: ``mode`` one of ``MODES``, ``substeps``
+    an integer >= 1 (MuJoCo steps per environment step); a ValueError naming the bad one."""
+    if mode not in MODES:
+        raise ValueError(f"unknown mode {mode!r}; expected one of {MODES}")
+    if isinstance(substeps, bool) or not isinstance(substeps, int | np.integer):
+        raise ValueError(f"substeps must be an integer, got {substeps!r}")
+    if substeps < 1:
+        raise ValueError(f"substeps must be >= 1, got {substeps}")
+    return mode, int(substeps)
 
 
 @njit(cache=True)
@@ -199,14 +212,7 @@ class BodyPhysics(dm_mujoco.Physics):
 
     def configure(self, mode: str, substeps: int = DEFAULT_SUBSTEPS) -> None:
         """Set the mode and substeps and (re)build the fast-path caches."""
-        if mode not in MODES:
-            raise ValueError(f"unknown mode {mode!r}; expected one of {MODES}")
-        if isinstance(substeps, bool) or not isinstance(substeps, int | np.integer):
-            raise ValueError(f"substeps must be an integer, got {substeps!r}")
-        if substeps < 1:
-            raise ValueError(f"substeps must be >= 1, got {substeps}")
-        self.mode = mode
-        self.substeps = int(substeps)
+        self.mode, self.substeps = check_mode(mode, substeps)
         self._setup_fast_path()
 
     def _setup_fast_path(self) -> None:

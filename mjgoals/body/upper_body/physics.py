@@ -28,7 +28,7 @@ import mujoco
 import numpy as np
 from dm_control import mujoco as dm_mujoco
 
-from mjgoals.body.physics import DEFAULT_SUBSTEPS, MODES
+from mjgoals.body.physics import DEFAULT_SUBSTEPS, MODES, check_mode
 from mjgoals.body.rendering import RenderingError, make_dm_control_context
 from mjgoals.body.upper_body import kernels
 from mjgoals.body.upper_body import model as ub_model
@@ -95,14 +95,7 @@ class UpperBodyPhysics(dm_mujoco.Physics):
 
     def configure(self, mode: str, substeps: int = DEFAULT_SUBSTEPS) -> None:
         """Set the mode and substeps and (re)build the fast-path caches."""
-        if mode not in MODES:
-            raise ValueError(f"unknown mode {mode!r}; expected one of {MODES}")
-        if isinstance(substeps, bool) or not isinstance(substeps, int | np.integer):
-            raise ValueError(f"substeps must be an integer, got {substeps!r}")
-        if substeps < 1:
-            raise ValueError(f"substeps must be >= 1, got {substeps}")
-        self.mode = mode
-        self.substeps = int(substeps)
+        self.mode, self.substeps = check_mode(mode, substeps)
         self._setup_fast_path()
 
     def _setup_fast_path(self) -> None:
