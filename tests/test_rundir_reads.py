@@ -333,7 +333,8 @@ def test_summary_of_the_wrong_types_is_refused(finished, tmp_path):
     with pytest.raises(UserError, match="timesteps"):
         RunDir(d).summary()
     assert read_summary(d) is None  # the lenient reader: damaged, repaired by --resume
-    (d / SUMMARY).write_text(json.dumps(s).replace("0.0", "NaN", 1))
+    # json.dumps writes a NaN float as the bare token NaN (not JSON, but Python reads it)
+    (d / SUMMARY).write_text(json.dumps({**s, "mean_competence": float("nan")}))
     with pytest.raises(UserError, match="NaN"):
         RunDir(d).summary()
 
