@@ -38,7 +38,7 @@ from numba import njit
 
 from mjgoals.body import model as body_model
 from mjgoals.body.model import MAX_SERVO_ERROR, MAX_TARGET_SPEED
-from mjgoals.body.rendering import RenderingError, make_dm_control_context
+from mjgoals.body.rendering import install_dm_control_contexts
 from mjgoals.body.touch import gather_xy
 
 __all__ = [
@@ -279,20 +279,10 @@ class BodyPhysics(dm_mujoco.Physics):
 
     # ------------------------------------------------------------------ rendering
     def _make_rendering_contexts(self) -> None:
-        """dm_control's rendering contexts (used by ``render``, ``Camera`` and so by the
-        ``pixels`` wrapper and Shimmy's ``render``) on a GL context made for the backend
-        available (:func:`mjgoals.body.rendering.make_dm_control_context`), not on the one
-        dm_control fixed when it was first imported. ``RenderingError`` (one line) if no
-        context can be made."""
-        m = self.model
-        gl = make_dm_control_context(m.vis.global_.offwidth, m.vis.global_.offheight)
-        try:
-            mjr = dm_mujoco.wrapper.MjrContext(m, gl)
-        except Exception as exc:  # noqa: BLE001 - any GL failure becomes one line
-            gl.free()
-            msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-            raise RenderingError(f"cannot make MuJoCo's rendering context ({msg})") from None
-        self._contexts = dm_mujoco.engine.Contexts(gl=gl, mujoco=mjr)
+        """dm_control's rendering contexts on a GL context made for the backend available
+        (:func:`mjgoals.body.rendering.install_dm_control_contexts`), not on the one
+        dm_control fixed when it was first imported."""
+        install_dm_control_contexts(self)
 
     # ------------------------------------------------------------------ readouts (copies)
     def joint_angles(self) -> np.ndarray:

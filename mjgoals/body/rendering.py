@@ -21,6 +21,7 @@ __all__ = [
     "RenderingError",
     "VideoWriter",
     "gl_available",
+    "install_dm_control_contexts",
     "make_dm_control_context",
     "make_gl_context",
     "render_posture",
@@ -103,6 +104,24 @@ def make_dm_control_context(max_width: int, max_height: int):
         raise RenderingError(
             f"cannot create dm_control's {backend} GL context ({msg}); {_HINT}"
         ) from None
+
+
+def install_dm_control_contexts(physics) -> None:
+    """Give a dm_control ``Physics`` its rendering contexts (``physics._contexts``, used by
+    ``render``, ``Camera`` and so by the ``pixels`` wrapper and Shimmy's ``render``) on a GL
+    context from :func:`make_dm_control_context`, not on the one dm_control fixed when it was
+    first imported. ``RenderingError`` (one line) if no context can be made."""
+    from dm_control import mujoco as dm_mujoco
+
+    m = physics.model
+    gl = make_dm_control_context(m.vis.global_.offwidth, m.vis.global_.offheight)
+    try:
+        mjr = dm_mujoco.wrapper.MjrContext(m, gl)
+    except Exception as exc:  # noqa: BLE001 - any GL failure becomes one line
+        gl.free()
+        msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise RenderingError(f"cannot make MuJoCo's rendering context ({msg})") from None
+    physics._contexts = dm_mujoco.engine.Contexts(gl=gl, mujoco=mjr)
 
 
 def gl_available() -> tuple[bool, str]:

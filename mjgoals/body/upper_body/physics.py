@@ -29,7 +29,7 @@ import numpy as np
 from dm_control import mujoco as dm_mujoco
 
 from mjgoals.body.physics import DEFAULT_SUBSTEPS, MODES, check_mode
-from mjgoals.body.rendering import RenderingError, make_dm_control_context
+from mjgoals.body.rendering import install_dm_control_contexts
 from mjgoals.body.upper_body import kernels
 from mjgoals.body.upper_body import model as ub_model
 from mjgoals.body.upper_body.collision import SelfCollision
@@ -42,27 +42,12 @@ STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
 start, time."""
 
 
-def _rendering_contexts(physics: dm_mujoco.Physics) -> None:
-    """dm_control's rendering contexts on a GL context made for the backend available
-    (:func:`mjgoals.body.rendering.make_dm_control_context`), as the planar body's physics
-    makes them; ``RenderingError`` (one line) if none can be made."""
-    m = physics.model
-    gl = make_dm_control_context(m.vis.global_.offwidth, m.vis.global_.offheight)
-    try:
-        mjr = dm_mujoco.wrapper.MjrContext(m, gl)
-    except Exception as exc:  # noqa: BLE001 - any GL failure becomes one line
-        gl.free()
-        msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise RenderingError(f"cannot make MuJoCo's rendering context ({msg})") from None
-    physics._contexts = dm_mujoco.engine.Contexts(gl=gl, mujoco=mjr)
-
-
 class SkinPhysics(dm_mujoco.Physics):
     """A plain dm_control Physics of the upper body with its skin (what
     :meth:`UpperBodyPhysics.skin_physics` gives), rendering on the available GL backend."""
 
     def _make_rendering_contexts(self) -> None:
-        _rendering_contexts(self)
+        install_dm_control_contexts(self)
 
 
 class UpperBodyPhysics(dm_mujoco.Physics):
@@ -177,7 +162,7 @@ class UpperBodyPhysics(dm_mujoco.Physics):
         return self.skin_physics().render(*args, **kwargs)
 
     def _make_rendering_contexts(self) -> None:
-        _rendering_contexts(self)
+        install_dm_control_contexts(self)
 
     # ------------------------------------------------------------------ readouts (copies)
     def joint_angles(self) -> np.ndarray:
