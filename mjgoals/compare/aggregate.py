@@ -351,13 +351,15 @@ def log_axis_numbers(a: dict[str, Any]) -> dict[str, float | None]:
 
 def table_rows(per_agent: dict[str, dict[str, Any]], *, planned: dict[str, int]) -> list[list]:
     """The comparison table, one row per agent (TABLE_COLUMNS): numbers, ``"never"`` for a
-    success level the seed-mean never reached, None where there is no finished run (or no
-    such point: the log axis' AUC needs two points from 1,000 timesteps on, a budget column
-    an evaluation point at that budget before the end)."""
+    success level the seed-mean never reached, None where there is no finished run or no
+    benchmark success (a body without the benchmark), or no such point (the log axis' AUC
+    needs two points from 1,000 timesteps on, a budget column an evaluation point at that
+    budget before the end)."""
     rows = []
     for agent, a in per_agent.items():
         s = a["summary"]
-        have = s["seeds"] > 0
+        # "never": measured, not reached; None: not measured (no run, or no benchmark)
+        measured = s["seeds"] > 0 and s["final_success_mean"] is not None
         log_axis = log_axis_numbers(a)
         rows.append(
             [
@@ -366,7 +368,7 @@ def table_rows(per_agent: dict[str, dict[str, Any]], *, planned: dict[str, int])
                 s["final_success_mean"],
                 s["final_success_sd"],
                 *(
-                    (s[f"timesteps_to_{round(lv * 100)}"] or "never") if have else None
+                    (s[f"timesteps_to_{round(lv * 100)}"] or "never") if measured else None
                     for lv in THRESHOLDS
                 ),
                 *(log_axis[c] for c in TABLE_COLUMNS if c in log_axis),

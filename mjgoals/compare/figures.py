@@ -4,6 +4,8 @@
   mean over seeds as a line and its bootstrap 95 % interval (``statistics.per_agent``) as a
   band (no band with one seed); the legend gives each agent's seeds and mean AUC on the log
   axis, dotted vertical lines mark the matched small budgets.
+* ``factorial.png`` (with ``--factor``): each arm's success at T, a dot per seed, the mean and
+  its bootstrap 95 % interval, grouped by agent.
 * ``coverage.png``: one panel per agent, the body line at the rest posture (both arms straight
   out, so every sensor is visible) with each of the 30 sensors drawn twice, above the line for
   the left hand and below it for the right hand, coloured by the fraction of seeds whose hand
@@ -231,4 +233,76 @@ def _fig_part_coverage(data: dict[str, Any], body, path: Path) -> None:
         axes[0].legend(fontsize=7, loc="lower right")
         axes[-1].set_xlabel("fraction of the part's sensors touched (mean over seeds)")
         fig.suptitle("Sensors each hand touched during learning, per body part")
+        save_figure(fig, path)
+
+
+def fig_factorial(data: dict[str, Any], path: Path) -> None:
+    """The factorial's arms (``data["factorial"]``, docs/compare.md "Factorial"): success at T
+    (0-1, all targets) of every arm, grouped by agent (one colour per agent): each seed a dot
+    (seeds side by side in seed order, a seed's dots of one agent joined by a thin line: the
+    arms are paired), the seed mean a bar and its bootstrap 95 % interval a vertical line
+    beside it (``statistics.per_arm``)."""
+    fact = data["factorial"]
+    arms = fact["arms"]
+    per_arm = (fact.get("statistics") or {}).get("per_arm") or {}
+    agents = [a for a in data["agents"] if any(arm["agent"] == a for arm in arms.values())]
+    with matplotlib.rc_context(STYLE):
+        fig = Figure(figsize=(max(4.8, 0.9 * len(arms) + 1.6), 4.4), layout="constrained")
+        ax = fig.subplots()
+        colors = matplotlib.rcParams["axes.prop_cycle"].by_key()["color"]
+        x, ticks, labels = 0.0, [], []
+        for agent in agents:
+            c = colors[data["agents"].index(agent) % len(colors)]
+            names = [n for n, arm in arms.items() if arm["agent"] == agent]
+            xs = {}
+            for name in names:
+                xs[name] = x
+                ticks.append(x)
+                labels.append(name)
+                x += 1.0
+            x += 0.6  # a gap between agents
+            n_runs = max(len(arms[n]["runs"]) for n in names)
+            width = 0.5
+            offsets = (np.arange(n_runs) - (n_runs - 1) / 2) * (width / max(n_runs, 1))
+            seeds = {}  # seed index -> [(x, y)] over this agent's arms
+            for name in names:
+                for k, r in enumerate(arms[name]["runs"]):
+                    if r.get("success_rate") is not None:
+                        seeds.setdefault(k, []).append((xs[name] + offsets[k], r["success_rate"]))
+                entry = (per_arm.get(name) or {}).get("success") or {}
+                if entry.get("mean") is not None:
+                    ax.hlines(entry["mean"], xs[name] - 0.32, xs[name] + 0.32, color="k", lw=1.6)
+                    if entry.get("ci95"):
+                        low, high = entry["ci95"]
+                        ax.vlines(xs[name] + 0.36, low, high, color="k", lw=1.2)
+                elif all(r.get("success_rate") is None for r in arms[name]["runs"]):
+                    ax.text(xs[name], 0.5, "no run", ha="center", color="0.5", fontsize=7)
+            for pts in seeds.values():
+                px, py = zip(*pts, strict=True)
+                ax.plot(px, py, "-", color=c, lw=0.5, alpha=0.4)
+            for j, pts in enumerate(seeds.values()):
+                px, py = zip(*pts, strict=True)
+                ax.scatter(
+                    px,
+                    py,
+                    s=16,
+                    color=c,
+                    edgecolors="0.2",
+                    linewidths=0.3,
+                    zorder=3,
+                    label=agent if j == 0 else None,
+                )
+        ax.set_xticks(ticks)
+        ax.set_xticklabels(labels, rotation=25, ha="right", fontsize=7)
+        ax.set_xlim(-0.7, max(x - 0.9, 0.7))
+        ax.set_ylim(-0.02, 1.02)
+        ax.set_ylabel("benchmark success at T (fraction of targets)")
+        ax.set_title(
+            f"Factorial: exploration x recall ({data['mode']}, T = {data['timesteps']:,})\n"
+            "dots: seeds (joined: the same run), bar: mean, line: bootstrap 95% CI"
+        )
+        if ticks:
+            ax.legend(loc="best", frameon=False, fontsize=7)
+        else:
+            _empty(ax, "no arm")
         save_figure(fig, path)

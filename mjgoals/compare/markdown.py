@@ -11,6 +11,7 @@ import shlex
 from typing import Any
 
 from mjgoals.compare.aggregate import FIG_COVERAGE, FIG_SUCCESS, THRESHOLDS
+from mjgoals.compare.factorial import EXPLORATION, FIG_FACTORIAL, RECALL
 from mjgoals.compare.stats import MIN_SEEDS, NOT_SEPARATED, budget_metric, smallest_p
 from mjgoals.sweep.aggregate import aligned_text
 
@@ -20,6 +21,7 @@ def _pct(v: float | None) -> str:
 
 
 def _steps(v: Any) -> str:
+    """A measured "timesteps to" level: the timestep, or "never" (measured, not reached)."""
     if v is None:
         return "never"
     return f"{int(v):,}"
@@ -50,12 +52,16 @@ def table(data: dict[str, Any]) -> tuple[list[str], list[list[str]]]:
             continue
         sd = s["final_success_sd"]
         success = _pct(s["final_success_mean"]) + ("" if sd is None else f" ± {_pct(sd)}")
+        measured = s["final_success_mean"] is not None  # no benchmark (another body): "-"
         rows.append(
             [
                 agent,
                 f"{s['seeds']}/{planned}",
                 success,
-                *(_steps(s[f"timesteps_to_{round(lv * 100)}"]) for lv in THRESHOLDS),
+                *(
+                    _steps(s[f"timesteps_to_{round(lv * 100)}"]) if measured else "-"
+                    for lv in THRESHOLDS
+                ),
                 _cov(s["coverage_left_mean"], n_s),
                 _cov(s["coverage_right_mean"], n_s),
             ]
@@ -431,23 +437,227 @@ def statistics_sentences(data: dict[str, Any]) -> list[str]:
         if not pairs:
             continue
         name = _metric_name(metric, st)
-        opening = f"On the {name}"
-        supported = [p for p in pairs if p["verdict"] != NOT_SEPARATED]
-        clauses = [f"{p['verdict']} ({_pair_numbers(metric, p)})" for p in supported]
-        by_n: dict[int, list[dict[str, Any]]] = {}
-        for p in pairs:
-            if p["verdict"] == NOT_SEPARATED:
-                by_n.setdefault(p["n"], []).append(p)
-        for n, group in sorted(by_n.items()):
-            numbers = "; ".join(_pair_numbers(metric, p) for p in group)
-            clauses.append(f"not separated at n = {n} ({numbers})")
-        text = f"{opening}: " + "; ".join(clauses)
-        unreachable = [p for p in pairs if not p["can_reach_alpha"]]
-        if unreachable:
-            smallest = min(p["smallest_holm_p"] for p in unreachable)
-            text += (
-                f" (at n = {min(p['n'] for p in unreachable)} no pair can reach α = {alpha} in "
-                f"this family: the smallest Holm p the seeds allow is {_p(smallest)})"
-            )
-        sentences.append(text + ".")
+        sentences.append(f"On the {name}: {verdict_clauses(metric, pairs, alpha=alpha)}.")
     return sentences
+
+
+def verdict_clauses(metric: str, pairs: list[dict[str, Any]], *, alpha: float) -> str:
+    """What the paired tests of ``pairs`` (records of :func:`mjgoals.compare.stats.
+    paired_family`, each with n > 0) on ``metric`` support, as clauses: each supported
+    difference (its verdict) with its numbers, then the other pairs "not separated at n =
+    ..." with theirs; and, when the seeds cannot reach α in the family at all, the smallest
+    Holm p they allow."""
+    supported = [p for p in pairs if p["verdict"] != NOT_SEPARATED]
+    clauses = [f"{p['verdict']} ({_pair_numbers(metric, p)})" for p in supported]
+    by_n: dict[int, list[dict[str, Any]]] = {}
+    for p in pairs:
+        if p["verdict"] == NOT_SEPARATED:
+            by_n.setdefault(p["n"], []).append(p)
+    for n, group in sorted(by_n.items()):
+        numbers = "; ".join(_pair_numbers(metric, p) for p in group)
+        clauses.append(f"not separated at n = {n} ({numbers})")
+    text = "; ".join(clauses)
+    unreachable = [p for p in pairs if not p["can_reach_alpha"]]
+    if unreachable:
+        smallest = min(p["smallest_holm_p"] for p in unreachable)
+        text += (
+            f" (at n = {min(p['n'] for p in unreachable)} no pair can reach α = {alpha} in "
+            f"this family: the smallest Holm p the seeds allow is {_p(smallest)})"
+        )
+    return text
+
+
+# ----------------------------------------------------------------------------- factorial
+def factorial_markdown(fact: dict[str, Any]) -> str:
+    """The "Factorial" section of compare.md (docs/compare.md): one row per arm (its settings,
+    its recall as matched, success at T: mean [bootstrap 95% CI] and per seed, the paired
+    difference from the agent's own arm), then the factorial's paired tests as a table and a
+    paragraph that claims only what they support, and the figure."""
+    st = fact.get("statistics") or {}
+    per_arm = st.get("per_arm") or {}
+    lines = [
+        "",
+        "## Factorial: exploration x recall",
+        "",
+        fact["what"] + ".",
+        "",
+        "| arm | recall settings | recall (as matched) | success at T (mean [95% CI]) | per seed "
+        "| paired difference from the agent's own recall (mean) |",
+        "|---|---|---|---|---|---|",
+    ]
+    for name, a in fact["arms"].items():
+        per = ", ".join(
+            "-" if r.get("success_rate") is None else f"{r['success_rate']:.2f}" for r in a["runs"]
+        )
+        mean = "-" if a["mean"] is None else f"{a['mean']:.3f}"
+        ci = ((per_arm.get(name) or {}).get("success") or {}).get("ci95")
+        if a["mean"] is not None and ci is not None:
+            mean += f" [{ci[0]:.3f}, {ci[1]:.3f}]"
+        pd = a.get("paired_difference")
+        diff = "" if pd is None or pd["mean"] is None else f"{pd['mean']:+.3f}"
+        lines.append(
+            f"| {name} | {', '.join(a['sets']) or 'its own'} | {a.get('recall_class', '-')} "
+            f"| {mean} | {per} | {diff} |"
+        )
+    for note in fact["not_made"]:
+        lines.append(f"\n- {note}")
+    if st.get("comparisons"):
+        lines += ["", *factorial_statistics_table(st), " ".join(factorial_sentences(st)), ""]
+        lines += [f"![each arm's success at T, per seed, by agent]({FIG_FACTORIAL})"]
+    return "\n".join(lines) + "\n"
+
+
+def _comparison_text(p: dict[str, Any]) -> str:
+    """A factorial comparison's kind in words."""
+    if p["kind"] == RECALL:
+        return f"recall, within {p['agent']}"
+    return f"exploration, {p['agents'][0]} vs {p['agents'][1]}"
+
+
+def factorial_statistics_table(st: dict[str, Any]) -> list[str]:
+    """The factorial's paired tests as a Markdown table (one row per metric and comparison),
+    preceded by the rule of matched recall and the tests in words."""
+    header = [
+        "metric",
+        "comparison",
+        "pair (a − b)",
+        "recall",
+        "n",
+        "mean difference [95% CI]",
+        "Wilcoxon p",
+        "permutation p",
+        "test",
+        "Holm p",
+        "smallest Holm p",
+        "verdict",
+    ]
+    lines = [
+        f"Matched recall: {st['matched']}.",
+        "",
+        f"Paired tests of the arms (α = {st['alpha']}): {st['tests']}; the family: {st['family']}.",
+        "",
+        "| " + " | ".join(header) + " |",
+        "|" + "|".join("---" if i < 4 else "---:" for i in range(len(header) - 1)) + "|---|",
+    ]
+    for metric, fam in st["comparisons"].items():
+        for p in fam["pairs"]:
+            row = [
+                st["metrics"][metric],
+                _comparison_text(p),
+                f"{p['a']} − {p['b']}",
+                p["recall"],
+                str(p["n"]),
+                _diff_ci(metric, p),
+                _p(p["wilcoxon_p"]),
+                _p(p["permutation_p"]),
+                p.get("test") or "-",
+                _p(p["holm_p"]),
+                _p(p["smallest_holm_p"]),
+                p["verdict"],
+            ]
+            lines.append("| " + " | ".join(row) + " |")
+    return [*lines, ""]
+
+
+def factorial_sentences(st: dict[str, Any]) -> list[str]:
+    """What the factorial's paired tests support, computed from them: too few seeds said
+    first (with the smallest p they allow); the rule once; per metric, the recall settings'
+    effect within each agent and the exploration effect at matched recall, each supported
+    difference with its numbers and every other comparison "not separated at n = ..." with
+    its numbers; last, on the first metric, whether the tests support a recall effect, an
+    exploration effect, both or neither."""
+    alpha = st["alpha"]
+    sentences = []
+    few = _few_seeds_sentence(st)
+    if few:
+        sentences.append(few)
+    sizes = sorted({f["family_size"] for f in st["comparisons"].values() if f["family_size"]})
+    if not sizes:
+        return [*sentences, "No arm has a paired seed with another: nothing is tested."]
+    sentences.append(
+        f"The factorial's paired tests (α = {alpha}, Holm over each metric's "
+        f"{' to '.join(map(str, sizes))} comparison(s): every arm against its agent's own "
+        "recall, and two agents' arms at matched recall) claim a difference only where the "
+        "Holm p is below α and the bootstrap 95% interval of the paired difference excludes 0."
+    )
+    for metric, fam in st["comparisons"].items():
+        pairs = [p for p in fam["pairs"] if p["n"] > 0]
+        name = st["metrics"][metric]
+        rec = [p for p in pairs if p["kind"] == RECALL]
+        exp = [p for p in pairs if p["kind"] == EXPLORATION]
+        if rec:
+            sentences.append(
+                f"On {name}, the recall setting within an agent (arm − the agent's own): "
+                f"{verdict_clauses(metric, rec, alpha=alpha)}."
+            )
+        if exp:
+            sentences.append(
+                f"On {name}, exploration at matched recall (agent − agent, same recall): "
+                f"{verdict_clauses(metric, exp, alpha=alpha)}."
+            )
+    if not any(p["kind"] == EXPLORATION for f in st["comparisons"].values() for p in f["pairs"]):
+        sentences.append(
+            "No two agents have arms at matched recall, so exploration is not compared with "
+            "recall held equal."
+        )
+    sentences.append(_driver_sentence(st))
+    return sentences
+
+
+def _driver_sentence(st: dict[str, Any]) -> str:
+    """On the first metric (all targets): whether the tests support an effect of recall
+    (within an agent), of exploration (at matched recall), both or neither."""
+    metric = next(iter(st["comparisons"]))
+    pairs = [p for p in st["comparisons"][metric]["pairs"] if p["n"] > 0]
+    name = st["metrics"][metric]
+    n = min(p["n"] for p in pairs)
+    rec = [p for p in pairs if p["kind"] == RECALL]
+    exp = [p for p in pairs if p["kind"] == EXPLORATION]
+    rec_s = [p["verdict"] for p in rec if p["verdict"] != NOT_SEPARATED]
+    exp_s = [p["verdict"] for p in exp if p["verdict"] != NOT_SEPARATED]
+    if not rec_s and not exp_s:
+        return (
+            f"So on {name} these tests (n = {n} paired seeds at least) separate no recall "
+            "setting from its agent's own and no two agents at matched recall: they do not "
+            "say whether exploration or recall drives a difference."
+        )
+    parts = []
+    if rec_s:
+        parts.append(f"the recall setting changes it ({', '.join(rec_s)})")
+    if exp_s:
+        parts.append(f"exploration changes it with recall held equal ({', '.join(exp_s)})")
+    text = f"So on {name} the tests support that " + ", and that ".join(parts)
+    if rec_s and not exp_s and exp:
+        text += (
+            "; no two agents are separated at matched recall (not separated, which is not "
+            "evidence of equality)"
+        )
+    if exp_s and not rec_s and rec:
+        text += "; no recall setting is separated from its agent's own"
+    return text + "."
+
+
+def factorial_summary_lines(fact: dict[str, Any]) -> list[str]:
+    """The factorial's verdicts on its first metric as lines for the terminal: each supported
+    difference with its Holm p, or that none is (with the n and the smallest Holm p)."""
+    st = fact.get("statistics") or {}
+    if not st.get("comparisons"):
+        return []
+    metric = next(iter(st["comparisons"]))
+    pairs = [p for p in st["comparisons"][metric]["pairs"] if p["n"] > 0]
+    name = st["metrics"][metric]
+    supported = [p for p in pairs if p["verdict"] != NOT_SEPARATED]
+    if supported:
+        return [
+            f"factorial, {name}: {p['verdict']} ({_comparison_text(p)}; "
+            f"{_diff_ci(metric, p)}, Holm p = {_p(p['holm_p'])})"
+            for p in supported
+        ]
+    if not pairs:
+        return [f"factorial, {name}: nothing tested (no paired seeds)"]
+    n = min(p["n"] for p in pairs)
+    smallest = min(p["smallest_holm_p"] for p in pairs)
+    return [
+        f"factorial, {name}: no comparison separated at n = {n} ({len(pairs)} comparison(s); "
+        f"the smallest Holm p these seeds allow is {_p(smallest)})"
+    ]

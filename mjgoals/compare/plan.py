@@ -40,6 +40,7 @@ from mjgoals.compare.aggregate import (
     nominal_points,
     table_rows,
 )
+from mjgoals.compare.factorial import FIG_FACTORIAL, factorial_statistics, recall_class
 from mjgoals.compare.stats import comparison_statistics, seeds_warning
 from mjgoals.config import (
     RECALL_RULES,
@@ -380,11 +381,17 @@ def evaluate_arms(
     run of its agent (:func:`mjgoals.run.evaluate.evaluate_recall`, reused when already
     written). Per arm: its settings, each seed's final success (all targets, left, right; None
     for a run that did not finish), and for an arm that is not its agent's own, the paired
-    differences from the agent's own arm, seed by seed."""
+    differences from the agent's own arm, seed by seed; its recall class (matched recall,
+    :func:`mjgoals.compare.factorial.recall_class`); and the paired tests of the arms
+    (:func:`mjgoals.compare.factorial.factorial_statistics`)."""
     from mjgoals.run.evaluate import evaluate_recall
 
     spec = read_spec(Path(sweep_dir))
     _, refs = refs_from_spec(Path(sweep_dir), spec)
+    try:
+        goal_count = from_dict(spec["base_config"]).n_goals
+    except (KeyError, TypeError, ConfigError) as exc:
+        raise UserError(f"{sweep_dir}/sweep_spec.json: base_config is not valid ({exc})") from None
     arms, notes = plan_arms(tuple(agents), tuple(factors))
     errors = errors or {}
     out_arms: dict[str, Any] = {}
@@ -403,7 +410,12 @@ def evaluate_arms(
                     row["error"] = str(exc)
             seeds.append(ref.seed)
             rows.append(row)
-        out_arms[arm.name] = {"agent": arm.agent, "sets": list(arm.sets), "runs": rows}
+        out_arms[arm.name] = {
+            "agent": arm.agent,
+            "sets": list(arm.sets),
+            "recall_class": recall_class(arm.agent, arm.sets, goal_count=goal_count),
+            "runs": rows,
+        }
     for name, a in out_arms.items():
         own = out_arms.get(a["agent"])
         vals = [r.get("success_rate") for r in a["runs"]]
@@ -422,6 +434,7 @@ def evaluate_arms(
         ),
         "not_made": notes,
         "arms": out_arms,
+        "statistics": factorial_statistics(out_arms, list(agents), goal_count=goal_count),
     }
 
 
@@ -430,35 +443,11 @@ def _mean(values: list) -> float | None:
     return float(sum(v) / len(v)) if v else None
 
 
-def factorial_markdown(fact: dict[str, Any]) -> str:
-    """The factorial section of compare.md: one row per arm, final success per seed."""
-    lines = [
-        "",
-        "## Factorial: exploration x recall",
-        "",
-        fact["what"] + ".",
-        "",
-        "| arm | recall settings | success at T (mean) | per seed | paired difference "
-        "from the agent's own recall (mean) |",
-        "|---|---|---|---|---|",
-    ]
-    for name, a in fact["arms"].items():
-        per = ", ".join(
-            "-" if r.get("success_rate") is None else f"{r['success_rate']:.2f}" for r in a["runs"]
-        )
-        mean = "-" if a["mean"] is None else f"{a['mean']:.3f}"
-        pd = a.get("paired_difference")
-        diff = "" if pd is None or pd["mean"] is None else f"{pd['mean']:+.3f}"
-        lines.append(f"| {name} | {', '.join(a['sets']) or 'its own'} | {mean} | {per} | {diff} |")
-    for note in fact["not_made"]:
-        lines.append(f"\n- {note}")
-    return "\n".join(lines) + "\n"
-
-
 def write_compare(sweep_dir: Path, data: dict[str, Any]) -> dict[str, Path]:
-    """Write compare.json, compare.csv, the two figures and compare.md into ``sweep_dir``."""
-    from mjgoals.compare.figures import fig_coverage, fig_success
-    from mjgoals.compare.markdown import markdown
+    """Write compare.json, compare.csv, the two figures and compare.md into ``sweep_dir``;
+    with a factorial, also factorial.json and its figure (factorial.png)."""
+    from mjgoals.compare.figures import fig_coverage, fig_factorial, fig_success
+    from mjgoals.compare.markdown import factorial_markdown, markdown
 
     sweep_dir = Path(sweep_dir)
     planned = {a: len(data["seeds"] or []) for a in data["agents"]}
@@ -485,6 +474,8 @@ def write_compare(sweep_dir: Path, data: dict[str, Any]) -> dict[str, Path]:
     if data.get("factorial"):
         paths["factorial"] = sweep_dir / FACTORIAL_JSON
         write_json(paths["factorial"], data["factorial"])
+        paths["factorial_figure"] = sweep_dir / FIG_FACTORIAL
+        fig_factorial(data, paths["factorial_figure"])
         text += factorial_markdown(data["factorial"])
     atomic_write_bytes(paths["md"], text.encode())
     return paths
@@ -553,6 +544,10 @@ def run_compare(
                 pd = a.get("paired_difference")
                 diff = "" if pd is None or pd["mean"] is None else f" ({pd['mean']:+.3f} paired)"
                 print(f"compare: arm {name}: success at T {mean}{diff}")
+            from mjgoals.compare.markdown import factorial_summary_lines
+
+            for line in factorial_summary_lines(fact):
+                print(f"compare: {line}")
         for agent, a in data["per_agent"].items():
             for f in a["failed"]:
                 print(f"compare: {agent}: run {f['name']} not used: {f['error']}")

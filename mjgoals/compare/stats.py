@@ -57,6 +57,19 @@ NOT_SEPARATED = "not separated"
 METRICS = ("final_success", "auc_log_timesteps")  # and "success_at_<budget>" per budget
 
 
+#: the paired tests of every comparison, in words (``statistics.tests``)
+TESTS = (
+    "paired by seed; the test exact for the n: Wilcoxon signed-rank (two-sided, zero "
+    "differences dropped; exact, or exact conditional on ties, for up to "
+    f"{EXACT_RANKS_MAX} non-zero differences), beyond that the sign-flip permutation "
+    f"test of the mean difference (exact for n <= {EXACT_MAX}, else {PERMUTATIONS} "
+    "seeded Monte Carlo patterns); Holm's correction over each metric's pairs; "
+    f"paired percentile bootstrap 95% interval ({RESAMPLES} resamples, seed {SEED}); "
+    "a difference is claimed only where the Holm-adjusted p is below alpha and the "
+    "interval of the paired difference excludes 0"
+)
+
+
 def _as_1d(x: Any, name: str) -> np.ndarray:
     a = np.asarray(x, dtype=np.float64)
     if a.ndim != 1:
@@ -287,32 +300,46 @@ def pairwise_tests(
     values: dict[str, dict[str, float]], agents: list[str], *, alpha: float = ALPHA
 ) -> dict[str, Any]:
     """Every pair of ``agents`` (in order: (agents[i], agents[j]), i < j) tested on the
-    per-seed ``values`` ({agent: {seed: value}}, paired by seed key), with Holm's correction
-    over the pairs that have at least one paired seed (of the verdict's p, ``holm_p``, and of
-    the permutation p as a check). Returns ``{"family_size", "pairs"}``; each pair as
-    :func:`compare_pair` plus ``a``, ``b``, ``holm_p``, ``holm_p_permutation``,
-    ``smallest_holm_p`` (the smallest Holm p ``n`` seeds allow in this family),
-    ``can_reach_alpha`` and ``verdict`` (:func:`_verdict`)."""
-    pairs: list[dict[str, Any]] = []
-    for i, a in enumerate(agents):
-        for b in agents[i + 1 :]:
-            va, vb = values.get(a, {}), values.get(b, {})
-            common = [s for s in va if s in vb]
-            pair = compare_pair([va[s] for s in common], [vb[s] for s in common])
-            pairs.append({"a": a, "b": b, **pair})
-    tested = [p for p in pairs if p["n"] > 0]
+    per-seed ``values`` ({agent: {seed: value}}, paired by seed key): :func:`paired_family`
+    of those pairs."""
+    pairs = [(a, b) for i, a in enumerate(agents) for b in agents[i + 1 :]]
+    return paired_family(values, pairs, alpha=alpha)
+
+
+def paired_family(
+    values: dict[str, dict[str, float]],
+    pairs: list[tuple[str, str]] | list[tuple[str, str, dict[str, Any]]],
+    *,
+    alpha: float = ALPHA,
+) -> dict[str, Any]:
+    """The family of paired comparisons ``pairs`` ((a, b) or (a, b, extra): extra keys put
+    first in the pair's record) on the per-seed ``values`` ({name: {seed: value}}, paired by
+    seed key), with Holm's correction over the pairs that have at least one paired seed (of the
+    verdict's p, ``holm_p``, and of the permutation p as a check). Returns ``{"family_size",
+    "pairs"}``; each pair as :func:`compare_pair` plus ``a``, ``b``, ``holm_p``,
+    ``holm_p_permutation``, ``smallest_holm_p`` (the smallest Holm p ``n`` seeds allow in
+    this family), ``can_reach_alpha`` and ``verdict`` (:func:`_verdict`)."""
+    out: list[dict[str, Any]] = []
+    for item in pairs:
+        a, b = item[0], item[1]
+        extra = item[2] if len(item) > 2 else {}
+        va, vb = values.get(a, {}), values.get(b, {})
+        common = [s for s in va if s in vb]
+        pair = compare_pair([va[s] for s in common], [vb[s] for s in common])
+        out.append({**extra, "a": a, "b": b, **pair})
+    tested = [p for p in out if p["n"] > 0]
     m = len(tested)
     if m:
         for key, src in (("holm_p", "p"), ("holm_p_permutation", "permutation_p")):
             for p, adj in zip(tested, holm([p[src] for p in tested]), strict=True):
                 p[key] = float(adj)
-    for p in pairs:
+    for p in out:
         p.setdefault("holm_p", None)
         p.setdefault("holm_p_permutation", None)
         p["smallest_holm_p"] = min(1.0, m * p["smallest_p"]) if p["n"] else None
         p["can_reach_alpha"] = p["smallest_holm_p"] is not None and p["smallest_holm_p"] < alpha
         p["verdict"] = _verdict(p, p["a"], p["b"], alpha)
-    return {"family_size": m, "pairs": pairs}
+    return {"family_size": m, "pairs": out}
 
 
 def budget_points(timesteps: list[int], budgets: tuple[int, ...]) -> list[dict[str, Any]]:
@@ -393,16 +420,7 @@ def comparison_statistics(
         }
     return {
         "alpha": alpha,
-        "tests": (
-            "paired by seed; the test exact for the n: Wilcoxon signed-rank (two-sided, zero "
-            "differences dropped; exact, or exact conditional on ties, for up to "
-            f"{EXACT_RANKS_MAX} non-zero differences), beyond that the sign-flip permutation "
-            f"test of the mean difference (exact for n <= {EXACT_MAX}, else {PERMUTATIONS} "
-            "seeded Monte Carlo patterns); Holm's correction over each metric's pairs; "
-            f"paired percentile bootstrap 95% interval ({RESAMPLES} resamples, seed {SEED}); "
-            "a difference is claimed only where the Holm-adjusted p is below alpha and the "
-            "interval of the paired difference excludes 0"
-        ),
+        "tests": TESTS,
         "auc": (
             "area under success against log10(timestep) from the first evaluation point at "
             f"or after {AUC_START:,} timesteps to the last (trapezoid), divided by the decades "
