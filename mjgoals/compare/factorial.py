@@ -173,3 +173,43 @@ def factorial_statistics(
             metric: paired_family(by_arm, pairs, alpha=alpha) for metric, by_arm in values.items()
         },
     }
+
+
+def _mean(values: list) -> float | None:
+    v = [x for x in values if x is not None]
+    return float(sum(v) / len(v)) if v else None
+
+
+def factorial_record(
+    arms: dict[str, dict[str, Any]],
+    *,
+    agents: list[str],
+    factors: tuple[tuple[str, tuple[str, ...]], ...] | list,
+    not_made: list[str],
+    goal_count: int,
+) -> dict[str, Any]:
+    """``factorial.json``'s content from the evaluated ``arms`` ({name: {agent, sets,
+    recall_class, runs}}, in plan order; runs in seed order): per arm the mean success at T
+    and, for an arm that is not its agent's own, the paired differences from the agent's own
+    arm seed by seed and their mean; the ``factors``, the arms ``not_made`` (one line each) and
+    the paired tests (:func:`factorial_statistics`)."""
+    for name, a in arms.items():
+        own = arms.get(a["agent"])
+        vals = [r.get("success_rate") for r in a["runs"]]
+        a["mean"] = _mean(vals)
+        if own is not None and name != a["agent"]:
+            diff = [
+                None if x is None or y.get("success_rate") is None else x - y["success_rate"]
+                for x, y in zip(vals, own["runs"], strict=True)
+            ]
+            a["paired_difference"] = {"vs": a["agent"], "per_seed": diff, "mean": _mean(diff)}
+    return {
+        "factors": [{"key": k, "values": list(v)} for k, v in factors],
+        "what": (
+            "each arm: the benchmark on every run's final agent (timestep T) under the arm's "
+            "recall settings; the arms of one agent share its runs (paired by seed)"
+        ),
+        "not_made": not_made,
+        "arms": arms,
+        "statistics": factorial_statistics(arms, agents, goal_count=goal_count),
+    }

@@ -40,7 +40,7 @@ from mjgoals.compare.aggregate import (
     nominal_points,
     table_rows,
 )
-from mjgoals.compare.factorial import FIG_FACTORIAL, factorial_statistics, recall_class
+from mjgoals.compare.factorial import FIG_FACTORIAL, factorial_record, recall_class
 from mjgoals.compare.stats import comparison_statistics, seeds_warning
 from mjgoals.config import (
     RECALL_RULES,
@@ -416,31 +416,9 @@ def evaluate_arms(
             "recall_class": recall_class(arm.agent, arm.sets, goal_count=goal_count),
             "runs": rows,
         }
-    for name, a in out_arms.items():
-        own = out_arms.get(a["agent"])
-        vals = [r.get("success_rate") for r in a["runs"]]
-        a["mean"] = _mean(vals)
-        if own is not None and name != a["agent"]:
-            diff = [
-                None if x is None or y.get("success_rate") is None else x - y["success_rate"]
-                for x, y in zip(vals, own["runs"], strict=True)
-            ]
-            a["paired_difference"] = {"vs": a["agent"], "per_seed": diff, "mean": _mean(diff)}
-    return {
-        "factors": [{"key": k, "values": list(v)} for k, v in factors],
-        "what": (
-            "each arm: the benchmark on every run's final agent (timestep T) under the arm's "
-            "recall settings; the arms of one agent share its runs (paired by seed)"
-        ),
-        "not_made": notes,
-        "arms": out_arms,
-        "statistics": factorial_statistics(out_arms, list(agents), goal_count=goal_count),
-    }
-
-
-def _mean(values: list) -> float | None:
-    v = [x for x in values if x is not None]
-    return float(sum(v) / len(v)) if v else None
+    return factorial_record(
+        out_arms, agents=list(agents), factors=factors, not_made=notes, goal_count=goal_count
+    )
 
 
 def write_compare(sweep_dir: Path, data: dict[str, Any]) -> dict[str, Path]:
