@@ -596,6 +596,23 @@ def test_end_to_end_factorial(tmp_path, capsys):
             assert pd["per_seed"] == [
                 a["success_rate"] - b["success_rate"] for a, b in zip(arm["runs"], own, strict=True)
             ]
+    # the arms' paired tests: each arm against its agent's own, and (capacity 5 is not the
+    # paper agent's 25 goals) no two agents at matched recall; 2 seeds cannot separate
+    st = fact["statistics"]
+    pairs = st["comparisons"]["success"]["pairs"]
+    assert [(p["a"], p["b"], p["kind"]) for p in pairs] == [
+        ("intrinsic-goals[nearest-match]", "intrinsic-goals", "recall"),
+        ("babbling[capacity=5]", "babbling", "recall"),
+    ]
+    for p in pairs:
+        assert p["n"] == 2 and p["verdict"] == "not separated" and not p["can_reach_alpha"]
+        assert p["mean_difference"] == pytest.approx(
+            fact["arms"][p["a"]]["paired_difference"]["mean"]
+        )
+    assert st["goal_count"] == 25
+    assert (out / "factorial.png").is_file()
+    md = (out / "compare.md").read_text()
+    assert "No two agents have arms at matched recall" in md
     # a re-run evaluates nothing again (the recall files are reused) and gives the same
     again = run_compare(out, opts, progress=False, echo=False)
     assert again["compare"]["factorial"] == fact

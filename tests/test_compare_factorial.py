@@ -108,6 +108,7 @@ def test_one_arm_better_on_every_seed_is_separated_noise_is_not():
     assert fam["family_size"] == 3
     clear = pairs[("intrinsic-goals[nearest-match]", "intrinsic-goals")]
     assert clear["kind"] == RECALL and clear["agent"] == "intrinsic-goals"
+    assert clear["recall"] == "nearest-touch, memory of 25 vs som-winner"
     assert clear["n"] == 10 and clear["test"] == "wilcoxon"
     assert clear["wilcoxon_p"] == pytest.approx(smallest_p(10)) == pytest.approx(2 / 2**10)
     assert clear["smallest_holm_p"] == pytest.approx(3 * 2 / 2**10)

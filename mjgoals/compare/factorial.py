@@ -95,15 +95,17 @@ def factorial_pairs(
 ) -> list[tuple[str, str, dict[str, Any]]]:
     """The factorial's comparisons (a, b, what) of ``arms`` ({name: {agent, recall_class}}, in
     plan order) and ``agents`` (in order): per agent, each of its arms against its own arm
-    (kind :data:`RECALL`); per pair of agents (agents[i], agents[j]), i < j, each arm of the
-    first with the arm of the second of the same recall class (kind :data:`EXPLORATION`)."""
+    (kind :data:`RECALL`, ``recall`` "<the arm's class> vs <the own arm's>"); per pair of
+    agents (agents[i], agents[j]), i < j, each arm of the first with the arm of the second of
+    the same recall class (kind :data:`EXPLORATION`, ``recall`` that class)."""
     pairs: list[tuple[str, str, dict[str, Any]]] = []
     for agent in agents:
         if agent not in arms:
             continue
         for name, arm in arms.items():
             if arm["agent"] == agent and name != agent:
-                what = {"kind": RECALL, "agent": agent, "recall": arm["recall_class"]}
+                recall = f"{arm['recall_class']} vs {arms[agent]['recall_class']}"
+                what = {"kind": RECALL, "agent": agent, "recall": recall}
                 pairs.append((name, agent, what))
     for i, x in enumerate(agents):
         for y in agents[i + 1 :]:
