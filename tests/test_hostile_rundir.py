@@ -331,6 +331,7 @@ def test_force_replaces_a_sweep_only_with_its_own_runs(tmp_path):
 
 def test_the_known_names_agree_with_the_sweep_and_compare_layouts():
     from mjgoals.compare import aggregate as c
+    from mjgoals.compare.factorial import FIG_FACTORIAL
     from mjgoals.compare.plan import FACTORIAL_JSON
     from mjgoals.compare.tune import TUNE_JSON, TUNE_MD
     from mjgoals.sweep.plan import RUNS, SPEC, SWEEP_JSON
@@ -343,6 +344,7 @@ def test_the_known_names_agree_with_the_sweep_and_compare_layouts():
         c.FIG_SUCCESS,
         c.FIG_COVERAGE,
         FACTORIAL_JSON,
+        FIG_FACTORIAL,
         TUNE_JSON,
         TUNE_MD,
     )

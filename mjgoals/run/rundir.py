@@ -88,6 +88,7 @@ COMPARE_FILES = (
     "success_vs_timesteps.png",
     "coverage.png",
     "factorial.json",  # the factorial arms (mjgoals.compare.plan.FACTORIAL_JSON)
+    "factorial.png",  # their figure (mjgoals.compare.factorial.FIG_FACTORIAL)
     "tune.json",  # mjgoals tune (mjgoals.compare.tune.TUNE_JSON, TUNE_MD)
     "tune.md",
 )
