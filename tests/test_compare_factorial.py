@@ -218,6 +218,17 @@ def test_matched_recall_is_the_paper_agents_goal_count():
     assert recall_class("random", [], goal_count=25) == "random-trial"
 
 
+def test_without_an_agents_own_arm_only_matched_arms_are_compared():
+    # recall.rule=nearest-match alone: the paper agent's own recall is not an arm
+    values = {k: v for k, v in clear_values().items() if k != "intrinsic-goals"}
+    fact = make_fact(values, factors=["recall.rule=nearest-match", "recall.capacity=0,25"])
+    assert list(fact["arms"]) == list(values)
+    assert list(_pairs(fact)) == [
+        ("babbling[capacity=25]", "babbling"),
+        ("intrinsic-goals[nearest-match]", "babbling[capacity=25]"),
+    ]
+
+
 def test_a_seed_missing_from_an_arm_is_left_out_of_its_pairs():
     values = clear_values()
     values["babbling[capacity=25]"] = [None, *values["babbling[capacity=25]"][1:]]

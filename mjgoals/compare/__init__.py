@@ -12,10 +12,13 @@ Layout of a comparison directory (besides the sweep's own files)::
     DIR/compare.md                the summary: command, table, figures, what the numbers say
     DIR/success_vs_timesteps.png  benchmark success along learning (log t), per agent
     DIR/coverage.png              per agent, each hand's coverage on the body
+    DIR/factorial.json            with --factor: the arms (agent x recall settings) and their
+                                  paired tests; DIR/factorial.png their success per seed
 
 Modules: :mod:`~mjgoals.compare.plan` (the sweep, running, writing),
 :mod:`~mjgoals.compare.rundata` (reading one run), :mod:`~mjgoals.compare.aggregate`,
 :mod:`~mjgoals.compare.stats` (paired tests, Holm, bootstrap, log-timestep AUC),
+:mod:`~mjgoals.compare.factorial` (the arms' paired tests, matched recall),
 :mod:`~mjgoals.compare.figures`, :mod:`~mjgoals.compare.markdown`, :mod:`~mjgoals.compare.cli`.
 """
 
