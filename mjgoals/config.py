@@ -772,6 +772,12 @@ def _check_together(cfg: Config) -> None:
         )
     if cfg.run.timesteps == 0 and cfg.run.trials == 0:
         raise ConfigError("run.timesteps and run.trials are both 0: nothing to run")
+    if cfg.body.name != "planar" and cfg.benchmark.version == 1:
+        # the v1 targets are touch patterns of the planar body's 30 sensors (docs/benchmark.md)
+        raise ConfigError(
+            f"benchmark.version = 1 is the planar body's benchmark; the {cfg.body.name} body "
+            "has version 2 only"
+        )
     for (section, key), value in AGENT_SETTINGS.get(cfg.agent.name, {}).items():
         if getattr(getattr(cfg, section), key) != value:
             raise ConfigError(

@@ -1,6 +1,7 @@
 """Generate the self-touch benchmark's target sets and write them as package data.
 
     python scripts/make_benchmark.py [--version 1|2] [--set dev|test|both] [--out PATH]
+                                     [--body planar|upper-body]
 
 Version 1 (``--version 1``, the default of earlier releases) writes ``<out>.npz`` (touch,
 posture, hand, peak, region) and ``<out>.json`` (version, seed, criterion, per-target hand /
@@ -9,7 +10,9 @@ default ``mjgoals/benchmark/selftouch_v1``.
 
 Version 2 (``--version 2``, the default) writes the development and test sets
 ``mjgoals/benchmark/selftouch_v2_dev`` and ``selftouch_v2_test`` (.npz + .json;
-``mjgoals.benchmark.targets_v2``). Deterministic: the same arguments give the same files, byte
+``mjgoals.benchmark.targets_v2``); with ``--body upper-body`` the upper body's,
+``selftouch_v2_upper-body_dev`` and ``..._test`` (``mjgoals.benchmark.skin_targets``).
+Deterministic: the same arguments give the same files, byte
 for byte (``tests/test_benchmark.py`` and ``tests/test_benchmark_v2.py`` check it). See
 docs/benchmark.md.
 """
@@ -22,8 +25,15 @@ import time
 from pathlib import Path
 
 from mjgoals.benchmark.evaluate import random_posture_match_rate
+from mjgoals.benchmark.skin_targets import generate_upper_body_targets_v2
 from mjgoals.benchmark.targets import DEFAULT_SEED, VERSION, generate_targets, save_targets
-from mjgoals.benchmark.targets_v2 import SETS, file_stem, generate_targets_v2, save_targets_v2
+from mjgoals.benchmark.targets_v2 import (
+    BODIES_V2,
+    SETS,
+    file_stem,
+    generate_targets_v2,
+    save_targets_v2,
+)
 
 PACKAGE = Path(__file__).resolve().parents[1] / "mjgoals" / "benchmark"
 DEFAULT_OUT = PACKAGE / VERSION
@@ -44,7 +54,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--set", choices=(*SETS, "both"), default="both", help="version 2 only")
     ap.add_argument("--out", type=Path, default=None, help="path without extension")
     ap.add_argument("--seed", type=int, default=DEFAULT_SEED, help="version 1 only")
+    ap.add_argument("--body", choices=BODIES_V2, default="planar", help="version 2 only")
     args = ap.parse_args(argv)
+    if args.version == 1 and args.body != "planar":
+        ap.error("version 1 is the planar body's benchmark")
     if args.version == 1:
         ts = build(args.seed)
         npz, js = save_targets(ts, args.out or DEFAULT_OUT)
@@ -58,8 +71,11 @@ def main(argv: list[str] | None = None) -> int:
         ap.error("--out needs one --set")
     for name in names:
         t0 = time.perf_counter()
-        ts = generate_targets_v2(name)
-        npz, js = save_targets_v2(ts, args.out or PACKAGE / file_stem(name))
+        if args.body == "planar":
+            ts = generate_targets_v2(name)
+        else:
+            ts = generate_upper_body_targets_v2(name)
+        npz, js = save_targets_v2(ts, args.out or PACKAGE / file_stem(name, args.body))
         print(
             f"{name}: {len(ts)} targets ({ts.meta['n_single']} one-hand, "
             f"{ts.meta['n_two_hand']} two-hand) -> {npz}, {js} "

@@ -228,7 +228,8 @@ def test_same_seed_same_files(tmp_path, mode):
     assert rd.body() == get_body("upper-body")
     m = rd.matches()
     assert m["touch"].shape[1:] == (376,) and m["posture"].shape[1:] == (10,)
-    assert (tmp_path / "a" / "benchmark.csv").read_text().count("\n") == 1  # header only
+    # the upper body's v2 set is evaluated at 1,000 timesteps and at the end
+    assert (tmp_path / "a" / "benchmark.csv").read_text().count("\n") == 3
 
 
 def test_a_short_run_discovers_goals(tmp_path):

@@ -15,8 +15,10 @@ Scores (the ``"final"`` rule: after the last command; ``"any"``: after any comma
 * **hand-blind** (``blind``): the whole touch matches the target's touch, cosine >= 0.9 (the
   v1 criterion).
 
-Touch is computed with the benchmark's touch model (the default gaussian touch the targets were
-made with), whatever the environment's own touch model is. Each target is one cell of outcome
+Touch is computed with the benchmark's touch model (the body's default touch the targets were
+made with: the planar body's gaussian touch, whose touch is the sum of the hand terms; the
+upper body's kinematic touch, whose touch observation is compared for the hand-blind score),
+whatever the environment's own touch model is. Each target is one cell of outcome
 space, so a mean over targets weights cells equally; the headline pools the starts (rest and
 held-out equally per evaluation) and also reports them separately. In kinematic mode a command
 puts the body at the commanded posture, so the result does not depend on the start: the rest
@@ -33,6 +35,7 @@ import numpy as np
 from mjgoals.benchmark.criterion import COSINE_THRESHOLD, cosine_similarity
 from mjgoals.benchmark.evaluate import recall_commands
 from mjgoals.benchmark.targets_v2 import TargetSetV2, load_targets_v2
+from mjgoals.body.touch import GaussianTouch
 
 DEFAULT_MAX_STEPS = 100
 RULES = ("final", "any")
@@ -215,8 +218,12 @@ def evaluate_v2(
     blind = np.zeros((o_n, n), dtype=bool)
     steps = np.full((o_n, n), -1, dtype=np.int64)
     cosine = np.zeros((o_n, n, n_h))
-    replayed: dict[tuple[int, bytes], np.ndarray] = {}
+    replayed: dict[tuple[int, bytes], tuple[np.ndarray, np.ndarray]] = {}
     terms_buf = np.empty((n_h, tm.n_sensors))
+    # the whole touch of the hand-blind score: the sum of the hand terms (a body drawn as a
+    # line, the gaussian touch) or the benchmark touch model's own observation (module docstring)
+    sum_terms = isinstance(tm, GaussianTouch)
+    obs_buf = np.empty(tm.n_sensors)
     for oi, (_, start) in enumerate(origins):
         # kinematic mode: the body is at the commanded posture whatever the start (docstring)
         okey = 0 if mode == "kinematic" else oi
@@ -231,23 +238,28 @@ def evaluate_v2(
         for i in range(n):
             cmds = commands[i]
             key = (okey, cmds.tobytes())
-            terms = replayed.get(key)
-            if terms is None:
+            got = replayed.get(key)
+            if got is None:
                 env.reset()
                 if okey and not np.array_equal(start, rest):
                     phys.set_posture(start)
                 terms = np.empty((cmds.shape[0], n_h, tm.n_sensors))
+                whole = None if sum_terms else np.empty((cmds.shape[0], tm.n_sensors))
                 for t, c in enumerate(cmds):
                     task.fast_step(phys, c)
                     sens, hpos = phys.fast_positions()
                     terms[t] = tm.hand_terms(sens, hpos, out=terms_buf)
-                replayed[key] = terms
+                    if whole is not None:
+                        whole[t] = tm.observe(phys, obs_buf)
+                got = (terms, terms.sum(axis=1) if whole is None else whole)
+                replayed[key] = got
+            terms, whole = got
             named = np.flatnonzero(ts.hands[i])
             cos = np.stack(
                 [cosine_similarity(terms[:, h], ts.hand_touch[i, h])[:, 0] for h in named], axis=1
             )  # (T, named)
             ok = (cos >= threshold).all(axis=1)
-            blind_cos = cosine_similarity(terms.sum(axis=1), ts.touch[i])[:, 0]
+            blind_cos = cosine_similarity(whole, ts.touch[i])[:, 0]
             hits = np.flatnonzero(ok)
             if hits.size:
                 steps[oi, i] = hits[0] + 1
@@ -286,7 +298,9 @@ def evaluate_v2(
 def random_memory(n: int, *, seed: int, body=None) -> dict[str, np.ndarray]:
     """A memory of ``n`` uniformly random postures (``numpy.random.default_rng(seed)``)
     inside the joint ranges with the touch each produces on the kinematic body:
-    {"posture" (n, J) rad, "hand_touch" (n, H, S), "touch" (n, S)} (default gaussian touch)."""
+    {"posture" (n, J) rad, "hand_touch" (n, H, S), "touch" (n, S)} (the body's default touch;
+    "touch" is what the hand-blind score compares, module docstring). ``body`` default: the
+    planar body."""
     from mjgoals.body import get_body
 
     b = body if body is not None else get_body()
@@ -296,11 +310,19 @@ def random_memory(n: int, *, seed: int, body=None) -> dict[str, np.ndarray]:
     lo, hi = b.joint_ranges[:, 0], b.joint_ranges[:, 1]
     postures = lo + (hi - lo) * np.random.default_rng(seed).random((n, lo.size))
     terms = np.empty((n, 2, tm.n_sensors))
+    sum_terms = isinstance(tm, GaussianTouch)
+    whole = None if sum_terms else np.empty((n, tm.n_sensors))
     for k in range(n):
-        env.task.fast_step(env.physics, postures[k])
+        obs = env.task.fast_step(env.physics, postures[k])
         sens, hpos = env.physics.fast_positions()
         tm.hand_terms(sens, hpos, out=terms[k])
-    return {"posture": postures, "hand_touch": terms, "touch": terms.sum(axis=1)}
+        if whole is not None:
+            whole[k] = obs
+    return {
+        "posture": postures,
+        "hand_touch": terms,
+        "touch": terms.sum(axis=1) if whole is None else whole,
+    }
 
 
 def nearest_recall(memory: dict[str, np.ndarray], *, query: str = "touch", hold: int = 1):
@@ -339,7 +361,15 @@ def random_memory_curve(
     sizes = [int(s) for s in sizes]
     if not sizes or min(sizes) < 1:
         raise ValueError("sizes must be >= 1")
-    mem = random_memory(max(sizes), seed=seed)
+    from mjgoals.body import get_body
+
+    meta_body = targets.meta.get("body", {"name": "planar", "params": {}})
+    body = (
+        None
+        if meta_body["name"] == "planar"
+        else get_body(meta_body["name"], **meta_body["params"])
+    )
+    mem = random_memory(max(sizes), seed=seed, body=body)
     out: dict = {"sizes": sizes, "seed": seed}
     flat = mem["hand_touch"].reshape(mem["hand_touch"].shape[0], -1)
     tflat = targets.hand_touch.reshape(len(targets), -1)
@@ -358,7 +388,7 @@ def random_memory_curve(
                 )
                 cos_h = np.where(den > 0, c / np.where(den > 0, den, 1.0), 0.0)
                 ok &= ~targets.hands[:, h] | (cos_h >= threshold)
-            bt = cosine_similarity(got.sum(axis=1), targets.touch)
+            bt = cosine_similarity(mem["touch"][pick], targets.touch)
             succ.append(float(ok.mean()))
             bl.append(float((np.diagonal(bt) >= threshold).mean()))
         out[f"{query}_query"] = {"success": succ, "blind": bl}

@@ -99,9 +99,16 @@ ARRAYS = {
 }
 
 
-def file_stem(set_name: str) -> str:
-    """The package-data stem of a v2 set: ``selftouch_v2_<set>``."""
-    return f"selftouch_v2_{set_name}"
+BODIES_V2 = ("planar", "upper-body")
+"""The bodies with shipped v2 sets (the upper body's: mjgoals.benchmark.skin_targets)."""
+
+
+def file_stem(set_name: str, body: str = "planar") -> str:
+    """The package-data stem of a v2 set: ``selftouch_v2_<set>`` (the planar body's),
+    ``selftouch_v2_<body>_<set>`` (another body's)."""
+    if body == "planar":
+        return f"selftouch_v2_{set_name}"
+    return f"selftouch_v2_{body}_{set_name}"
 
 
 @dataclass(frozen=True)
@@ -579,14 +586,19 @@ def read_targets_v2(path: str | Path) -> TargetSetV2:
     return TargetSetV2(**arrays, meta=meta)
 
 
-def load_targets_v2(set_name: str = "dev") -> TargetSetV2:
-    """The shipped v2 set ``set_name`` ("dev" | "test"): package data
-    ``mjgoals/benchmark/selftouch_v2_<set>.npz`` + ``.json``."""
+def load_targets_v2(set_name: str = "dev", *, body: str = "planar") -> TargetSetV2:
+    """The shipped v2 set ``set_name`` ("dev" | "test") of the body named ``body``
+    (``BODIES_V2``): package data ``mjgoals/benchmark/<file_stem(set_name, body)>.npz`` +
+    ``.json``."""
     if set_name not in SETS:
         raise ValueError(f"unknown benchmark set {set_name!r}; expected one of {SETS}")
-    res = resources.files("mjgoals.benchmark") / f"{file_stem(set_name)}.npz"
+    if body not in BODIES_V2:
+        raise ValueError(f"the self-touch benchmark v2 has no target sets on the {body} body")
+    res = resources.files("mjgoals.benchmark") / f"{file_stem(set_name, body)}.npz"
     with resources.as_file(res) as p:
         ts = read_targets_v2(p)
     if ts.meta.get("set") != set_name:
         raise ValueError(f"bad benchmark targets {p}: holds set {ts.meta.get('set')!r}")
+    if ts.meta.get("body", {}).get("name", "planar") != body:
+        raise ValueError(f"bad benchmark targets {p}: holds the {ts.meta['body']['name']} body's")
     return ts

@@ -196,9 +196,9 @@ def aggregate_runs(
             try:
                 run = read_run(ref.path)
                 _check(run, ref, timesteps, evaluations, planned.get(ref.name), schedule=schedule)
-                if run.body.name == "planar":
+                if len(run.benchmark["timestep"]):
                     idx = align(run.benchmark["timestep"], points)
-                else:  # no benchmark on another body yet: coverage and timing only
+                else:  # a body without the benchmark's target sets: coverage and timing only
                     idx = np.zeros(0, dtype=np.int64)
             except UserError as exc:
                 try:
@@ -217,7 +217,7 @@ def aggregate_runs(
                 )
                 continue
             used.append((ref, run, idx))
-        benchmarked = all(run.body.name == "planar" for _, run, _ in used)
+        benchmarked = all(len(run.benchmark["timestep"]) for _, run, _ in used)
         out[agent] = _agent_numbers(used, failed, points if benchmarked else [])
     return out
 

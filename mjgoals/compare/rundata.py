@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mjgoals.benchmark.choose import has_benchmark
 from mjgoals.benchmark.coverage import coverage_from_stream
 from mjgoals.benchmark.geometry import HANDS
 from mjgoals.body import Body
@@ -123,20 +124,24 @@ def read_run(path: Path) -> RunData:
     t_end = summary.get("timesteps")
     if not isinstance(t_end, int) or isinstance(t_end, bool) or t_end < 1:
         raise UserError(f"{rd.path}/summary.json: 'timesteps' must be a positive integer")
-    # the benchmark's targets (v1) are the planar body's: a run on another body has none
+    # a run on a body without target sets has no evaluation rows
+    # (mjgoals.benchmark.choose.has_benchmark); an upper-body run made before its v2 sets
+    # existed has none either
+    benchmarked = has_benchmark(cfg.body)
     planar = body.name == "planar"
     bench = read_benchmark(rd.path / BENCHMARK, allow_empty=not planar)
     coverage = read_coverage(rd.path / COVERAGE, n_sensors=body.n_sensors)
-    if not planar and len(bench["timestep"]):
+    if not benchmarked and len(bench["timestep"]):
         raise UserError(f"{rd.path}/{BENCHMARK}: evaluation rows on the {body.name} body")
-    if planar and int(bench["timestep"][-1]) != t_end:
+    has_rows = len(bench["timestep"]) > 0
+    if has_rows and int(bench["timestep"][-1]) != t_end:
         raise UserError(
             f"{rd.path}/{BENCHMARK} ends at timestep {int(bench['timestep'][-1])}, the run at "
             f"{t_end} (summary.json)"
         )
     # summary.json repeats the last success rate and the covered counts: they must agree
     last = summary.get("benchmark_success")
-    if last is not None and not planar:
+    if last is not None and not has_rows:
         raise UserError(f"{rd.path}: summary.json has a benchmark_success on the {body.name} body")
     if last is not None and not (
         isinstance(last, int | float)

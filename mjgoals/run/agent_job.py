@@ -89,9 +89,11 @@ def evaluation_timesteps(cfg: Config) -> list[int]:
     (:func:`mjgoals.run.schedule.benchmark_points`, the paper's agents' too): with
     ``benchmark.schedule`` "log" 1,000, 2,000, 5,000, 10,000, ... below T, then T; with
     "linear" ``floor(k * T / E)`` for k = 1..E (T = run.timesteps, E = benchmark.evaluations;
-    duplicates and 0 dropped), and always T. None on a body other than the planar one: the
-    benchmark's target sets are its sensors'."""
-    if cfg.body.name != "planar":
+    duplicates and 0 dropped), and always T. None on a body without the benchmark's target
+    sets (``mjgoals.benchmark.choose.has_benchmark``)."""
+    from mjgoals.benchmark.choose import has_benchmark
+
+    if not has_benchmark(cfg.body):
         return []
     return benchmark_points(cfg)
 

@@ -193,7 +193,7 @@ def evaluate_recall(path: Path | str, sets: list[str], *, reuse: bool = True) ->
         lambda target: agent.recall(target, max_steps=k),
         section=cfg.benchmark,
         env=make_env(cfg),
-        targets=targets_for(cfg.benchmark),
+        targets=targets_for(cfg.benchmark, body=cfg.body.name),
     )
     by_hand = res.by_hand()
     data = {
@@ -265,6 +265,7 @@ def evaluate_benchmark(
     (``BENCHMARK_COLUMNS``) and ``.json`` (``..._<set>_<mode>.*`` when ``mode`` is not the
     run's). Returns the result's ``to_dict()``."""
     from mjgoals.agents.intrinsic_goals import paper_agent
+    from mjgoals.benchmark.choose import has_benchmark
     from mjgoals.benchmark.evaluate_v2 import evaluate_v2
     from mjgoals.benchmark.targets_v2 import SETS, load_targets_v2
 
@@ -272,6 +273,8 @@ def evaluate_benchmark(
         raise UserError(f"--set must be one of {', '.join(SETS)}, got {set_name!r}")
     loaded = load_run(path)
     path, cfg, agent = Path(path), loaded.cfg, loaded.agent
+    if not has_benchmark(cfg.body):
+        raise UserError(f"{path}: the self-touch benchmark has no target set for this body")
     run_mode = cfg.body.mode
     if mode not in (None, run_mode):
         cfg = dataclasses.replace(cfg, body=dataclasses.replace(cfg.body, mode=mode))
@@ -280,7 +283,7 @@ def evaluate_benchmark(
     res = evaluate_v2(
         lambda target: wrapped.recall(target, max_steps=k),
         env=make_env(cfg),
-        targets=load_targets_v2(set_name),
+        targets=load_targets_v2(set_name, body=cfg.body.name),
         max_steps=k,
         rule=cfg.benchmark.rule,
         starts=starts,

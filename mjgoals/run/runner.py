@@ -26,7 +26,7 @@ import numpy as np
 
 from mjgoals.agents import PAPER_AGENTS
 from mjgoals.benchmark.choose import evaluate_for as evaluate  # the config's benchmark
-from mjgoals.benchmark.choose import targets_for
+from mjgoals.benchmark.choose import has_benchmark, targets_for
 from mjgoals.body.compiled import quiet_timers
 from mjgoals.config import Config
 from mjgoals.errors import UserError
@@ -227,14 +227,14 @@ class _Benchmark:
     ``run.trials``) reaches the next of the run's evaluation points, the same for every
     family of agents (:func:`mjgoals.run.schedule.benchmark_points`), and at the end of the run.
     The recall runs on copies of the agent and on an environment of its own, so an evaluation
-    does not change learning. The benchmark's target sets (v1, v2) are the planar body's so
-    far: on another body there is nothing to evaluate and benchmark.csv stays empty
-    (docs/bodies.md)."""
+    does not change learning. The benchmark's target sets are the planar body's (v1, v2) and
+    the upper body's without a neck (v2; ``mjgoals.benchmark.choose.has_benchmark``): on
+    another body there is nothing to evaluate and benchmark.csv stays empty (docs/bodies.md)."""
 
     def __init__(self, job: Job, cfg: Config, st) -> None:
         self.job, self.cfg, self.st = job, cfg, st
         self.by_trials = cfg.run.trials > 0
-        self.enabled = cfg.body.name == "planar"  # the target sets: the planar body's sensors
+        self.enabled = has_benchmark(cfg.body)  # a body with target sets
         total = cfg.run.trials if self.by_trials else cfg.run.timesteps
         self.points = benchmark_points(cfg) if self.enabled else [total]
         self._recall = None
@@ -252,7 +252,7 @@ class _Benchmark:
         if self._recall is None:
             self._recall = self.job.recaller(self.cfg, self.st)
             self._env = make_env(self.cfg)
-            self._targets = targets_for(self.cfg.benchmark)
+            self._targets = targets_for(self.cfg.benchmark, body=self.cfg.body.name)
 
     def _next_point(self) -> int | None:
         k = self.st.bench_next

@@ -278,9 +278,12 @@ class BodyTouch:
         """The (n_sensors,) touch of ``physics`` as it is now, into ``out``; returns ``out``."""
         return self._for(physics).observe(physics.model.ptr, physics.data.ptr, out)
 
-    def hand_terms(self, sensor_pos: np.ndarray, hand_pos: np.ndarray) -> np.ndarray:
+    def hand_terms(
+        self, sensor_pos: np.ndarray, hand_pos: np.ndarray, out: np.ndarray | None = None
+    ) -> np.ndarray:
         """(H, n) each hand's own touch of taxels at ``sensor_pos`` (n, 3) [m] from hands at
-        ``hand_pos`` (H, 3) [m] (their centres), [left, right] (class docstring)."""
+        ``hand_pos`` (H, 3) [m] (their centres), [left, right] (class docstring); into ``out``
+        (H, n) float64 C-contiguous if given (returned), else a new array."""
         s = np.ascontiguousarray(sensor_pos, dtype=np.float64)
         h = np.ascontiguousarray(hand_pos, dtype=np.float64)
         if s.shape != (self.n_sensors, 3) or h.shape != (len(self._reach), 3):
@@ -288,7 +291,16 @@ class BodyTouch:
                 f"hand_terms: sensor positions must be ({self.n_sensors}, 3) and hand "
                 f"positions ({len(self._reach)}, 3), got {s.shape} and {h.shape}"
             )
-        out = np.empty((len(self._reach), self.n_sensors))
+        shape = (len(self._reach), self.n_sensors)
+        if out is None:
+            out = np.empty(shape)
+        elif not (
+            isinstance(out, np.ndarray)
+            and out.shape == shape
+            and out.dtype == np.float64
+            and out.flags.c_contiguous
+        ):
+            raise ValueError(f"out must be a C-contiguous {shape} float64 array")
         kernels.hand_terms(s, h, self._reach, self._inv2s2, self._gate, self._own, out)
         return out
 
