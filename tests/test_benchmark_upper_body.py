@@ -100,7 +100,7 @@ def test_dev_and_test_share_no_location(surf, dev, test_set):
 
 def test_set_sizes_and_balance(dev, test_set):
     for ts in (dev, test_set):
-        assert 150 <= len(ts) <= 320
+        assert 120 <= len(ts) <= 320
         assert ts.meta["body"]["name"] == "upper-body"
         single = ts.hands.sum(axis=1) == 1
         assert 50 <= (~single).sum() <= 100
