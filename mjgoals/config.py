@@ -930,9 +930,14 @@ def from_dict(data: dict[str, Any]) -> Config:
     setting of :data:`RECORDED_BEFORE` it lacks takes the value the run had then."""
     if isinstance(data, dict):
         data = dict(data)
+        body = data.get("body")
+        planar = not isinstance(body, dict) or body.get("name", "planar") == "planar"
         for (section, key), value in RECORDED_BEFORE.items():
             values = data.get(section)
             if isinstance(values, dict) and key not in values:
+                # v1 is the planar body's: a run on another body never had it (no evaluations)
+                if (section, key) == ("benchmark", "version") and not planar:
+                    value = 2
                 data[section] = {**values, key: value}
     return validate(apply_agent_settings(_apply(Config(), data, "config")))
 

@@ -16,7 +16,7 @@ from mjgoals.benchmark.skin_targets import solve_cell
 from mjgoals.body import get_body
 from mjgoals.body.upper_body.skin import capsule_signed_distance
 from mjgoals.compare.rundata import read_benchmark
-from mjgoals.config import ConfigError, load_config
+from mjgoals.config import ConfigError, from_dict, load_config, to_dict
 from mjgoals.run.runner import run
 
 PACKAGE = Path(__file__).resolve().parents[1] / "mjgoals" / "benchmark"
@@ -150,6 +150,10 @@ def test_physics_ceiling_is_recorded(dev, test_set):
 def test_version_1_is_refused_on_the_upper_body():
     with pytest.raises(ConfigError, match="benchmark.version = 1 is the planar body's"):
         load_config(sets=["body.name=upper-body", "benchmark.version=1"])
+    # a recorded upper-body config without benchmark.version reads as 2 (it never had v1)
+    recorded = to_dict(load_config(sets=["body.name=upper-body"]))
+    del recorded["benchmark"]["version"]
+    assert from_dict(recorded).benchmark.version == 2
     with pytest.raises(ValueError, match="version 1 has no targets on the upper-body body"):
         targets_for(load_config().benchmark.__class__(version=1), body="upper-body")
 
