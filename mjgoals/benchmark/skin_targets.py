@@ -53,6 +53,7 @@ hand.
 
 from __future__ import annotations
 
+import mujoco
 import numpy as np
 from scipy.optimize import least_squares
 
@@ -202,7 +203,7 @@ class _Solver:
         """(n,) the kinematic touch observation of a posture (a copy)."""
         m, d, qpos, *_ = self.surf.kin
         d.qpos[qpos] = np.clip(theta, self.lo, self.hi)
-        mujoco_kinematics(m, d)
+        mujoco.mj_kinematics(m, d)
         return self.kt.observe(m, d, self.obs_buf).copy()
 
     def terms(self, theta: np.ndarray) -> np.ndarray:
@@ -301,13 +302,6 @@ class _Solver:
                 if not cosine_similarity(t[h], target_terms[h])[0] >= COSINE_THRESHOLD:
                     return False
         return True
-
-
-def mujoco_kinematics(m, d) -> None:
-    """``mujoco.mj_kinematics(m, d)`` (imported lazily)."""
-    import mujoco
-
-    mujoco.mj_kinematics(m, d)
 
 
 def _quiet(surf: UpperBodySurface, solver_obs, p: np.ndarray) -> bool:
