@@ -772,6 +772,12 @@ def _check_together(cfg: Config) -> None:
         )
     if cfg.run.timesteps == 0 and cfg.run.trials == 0:
         raise ConfigError("run.timesteps and run.trials are both 0: nothing to run")
+    if cfg.body.name != "planar" and cfg.benchmark.version == 1:
+        # the v1 targets are touch patterns of the planar body's 30 sensors (docs/benchmark.md)
+        raise ConfigError(
+            f"benchmark.version = 1 is the planar body's benchmark; the {cfg.body.name} body "
+            "has version 2 only"
+        )
     for (section, key), value in AGENT_SETTINGS.get(cfg.agent.name, {}).items():
         if getattr(getattr(cfg, section), key) != value:
             raise ConfigError(
@@ -924,9 +930,14 @@ def from_dict(data: dict[str, Any]) -> Config:
     setting of :data:`RECORDED_BEFORE` it lacks takes the value the run had then."""
     if isinstance(data, dict):
         data = dict(data)
+        body = data.get("body")
+        planar = not isinstance(body, dict) or body.get("name", "planar") == "planar"
         for (section, key), value in RECORDED_BEFORE.items():
             values = data.get(section)
             if isinstance(values, dict) and key not in values:
+                # v1 is the planar body's: a run on another body never had it (no evaluations)
+                if (section, key) == ("benchmark", "version") and not planar:
+                    value = 2
                 data[section] = {**values, key: value}
     return validate(apply_agent_settings(_apply(Config(), data, "config")))
 
