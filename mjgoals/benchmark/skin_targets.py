@@ -8,18 +8,23 @@ Generation (``generate_upper_body_targets_v2``, run by ``scripts/make_benchmark.
 
 1. **Cells**, balanced over (hand, part): for each hand and each part it can feel alone, the
    set's locations on that part in a seeded order, tried until ``per_part`` are solved or
-   ``max_part_tries`` tried; a location no pool posture brings the hand within ``PREFILTER``
-   (3 cm) of is not tried (counted in the JSON, ``single_cells_out_of_reach``). The
+   ``max_part_tries`` tried. A location no pool posture brings the hand within ``PREFILTER``
+   (3 cm) of is still tried (from the nearest pool postures and the seeded uniform starts);
+   the JSON counts them (``single_cells_out_of_reach``). The
    development set's locations are the even points of each part, the test set's the odd
    ones: the sets share no location.
-2. **Posture by optimisation** (one-hand cells). The other arm stays at rest. From the
-   ``n_starts`` pool postures (seeded uniform postures of the named arm) nearest the goal and
-   ``n_starts // 2`` seeded uniform ones, bounded least squares
-   (``scipy.optimize.least_squares`` over the named arm's 5 joints) puts the hand centre
+2. **Posture by optimisation** (one-hand cells). Both arms move: the other arm's joints are
+   free within their ranges, so a hand can reach the other arm's upper arm and forearm and
+   the other arm can stand clear of the place. From the ``n_starts`` pool postures (seeded
+   uniform postures of both arms) nearest the goal and ``n_starts // 2`` seeded uniform
+   ones, bounded least squares (``scipy.optimize.least_squares`` over all 10 arm joints)
+   puts the hand centre
    ``standoff`` m off the location along its outward normal (the ideal touch's centre,
    ``UpperBodySurface.ideal_touch``), draws the fingertip toward the same line (weight
    ``TIP_WEIGHT``: the hand points at the place as far as the arm allows) and keeps every pair
-   of parts apart (``CLEARANCE``; a hand may sink ``CLEARANCE_HAND`` into a part). The first
+   of parts apart (``CLEARANCE``; the named hand may sink ``CLEARANCE_HAND`` into the
+   location's part and keeps ``CLEARANCE_AWAY`` from the others, the other hand
+   ``CLEARANCE_OTHER`` from every part). The first
    solution that passes the checks is the target's posture:
    * the hand centre is within ``POSITION_TOL`` m of its goal;
    * the body does not collide with itself (``SelfCollision``: a hand may sink 1 cm);
@@ -32,9 +37,10 @@ Generation (``generate_upper_body_targets_v2``, run by ``scripts/make_benchmark.
    A cell no start solves is recorded in the JSON (``unreachable_cells``).
 3. **Two-hand cells**: a solved left-hand cell and a solved right-hand cell of the set, drawn
    in a seeded order (locations at least ``min_pair_distance`` m apart at rest), each arm's
-   joints from its own solution (a hand's place depends on its own arm only), kept if the
-   posture passes the same checks for both hands; until ``n_pairs`` are kept or
-   ``max_pair_tries`` tried.
+   joints from its own solution (a hand's place depends on its own arm only; a one-hand
+   cell on an arm's skin is not paired: its place moves with that arm, which the other
+   cell's solution sets), kept if the posture passes the same checks for both hands; until
+   ``n_pairs`` are kept or ``max_pair_tries`` tried.
 4. **Start postures**: seeded uniform postures that do not collide, touch nothing and give no
    hand term, in kinematic and physics mode.
 5. **Reachability in physics**: :func:`mjgoals.benchmark.reach.physics_reach`.
@@ -89,7 +95,15 @@ MAX_NFEV = 100
 CLEARANCE = 0.002
 """m: how far apart the optimiser keeps two parts that are not a hand and a part it touches."""
 CLEARANCE_HAND = 0.008
-"""m: how far the optimiser lets a hand sink into a part (the collision test allows 1 cm)."""
+"""m: how far the optimiser lets a named hand sink into the location's part (the collision
+test allows 1 cm)."""
+CLEARANCE_AWAY = 0.012
+"""m: how far the optimiser keeps the named hand from the parts beside the location's (the
+touch observation may touch only the location's part; the touch's gate is 1 cm)."""
+CLEARANCE_OTHER = 0.04
+"""m: how far the optimiser keeps the other hand's capsule from every part (its term must be
+zero: it is nonzero within the 1 cm gate of the 4.7 cm sphere round the hand centre, which
+reaches 2.5 cm past the capsule's side)."""
 PREFILTER = 0.03
 """m: a location is tried only if some pool posture brings the hand centre this near its goal."""
 POSITION_TOL = 5e-4
@@ -128,17 +142,16 @@ class _Solver:
         self.perturb_sd, self.n_perturb = float(perturb_sd), int(n_perturb)
         self.arms = arm_joints(surf.body)
         self.rest = np.asarray(surf.body.rest_posture, dtype=np.float64).copy()
-        # hand h's starting points: its arm as in the pool, every other joint at rest
-        self.pool = []
-        self.pool_sens, self.pool_hands, self.pool_tips = [], [], []
-        for h in range(surf.n_hands):
-            ph = np.repeat(self.rest[None, :], pool.shape[0], axis=0)
-            ph[:, self.arms[h]] = pool[:, self.arms[h]]
-            frames = [surf.frame(p) for p in ph]
-            self.pool.append(ph)
-            self.pool_sens.append(np.array([f[0] for f in frames]))
-            self.pool_hands.append(np.array([f[1] for f in frames])[:, h])
-            self.pool_tips.append(np.array([f[2] for f in frames])[:, h])
+        # the optimiser moves every arm joint (module docstring, step 2); joints of no arm
+        # (none on this body) stay at rest
+        self.free = np.unique(np.concatenate(self.arms))
+        ph = np.repeat(self.rest[None, :], pool.shape[0], axis=0)
+        ph[:, self.free] = pool[:, self.free]
+        frames = [surf.frame(p) for p in ph]
+        self.pool = ph
+        self.pool_sens = np.array([f[0] for f in frames])
+        self.pool_hands = np.array([f[1] for f in frames])
+        self.pool_tips = np.array([f[2] for f in frames])
         kt = self.tm.kinematic
         self.kt = kt
         self.obs_buf = np.zeros(kt.n_taxels)
@@ -147,7 +160,27 @@ class _Solver:
         geom_of_taxel = np.searchsorted(g.skin_start, np.arange(skin.n), side="right") - 1
         self.geom_of_taxel = geom_of_taxel
         self.hand_taxels = [skin.part == surf.body.body_parts.index(h) for h in surf.body.hands]
-        self.clearance = np.where(g.touch_pair, -CLEARANCE_HAND, CLEARANCE)
+        self.clearance = np.where(g.touch_pair, CLEARANCE_AWAY, CLEARANCE)
+        self.hand_geoms = np.flatnonzero(g.is_hand)
+
+    def clearance_of(self, cell) -> np.ndarray:
+        """(P,) [m] the least distance the optimiser keeps each pair of parts at for ``cell``
+        (negative: how far a named hand may sink into its location's part)."""
+        out = self.clearance.copy()
+        pairs = self.kt.geometry.pairs
+        named = [h for h, _ in cell]
+        for h, hg in enumerate(self.hand_geoms):
+            if h not in named:
+                out[(pairs == hg).any(axis=1)] = CLEARANCE_OTHER
+        for h, x in cell:
+            part = self.surf.part_of(x)
+            geom = self.geom_of_taxel[np.flatnonzero(self.kt.skin.part == part)[0]]
+            hg = self.hand_geoms[h]
+            mine = ((pairs[:, 0] == hg) & (pairs[:, 1] == geom)) | (
+                (pairs[:, 1] == hg) & (pairs[:, 0] == geom)
+            )
+            out[mine] = -CLEARANCE_HAND
+        return out
 
     def goals(self, sens: np.ndarray, cell) -> list[tuple[int, np.ndarray, np.ndarray]]:
         """(hand, centre goal (3,), fingertip goal (3,)) [m] of each of the cell's hands."""
@@ -162,7 +195,9 @@ class _Solver:
         g = self.tm.kinematic.geometry
         return int(np.flatnonzero(g.is_hand)[h])
 
-    def residual(self, q: np.ndarray, theta: np.ndarray, idx: np.ndarray, cell) -> np.ndarray:
+    def residual(
+        self, q: np.ndarray, theta: np.ndarray, idx: np.ndarray, cell, clearance: np.ndarray
+    ) -> np.ndarray:
         full = theta.copy()
         full[idx] = q
         sens, hands, tips = self.surf.frame(full)
@@ -174,20 +209,28 @@ class _Solver:
         # skin may sink CLEARANCE_HAND, other parts must stay CLEARANCE apart)
         g = self.kt.geometry
         dist = g.update(self.surf.kin[1])
-        out.append(np.minimum(0.0, dist - self.clearance))
+        out.append(np.minimum(0.0, dist - clearance))
         return np.concatenate(out)
+
+    def on_arm(self, x: float) -> bool:
+        """Whether location ``x`` moves with an arm's joints (it is on an arm's skin): its point
+        at rest and with every arm joint 0.1 rad off rest differ."""
+        theta = np.clip(self.rest + 0.1, self.lo, self.hi)
+        a = self.surf.point(self.surf.positions(self.rest)[0], x)[0]
+        b = self.surf.point(self.surf.positions(theta)[0], x)[0]
+        return bool(np.linalg.norm(a - b) > 1e-9)
 
     def pool_distance(self, h: int, x: float) -> tuple[np.ndarray, np.ndarray]:
         """((N,) centre distances, (N,) centre + fingertip distances) [m] of hand ``h``'s
         pool postures to the goals of location ``x``."""
         i = int(x)
-        sens = self.pool_sens[h]
+        sens = self.pool_sens
         p = np.einsum("n,Nnd->Nd", self.surf.w_point[i], sens)
         nrm = np.einsum("n,Nnd->Nd", self.surf.w_normal[i], sens)
         nrm /= np.linalg.norm(nrm, axis=1)[:, None]
         tip_off = self.tm.kinematic.geometry.radius[self._hand_geom(h)] - FINGER_DEPTH
-        centre = np.linalg.norm(self.pool_hands[h] - (p + self.standoff * nrm), axis=1)
-        tip = np.linalg.norm(self.pool_tips[h] - (p + tip_off * nrm), axis=1)
+        centre = np.linalg.norm(self.pool_hands[:, h] - (p + self.standoff * nrm), axis=1)
+        tip = np.linalg.norm(self.pool_tips[:, h] - (p + tip_off * nrm), axis=1)
         return centre, centre + tip
 
     def nearest(self, h: int, x: float) -> np.ndarray:
@@ -196,7 +239,7 @@ class _Solver:
 
     def within_reach(self, h: int, x: float) -> bool:
         """Whether some pool posture puts hand ``h``'s centre within ``PREFILTER`` m of its
-        goal at ``x`` (a location no pool posture comes near is not tried)."""
+        goal at ``x`` (counted in the JSON; such a location is still tried)."""
         return bool(self.pool_distance(h, x)[0].min() < PREFILTER)
 
     def observe(self, theta: np.ndarray) -> np.ndarray:
@@ -212,25 +255,26 @@ class _Solver:
 
     def solve(self, cell: list[tuple[int, float]], seed: int) -> np.ndarray | None:
         """The posture (J,) [rad] of the first start that passes the checks, or None, for a
-        one-hand cell ``[(hand, location)]`` (the other arm at rest). The cell's
+        one-hand cell ``[(hand, location)]`` (both arms free). The cell's
         ``default_rng(seed)`` draws its uniform starts and the jitter."""
         if len(cell) != 1:
             raise ValueError("solve takes a one-hand cell; two-hand cells are composed")
         rng = np.random.default_rng(seed)
         h, x = cell[0]
-        idx = self.arms[h]
+        idx = self.free
         n_rand = max(1, self.n_starts // 2)
         rand = np.repeat(self.rest[None, :], n_rand, axis=0)
         rand[:, idx] = self.lo[idx] + (self.hi[idx] - self.lo[idx]) * rng.random((n_rand, idx.size))
         jitter = rng.normal(0.0, self.perturb_sd, (self.n_perturb, self.lo.size))
         named = [h]
-        for start in np.vstack([self.pool[h][self.nearest(h, x)], rand]):
+        clearance = self.clearance_of(cell)
+        for start in np.vstack([self.pool[self.nearest(h, x)], rand]):
             theta = np.clip(start, self.lo + 1e-9, self.hi - 1e-9)
             sol = least_squares(
                 self.residual,
                 theta[idx],
                 bounds=(self.lo[idx], self.hi[idx]),
-                args=(theta, idx, cell),
+                args=(theta, idx, cell, clearance),
                 method="trf",
                 xtol=1e-10,
                 ftol=1e-10,
@@ -432,7 +476,6 @@ def generate_upper_body_targets_v2(
                 break
             if not solver.within_reach(h, x):
                 out_of_reach += 1
-                continue
             seed = base + tried_single
             theta = solver.solve([(h, x)], seed)
             tried += 1
@@ -442,7 +485,8 @@ def generate_upper_body_targets_v2(
                 continue
             row = {"cell": [(h, x)], "theta": theta, "seed": seed}
             rows.append(row)
-            library[h].append(row)
+            if not solver.on_arm(x):
+                library[h].append(row)
             solved += 1
         per_cell[f"{body.hands[h]}/{body.body_parts[k]}"] = [solved, tried]
     # two-hand cells: a left and a right one-hand solution together (module docstring)
