@@ -104,6 +104,7 @@ def test_set_sizes_and_balance(dev, test_set):
         assert ts.meta["body"]["name"] == "upper-body"
         single = ts.hands.sum(axis=1) == 1
         assert 50 <= (~single).sum() <= 100
+        assert single.sum() >= 75  # arm skin included (75-81 in the shipped sets)
         for h in range(2):
             per_part = np.bincount(ts.part[single & ts.hands[:, h], h], minlength=12)
             assert per_part.max() <= ts.meta["generation"]["per_part"]
@@ -131,6 +132,44 @@ def test_a_target_answered_by_the_wrong_hand_fails_per_hand(body, dev):
         res = evaluate_v2(_posture_recall(ts), env=env, targets=ts, starts="rest")
         assert bool(res.success[0, 0]) is per_hand
         assert bool(res.blind[0, 0])
+
+
+def test_arm_skin_has_one_hand_cells(body, dev, test_set):
+    # the other arm moves in the one-hand solver, so its upper arm and forearm are presented
+    # to the touching hand (with the other arm at rest they had no cell)
+    parts = list(body.body_parts)
+    arm = [
+        parts.index(n)
+        for n in ("left_upper_arm", "left_forearm", "right_upper_arm", "right_forearm")
+    ]
+    for ts in (dev, test_set):
+        single = ts.hands.sum(axis=1) == 1
+        for h, other in enumerate(("right", "left")):
+            on = ts.part[single & ts.hands[:, h], h]
+            assert np.isin(on, arm).sum() >= 4
+            assert np.isin(on, [parts.index(f"{other}_forearm")]).any()
+            # the other arm is not at rest in the arm cells
+            rows = np.flatnonzero(single & ts.hands[:, h])[np.isin(on, arm)]
+            oj = [k for k, n in enumerate(body.joint_names) if n.startswith(other)]
+            rest = np.asarray(body.rest_posture)[oj]
+            assert all(not np.allclose(ts.posture[i, oj], rest) for i in rows)
+
+
+def test_no_location_is_skipped(surf, dev, test_set):
+    # a (hand, part) short of per_part solved cells tried every location it had, up to
+    # max_part_tries: none is skipped for want of a pool posture near it
+    from mjgoals.benchmark.skin_targets import cell_order
+
+    for name, ts in (("dev", dev), ("test", test_set)):
+        g = ts.meta["generation"]
+        order = cell_order(surf, name)
+        names = ts.meta["body_parts"]
+        for (h, k), locs in order.items():
+            solved, tried = ts.meta["single_cells_by_hand_part"][
+                f"{ts.meta['hands'][h]}/{names[k]}"
+            ]
+            if solved < g["per_part"]:
+                assert tried == min(len(locs), g["max_part_tries"])
 
 
 def test_regenerating_one_cell_gives_the_same_posture(dev):
