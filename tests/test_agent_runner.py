@@ -224,8 +224,34 @@ def test_corrupt_checkpoint_is_one_line(tmp_path):
     info["finished"] = False
     info["agent_scalars"]["timestep"] = ["int", "12"]
     (out / "checkpoint.json").write_text(json.dumps(info))
-    with pytest.raises(UserError, match="corrupt") as exc:
+    with pytest.raises(UserError, match="corrupt.*timestep") as exc:
         run(None, out, resume=True, progress=False)
+    assert "\n" not in str(exc.value)
+
+
+def test_a_checkpoint_with_non_finite_benchmark_rows_is_one_line(tmp_path):
+    # a checkpoint whose checksum was recomputed over a NaN row: refused, never resumed into
+    # a benchmark.csv holding NaN
+    import hashlib
+    import io
+
+    out = tmp_path / "r"
+    run(_cfg("run.checkpoint_seconds=inf", steps=2000), out, progress=False)
+    load_agent_checkpoint(out)  # inf, written as null in checkpoint.json, reads back
+    info = json.loads((out / "checkpoint.json").read_text())
+    npz = out / info["arrays"]
+    with np.load(npz, allow_pickle=False) as z:
+        arrays = {k: z[k] for k in z.files}
+    arrays["benchmark/rows"] = arrays["benchmark/rows"].copy()
+    arrays["benchmark/rows"][-1, 1] = np.nan
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    npz.write_bytes(buf.getvalue())
+    text = (out / "checkpoint.json").read_text()
+    sha = hashlib.sha256(buf.getvalue()).hexdigest()
+    (out / "checkpoint.json").write_text(text.replace(info["arrays_sha256"], sha))
+    with pytest.raises(UserError, match="non-finite benchmark rows") as exc:
+        load_agent_checkpoint(out)
     assert "\n" not in str(exc.value)
 
 

@@ -262,6 +262,8 @@ def _state_from(cfg: Config, cls, info: dict, arrays: dict) -> AgentRunState:
     rows = arrays["benchmark/rows"]
     if rows.dtype != np.float64 or rows.ndim != 2 or rows.shape[1] != 6:
         raise ValueError("benchmark/rows")
+    if not np.isfinite(rows).all():
+        raise ValueError("non-finite benchmark rows")
     done = [p for p in evaluation_timesteps(cfg) if p <= timestep]
     if rows.shape[0] != len(done) or not np.array_equal(rows[:, 0], done):
         raise ValueError("benchmark rows do not match the evaluation points")

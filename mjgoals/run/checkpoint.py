@@ -19,6 +19,7 @@ Schema: ``docs/rundir.md``.
 from __future__ import annotations
 
 import hashlib
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -224,7 +225,7 @@ def read_checkpoint(path: Path | str, *, fmt: str) -> tuple[Config, dict, dict[s
             raise ValueError("bad arrays file name")
         if regular_file(path / name) is None:
             raise ValueError(f"{name} is missing")
-        saved_cfg = from_dict(info["config"])
+        saved_cfg = from_dict(_non_finite_restored(info["config"], to_dict(cfg)))
     except (ValueError, KeyError, TypeError, ConfigError, RecursionError) as exc:
         raise UserError(
             f"{where} is corrupt or from another version ({type(exc).__name__}: "
@@ -300,6 +301,26 @@ def _arr(arrays: dict, key: str, dtype, shape: tuple) -> np.ndarray:
         if want is not None and have != want:
             raise ValueError(f"array {key}: shape {v.shape}")
     return v
+
+
+def _non_finite_restored(saved: Any, current: dict[str, dict[str, Any]]) -> Any:
+    """``checkpoint.json``'s config with each null put back to ``config.toml``'s value where
+    that value is a non-finite float (standard JSON writes inf as null, ``json_safe``; e.g.
+    ``run.checkpoint_seconds = inf``). A null anywhere else stays, and fails validation."""
+    if not isinstance(saved, dict):
+        return saved
+    out: dict[str, Any] = {}
+    for section, values in saved.items():
+        have = current.get(section)
+        if isinstance(values, dict) and isinstance(have, dict):
+            values = {
+                k: have[k]
+                if v is None and isinstance(have.get(k), float) and not math.isfinite(have[k])
+                else v
+                for k, v in values.items()
+            }
+        out[section] = values
+    return out
 
 
 def _int_or_none(v: Any) -> int | None:
