@@ -18,6 +18,7 @@ from mjgoals.agents.intrinsic_goals import paper_agent
 from mjgoals.benchmark.choose import evaluate_for, targets_for
 from mjgoals.config import Config, ConfigError, load_config, parse_set, to_dict
 from mjgoals.errors import UserError
+from mjgoals.run.blas import one_blas_thread
 from mjgoals.run.checkpoint import load_run
 from mjgoals.run.lock import DirLock
 from mjgoals.run.rundir import RunDir, read_text, run_status, write_json, write_table
@@ -33,6 +34,7 @@ COLUMNS = ("goal", "has_target", "competence", "repeats", "successes", "success_
 TYPES = ("int", "int", "float", "int", "int", "float", "float")
 
 
+@one_blas_thread()
 def evaluate(
     path: Path,
     repeats: int = 10,
@@ -155,6 +157,7 @@ def recall_agent(path: Path, cfg: Config):
     return agent, int(st.timestep)
 
 
+@one_blas_thread()
 def evaluate_recall(path: Path | str, sets: list[str], *, reuse: bool = True) -> dict[str, Any]:
     """The self-touch benchmark (docs/benchmark.md; the run's ``[benchmark]`` settings:
     version, set, ``max_steps``, ``rule``, starts) on the finished run at ``path``, its agent
@@ -257,6 +260,7 @@ def benchmark_rows(res) -> list[tuple]:
     return rows
 
 
+@one_blas_thread()
 def evaluate_benchmark(
     path: Path, *, set_name: str, mode: str | None = None, starts: str = "all"
 ) -> dict:

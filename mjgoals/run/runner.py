@@ -30,6 +30,7 @@ from mjgoals.benchmark.choose import has_benchmark, targets_for
 from mjgoals.body.compiled import quiet_timers
 from mjgoals.config import Config
 from mjgoals.errors import UserError
+from mjgoals.run.blas import one_blas_thread
 from mjgoals.run.derived import benchmark_row
 from mjgoals.run.job import Job, Learner, benchmark_points
 from mjgoals.run.lock import DirLock
@@ -77,6 +78,9 @@ def run(
     compiled call (:mod:`mjgoals.run.fastloop`) where the body and its touch model have a
     compiled form (the gaussian touch); False, or another touch model, runs the same loop in
     Python. Both give byte-identical run directories (``tests/test_fastloop.py``).
+
+    BLAS runs on one thread for the whole run (:mod:`mjgoals.run.blas`), so a run is the same
+    bytes whether it runs here, in a sweep worker or resumed.
     """
     out = Path(out)
     if not resume and cfg is None:
@@ -84,7 +88,7 @@ def run(
     job = job_for(RunDir(out).config().agent.name if resume else cfg.agent.name)
     lock = DirLock(out)
     st = None
-    with StopSignals() as stop, quiet_timers():
+    with StopSignals() as stop, quiet_timers(), one_blas_thread():
         try:
             if resume:
                 st, cfg, repaired = _open_resume(job, out, lock)
