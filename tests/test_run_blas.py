@@ -1,5 +1,6 @@
-"""A run computes under one BLAS thread, so a direct run, a sweep worker's and a resumed one
-give the same bytes whatever the process's BLAS threads (mjgoals/run/blas.py)."""
+"""What mjgoals computes uses one BLAS thread, so a direct run, a sweep worker's, a resumed one
+and an agent learning outside the runner give the same bytes whatever the process's BLAS
+threads (mjgoals/blas.py)."""
 
 import os
 import subprocess
@@ -7,8 +8,8 @@ import sys
 
 from threadpoolctl import threadpool_info, threadpool_limits
 
+from mjgoals.blas import one_blas_thread
 from mjgoals.config import load_config
-from mjgoals.run.blas import one_blas_thread
 from mjgoals.run.runner import run
 
 SETS = ["body.mode=kinematic", "run.timesteps=20000", "run.trials=0", "run.seed=819382448"]
@@ -24,6 +25,17 @@ def test_one_blas_thread_limits_and_restores():
         with one_blas_thread():
             assert _blas_threads() and set(_blas_threads()) == {1}
         assert _blas_threads() == before
+
+
+def test_the_kernels_blas_is_one_thread_once_the_motor_controller_is_imported():
+    import scipy
+
+    import mjgoals.agent.motor_controller  # noqa: F401
+
+    libs = [i for i in threadpool_info() if i["user_api"] == "blas"]
+    scipys = [i for i in libs if "scipy.libs" in i["filepath"] or "/scipy/" in i["filepath"]]
+    assert scipy.__file__ and scipys, libs
+    assert all(i["num_threads"] == 1 for i in scipys)
 
 
 def test_a_run_is_the_same_bytes_with_two_blas_threads_as_with_one(tmp_path):

@@ -18,6 +18,7 @@ from numba.extending import intrinsic
 from numba.np import linalg as numba_linalg
 
 from mjgoals.agent.state import NOISE_COSINE, NOISE_LEAKY_TANH, uniform
+from mjgoals.blas import kernel_blas_one_thread
 
 __all__ = [
     "NOISE_COSINE",
@@ -244,6 +245,10 @@ def reservoir_step_memo(W_T, W_gr, goal, pot, a, h, drive, k, memo):
         ma[goal, k, i] = a[i]
         md[goal, k, i] = drive[i]
     length[goal] = k + 1
+
+
+# matvec_into's BLAS on one thread: the same bits whatever the process (mjgoals/blas.py)
+kernel_blas_one_thread()
 
 
 @intrinsic

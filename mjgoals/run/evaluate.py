@@ -16,9 +16,9 @@ import numpy as np
 from mjgoals.agents import PAPER_AGENTS, agent_class
 from mjgoals.agents.intrinsic_goals import paper_agent
 from mjgoals.benchmark.choose import evaluate_for, targets_for
+from mjgoals.blas import one_blas_thread
 from mjgoals.config import Config, ConfigError, load_config, parse_set, to_dict
 from mjgoals.errors import UserError
-from mjgoals.run.blas import one_blas_thread
 from mjgoals.run.checkpoint import load_run
 from mjgoals.run.lock import DirLock
 from mjgoals.run.rundir import RunDir, read_text, run_status, write_json, write_table

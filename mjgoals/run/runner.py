@@ -27,10 +27,10 @@ import numpy as np
 from mjgoals.agents import PAPER_AGENTS
 from mjgoals.benchmark.choose import evaluate_for as evaluate  # the config's benchmark
 from mjgoals.benchmark.choose import has_benchmark, targets_for
+from mjgoals.blas import one_blas_thread
 from mjgoals.body.compiled import quiet_timers
 from mjgoals.config import Config
 from mjgoals.errors import UserError
-from mjgoals.run.blas import one_blas_thread
 from mjgoals.run.derived import benchmark_row
 from mjgoals.run.job import Job, Learner, benchmark_points
 from mjgoals.run.lock import DirLock
@@ -79,7 +79,7 @@ def run(
     compiled form (the gaussian touch); False, or another touch model, runs the same loop in
     Python. Both give byte-identical run directories (``tests/test_fastloop.py``).
 
-    BLAS runs on one thread for the whole run (:mod:`mjgoals.run.blas`), so a run is the same
+    BLAS runs on one thread for the whole run (:mod:`mjgoals.blas`), so a run is the same
     bytes whether it runs here, in a sweep worker or resumed.
     """
     out = Path(out)
