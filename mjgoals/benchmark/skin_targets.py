@@ -63,9 +63,9 @@ import mujoco
 import numpy as np
 from scipy.optimize import least_squares
 
-from mjgoals.benchmark.criterion import COSINE_THRESHOLD, CRITERION, cosine_similarity
+from mjgoals.benchmark.criterion import COSINE_THRESHOLD, cosine_similarity
 from mjgoals.benchmark.skin_surface import UpperBodySurface
-from mjgoals.benchmark.targets_v2 import SEED_RANGES, SETS, VERSION, TargetSetV2, counts
+from mjgoals.benchmark.targets_v2 import SEED_RANGES, SETS, TargetSetV2, assemble_targets_v2
 from mjgoals.body import Body, get_body
 
 BODY = "upper-body"
@@ -441,8 +441,6 @@ def generate_upper_body_targets_v2(
     """Generate the upper body's v2 ``set_name`` ("dev" | "test") set (module docstring).
     Deterministic in its arguments. Smaller ``per_part`` / ``n_pairs`` / ``pool_size`` make
     a partial set (tests); ``reach=False`` skips the physics reachability (all False)."""
-    from mjgoals.benchmark.reach import physics_reach
-
     if set_name not in SETS:
         raise ValueError(f"unknown benchmark set {set_name!r}; expected one of {SETS}")
     if per_part < 0 or n_pairs < 0 or n_starts < 1 or n_start_postures < 0 or pool_size < 1:
@@ -514,92 +512,53 @@ def generate_upper_body_targets_v2(
         rows.append({"cell": cell, "theta": theta, "seed": seed})
         solved_pairs += 1
 
-    n, s, n_h = len(rows), body.n_sensors, surf.n_hands
-    if n == 0:
-        raise ValueError("no target found")
-    posture = np.array([r["theta"] for r in rows], dtype=np.float64)
-    touch = np.zeros((n, s))
-    hand_touch = np.zeros((n, n_h, s))
-    hands = np.zeros((n, n_h), dtype=bool)
-    location = np.full((n, n_h), -1.0)
-    part = np.full((n, n_h), -1, dtype=np.int64)
-    side = np.zeros((n, n_h), dtype=np.int64)
     env = body.environment("kinematic")
     env.reset()
-    for i, r in enumerate(rows):
-        touch[i] = env.task.fast_step(env.physics, posture[i])
-        sens, hpos = env.physics.fast_positions()
-        hand_touch[i] = tm.hand_terms(sens, hpos)
-        for h, x in r["cell"]:
-            hands[i, h] = True
-            location[i, h] = x
-            part[i, h] = surf.part_of(x)
-            side[i, h] = 1
-        hand_touch[i][~hands[i]] = 0.0
     starts = _start_postures(
         surf, solver.observe, np.random.default_rng(base + STARTS_SEED), n_start_postures
     )
-    reach_arr = np.zeros((n, 1 + starts.shape[0]), dtype=bool)
-    if reach:
-        reach_arr = physics_reach(body, posture, hand_touch, hands, starts)
-    meta = {
-        "version": VERSION,
-        "set": set_name,
-        "body": {"name": body.name, "params": body.params},
-        "hands": list(body.hands),
-        "body_parts": list(body.body_parts),
-        "touch_model": repr(tm),
-        "criterion": CRITERION,
-        "cosine_threshold": COSINE_THRESHOLD,
-        "seed_range": list(SEED_RANGES[set_name]),
-        "locations": {
-            "fine_points": surf.n_locations,
-            "taxels": int(surf.is_taxel.sum()),
-            "phase": 0.0 if set_name == "dev" else 0.5,
-            "per_hand": [
-                int(surf.locations(h, phase=0.0 if set_name == "dev" else 0.5).size)
-                for h in range(n_h)
-            ],
-        },
-        "generation": {
-            "per_part": per_part,
-            "max_part_tries": max_part_tries,
-            "n_pairs": n_pairs,
-            "max_pair_tries": max_pair_tries,
-            "min_pair_distance": min_pair_distance,
-            "standoff": standoff,
-            "finger_depth": FINGER_DEPTH,
-            "n_starts": n_starts,
-            "pool_size": pool_size,
-            "n_start_postures": n_start_postures,
-            "perturb_sd": perturb_sd,
-            "n_perturb": n_perturb,
-            "contact_cosine": CONTACT_COSINE,
-            "position_tol": POSITION_TOL,
-            "reach_checked": bool(reach),
-        },
-        "n_targets": n,
-        "n_single": int((hands.sum(axis=1) == 1).sum()),
-        "n_two_hand": int((hands.sum(axis=1) == 2).sum()),
-        "single_cells": tried_single,
-        "single_cells_out_of_reach": out_of_reach,
-        "single_cells_by_hand_part": per_cell,
-        "pair_cells_tried": tried_pairs,
-        "unreachable_cells": unreachable,
-    }
-    ts = TargetSetV2(
-        posture=posture,
-        touch=touch,
-        hand_touch=hand_touch,
-        hands=hands,
-        location=location,
-        part=part,
-        side=side,
-        seed=np.array([r["seed"] for r in rows], dtype=np.int64),
+    return assemble_targets_v2(
+        rows,
+        body=body,
+        env=env,
+        surf=surf,
+        tm=tm,
         starts=starts,
-        reach=reach_arr,
-        meta=meta,
+        reach=reach,
+        set_name=set_name,
+        middle={
+            "locations": {
+                "fine_points": surf.n_locations,
+                "taxels": int(surf.is_taxel.sum()),
+                "phase": 0.0 if set_name == "dev" else 0.5,
+                "per_hand": [
+                    int(surf.locations(h, phase=0.0 if set_name == "dev" else 0.5).size)
+                    for h in range(surf.n_hands)
+                ],
+            },
+            "generation": {
+                "per_part": per_part,
+                "max_part_tries": max_part_tries,
+                "n_pairs": n_pairs,
+                "max_pair_tries": max_pair_tries,
+                "min_pair_distance": min_pair_distance,
+                "standoff": standoff,
+                "finger_depth": FINGER_DEPTH,
+                "n_starts": n_starts,
+                "pool_size": pool_size,
+                "n_start_postures": n_start_postures,
+                "perturb_sd": perturb_sd,
+                "n_perturb": n_perturb,
+                "contact_cosine": CONTACT_COSINE,
+                "position_tol": POSITION_TOL,
+                "reach_checked": bool(reach),
+            },
+        },
+        tail={
+            "single_cells": tried_single,
+            "single_cells_out_of_reach": out_of_reach,
+            "single_cells_by_hand_part": per_cell,
+            "pair_cells_tried": tried_pairs,
+            "unreachable_cells": unreachable,
+        },
     )
-    meta["counts"] = counts(ts)
-    meta["ceiling"] = {"kinematic": 1.0, "physics": ts.ceiling()}
-    return ts

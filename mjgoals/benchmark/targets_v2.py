@@ -377,8 +377,6 @@ def generate_targets_v2(
     (module docstring). Deterministic in its arguments. ``single_cells`` (a slice of the
     single-hand cells) and ``n_pairs`` make a partial set (tests); ``reach=False`` skips the
     physics reachability (``reach`` all False)."""
-    from mjgoals.benchmark.reach import physics_reach
-
     if set_name not in SETS:
         raise ValueError(f"unknown benchmark set {set_name!r}; expected one of {SETS}")
     if resolution < 1 or n_starts < 1 or n_pairs < 0 or n_start_postures < 0:
@@ -445,7 +443,67 @@ def generate_targets_v2(
         tried += 1
         solved_pairs += attempt(pairs[int(p)], base + PAIR_SEED_OFFSET + tried - 1)
 
-    n, s = len(rows), body.n_sensors
+    starts = _start_postures(
+        body, env, np.random.default_rng(base + STARTS_SEED), n_start_postures, surf
+    )
+    return assemble_targets_v2(
+        rows,
+        body=body,
+        env=env,
+        surf=surf,
+        tm=tm,
+        starts=starts,
+        reach=reach,
+        set_name=set_name,
+        middle={
+            "generation": {
+                "resolution": resolution,
+                "phase": phase,
+                "standoff": standoff,
+                "n_starts": n_starts,
+                "pool_size": pool_size,
+                "n_pairs": n_pairs,
+                "max_pair_tries": max_pair_tries,
+                "min_pair_gap": min_pair_gap,
+                "n_start_postures": n_start_postures,
+                "perturb_sd": perturb_sd,
+                "n_perturb": n_perturb,
+                "contact_cosine": CONTACT_COSINE,
+                "partial": single_cells is not None,
+                "reach_checked": bool(reach),
+            },
+        },
+        tail={
+            "single_cells": len(sel),
+            "pair_cells_tried": tried,
+            "unreachable_cells": unreachable,
+        },
+    )
+
+
+def assemble_targets_v2(
+    rows: list[dict],
+    *,
+    body: Body,
+    env,
+    surf,
+    tm,
+    starts: np.ndarray,
+    reach: bool,
+    set_name: str,
+    middle: dict,
+    tail: dict,
+) -> TargetSetV2:
+    """The target set of the solved cells ``rows`` (each ``{"cell": [(hand, location), ...],
+    "theta": posture, "seed": int}``, and ``"sides"``, each hand's side of its part, where the
+    surface has sides; else 1), for every body: the touch and each named hand's term at each
+    posture on the kinematic ``env`` (the other hands' terms exactly zero), the physics
+    reachability from rest and ``starts`` (``reach``; else all False), and the metadata: the
+    common header, then ``middle`` (the generator's settings), the counts, ``tail``, and the
+    counts per hand and part and the physics ceiling."""
+    from mjgoals.benchmark.reach import physics_reach
+
+    n, s, n_h = len(rows), body.n_sensors, surf.n_hands
     if n == 0:
         raise ValueError("no target found")
     posture = np.array([r["theta"] for r in rows], dtype=np.float64)
@@ -463,13 +521,9 @@ def generate_targets_v2(
             hands[i, h] = True
             location[i, h] = x
             part[i, h] = surf.part_of(x)
-            side[i, h] = r["sides"][k]
+            side[i, h] = r["sides"][k] if "sides" in r else 1
         # a named hand's term from the simulated sites, the others exactly zero
         hand_touch[i][~hands[i]] = 0.0
-    starts = _start_postures(
-        body, env, np.random.default_rng(base + STARTS_SEED), n_start_postures, surf
-    )
-    seeds = np.array([r["seed"] for r in rows], dtype=np.int64)
     reach_arr = np.zeros((n, 1 + starts.shape[0]), dtype=bool)
     if reach:
         reach_arr = physics_reach(body, posture, hand_touch, hands, starts)
@@ -482,29 +536,12 @@ def generate_targets_v2(
         "touch_model": repr(tm),
         "criterion": CRITERION,
         "cosine_threshold": COSINE_THRESHOLD,
-        "seed_range": [base, top],
-        "generation": {
-            "resolution": resolution,
-            "phase": phase,
-            "standoff": standoff,
-            "n_starts": n_starts,
-            "pool_size": pool_size,
-            "n_pairs": n_pairs,
-            "max_pair_tries": max_pair_tries,
-            "min_pair_gap": min_pair_gap,
-            "n_start_postures": n_start_postures,
-            "perturb_sd": perturb_sd,
-            "n_perturb": n_perturb,
-            "contact_cosine": CONTACT_COSINE,
-            "partial": single_cells is not None,
-            "reach_checked": bool(reach),
-        },
+        "seed_range": list(SEED_RANGES[set_name]),
+        **middle,
         "n_targets": n,
         "n_single": int((hands.sum(axis=1) == 1).sum()),
         "n_two_hand": int((hands.sum(axis=1) == 2).sum()),
-        "single_cells": len(sel),
-        "pair_cells_tried": tried,
-        "unreachable_cells": unreachable,
+        **tail,
     }
     ts = TargetSetV2(
         posture=posture,
@@ -514,7 +551,7 @@ def generate_targets_v2(
         location=location,
         part=part,
         side=side,
-        seed=seeds,
+        seed=np.array([r["seed"] for r in rows], dtype=np.int64),
         starts=starts,
         reach=reach_arr,
         meta=meta,
