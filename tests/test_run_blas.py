@@ -28,13 +28,11 @@ def test_one_blas_thread_limits_and_restores():
 
 
 def test_the_kernels_blas_is_one_thread_once_the_motor_controller_is_imported():
-    import scipy
-
     import mjgoals.agent.motor_controller  # noqa: F401
 
     libs = [i for i in threadpool_info() if i["user_api"] == "blas"]
     scipys = [i for i in libs if "scipy.libs" in i["filepath"] or "/scipy/" in i["filepath"]]
-    assert scipy.__file__ and scipys, libs
+    assert scipys, libs
     assert all(i["num_threads"] == 1 for i in scipys)
 
 
