@@ -309,44 +309,59 @@ def _diff_ci(metric: str, pair: dict[str, Any]) -> str:
     return f"{text} [{_diff(metric, ci[0])}, {_diff(metric, ci[1])}]"
 
 
+#: the columns of one paired test, after a table's own leading (text) columns
+TEST_COLUMNS = (
+    "n",
+    "mean difference [95% CI]",
+    "Wilcoxon p",
+    "permutation p",
+    "test",
+    "Holm p",
+    "smallest Holm p",
+    "verdict",
+)
+
+
+def _test_table_head(leading: list[str]) -> list[str]:
+    """The header and alignment rows of a table of paired tests: ``leading`` text columns, then
+    :data:`TEST_COLUMNS` (right-aligned numbers, the verdict left-aligned)."""
+    header = [*leading, *TEST_COLUMNS]
+    return [
+        "| " + " | ".join(header) + " |",
+        "|"
+        + "|".join("---" if i < len(leading) else "---:" for i in range(len(header) - 1))
+        + "|---|",
+    ]
+
+
+def _test_cells(metric: str, p: dict[str, Any]) -> list[str]:
+    """One paired test's cells, in :data:`TEST_COLUMNS` order."""
+    return [
+        str(p["n"]),
+        _diff_ci(metric, p),
+        _p(p["wilcoxon_p"]),
+        _p(p["permutation_p"]),
+        p.get("test") or "-",
+        _p(p["holm_p"]),
+        _p(p["smallest_holm_p"]),
+        p["verdict"],
+    ]
+
+
 def statistics_table(data: dict[str, Any]) -> list[str]:
     """compare.md's table of the pairwise tests (one row per metric and pair), and the table of
     each agent's AUC and success at the matched small budgets; [] without statistics."""
     st = data.get("statistics")
     if not st:
         return []
-    header = [
-        "metric",
-        "pair (a − b)",
-        "n",
-        "mean difference [95% CI]",
-        "Wilcoxon p",
-        "permutation p",
-        "test",
-        "Holm p",
-        "smallest Holm p",
-        "verdict",
-    ]
     lines = [
         f"Paired tests (α = {st['alpha']}): {st['tests']}.",
         "",
-        "| " + " | ".join(header) + " |",
-        "|" + "|".join("---" if i < 2 else "---:" for i in range(len(header) - 1)) + "|---|",
+        *_test_table_head(["metric", "pair (a − b)"]),
     ]
     for metric, fam in st["comparisons"].items():
         for p in fam["pairs"]:
-            row = [
-                _metric_name(metric, st),
-                f"{p['a']} − {p['b']}",
-                str(p["n"]),
-                _diff_ci(metric, p),
-                _p(p["wilcoxon_p"]),
-                _p(p["permutation_p"]),
-                p.get("test") or "-",
-                _p(p["holm_p"]),
-                _p(p["smallest_holm_p"]),
-                p["verdict"],
-            ]
+            row = [_metric_name(metric, st), f"{p['a']} − {p['b']}", *_test_cells(metric, p)]
             lines.append("| " + " | ".join(row) + " |")
     budgets = [b for b in st["budgets"] if b["timestep"] is not None]
     header = [
@@ -517,27 +532,12 @@ def _comparison_text(p: dict[str, Any]) -> str:
 def factorial_statistics_table(st: dict[str, Any]) -> list[str]:
     """The factorial's paired tests as a Markdown table (one row per metric and comparison),
     preceded by the rule of matched recall and the tests in words."""
-    header = [
-        "metric",
-        "comparison",
-        "pair (a − b)",
-        "recall",
-        "n",
-        "mean difference [95% CI]",
-        "Wilcoxon p",
-        "permutation p",
-        "test",
-        "Holm p",
-        "smallest Holm p",
-        "verdict",
-    ]
     lines = [
         f"Matched recall: {st['matched']}.",
         "",
         f"Paired tests of the arms (α = {st['alpha']}): {st['tests']}; the family: {st['family']}.",
         "",
-        "| " + " | ".join(header) + " |",
-        "|" + "|".join("---" if i < 4 else "---:" for i in range(len(header) - 1)) + "|---|",
+        *_test_table_head(["metric", "comparison", "pair (a − b)", "recall"]),
     ]
     for metric, fam in st["comparisons"].items():
         for p in fam["pairs"]:
@@ -546,14 +546,7 @@ def factorial_statistics_table(st: dict[str, Any]) -> list[str]:
                 _comparison_text(p),
                 f"{p['a']} − {p['b']}",
                 p["recall"],
-                str(p["n"]),
-                _diff_ci(metric, p),
-                _p(p["wilcoxon_p"]),
-                _p(p["permutation_p"]),
-                p.get("test") or "-",
-                _p(p["holm_p"]),
-                _p(p["smallest_holm_p"]),
-                p["verdict"],
+                *_test_cells(metric, p),
             ]
             lines.append("| " + " | ".join(row) + " |")
     return [*lines, ""]
